@@ -1,0 +1,5 @@
+import sys
+
+from vmast.cli import main
+
+sys.exit(main())

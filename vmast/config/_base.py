@@ -1,0 +1,107 @@
+"""Shared machinery of the TOML configuration files.
+
+Each kind of file is a pydantic model with ``extra="forbid"``; :func:`load_model`
+reads TOML text or a file and turns every validation problem into one
+:class:`vmast.errors.ConfigError` whose message names the file, the key path and the
+offending value.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import tomli_w
+from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError
+
+from vmast.errors import ConfigError
+
+__all__ = ["StrictModel", "Finite", "Vec3", "load_model", "dump_toml", "format_validation_error"]
+
+
+def _finite(x: float) -> float:
+    if not math.isfinite(x):
+        raise ValueError(f"must be a finite number, got {x!r}")
+    return x
+
+
+Finite = Annotated[float, AfterValidator(_finite)]
+Vec3 = tuple[Finite, Finite, Finite]
+
+
+class StrictModel(BaseModel):
+    """Base of all configuration models: unknown keys are errors, values are immutable."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False,
+                              allow_inf_nan=True, populate_by_name=True)
+
+
+M = TypeVar("M", bound=BaseModel)
+
+
+def format_validation_error(exc: ValidationError, source: str, kind: str) -> str:
+    """One readable line per problem: ``file: key.path = value: message``."""
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err.get("loc", ())) or "(top level)"
+        msg = err.get("msg", "invalid")
+        if msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
+        if err.get("type") == "extra_forbidden":
+            msg = "unknown key"
+        elif err.get("type") == "missing":
+            msg = "required key is missing"
+        inp = err.get("input")
+        val = "" if err.get("type") == "missing" or isinstance(inp, dict) else f" = {inp!r}"
+        lines.append(f"{source}: {kind} key {loc}{val}: {msg}")
+    return "; ".join(lines)
+
+
+def load_model(model: type[M], source: str | Path | dict[str, Any], *, kind: str,
+               text: str | None = None, name: str | None = None) -> M:
+    """Validate a configuration given as a path, TOML text or an already parsed dict.
+
+    Parameters
+    ----------
+    model : pydantic model class
+    source : path, or dict of the parsed content
+    kind : str
+        What the file is ("vehicle", "powertrain", "drive-file parameters"), for messages.
+    text : str, optional
+        TOML text to parse instead of reading ``source``.
+    name : str, optional
+        What to call the source in messages (default: the path, or ``<kind>``).
+    """
+    label = name or (str(source) if isinstance(source, (str, Path)) else f"<{kind}>")
+    if isinstance(source, dict):
+        data = source
+    else:
+        if text is None:
+            path = Path(source)
+            try:
+                text = path.read_text(encoding="utf-8")
+            except FileNotFoundError:
+                raise ConfigError(f"{label}: {kind} file not found") from None
+            except (OSError, UnicodeDecodeError) as e:
+                raise ConfigError(f"{label}: cannot read {kind} file: {e}") from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{label}: not valid TOML: {e}") from None
+    try:
+        obj = model.model_validate(data)
+    except ValidationError as e:
+        raise ConfigError(format_validation_error(e, label, kind)) from None
+    return obj
+
+
+def load_toml_text(model: type[M], text: str, *, kind: str, name: str | None = None) -> M:
+    """Validate TOML text (e.g. an API request body)."""
+    return load_model(model, name or f"<{kind}>", kind=kind, text=text, name=name)
+
+
+def dump_toml(model: BaseModel) -> str:
+    """The model as TOML text (round-trips through :func:`load_model`)."""
+    return tomli_w.dumps(model.model_dump(mode="json", exclude_none=True, by_alias=True))

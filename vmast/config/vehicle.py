@@ -1,0 +1,75 @@
+"""The vehicle file: accelerometers, channel map, reference point and mount points.
+
+Accepted verbatim in the form shown in ``examples/pf24/vehicle.toml``. Locations are in
+the global (vehicle) frame [mm]: x rearward, y to the right, z up (docs/conventions.md).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, field_validator, model_validator
+
+from vmast.config._base import StrictModel, Vec3
+
+__all__ = ["VehicleConfig", "AccelerometerConfig", "VehicleMountConfig", "InputConfig"]
+
+
+class InputConfig(StrictModel):
+    acceleration_units: Literal["g", "mm/s^2", "m/s^2"] = "g"
+    dc_coupled: bool = False
+
+
+class AccelerometerConfig(StrictModel):
+    location_mm: Vec3
+    channels: tuple[str, str, str] = Field(description="channel ids for x, y, z")
+    polarity: tuple[int, int, int] = (1, 1, 1)
+
+    @field_validator("polarity")
+    @classmethod
+    def _polarity(cls, v: tuple[int, int, int]) -> tuple[int, int, int]:
+        for p in v:
+            if p not in (1, -1):
+                raise ValueError(f"polarity must be +1 or -1, got {p!r}")
+        return v
+
+
+class VehicleMountConfig(StrictModel):
+    location_mm: Vec3
+    accelerometer: str
+
+
+class VehicleConfig(StrictModel):
+    name: str = ""
+    reference_point_mm: Vec3
+    input: InputConfig = InputConfig()
+    accelerometers: dict[str, AccelerometerConfig]
+    mounts: dict[str, VehicleMountConfig]
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> VehicleConfig:
+        if len(self.accelerometers) < 3:
+            raise ValueError(
+                f"accelerometers: at least three triaxial accelerometers are needed, got "
+                f"{len(self.accelerometers)} ({', '.join(self.accelerometers) or 'none'})")
+        if not self.mounts:
+            raise ValueError("mounts: at least one mount is needed")
+        seen: dict[str, str] = {}
+        for acc_name, acc in self.accelerometers.items():
+            for axis, ch in zip("xyz", acc.channels, strict=True):
+                if ch in seen:
+                    raise ValueError(
+                        f"accelerometers.{acc_name}.channels: channel id {ch!r} ({axis}) is "
+                        f"already used by {seen[ch]}")
+                seen[ch] = f"accelerometers.{acc_name} {axis}"
+        for m_name, m in self.mounts.items():
+            if m.accelerometer not in self.accelerometers:
+                raise ValueError(
+                    f"mounts.{m_name}.accelerometer = {m.accelerometer!r}: no such accelerometer "
+                    f"(have {', '.join(self.accelerometers)})")
+        return self
+
+    @property
+    def channel_ids(self) -> list[str]:
+        """All accelerometer channel ids in order A_x, A_y, A_z, B_x, ..."""
+        return [ch for acc in self.accelerometers.values() for ch in acc.channels]
