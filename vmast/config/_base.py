@@ -45,7 +45,10 @@ def format_validation_error(exc: ValidationError, source: str, kind: str) -> str
     """One readable line per problem: ``file: key.path = value: message``."""
     lines = []
     for err in exc.errors():
-        loc = ".".join(str(p) for p in err.get("loc", ())) or "(top level)"
+        loc = ""
+        for part in err.get("loc", ()):
+            loc += f"[{part}]" if isinstance(part, int) else (f".{part}" if loc else str(part))
+        loc = loc or "(top level)"
         msg = err.get("msg", "invalid")
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, "):]
@@ -55,7 +58,10 @@ def format_validation_error(exc: ValidationError, source: str, kind: str) -> str
             msg = "required key is missing"
         inp = err.get("input")
         val = "" if err.get("type") == "missing" or isinstance(inp, dict) else f" = {inp!r}"
-        lines.append(f"{source}: {kind} key {loc}{val}: {msg}")
+        if loc == "(top level)":
+            lines.append(f"{source}: {kind}: {msg}")
+        else:
+            lines.append(f"{source}: {kind} key {loc}{val}: {msg}")
     return "; ".join(lines)
 
 

@@ -1,0 +1,128 @@
+// Small DOM and formatting helpers shared by the pages.
+
+import { getToken, onTokenNeeded, setToken } from "./api.js";
+
+/** Create an element: el("td", {class: "num", text: "1.0"}, child, ...). */
+export function el(tag, attrs = {}, ...children) {
+  const node = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v == null || v === false) continue;
+    if (k === "text") node.textContent = v;
+    else if (k === "class") node.className = v;
+    else if (k === "dataset") Object.assign(node.dataset, v);
+    else if (k.startsWith("on") && typeof v === "function") node.addEventListener(k.slice(2), v);
+    else if (v === true) node.setAttribute(k, "");
+    else node.setAttribute(k, String(v));
+  }
+  for (const c of children.flat()) {
+    if (c == null || c === false) continue;
+    node.appendChild(typeof c === "string" || typeof c === "number" ? document.createTextNode(String(c)) : c);
+  }
+  return node;
+}
+
+export function $(sel, root = document) { return root.querySelector(sel); }
+export function $all(sel, root = document) { return Array.from(root.querySelectorAll(sel)); }
+
+/** Engineering number: 4 significant digits, exponent for very large/small values. */
+export function fmt(x, digits = 4) {
+  if (x == null || x === "") return "–";
+  if (typeof x !== "number") {
+    const n = Number(x);
+    if (!Number.isFinite(n)) return String(x);
+    x = n;
+  }
+  if (!Number.isFinite(x)) return String(x);
+  if (x === 0) return "0";
+  const a = Math.abs(x);
+  if (a >= 1e6 || a < 1e-3) return x.toExponential(digits - 1);
+  return Number(x.toPrecision(digits)).toString();
+}
+
+export function fmtDuration(seconds) {
+  if (seconds == null || !Number.isFinite(seconds)) return "–";
+  if (seconds < 60) return `${seconds.toFixed(seconds < 10 ? 1 : 0)} s`;
+  const m = Math.floor(seconds / 60);
+  const s = Math.round(seconds - 60 * m);
+  if (m < 60) return `${m} min ${s} s`;
+  return `${Math.floor(m / 60)} h ${m % 60} min`;
+}
+
+export function fmtBytes(n) {
+  if (n < 1024) return `${n} B`;
+  if (n < 1024 * 1024) return `${(n / 1024).toFixed(1)} kB`;
+  return `${(n / 1024 / 1024).toFixed(1)} MB`;
+}
+
+/** Parse an ISO time (naive times are UTC, as the API stores them). */
+export function parseTime(s) {
+  if (!s) return null;
+  if (typeof s === "number") return s > 1e12 ? s : s * 1000;
+  const iso = /[zZ]|[+-]\d\d:?\d\d$/.test(s) ? s : `${s}Z`;
+  const t = Date.parse(iso);
+  return Number.isNaN(t) ? null : t;
+}
+
+/** A status line ("Loading events…", errors in words). kind: "info" | "error" | "ok". */
+export function status(node, text, kind = "info") {
+  if (!node) return;
+  node.textContent = text || "";
+  node.dataset.kind = kind;
+  node.hidden = !text;
+}
+
+/** Minimal TOML writer for the setup files' shape (tables, arrays of scalars, scalars). */
+export function toToml(obj) {
+  const lines = [];
+  const scalar = (v) => {
+    if (typeof v === "string") return JSON.stringify(v);
+    if (typeof v === "boolean") return v ? "true" : "false";
+    if (typeof v === "number") {
+      if (Number.isInteger(v)) return String(v);
+      return String(v);
+    }
+    if (Array.isArray(v)) return `[${v.map(scalar).join(", ")}]`;
+    if (v === null || v === undefined) return '""';
+    return JSON.stringify(v);
+  };
+  const isTable = (v) => v && typeof v === "object" && !Array.isArray(v);
+  const keyName = (k) => (/^[A-Za-z0-9_-]+$/.test(k) ? k : JSON.stringify(k));
+  const walk = (o, path) => {
+    const simple = Object.entries(o).filter(([, v]) => !isTable(v));
+    const tables = Object.entries(o).filter(([, v]) => isTable(v));
+    if (path.length && simple.length) lines.push(`[${path.map(keyName).join(".")}]`);
+    for (const [k, v] of simple) lines.push(`${keyName(k)} = ${scalar(v)}`);
+    if (path.length && simple.length) lines.push("");
+    for (const [k, v] of tables) walk(v, [...path, k]);
+  };
+  walk(obj, []);
+  if (lines.length && lines[lines.length - 1] !== "") lines.push("");
+  return lines.join("\n").replace(/^(.*[^\n])\n\[/m, "$1\n\n[");
+}
+
+/** Header widget: API token entry (stored in sessionStorage, sent as a bearer token). */
+export function initTokenWidget() {
+  const box = $("#token-box");
+  if (!box) return;
+  const input = $("#token-input", box);
+  const state = $("#token-state", box);
+  const show = () => { state.textContent = getToken() ? "token set" : "no token"; };
+  $("#token-save", box).addEventListener("click", () => {
+    setToken(input.value.trim());
+    input.value = "";
+    show();
+    box.classList.remove("needed");
+    window.dispatchEvent(new CustomEvent("vmast-token"));
+  });
+  onTokenNeeded(() => {
+    box.classList.add("needed");
+    state.textContent = "this server needs an API token";
+  });
+  show();
+}
+
+/** Registry of rendered plots, read by the browser tests and the benchmark. */
+export function plotRegistry() {
+  if (!window.vmast) window.vmast = { plots: {}, pending: 0, errors: [], ready: false };
+  return window.vmast;
+}

@@ -1,0 +1,109 @@
+"""Configuration files: the verbatim examples load; every kind of mistake is reported
+with the file, the key and the value."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vmast.config import check_compatible, dump_toml, load_powertrain, load_vehicle
+from vmast.errors import ConfigError
+
+EX = Path(__file__).resolve().parents[2] / "examples" / "pf24"
+VEH = (EX / "vehicle.toml").read_text()
+PT = (EX / "powertrain.toml").read_text()
+
+
+def test_vehicle_example_verbatim():
+    v = load_vehicle(EX / "vehicle.toml")
+    assert v.name == "PF 2.4 FWD"
+    assert v.reference_point_mm == (-223.0, 25.0, 145.0)
+    assert v.channel_ids == [str(i) for i in range(1, 10)]
+    assert v.mounts["C"].accelerometer == "C"
+    assert v.input.acceleration_units == "g" and v.input.dc_coupled is False
+
+
+def test_powertrain_example_verbatim():
+    p = load_powertrain(EX / "powertrain.toml")
+    assert p.mass_kg == 244.0
+    inertia = p.inertia_kg_mm2.tensor_kg_mm2()
+    # products are integrals: the tensor carries them with a minus sign
+    assert inertia[0, 1] == pytest.approx(1.510e6)
+    assert inertia[0, 2] == pytest.approx(-2.417e6)
+    assert inertia[1, 2] == pytest.approx(-0.272e6)
+    assert np.all(np.linalg.eigvalsh(inertia) > 0)
+    assert p.mounts["A"].stiffness_n_per_mm == (2000.0, 2000.0, 2000.0)
+
+
+def test_examples_are_compatible():
+    check_compatible(load_vehicle(EX / "vehicle.toml"), load_powertrain(EX / "powertrain.toml"))
+
+
+def test_round_trip_through_toml():
+    v = load_vehicle(EX / "vehicle.toml")
+    assert load_vehicle("again.toml", text=dump_toml(v)) == v
+    p = load_powertrain(EX / "powertrain.toml")
+    assert load_powertrain("again.toml", text=dump_toml(p)) == p
+
+
+@pytest.mark.parametrize(
+    ("text", "expect"),
+    [
+        (VEH + "\ncolour = 'red'\n", ["veh.toml", "colour", "unknown key"]),
+        (VEH.replace('channels = ["4"', 'channels = ["1"'), ["veh.toml", "'1'", "already used"]),
+        (VEH.replace("polarity = [1, 1, 1]", "polarity = [1, 2, 1]", 1),
+         ["accelerometers.A.polarity", "2", "+1 or -1"]),
+        (VEH.replace("[-590.0, -455.0, 280.0]", "[-590.0, nan, 280.0]"),
+         ["accelerometers.A.location_mm[1]", "nan", "finite"]),
+        (VEH.replace('accelerometer = "C"', 'accelerometer = "D"'),
+         ["mounts.C.accelerometer", "'D'", "no such accelerometer"]),
+        (VEH.split("[accelerometers.C]")[0] + "[mounts.A]\nlocation_mm=[0.0,0.0,0.0]\naccelerometer='A'\n",
+         ["at least three", "A, B"]),
+        (VEH.replace("reference_point_mm = [-223.0, 25.0, 145.0]", ""),
+         ["reference_point_mm", "missing"]),
+        (VEH.replace('acceleration_units = "g"', 'acceleration_units = "ft/s^2"'),
+         ["input.acceleration_units", "ft/s^2"]),
+        ("name = \n", ["veh.toml", "not valid TOML"]),
+    ],
+)
+def test_vehicle_errors_name_file_key_and_value(text, expect):
+    with pytest.raises(ConfigError) as info:
+        load_vehicle("veh.toml", text=text)
+    msg = str(info.value)
+    assert isinstance(info.value, ValueError)
+    for part in expect:
+        assert part in msg, msg
+
+
+@pytest.mark.parametrize(
+    ("text", "expect"),
+    [
+        (PT.replace("xx = 19.062e6", "xx = -19.062e6"), ["pt.toml", "inertia_kg_mm2", "positive definite"]),
+        (PT.replace("xy = -1.510e6", "xy = -30.0e6"), ["positive definite"]),
+        (PT.replace("mass_kg = 244.0", "mass_kg = 0.0"), ["mass_kg", "0.0", "positive"]),
+        (PT.replace("mass_kg = 244.0", "mass_kg = inf"), ["mass_kg", "inf", "finite"]),
+        (PT.replace("stiffness_n_per_mm = [2000.0, 2000.0, 2000.0]",
+                    "stiffness_n_per_mm = [2000.0, -1.0, 2000.0]", 1),
+         ["mounts.A.stiffness_n_per_mm", "-1.0", "negative"]),
+        (PT.replace("[mounts.A]", "[mounts.A]\nstifness = 3.0"), ["mounts.A.stifness", "unknown key"]),
+    ],
+)
+def test_powertrain_errors_name_file_key_and_value(text, expect):
+    with pytest.raises(ConfigError) as info:
+        load_powertrain("pt.toml", text=text)
+    for part in expect:
+        assert part in str(info.value), str(info.value)
+
+
+def test_mount_missing_from_other_file():
+    v = load_vehicle(EX / "vehicle.toml")
+    p = load_powertrain("pt.toml", text=PT.replace("[mounts.C]", "[mounts.D]"))
+    with pytest.raises(ConfigError, match=r"mounts\.C .*missing"):
+        check_compatible(v, p, vehicle_name="veh.toml", powertrain_name="pt.toml")
+
+
+def test_missing_file_is_named(tmp_path):
+    with pytest.raises(ConfigError, match="nope.toml: vehicle file not found"):
+        load_vehicle(tmp_path / "nope.toml")
