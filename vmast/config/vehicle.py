@@ -12,7 +12,8 @@ from pydantic import Field, field_validator, model_validator
 
 from vmast.config._base import StrictModel, Vec3
 
-__all__ = ["VehicleConfig", "AccelerometerConfig", "VehicleMountConfig", "InputConfig"]
+__all__ = ["VehicleConfig", "AccelerometerConfig", "VehicleMountConfig", "InputConfig",
+           "GyroConfig", "LocationConfig"]
 
 
 class InputConfig(StrictModel):
@@ -39,12 +40,43 @@ class VehicleMountConfig(StrictModel):
     accelerometer: str
 
 
+class GyroConfig(StrictModel):
+    """Optional angular-rate channels of the chassis (body x, y, z), used for ω."""
+
+    channels: tuple[str, str, str] = Field(description="channel ids for ωx, ωy, ωz")
+    units: Literal["deg/s", "rad/s"] = "deg/s"
+    polarity: tuple[int, int, int] = (1, 1, 1)
+
+    @field_validator("polarity")
+    @classmethod
+    def _polarity(cls, v: tuple[int, int, int]) -> tuple[int, int, int]:
+        return AccelerometerConfig._polarity(v)
+
+
+class LocationConfig(StrictModel):
+    """An additional chassis location (thesis 4.5, Eq. 4.10): its rigid global displacement
+    plus ``flex = Σ flex_i · ratio_i`` over the named accelerometers (ratios in [0, 1])."""
+
+    location_mm: Vec3
+    flex_ratios: dict[str, float] = Field(default_factory=dict)
+
+    @field_validator("flex_ratios")
+    @classmethod
+    def _ratios(cls, v: dict[str, float]) -> dict[str, float]:
+        for k, r in v.items():
+            if not 0.0 <= r <= 1.0:
+                raise ValueError(f"flex ratio of {k!r} must be in [0, 1], got {r!r}")
+        return v
+
+
 class VehicleConfig(StrictModel):
     name: str = ""
     reference_point_mm: Vec3
     input: InputConfig = InputConfig()
     accelerometers: dict[str, AccelerometerConfig]
     mounts: dict[str, VehicleMountConfig]
+    gyro: GyroConfig | None = None
+    locations: dict[str, LocationConfig] = Field(default_factory=dict)
 
     @model_validator(mode="after")
     def _cross_checks(self) -> VehicleConfig:
@@ -62,6 +94,18 @@ class VehicleConfig(StrictModel):
                         f"accelerometers.{acc_name}.channels: channel id {ch!r} ({axis}) is "
                         f"already used by {seen[ch]}")
                 seen[ch] = f"accelerometers.{acc_name} {axis}"
+        if self.gyro is not None:
+            for axis, ch in zip("xyz", self.gyro.channels, strict=True):
+                if ch in seen:
+                    raise ValueError(f"gyro.channels: channel id {ch!r} ({axis}) is already "
+                                     f"used by {seen[ch]}")
+                seen[ch] = f"gyro {axis}"
+        for l_name, loc in self.locations.items():
+            for k in loc.flex_ratios:
+                if k not in self.accelerometers:
+                    raise ValueError(
+                        f"locations.{l_name}.flex_ratios: no accelerometer {k!r} (have "
+                        f"{', '.join(self.accelerometers)})")
         for m_name, m in self.mounts.items():
             if m.accelerometer not in self.accelerometers:
                 raise ValueError(
