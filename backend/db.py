@@ -1,0 +1,90 @@
+"""Engine and session factories built from :class:`backend.settings.Settings`.
+
+SQLite (the default, one file in the data directory) runs in WAL mode with a busy
+timeout and foreign keys on, so the API and several worker processes can share it.
+PostgreSQL is used through ``postgresql+psycopg://``. Engines are cached per URL
+(one pool per process).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+from sqlalchemy import Engine, create_engine, event
+from sqlalchemy.orm import Session, sessionmaker
+
+from backend.models import Base
+from backend.settings import Settings
+
+__all__ = ["get_engine", "session_factory", "session_scope", "create_all", "dispose_engines"]
+
+_lock = threading.Lock()
+_engines: dict[str, Engine] = {}
+_factories: dict[str, sessionmaker[Session]] = {}
+
+SQLITE_BUSY_TIMEOUT_S = 30.0
+
+
+def _make_engine(url: str) -> Engine:
+    if url.startswith("sqlite"):
+        engine = create_engine(url, connect_args={"timeout": SQLITE_BUSY_TIMEOUT_S,
+                                                  "check_same_thread": False},
+                               pool_pre_ping=False)
+
+        @event.listens_for(engine, "connect")
+        def _sqlite_pragmas(dbapi_conn, _record):  # pragma: no cover - trivial
+            cur = dbapi_conn.cursor()
+            cur.execute("PRAGMA journal_mode=WAL")
+            cur.execute(f"PRAGMA busy_timeout={int(SQLITE_BUSY_TIMEOUT_S * 1000)}")
+            cur.execute("PRAGMA foreign_keys=ON")
+            cur.execute("PRAGMA synchronous=NORMAL")
+            cur.close()
+
+        return engine
+    return create_engine(url, pool_pre_ping=True, pool_size=5, max_overflow=10)
+
+
+def get_engine(settings: Settings) -> Engine:
+    """The (cached) engine of ``settings.database_url``."""
+    url = settings.database_url
+    with _lock:
+        eng = _engines.get(url)
+        if eng is None:
+            if url.startswith("sqlite"):
+                settings.data_dir.mkdir(parents=True, exist_ok=True)
+            eng = _engines[url] = _make_engine(url)
+        return eng
+
+
+def session_factory(settings: Settings) -> sessionmaker[Session]:
+    """A cached ``sessionmaker`` bound to the engine of ``settings``."""
+    url = settings.database_url
+    eng = get_engine(settings)
+    with _lock:
+        f = _factories.get(url)
+        if f is None:
+            f = _factories[url] = sessionmaker(eng, expire_on_commit=False)
+        return f
+
+
+@contextmanager
+def session_scope(settings: Settings) -> Iterator[Session]:
+    """A session in one transaction: committed on success, rolled back on an exception."""
+    with session_factory(settings).begin() as s:
+        yield s
+
+
+def create_all(settings: Settings) -> None:
+    """Create the tables that do not exist yet."""
+    Base.metadata.create_all(get_engine(settings))
+
+
+def dispose_engines() -> None:
+    """Close every cached pool (tests; after ``fork``)."""
+    with _lock:
+        for eng in _engines.values():
+            eng.dispose()
+        _engines.clear()
+        _factories.clear()

@@ -1,0 +1,1 @@
+"""Service functions: the logic behind the API routes and the worker tasks."""

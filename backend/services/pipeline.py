@@ -1,0 +1,206 @@
+"""The job pipeline: calls the numerical core for one job's inputs.
+
+Kinds
+-----
+``drivefile``
+    event + vehicle (+ drive-file parameters) → drive file, report, plot arrays.
+``shake``
+    a drive file (from a previous ``drivefile``/``full`` job, or the event's channels
+    ``A_x … C_z`` [mm]) + powertrain → mount loads, motion, summary, modes, fatigue table.
+``full``
+    drive file → shaking → fatigue (and simulation-vs-test when the event carries measured
+    load channels mapped by ``options.measured_loads``).
+
+This module holds no database or web code: it takes plain inputs and returns a
+:class:`PipelineOutput`. The core is imported lazily (``vmast.drivefile``,
+``vmast.shaking``, ``vmast.fatigue``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from vmast.errors import ConfigError, InputError
+from vmast.io.channel import ChannelSet
+
+__all__ = ["JobOptions", "FatigueOptions", "PipelineInputs", "PipelineOutput", "run_pipeline",
+           "fatigue_settings", "DRIVE_CHANNELS"]
+
+Progress = Callable[[float, str], None]
+
+DRIVE_CHANNELS = [f"{a}_{x}" for a in "ABC" for x in "xyz"]
+
+
+class FatigueOptions(BaseModel):
+    """Rainflow / pseudo-damage settings (stored with every fatigue number)."""
+
+    model_config = ConfigDict(extra="forbid")
+    k: float = Field(5.0, gt=0, description="S-N slope exponent [-]")
+    ref: float = Field(1.0, gt=0, description="Reference range for pseudo-damage [N]")
+    measure: Literal["range", "amplitude"] = "range"
+    residue: Literal["half", "full", "none", "repeated"] = "half"
+    gate: float = Field(0.0, ge=0, description="Gate (hysteresis) filter [N]")
+
+
+class JobOptions(BaseModel):
+    """Options of ``POST /api/jobs`` (unknown keys are refused)."""
+
+    model_config = ConfigDict(extra="forbid")
+    preset: str | None = Field(None, description="Drive-file preset when no params_id is given")
+    method: str = Field("accurate", description="Shaking integration method")
+    init: str = Field("static", description="Initial state of the shaking simulation")
+    fatigue: FatigueOptions = Field(default_factory=FatigueOptions)
+    measured_loads: dict[str, str] = Field(
+        default_factory=dict,
+        description="Simulated load channel (e.g. 'F_A_z') → measured event channel id")
+
+
+def fatigue_settings(opts: FatigueOptions | dict[str, Any]):
+    """A core ``FatigueSettings`` from the options."""
+    from vmast.fatigue import FatigueSettings
+
+    o = opts if isinstance(opts, FatigueOptions) else FatigueOptions.model_validate(opts)
+    return FatigueSettings(**o.model_dump())
+
+
+@dataclass(frozen=True)
+class PipelineInputs:
+    """Everything one job needs, as plain values (no ORM objects)."""
+
+    kind: str
+    event: ChannelSet | None = None
+    drive: ChannelSet | None = None
+    vehicle_toml: str | None = None
+    powertrain_toml: str | None = None
+    params_toml: str | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+    labels: dict[str, str] = field(default_factory=dict)  # names for messages
+
+
+@dataclass(frozen=True)
+class PipelineOutput:
+    """Channel groups (stored as NPZ) and the JSON summary of one job."""
+
+    groups: dict[str, ChannelSet]
+    summary: dict[str, Any]
+
+
+def _stage(progress: Progress | None, lo: float, hi: float) -> Progress:
+    def p(fraction: float, message: str) -> None:
+        if progress is not None:
+            f = min(max(float(fraction), 0.0), 1.0)
+            progress(lo + (hi - lo) * f, message)
+    return p
+
+
+def _force_channels(loads: ChannelSet) -> ChannelSet:
+    names = [n for n in loads.names if n.startswith("F_")]
+    return loads.select(names) if names else loads
+
+
+def _drivefile(inp: PipelineInputs, progress: Progress):
+    from vmast.config import load_params, load_vehicle
+    from vmast.drivefile import make_drive_file
+
+    if inp.event is None or inp.vehicle_toml is None:
+        raise InputError("a drive-file job needs an event and a vehicle")
+    vehicle = load_vehicle(inp.labels.get("vehicle", "<vehicle>"), text=inp.vehicle_toml,
+                           name=inp.labels.get("vehicle"))
+    params = None
+    if inp.params_toml is not None:
+        params = load_params(inp.labels.get("params", "<params>"), text=inp.params_toml,
+                             name=inp.labels.get("params"))
+    opts = JobOptions.model_validate(inp.options)
+    kw: dict[str, Any] = {"progress": progress}
+    if params is None and opts.preset:
+        kw["preset"] = opts.preset
+    return make_drive_file(inp.event, vehicle, params, **kw)
+
+
+def _shake(drive: ChannelSet, inp: PipelineInputs, progress: Progress):
+    from vmast.config import load_powertrain
+    from vmast.shaking import modes, shake
+
+    if inp.powertrain_toml is None:
+        raise InputError("a shaking job needs a powertrain")
+    pt = load_powertrain(inp.labels.get("powertrain", "<powertrain>"), text=inp.powertrain_toml,
+                         name=inp.labels.get("powertrain"))
+    opts = JobOptions.model_validate(inp.options)
+    res = shake(drive, pt, method=opts.method, init=opts.init, progress=progress)
+    return res, modes(pt)
+
+
+def _fatigue(loads: ChannelSet, event: ChannelSet | None, opts: JobOptions) -> dict[str, Any]:
+    from vmast.fatigue import correlate, fatigue_table
+
+    settings = fatigue_settings(opts.fatigue)
+    forces = _force_channels(loads)
+    out: dict[str, Any] = {"settings": opts.fatigue.model_dump(),
+                           "table": fatigue_table(forces, settings)}
+    if opts.measured_loads:
+        if event is None:
+            raise InputError("options.measured_loads needs an event carrying measured loads")
+        corr = []
+        for sim_name, test_name in opts.measured_loads.items():
+            if sim_name not in loads:
+                raise ConfigError(f"options.measured_loads: simulated channel {sim_name!r} is not "
+                                  f"a load channel (have {', '.join(forces.names)})")
+            if test_name not in event:
+                raise ConfigError(f"options.measured_loads.{sim_name} = {test_name!r}: no such "
+                                  f"channel in the event (have {', '.join(event.names)})")
+            c = correlate(loads[sim_name], event[test_name], settings)
+            corr.append({"sim": sim_name, "test": test_name, **c})
+        out["correlation"] = corr
+    return out
+
+
+def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> PipelineOutput:
+    """Run one job's computation and collect its outputs.
+
+    Parameters
+    ----------
+    inp : PipelineInputs
+    progress : callable(fraction, message), optional
+        Overall progress 0–1 of the job.
+    """
+    opts = JobOptions.model_validate(inp.options)
+    groups: dict[str, ChannelSet] = {}
+    summary: dict[str, Any] = {"kind": inp.kind, "options": opts.model_dump()}
+    if inp.kind not in ("drivefile", "shake", "full"):
+        raise InputError(f"job kind {inp.kind!r} is not one of drivefile, shake, full")
+
+    drive = inp.drive
+    if inp.kind in ("drivefile", "full"):
+        hi = 1.0 if inp.kind == "drivefile" else 0.45
+        df = _drivefile(inp, _stage(progress, 0.0, hi))
+        drive = df.drive
+        groups["drive"] = df.drive
+        for key, cs in (df.arrays or {}).items():
+            groups[key] = cs
+        summary["drivefile"] = df.report
+    if inp.kind in ("shake", "full"):
+        if drive is None:
+            if inp.event is None:
+                raise InputError("a shaking job needs a drive file (a previous job) or an event")
+            missing = [c for c in DRIVE_CHANNELS if c not in inp.event]
+            if missing:
+                raise InputError(f"event {inp.event.name!r} is not a drive file: channels "
+                                 f"{', '.join(missing)} are missing (expected A_x … C_z [mm])")
+            drive = inp.event.select(DRIVE_CHANNELS)
+            groups["drive"] = drive
+        lo = 0.0 if inp.kind == "shake" else 0.45
+        res, modal = _shake(drive, inp, _stage(progress, lo, 0.95))
+        groups["loads"] = res.loads
+        groups["motion"] = res.motion
+        summary["shaking"] = res.summary
+        summary["modes"] = modal.to_dict() if hasattr(modal, "to_dict") else modal
+        if progress:
+            progress(0.96, "rainflow counting")
+        summary["fatigue"] = _fatigue(res.loads, inp.event, opts)
+    if progress:
+        progress(1.0, "done")
+    return PipelineOutput(groups=groups, summary=summary)
