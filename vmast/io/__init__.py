@@ -1,9 +1,16 @@
 """Time-history I/O: nCode DAC, MTS RPC III, MATLAB .mat, CSV and .npz.
 
-Byte layouts follow ``docs/file-formats.md``. Every reader raises
-:class:`vmast.errors.FileFormatError` (a ``ValueError``) naming the file and the problem.
+Byte layouts and conventions are in ``docs/file-formats.md`` and ``docs/io.md``. Every
+reader raises :class:`vmast.errors.FileFormatError` (a ``ValueError``) naming the file
+and the problem; every writer writes atomically (temporary file + rename).
 """
 
 from vmast.io.channel import Channel, ChannelSet
+from vmast.io.dac import parse_dac, read_dac, write_dac
+from vmast.io.rpc3 import parse_rpc3, read_rpc3, write_rpc3
 
-__all__ = ["Channel", "ChannelSet"]
+__all__ = [
+    "Channel", "ChannelSet",
+    "read_dac", "parse_dac", "write_dac",
+    "read_rpc3", "parse_rpc3", "write_rpc3",
+]
