@@ -1,0 +1,84 @@
+"""Celery workers of the VMAST service: thin tasks taking job ids (see :mod:`worker.tasks`).
+
+:func:`run_worker` runs one worker process in the foreground — ``vmast worker`` and the
+workers that ``vmast serve`` supervises both come here. The pool is ``solo`` with a
+concurrency of one: the process's own pid is the one doing the work (so killing it kills
+the job, and ``/api/health`` can list it), and one job at a time per process keeps memory
+predictable; run more processes to scale.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import logging
+import os
+import signal
+import socket
+import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # pragma: no cover
+    from backend.settings import Settings
+
+__all__ = ["run_worker", "worker_argv"]
+
+PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(parent_pid: int | None) -> None:
+    """Make this process receive SIGKILL when ``parent_pid`` (its supervisor) dies.
+
+    Linux only (``prctl(PR_SET_PDEATHSIG)``); elsewhere a no-op. A job interrupted this way
+    is recovered by the reaper like any other lost worker.
+    """
+    if parent_pid is None:
+        return
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except OSError:  # pragma: no cover - no libc: fall back to the check below
+            pass
+    if os.getppid() != parent_pid:  # the supervisor died before we got here
+        os._exit(1)
+
+
+def worker_argv(*, loglevel: str = "INFO") -> list[str]:
+    """The Celery ``worker`` command line used for every VMAST worker process."""
+    from worker.celery_app import QUEUE
+
+    return ["worker", "--pool", "solo", "--concurrency", "1", "--queues", QUEUE,
+            "--loglevel", loglevel, "--without-mingle", "--without-gossip",
+            "--without-heartbeat", "--hostname", f"vmast-{os.getpid()}@{socket.gethostname()}"]
+
+
+def run_worker(settings: Settings, *, reap: bool = True, loglevel: str = "INFO",
+               parent_pid: int | None = None) -> int:
+    """Run one worker process against the settings' broker and database until stopped.
+
+    Parameters
+    ----------
+    settings
+        Service settings (broker, database, data directory, heartbeat timings).
+    reap
+        Also run the reaper of stale jobs in this process (a cluster without a
+        ``vmast serve`` process still recovers lost jobs; two reapers never double-queue).
+    loglevel
+        Celery log level.
+    parent_pid
+        Supervising process: this worker dies with it (``vmast serve`` passes its pid).
+    """
+    die_with_parent(parent_pid)
+    from worker.celery_app import make_celery
+
+    logging.basicConfig(level=getattr(logging, loglevel.upper(), logging.INFO),
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    settings.ensure_dirs()
+    app = make_celery(settings)
+    app.vmast_reap = reap  # type: ignore[attr-defined]
+    try:
+        app.worker_main(worker_argv(loglevel=loglevel))
+    except SystemExit as e:
+        return int(e.code or 0) if not isinstance(e.code, str) else 1
+    return 0
