@@ -1,0 +1,141 @@
+"""CSV time histories: a time column plus one column per channel.
+
+Written by :func:`write_csv`::
+
+    time [s],A_x [mm],A_y [mm]
+    0.0,0.125,-0.5
+    0.001953125,0.13,-0.49
+
+One header row of ``name [units]`` cells (units optional when reading), then one row
+per sample; numbers are written with 17 significant digits so float64 values read back
+exactly. :func:`read_csv` takes the first column as time [s] (it must be equally
+spaced; ``dt`` is derived from it, so a file needs at least two rows), accepts comma,
+semicolon or tab separators and ``#`` comment lines before the header.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import re
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from vmast.errors import FileFormatError
+from vmast.io._util import atomic_open, channel_list
+from vmast.io.channel import Channel, ChannelSet
+
+__all__ = ["read_csv", "write_csv"]
+
+_UNITS = re.compile(r"^(.*?)\s*\[([^\[\]]*)\]$")
+# equal spacing: steps may deviate from the mean step by this fraction (printed times
+# from other tools are rounded)
+SPACING_RTOL = 0.01
+
+
+def split_header_cell(cell: str) -> tuple[str, str]:
+    """``"A_x [mm]"`` → ``("A_x", "mm")``; ``"A_x"`` → ``("A_x", "")``."""
+    cell = cell.strip()
+    m = _UNITS.match(cell)
+    if m:
+        return m.group(1).strip(), m.group(2).strip()
+    return cell, ""
+
+
+def write_csv(path: str | os.PathLike,
+              channels: ChannelSet | Iterable[Channel] | Channel) -> None:
+    """Write channels of one rate and length as CSV (see the module docstring).
+
+    Written atomically.
+    """
+    chans = channel_list(channels, f"{Path(path).name}")
+    first = chans[0]
+    t = first.t0 + first.dt * np.arange(first.n)
+    table = np.column_stack([t] + [ch.data for ch in chans])
+    header = ["time [s]"] + [f"{ch.name} [{ch.units}]" for ch in chans]
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(header)
+    np.savetxt(buf, table, delimiter=",", fmt="%.17g")
+    with atomic_open(path, "w", encoding="utf-8", newline="") as fh:
+        fh.write(buf.getvalue())
+
+
+def read_csv(path: str | os.PathLike) -> ChannelSet:
+    """Read a CSV time history as a :class:`ChannelSet` named after the file stem.
+
+    Raises
+    ------
+    FileFormatError
+        Empty file, no channel columns, fewer than two rows, non-numeric or missing
+        cells (naming the row and column), unequally spaced or decreasing time.
+    """
+    path = Path(path)
+    name = path.name
+    with open(path, encoding="utf-8-sig", newline="") as fh:
+        text = fh.read()
+    lines = text.splitlines()
+    start = 0
+    while start < len(lines) and (not lines[start].strip() or lines[start].lstrip().startswith("#")):
+        start += 1
+    if start >= len(lines):
+        raise FileFormatError(f"{name}: the file is empty")
+    head_line = lines[start]
+    delim = ","
+    for d in (",", ";", "\t"):
+        if d in head_line:
+            delim = d
+            break
+    rows = list(csv.reader(lines[start:], delimiter=delim))
+    header = [split_header_cell(c) for c in rows[0]]
+    if len(header) < 2:
+        raise FileFormatError(
+            f"{name}: expected a time column and at least one channel column, the header "
+            f"has {len(header)} column(s)")
+    body = [r for r in rows[1:] if any(c.strip() for c in r)]
+    if len(body) < 2:
+        raise FileFormatError(
+            f"{name}: {len(body)} data row(s); at least two are needed to know the sample "
+            "interval")
+    ncol = len(header)
+    data = np.empty((len(body), ncol))
+    for i, r in enumerate(body):
+        line_no = start + 2 + i
+        if len(r) != ncol:
+            raise FileFormatError(
+                f"{name}: line {line_no} has {len(r)} columns, the header has {ncol}")
+        for j, cell in enumerate(r):
+            try:
+                v = float(cell)
+            except ValueError:
+                raise FileFormatError(
+                    f"{name}: line {line_no}, column {header[j][0]!r}: {cell!r} is not a "
+                    "number") from None
+            if not np.isfinite(v):
+                raise FileFormatError(
+                    f"{name}: line {line_no}, column {header[j][0]!r}: {cell!r} is not finite")
+            data[i, j] = v
+    t = data[:, 0]
+    dt = (t[-1] - t[0]) / (len(t) - 1)
+    steps = np.diff(t)
+    if not dt > 0:
+        raise FileFormatError(f"{name}: the time column does not increase")
+    dev = np.abs(steps - dt)
+    if dev.max() > SPACING_RTOL * dt:
+        k = int(np.argmax(dev))
+        raise FileFormatError(
+            f"{name}: the time column is not equally spaced: step {steps[k]!r} s at line "
+            f"{start + 3 + k} against a mean step of {dt!r} s")
+    t0 = float(t[0])
+    chans = []
+    for j, (nm, un) in enumerate(header[1:], start=1):
+        if not nm:
+            nm = f"column_{j + 1}"
+        chans.append(Channel(name=nm, units=un, dt=dt, data=data[:, j], t0=t0,
+                             meta={"title": nm, "source": name, "format": "csv"}))
+    try:
+        return ChannelSet(chans, name=path.stem, meta={"source": name, "format": "csv"})
+    except ValueError as e:
+        raise FileFormatError(f"{name}: {e}") from None
