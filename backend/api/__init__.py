@@ -1,0 +1,1 @@
+"""HTTP layer: routers that validate, authorise and delegate to ``backend.services``."""

@@ -1,0 +1,46 @@
+"""Typed dependencies shared by the routers."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, Request
+from sqlalchemy.orm import Session
+
+from backend.db import session_factory
+from backend.settings import Settings
+
+__all__ = ["SettingsDep", "SessionDep", "get_app_settings", "get_session", "NotFound",
+           "get_or_404"]
+
+
+class NotFound(LookupError):
+    """Mapped to 404 by the app's exception handler."""
+
+
+def get_app_settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    """One session per request: committed when the handler returns, rolled back on errors."""
+    factory = session_factory(request.app.state.settings)
+    with factory() as s:
+        try:
+            yield s
+            s.commit()
+        except BaseException:
+            s.rollback()
+            raise
+
+
+SettingsDep = Annotated[Settings, Depends(get_app_settings)]
+SessionDep = Annotated[Session, Depends(get_session)]
+
+
+def get_or_404(s: Session, model, ident: int, what: str):
+    row = s.get(model, ident)
+    if row is None:
+        raise NotFound(f"{what} {ident} does not exist")
+    return row

@@ -1,0 +1,107 @@
+"""Events: upload (many DAC files or one RPC III file), list, channel data, delete."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query, Request
+from sqlalchemy import select
+
+from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
+from backend.models import Event
+from backend.services.events import UploadedFile, delete_event, envelope, ingest_event
+from backend.storage import read_npz_channel
+from vmast.errors import InputError
+
+router = APIRouter(prefix="/api/events", tags=["events"])
+
+MAX_POINTS_LIMIT = 2_000_000
+
+
+def event_dict(ev: Event) -> dict[str, Any]:
+    return {
+        "id": ev.id, "name": ev.name, "kind": ev.kind, "duration_s": ev.duration_s,
+        "rate_hz": ev.rate_hz, "samples": ev.n_samples, "created_at": ev.created_at,
+        "channels": [{"id": c.id, "name": c.name, "title": c.title, "units": c.units,
+                      "samples": c.samples, "rate": c.rate_hz, "source": c.source}
+                     for c in ev.channels],
+    }
+
+
+@router.post("", status_code=201, summary="Upload an event (multipart field 'files')",
+             openapi_extra={"requestBody": {"content": {"multipart/form-data": {"schema": {
+                 "type": "object", "required": ["files"], "properties": {
+                     "files": {"type": "array", "items": {"type": "string", "format": "binary"}},
+                     "name": {"type": "string"}}}}}, "required": True}})
+async def upload_event(request: Request, settings: SettingsDep, s: SessionDep) -> dict:
+    """Many DAC files (one per channel) or one RPC III file, and an optional ``name``.
+
+    Every file is parsed before anything is stored; a bad file gives 422 naming it.
+    """
+    ctype = request.headers.get("content-type", "")
+    if not ctype.startswith("multipart/form-data"):
+        raise InputError(f"Content-Type {ctype or '(none)'!r}: send multipart/form-data with "
+                         "the field 'files'")
+    form = await request.form(max_files=10_000, max_fields=100)
+    try:
+        files = []
+        for item in form.getlist("files"):
+            if isinstance(item, str):
+                raise InputError("field 'files' must carry files, not text")
+            files.append(UploadedFile(item.filename or "", await item.read()))
+        name = form.get("name")
+        if name is not None and not isinstance(name, str):
+            raise InputError("field 'name' must be text")
+        unknown = sorted(set(form.keys()) - {"files", "name"})
+        if unknown:
+            raise InputError(f"unknown form field(s): {', '.join(unknown)} (use 'files', 'name')")
+    finally:
+        await form.close()
+    from starlette.concurrency import run_in_threadpool
+
+    def store() -> dict:
+        ev = ingest_event(settings, s, files, name=name)
+        s.commit()
+        return event_dict(ev)
+
+    return await run_in_threadpool(store)
+
+
+@router.get("", summary="List events")
+def list_events(s: SessionDep) -> list[dict]:
+    return [event_dict(e) for e in s.scalars(select(Event).order_by(Event.id))]
+
+
+@router.get("/{event_id}", summary="One event with its channels")
+def get_event(event_id: int, s: SessionDep) -> dict:
+    return event_dict(get_or_404(s, Event, event_id, "event"))
+
+
+@router.get("/{event_id}/channels/{channel}", summary="Samples of one channel")
+def event_channel(event_id: int, channel: str, settings: SettingsDep, s: SessionDep,
+                  max_points: Annotated[int | None, Query(ge=2, le=MAX_POINTS_LIMIT)] = None,
+                  t_start: Annotated[float | None, Query(description="window start [s]")] = None,
+                  t_end: Annotated[float | None, Query(description="window end [s]")] = None
+                  ) -> dict:
+    """All samples, or a min/max envelope of at most ``max_points`` (``t`` [s], ``y``).
+
+    ``channel`` is the channel name (id) as listed; the numeric row id also works.
+    """
+    ev = get_or_404(s, Event, event_id, "event")
+    idx = next((i for i, c in enumerate(ev.channels) if c.name == channel), None)
+    if idx is None and channel.isdigit():
+        idx = next((i for i, c in enumerate(ev.channels) if c.id == int(channel)), None)
+    if idx is None:
+        raise NotFound(f"event {event_id} has no channel {channel!r} (have: "
+                       f"{', '.join(c.name for c in ev.channels)})")
+    c = ev.channels[idx]
+    data = read_npz_channel(settings.data_dir, ev.array_path, idx)
+    return {"event_id": ev.id, "name": c.name, "title": c.title, "units": c.units, "dt": c.dt,
+            "t0": c.t0, "samples": c.samples,
+            **envelope(data, t0=c.t0, dt=c.dt, max_points=max_points, t_start=t_start,
+                       t_end=t_end)}
+
+
+@router.delete("/{event_id}", status_code=204, summary="Delete an event no job uses")
+def remove_event(event_id: int, s: SessionDep) -> None:
+    delete_event(s, get_or_404(s, Event, event_id, "event"))

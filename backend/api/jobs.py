@@ -1,0 +1,137 @@
+"""Jobs: queue a batch, follow it, read and download results, cancel; compare designs."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Query, Response
+from sqlalchemy import select
+
+from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
+from backend.api.events import MAX_POINTS_LIMIT
+from backend.models import Batch, Job
+from backend.services.batches import JobRequest, cancel_job, create_batch, enqueue
+from backend.services.events import envelope
+from backend.services.pipeline import FatigueOptions
+from backend.services.results import compare, download, job_dict, job_result, result_row
+from backend.storage import read_npz_channel
+from vmast.errors import InputError
+
+router = APIRouter(prefix="/api", tags=["jobs"])
+
+
+@router.post("/jobs", status_code=202, summary="Queue a batch: one job per event × powertrain")
+def queue_jobs(req: JobRequest, settings: SettingsDep, s: SessionDep) -> dict:
+    batch = create_batch(s, req)
+    s.commit()  # publish only after the transaction commits
+    ids = [j.id for j in batch.jobs]
+    dispatch = enqueue(settings, ids)
+    return {"batch_id": batch.id, "dispatch": dispatch, "jobs": [job_dict(j) for j in batch.jobs]}
+
+
+@router.get("/jobs", summary="List jobs (of one batch)")
+def list_jobs(s: SessionDep, batch_id: int | None = None,
+              status: Annotated[str | None, Query()] = None,
+              limit: Annotated[int, Query(ge=1, le=10_000)] = 1000) -> list[dict]:
+    q = select(Job).order_by(Job.id.desc()).limit(limit)
+    if batch_id is not None:
+        get_or_404(s, Batch, batch_id, "batch")
+        q = q.where(Job.batch_id == batch_id)
+    if status is not None:
+        q = q.where(Job.status == status)
+    return [job_dict(j) for j in reversed(s.scalars(q).all())]
+
+
+@router.get("/jobs/{job_id}", summary="Status, progress, error and timings of a job")
+def get_job(job_id: int, s: SessionDep) -> dict:
+    return job_dict(get_or_404(s, Job, job_id, "job"))
+
+
+@router.get("/jobs/{job_id}/result", summary="Drive-file report, shaking summary, modes, "
+            "fatigue table")
+def get_result(job_id: int, settings: SettingsDep, s: SessionDep) -> dict:
+    return job_result(settings, s, get_or_404(s, Job, job_id, "job"))
+
+
+@router.get("/jobs/{job_id}/channels/{group}/{channel}", summary="Samples of a result channel")
+def job_channel(job_id: int, group: str, channel: str, settings: SettingsDep, s: SessionDep,
+                max_points: Annotated[int | None, Query(ge=2, le=MAX_POINTS_LIMIT)] = None,
+                t_start: Annotated[float | None, Query(description="window start [s]")] = None,
+                t_end: Annotated[float | None, Query(description="window end [s]")] = None
+                ) -> dict:
+    job = get_or_404(s, Job, job_id, "job")
+    if group == "summary":
+        raise NotFound("'summary' is not a channel group: see /api/jobs/{id}/result")
+    try:
+        row = result_row(s, job, group)
+    except LookupError as e:
+        raise NotFound(str(e)) from None
+    names = [c["name"] for c in row.meta["channels"]]
+    if channel not in names:
+        raise NotFound(f"job {job_id} group {group!r} has no channel {channel!r} (have: "
+                       f"{', '.join(names)})")
+    idx = names.index(channel)
+    data = read_npz_channel(settings.data_dir, row.path, idx)
+    dt, t0 = float(row.meta["dt"]), float(row.meta.get("t0", 0.0))
+    return {"job_id": job_id, "group": group, "name": channel,
+            "units": row.meta["channels"][idx].get("units", ""), "dt": dt, "t0": t0,
+            "samples": len(data),
+            **envelope(data, t0=t0, dt=dt, max_points=max_points, t_start=t_start, t_end=t_end)}
+
+
+@router.get("/jobs/{job_id}/download", summary="A result group as RPC III, MAT, CSV or "
+            "DAC (zip)", response_class=Response,
+            responses={200: {"content": {"application/octet-stream": {}}}})
+def download_job(job_id: int, settings: SettingsDep, s: SessionDep,
+                 what: Literal["drive", "loads", "motion"] = "drive",
+                 format: Literal["rsp", "mat", "csv", "dac"] = "rsp") -> Response:
+    job = get_or_404(s, Job, job_id, "job")
+    try:
+        data, media, filename = download(settings, s, job, what, format)
+    except LookupError as e:
+        raise NotFound(str(e)) from None
+    return Response(data, media_type=media,
+                    headers={"Content-Disposition": f'attachment; filename="{filename}"'})
+
+
+@router.post("/jobs/{job_id}/cancel", summary="Cancel a queued or running job")
+def cancel(job_id: int, s: SessionDep) -> dict:
+    job = cancel_job(s, get_or_404(s, Job, job_id, "job"))
+    s.commit()
+    return job_dict(job)
+
+
+def _ids(raw: list[str]) -> list[int]:
+    out = []
+    for part in ",".join(raw).split(","):
+        part = part.strip()
+        if not part:
+            continue
+        if not part.isdigit():
+            raise InputError(f"job_ids: {part!r} is not a job id")
+        out.append(int(part))
+    if not out:
+        raise InputError("job_ids: give at least one job id, e.g. ?job_ids=1,2")
+    return out
+
+
+@router.get("/compare", summary="Pseudo-damage, RMS, max, min per mount-force channel and "
+            "job, with ratios to the first job")
+def compare_jobs(settings: SettingsDep, s: SessionDep,
+                 job_ids: Annotated[list[str], Query(description="comma-separated job ids")],
+                 k: float | None = Query(None, gt=0), ref: float | None = Query(None, gt=0),
+                 measure: Literal["range", "amplitude"] | None = None,
+                 residue: Literal["half", "full", "none", "repeated"] | None = None,
+                 gate: float | None = Query(None, ge=0)) -> dict:
+    ids = _ids(job_ids)
+    overrides = {key: v for key, v in (("k", k), ("ref", ref), ("measure", measure),
+                                        ("residue", residue), ("gate", gate)) if v is not None}
+    fo = None
+    if overrides:
+        first = get_or_404(s, Job, ids[0], "job")
+        base = dict((first.options or {}).get("fatigue") or {})
+        fo = FatigueOptions.model_validate({**base, **overrides})
+    try:
+        return compare(settings, s, ids, fo)
+    except LookupError as e:
+        raise NotFound(str(e)) from None

@@ -1,0 +1,286 @@
+"""The FastAPI application factory.
+
+``create_app(settings)`` builds everything (no app, engine or settings at import time):
+run it with ``uvicorn backend.app:create_app --factory`` or through ``vmast serve``.
+
+Security: every ``/api`` call needs ``Authorization: Bearer <token>`` when
+``settings.api_token`` is set (required on non-loopback addresses); request bodies are
+limited to ``settings.max_upload_mb`` while they stream in (413, nothing stored); CORS is
+closed unless ``settings.cors_origins`` names origins; pages carry security headers.
+"""
+
+from __future__ import annotations
+
+import hmac
+import logging
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+from sqlalchemy import func, select, text
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from backend.api.deps import NotFound, SessionDep, SettingsDep
+from backend.db import create_all, get_engine
+from backend.models import WorkerHeartbeat, utcnow
+from backend.services.batches import JobStateError
+from backend.services.events import EventInUse
+from backend.services.results import NotReady
+from backend.settings import Settings, get_settings
+from vmast.errors import VmastError
+
+__all__ = ["create_app", "SECURITY_HEADERS", "PAGE_CSP"]
+
+log = logging.getLogger(__name__)
+
+DEFAULT_FRONTEND = Path(__file__).resolve().parents[1] / "frontend"
+
+PAGE_CSP = ("default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
+            "img-src 'self' data: blob:; font-src 'self' data:; connect-src 'self'; "
+            "worker-src 'self' blob:; object-src 'none'; base-uri 'self'; form-action 'self'; "
+            "frame-ancestors 'none'")
+SECURITY_HEADERS = {
+    "X-Content-Type-Options": "nosniff",
+    "X-Frame-Options": "DENY",
+    "Referrer-Policy": "same-origin",
+    "Cross-Origin-Opener-Policy": "same-origin",
+}
+#: the interactive API docs load Swagger UI / ReDoc from a CDN: no page CSP there
+_NO_CSP_PREFIXES = ("/docs", "/redoc")
+
+
+class BodyTooLarge(HTTPException):
+    def __init__(self, limit: int) -> None:
+        super().__init__(413, f"request body is larger than the upload limit of "
+                              f"{limit / 2**20:g} MB (VMAST_MAX_UPLOAD_MB)")
+
+
+class GuardMiddleware:
+    """Pure ASGI middleware: bearer token on /api, streaming body limit, security headers."""
+
+    def __init__(self, app: ASGIApp, settings: Settings) -> None:
+        self.app = app
+        self.limit = settings.max_upload_bytes
+        self.token = settings.api_token.encode() if settings.api_token else None
+
+    async def _reply(self, send: Send, status: int, detail: str,
+                     extra: dict[str, str] | None = None) -> None:
+        import json
+
+        body = json.dumps({"detail": detail}).encode()
+        headers = [(b"content-type", b"application/json"),
+                   (b"content-length", str(len(body)).encode())]
+        headers += [(k.lower().encode(), v.encode()) for k, v in
+                    {**SECURITY_HEADERS, **(extra or {})}.items()]
+        await send({"type": "http.response.start", "status": status, "headers": headers})
+        await send({"type": "http.response.body", "body": body})
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        path: str = scope.get("path", "")
+        headers = {k.decode("latin-1").lower(): v.decode("latin-1")
+                   for k, v in scope.get("headers", [])}
+        if self.token is not None and (path == "/api" or path.startswith("/api/")):
+            auth = headers.get("authorization", "")
+            scheme, _, given = auth.partition(" ")
+            if scheme.lower() != "bearer" or not hmac.compare_digest(
+                    given.strip().encode(), self.token):
+                await self._reply(send, 401, "missing or wrong API token: send "
+                                  "'Authorization: Bearer <token>'",
+                                  {"WWW-Authenticate": "Bearer"})
+                return
+        cl = headers.get("content-length")
+        if cl is not None and cl.isdigit() and int(cl) > self.limit:
+            await self._reply(send, 413, BodyTooLarge(self.limit).detail)
+            return
+        received = 0
+        started = False
+
+        async def limited_receive() -> Message:
+            nonlocal received
+            msg = await receive()
+            if msg["type"] == "http.request":
+                received += len(msg.get("body", b""))
+                if received > self.limit:
+                    raise BodyTooLarge(self.limit)
+            return msg
+
+        csp = not path.startswith(_NO_CSP_PREFIXES)
+
+        async def send_with_headers(msg: Message) -> None:
+            nonlocal started
+            if msg["type"] == "http.response.start":
+                started = True
+                hs = list(msg.get("headers", []))
+                present = {k.lower() for k, _ in hs}
+                for k, v in SECURITY_HEADERS.items():
+                    if k.lower().encode() not in present:
+                        hs.append((k.lower().encode(), v.encode()))
+                if csp and b"content-security-policy" not in present:
+                    hs.append((b"content-security-policy", PAGE_CSP.encode()))
+                msg = {**msg, "headers": hs}
+            await send(msg)
+
+        try:
+            await self.app(scope, limited_receive, send_with_headers)
+        except BodyTooLarge as e:
+            if not started:
+                await self._reply(send, 413, e.detail)
+            else:  # pragma: no cover - the limit trips while reading, before any response
+                raise
+
+
+def _status_for(exc: Exception) -> int:
+    if isinstance(exc, (EventInUse, JobStateError, NotReady)):
+        return 409
+    return 422
+
+
+def _add_handlers(app: FastAPI) -> None:
+    @app.exception_handler(VmastError)
+    async def vmast_error(request: Request, exc: VmastError) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=_status_for(exc))
+
+    @app.exception_handler(NotFound)
+    async def not_found(request: Request, exc: NotFound) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=404)
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
+        from fastapi.encoders import jsonable_encoder
+
+        parts = []
+        for err in exc.errors():
+            loc = ".".join(str(p) for p in err.get("loc", ()) if p != "body")
+            inp = err.get("input")
+            val = "" if isinstance(inp, dict) or err.get("type") == "missing" else f" = {inp!r}"
+            msg = "unknown key" if err.get("type") == "extra_forbidden" else err.get("msg")
+            parts.append(f"{loc}{val}: {msg}")
+        return JSONResponse({"detail": "; ".join(parts),
+                             "errors": jsonable_encoder(exc.errors())}, status_code=422)
+
+
+def _broker_status(settings: Settings) -> str:
+    if settings.uses_filesystem_broker:
+        folder = Path(settings.broker_transport_options()["data_folder_in"])
+        return "ok (filesystem)" if folder.is_dir() else f"missing folder {folder}"
+    try:
+        from kombu import Connection
+
+        with Connection(settings.broker_url, connect_timeout=1.0) as conn:
+            conn.ensure_connection(max_retries=1, timeout=1.0)
+        return "ok"
+    except Exception as e:  # noqa: BLE001 - health reports, never raises
+        return f"unavailable: {type(e).__name__}: {e}"
+
+
+def _supervised_pids(app: FastAPI) -> list[int]:
+    sup = getattr(app.state, "supervisor", None)
+    if sup is None:
+        return []
+    pids: Any = getattr(sup, "worker_pids", None)
+    if pids is None:
+        pids = getattr(sup, "pids", [])
+    if callable(pids):
+        pids = pids()
+    return [int(p) for p in pids]
+
+
+def _add_health(app: FastAPI) -> None:
+    @app.get("/api/health", tags=["health"], summary="Database, broker and worker status")
+    def health(request: Request, settings: SettingsDep, s: SessionDep) -> dict:
+        from datetime import timedelta
+
+        try:
+            s.execute(text("SELECT 1"))
+            database = "ok"
+            since = utcnow() - timedelta(seconds=settings.stale_after_s)
+            workers = s.scalar(select(func.count()).select_from(WorkerHeartbeat)
+                               .where(WorkerHeartbeat.last_seen >= since)) or 0
+        except Exception as e:  # noqa: BLE001
+            database, workers = f"unavailable: {type(e).__name__}", 0
+        broker = _broker_status(settings)
+        ok = database == "ok" and broker.startswith("ok")
+        return {"status": "ok" if ok else "degraded", "database": database, "broker": broker,
+                "workers": int(workers), "worker_pids": _supervised_pids(request.app)}
+
+
+def _add_pages(app: FastAPI, frontend: Path) -> None:
+    def page(name: str):
+        def serve() -> FileResponse:
+            p = frontend / name
+            if not p.is_file():
+                raise NotFound(f"page {name} is missing: the dashboard is not installed in "
+                               f"{frontend}")
+            return FileResponse(p, media_type="text/html", headers={"Cache-Control": "no-cache"})
+        return serve
+
+    app.add_api_route("/", page("index.html"), methods=["GET"], include_in_schema=False)
+    app.add_api_route("/compare", page("compare.html"), methods=["GET"], include_in_schema=False)
+
+    job_page = page("job.html")
+
+    @app.get("/jobs/{job_id}", include_in_schema=False)
+    def job_html(job_id: int) -> FileResponse:
+        return job_page()
+
+    @app.get("/static/vendor/plotly.min.js", include_in_schema=False)
+    def plotly_js() -> FileResponse:
+        import plotly
+
+        p = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+        if not p.is_file():
+            raise NotFound(f"plotly.min.js is not in the installed plotly package ({p})")
+        return FileResponse(p, media_type="text/javascript",
+                            headers={"Cache-Control": "public, max-age=86400"})
+
+    app.mount("/static", StaticFiles(directory=frontend, check_dir=False), name="static")
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the API for ``settings`` (default: :func:`get_settings` from the environment)."""
+    settings = settings or get_settings()
+    settings.ensure_dirs()
+    create_all(settings)
+    app = FastAPI(title="VMAST", version=_version(),
+                  description="Virtual multi-axis shaker table: events, setups, jobs, results.")
+    app.state.settings = settings
+    app.state.supervisor = None
+    _add_handlers(app)
+    _add_health(app)
+    from backend.api import events, jobs, setups
+
+    app.include_router(events.router)
+    for r in setups.routers:
+        app.include_router(r)
+    app.include_router(jobs.router)
+
+    @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"],
+                   include_in_schema=False)
+    def api_404(rest: str) -> None:
+        raise NotFound(f"no API endpoint /api/{rest}")
+
+    _add_pages(app, settings.frontend_dir or DEFAULT_FRONTEND)
+    if settings.cors_origins:
+        from fastapi.middleware.cors import CORSMiddleware
+
+        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
+                           allow_methods=["GET", "POST", "PUT", "DELETE"],
+                           allow_headers=["Authorization", "Content-Type"])
+    app.add_middleware(GuardMiddleware, settings=settings)
+    app.state.engine = get_engine(settings)
+    return app
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("vmast")
+    except Exception:  # noqa: BLE001
+        return "0"

@@ -1,0 +1,203 @@
+"""Event ingestion: many DAC files or one RPC III file → one stored event.
+
+Every file is parsed (and the channels checked against each other) before anything is
+stored; a bad file raises :class:`vmast.errors.InputError` naming it. Stored files are
+named by the SHA-256 of their content: the client's file name is only sanitised and kept
+for display.
+"""
+
+from __future__ import annotations
+
+import re
+import unicodedata
+from dataclasses import dataclass
+from pathlib import PurePosixPath
+
+import numpy as np
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from backend.models import Event, EventChannel, Job
+from backend.settings import Settings
+from backend.storage import channelset_npz, sha256, write_file
+from vmast.errors import FileFormatError, InputError
+from vmast.io.channel import Channel
+
+__all__ = ["UploadedFile", "safe_filename", "ingest_event", "delete_event", "envelope",
+           "RPC3_SUFFIXES", "EventInUse"]
+
+RPC3_SUFFIXES = (".rsp", ".drv", ".tim", ".rpc")
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06", b"PK\x07\x08")
+
+
+class EventInUse(InputError):
+    """An event that jobs still refer to."""
+
+
+@dataclass(frozen=True)
+class UploadedFile:
+    filename: str
+    data: bytes
+
+
+def safe_filename(name: str | None, *, fallback: str = "upload") -> str:
+    """A display-safe base name: no directories, no control characters, at most 200 chars.
+
+    ``"../../etc/passwd"`` → ``"passwd"``; ``"C:\\\\x\\\\a.dac"`` → ``"a.dac"``.
+    """
+    s = unicodedata.normalize("NFKC", name or "")
+    s = s.replace("\\", "/").split("/")[-1]
+    s = "".join(ch for ch in s if ch.isprintable() and ch not in '<>:"|?*')
+    s = re.sub(r"\s+", " ", s).strip(" .")
+    if not s or s in {".", ".."}:
+        s = fallback
+    return s[:200]
+
+
+def _split_event_filename(filename: str) -> tuple[str, str]:
+    try:
+        from vmast.io import split_event_filename
+    except ImportError:  # the I/O layer's helper; same rule: "<event>_<channel id>.dac"
+        stem = PurePosixPath(filename).stem
+        m = re.match(r"^(.*)_([^_]+)$", stem)
+        return (m.group(1), m.group(2)) if m else (stem, stem)
+    return split_event_filename(filename)
+
+
+def _kind(f: UploadedFile) -> str:
+    low = f.filename.lower()
+    if f.data[:4] in _ZIP_MAGIC or low.endswith((".zip", ".gz", ".tgz", ".7z", ".tar")):
+        raise FileFormatError(f"{f.filename}: archives are not accepted; upload the DAC or "
+                              "RPC III files themselves")
+    if low.endswith(RPC3_SUFFIXES) or f.data[:6] == b"FORMAT":
+        return "rpc3"
+    return "dac"
+
+
+def _parse(files: list[UploadedFile]) -> tuple[str, list[tuple[Channel, str, UploadedFile]],
+                                              str]:
+    """Parse every file; return (kind, [(channel, channel id, file)], default event name)."""
+    from vmast.io.dac import parse_dac
+    from vmast.io.rpc3 import parse_rpc3
+
+    if not files:
+        raise InputError("no files: send one or more DAC files or one RPC III file in 'files'")
+    kinds = [_kind(f) for f in files]
+    if "rpc3" in kinds:
+        if len(files) > 1:
+            rpc = files[kinds.index("rpc3")].filename
+            raise InputError(f"{rpc}: an RPC III file holds a whole event and must be uploaded "
+                             f"alone (got {len(files)} files)")
+        f = files[0]
+        chans = parse_rpc3(f.data, source=f.filename)
+        if not chans:
+            raise FileFormatError(f"{f.filename}: the RPC III file holds no channels")
+        out = [(c, c.name, f) for c in chans]
+        return "rpc3", out, PurePosixPath(f.filename).stem
+    out = []
+    event_names = []
+    for f in files:
+        if not f.data:
+            raise FileFormatError(f"{f.filename}: the file is empty")
+        c = parse_dac(f.data, source=f.filename)
+        ev, cid = _split_event_filename(f.filename)
+        event_names.append(ev)
+        out.append((c, cid, f))
+    return "dac", out, event_names[0]
+
+
+def _check_consistent(parsed: list[tuple[Channel, str, UploadedFile]]) -> None:
+    c0, id0, f0 = parsed[0]
+    seen: dict[str, str] = {}
+    for c, cid, f in parsed:
+        if cid in seen:
+            raise InputError(f"{f.filename}: channel id {cid!r} is also given by {seen[cid]}")
+        seen[cid] = f.filename
+        if not np.isclose(c.dt, c0.dt, rtol=1e-9, atol=0.0):
+            raise InputError(f"{f.filename}: sample rate {c.fs:g} Hz differs from "
+                             f"{c0.fs:g} Hz of {f0.filename}: mismatched files")
+        if c.n != c0.n:
+            raise InputError(f"{f.filename}: {c.n} samples but {f0.filename} has {c0.n}: "
+                             "mismatched files (all channels of an event must have equal length)")
+        if not np.isclose(c.t0, c0.t0, rtol=0.0, atol=0.5 * c0.dt):
+            raise InputError(f"{f.filename}: start time {c.t0:g} s differs from {c0.t0:g} s "
+                             f"of {f0.filename}: mismatched files")
+
+
+def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
+                 name: str | None = None) -> Event:
+    """Parse, check and store an uploaded event; return the new (flushed) row."""
+    files = [UploadedFile(safe_filename(f.filename, fallback=f"file{i + 1}"), f.data)
+             for i, f in enumerate(files)]
+    kind, parsed, default_name = _parse(files)
+    _check_consistent(parsed)
+    ev_name = (name or "").strip()[:200] or default_name or "event"
+    c0 = parsed[0][0]
+    chans = [Channel(name=cid, units=c.units, dt=c0.dt, data=c.data, t0=c0.t0)
+             for c, cid, _ in parsed]
+    npz, _meta = channelset_npz(chans)
+    # everything parsed: now store (content-hashed names, atomic renames)
+    stored: dict[str, tuple[str, str]] = {}
+    for f in files:
+        suffix = ".rsp" if kind == "rpc3" else ".dac"
+        stored[f.filename] = write_file(settings.data_dir, "events/raw", f.data, suffix)
+    arr_rel, _ = write_file(settings.data_dir, "events", npz, ".npz")
+    ev = Event(name=ev_name, kind=kind, n_samples=c0.n, rate_hz=c0.fs, duration_s=c0.duration,
+               array_path=arr_rel, content_hash=sha256(npz))
+    for i, (c, cid, f) in enumerate(parsed):
+        meta = {k: v for k, v in (c.meta or {}).items()
+                if k not in ("source", "title") and isinstance(v, (str, int, float, bool,
+                                                                    type(None)))}
+        rel, h = stored[f.filename]
+        ev.channels.append(EventChannel(
+            position=i, name=cid, title=str(c.meta.get("title") or c.name)[:300],
+            units=c.units[:50], samples=c.n, rate_hz=c.fs, dt=c.dt, t0=c.t0, source=f.filename,
+            file_path=rel, file_hash=h, meta=meta))
+    s.add(ev)
+    s.flush()
+    return ev
+
+
+def delete_event(s: Session, event: Event) -> None:
+    """Delete an event unless jobs refer to it (their results must stay reproducible)."""
+    used = s.scalars(select(Job.id).where(Job.event_id == event.id).limit(20)).all()
+    if used:
+        raise EventInUse(f"event {event.id} ({event.name!r}) is used by job(s) "
+                         f"{', '.join(map(str, used))}; delete those results first")
+    s.delete(event)
+
+
+def envelope(data: np.ndarray, *, t0: float, dt: float, max_points: int | None,
+             t_start: float | None = None, t_end: float | None = None) -> dict:
+    """Samples for plotting: all of them, or a min/max envelope of at most ``max_points``.
+
+    The envelope splits the window into ``max_points // 2`` buckets and keeps each
+    bucket's minimum and maximum in time order, so peaks survive decimation.
+    """
+    n_all = len(data)
+    i0 = 0 if t_start is None else int(np.clip(np.floor((t_start - t0) / dt), 0, n_all))
+    i1 = n_all if t_end is None else int(np.clip(np.ceil((t_end - t0) / dt) + 1, i0, n_all))
+    y = np.asarray(data[i0:i1], dtype=np.float64)
+    n = len(y)
+    if max_points is None or n <= max_points or n == 0:
+        idx = np.arange(i0, i1)
+        return {"envelope": False, "n": n, "t": (t0 + idx * dt).tolist(), "y": y.tolist()}
+    nb = max(1, max_points // 2)
+    b = -(-n // nb)  # ceil
+    pad = nb * b - n
+    yp = np.concatenate([y, np.full(pad, y[-1])]) if pad else y
+    blocks = yp.reshape(nb, b)
+    amin = np.minimum(blocks.argmin(axis=1), b - 1)
+    amax = blocks.argmax(axis=1)
+    base = np.arange(nb) * b
+    lo, hi = base + amin, base + amax
+    first = np.minimum(lo, hi)
+    second = np.maximum(lo, hi)
+    pos = np.stack([first, second], axis=1).reshape(-1)
+    pos = np.minimum(pos, n - 1)
+    # drop duplicates when min and max coincide (flat bucket)
+    keep = np.ones(len(pos), dtype=bool)
+    keep[1:] = pos[1:] != pos[:-1]
+    pos = pos[keep]
+    return {"envelope": True, "n": n, "t": (t0 + (pos + i0) * dt).tolist(),
+            "y": y[pos].tolist()}

@@ -1,0 +1,315 @@
+"""``vmast serve``: the API plus a supervised pool of worker processes, on one machine.
+
+:class:`WorkerSupervisor` keeps ``n`` worker processes alive — each a separate OS process
+running ``python -m vmast.cli worker`` (Celery, ``solo`` pool, one job at a time, so its pid
+is the one doing the work) — and restarts any that dies (with a back-off when one keeps
+dying at start-up). The workers receive the server's settings through ``VMAST_*``
+environment variables, die with the server (Linux ``PR_SET_PDEATHSIG``), and are stopped
+on shutdown: SIGTERM (Celery's warm shutdown finishes the current job), then SIGKILL after
+``grace_s``; a job cut short that way is re-run by the reaper on the next start.
+
+:func:`serve` builds the app with :func:`backend.app.create_app`, puts the supervisor on
+``app.state.supervisor`` (``/api/health`` lists ``supervisor.pids()``), runs the reaper in
+a thread, and runs uvicorn in the foreground until SIGINT/SIGTERM.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import IO, TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # pragma: no cover
+    from backend.settings import Settings
+
+__all__ = ["WorkerSupervisor", "serve", "settings_env"]
+
+log = logging.getLogger("vmast.serve")
+
+
+def settings_env(settings: Settings) -> dict[str, str]:
+    """The ``VMAST_*`` environment variables that rebuild ``settings`` in a child process."""
+    env: dict[str, str] = {}
+    for name in type(settings).model_fields:
+        value = getattr(settings, name)
+        if value is None:
+            continue
+        if isinstance(value, Path):
+            text = str(value.resolve())
+        elif isinstance(value, bool):
+            text = "true" if value else "false"
+        elif isinstance(value, list | dict | tuple):
+            text = json.dumps(value)
+        else:
+            text = str(value)
+        env[f"VMAST_{name.upper()}"] = text
+    return env
+
+
+class _Slot:
+    def __init__(self, index: int) -> None:
+        self.index = index
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.started = 0.0
+        self.delay = 0.0
+        self.next_start = 0.0
+        self.log: IO[bytes] | None = None
+
+
+class WorkerSupervisor:
+    """Keeps ``n_workers`` worker processes running until :meth:`stop`.
+
+    Parameters
+    ----------
+    settings
+        Settings passed to the workers (through the environment).
+    n_workers
+        Number of worker processes.
+    log_dir
+        Each worker's output goes to ``log_dir/worker-<i>.log`` (appended); default
+        ``<data_dir>/logs``.
+    grace_s
+        Time a worker gets to finish its job on shutdown before it is killed [s].
+    reap_in_workers
+        Let the workers run the reaper too (``vmast serve`` runs its own).
+    """
+
+    #: a worker that dies sooner than this after its start is restarted with a back-off [s]
+    EARLY_DEATH_S = 5.0
+    MAX_DELAY_S = 30.0
+
+    def __init__(self, settings: Settings, n_workers: int = 2, *, log_dir: Path | None = None,
+                 grace_s: float = 10.0, loglevel: str = "INFO",
+                 reap_in_workers: bool = False) -> None:
+        if n_workers < 0:
+            raise ValueError(f"workers = {n_workers}: must be 0 or more")
+        self.settings = settings
+        self.n_workers = n_workers
+        self.log_dir = Path(log_dir) if log_dir is not None else settings.data_dir / "logs"
+        self.grace_s = grace_s
+        self.loglevel = loglevel
+        self.reap_in_workers = reap_in_workers
+        self.restarts = 0
+        self._slots = [_Slot(i) for i in range(n_workers)]
+        self._lock = threading.Lock()
+        self._stopping = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    # -- processes -----------------------------------------------------------------------
+    def command(self) -> list[str]:
+        cmd = [sys.executable, "-m", "vmast.cli", "worker", "--loglevel", self.loglevel,
+               "--parent-pid", str(os.getpid())]
+        if not self.reap_in_workers:
+            cmd.append("--no-reap")
+        return cmd
+
+    def _env(self) -> dict[str, str]:
+        env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
+        env.update(settings_env(self.settings))
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        return env
+
+    def _spawn(self, slot: _Slot) -> None:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        if slot.log is None:
+            slot.log = open(self.log_dir / f"worker-{slot.index}.log", "ab")  # noqa: SIM115
+        slot.proc = subprocess.Popen(self.command(), env=self._env(), stdin=subprocess.DEVNULL,
+                                     stdout=slot.log, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+        slot.started = time.monotonic()
+        log.info("worker %d started (pid %d)", slot.index, slot.proc.pid)
+
+    def pids(self) -> list[int]:
+        """Pids of the worker processes alive now."""
+        with self._lock:
+            return [s.proc.pid for s in self._slots
+                    if s.proc is not None and s.proc.poll() is None]
+
+    # -- supervision ---------------------------------------------------------------------
+    def start(self) -> WorkerSupervisor:
+        """Start the workers and the thread that restarts them."""
+        with self._lock:
+            for slot in self._slots:
+                self._spawn(slot)
+        self._thread = threading.Thread(target=self._watch, name="vmast-supervisor",
+                                        daemon=True)
+        self._thread.start()
+        return self
+
+    def _watch(self) -> None:
+        while not self._stopping.wait(0.2):
+            with self._lock:
+                if self._stopping.is_set():
+                    return
+                now = time.monotonic()
+                for slot in self._slots:
+                    if slot.proc is None:
+                        if now >= slot.next_start:
+                            self._spawn(slot)
+                        continue
+                    code = slot.proc.poll()
+                    if code is None:
+                        if now - slot.started > self.EARLY_DEATH_S:
+                            slot.delay = 0.0
+                        continue
+                    early = now - slot.started < self.EARLY_DEATH_S
+                    slot.delay = min(self.MAX_DELAY_S, max(1.0, 2 * slot.delay)) if early else 0.0
+                    log.warning("worker %d (pid %d) exited with status %s: restarting%s",
+                                slot.index, slot.proc.pid, code,
+                                f" in {slot.delay:.0f} s" if slot.delay else "")
+                    slot.proc = None
+                    slot.next_start = now + slot.delay
+                    self.restarts += 1
+                    if not slot.delay:
+                        self._spawn(slot)
+
+    def stop(self) -> None:
+        """Stop the workers: SIGTERM, then SIGKILL after ``grace_s``; wait for them."""
+        self._stopping.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+        with self._lock:
+            procs = [s.proc for s in self._slots if s.proc is not None]
+            for p in procs:
+                if p.poll() is None:
+                    try:
+                        p.send_signal(signal.SIGTERM)
+                    except ProcessLookupError:
+                        pass
+            deadline = time.monotonic() + self.grace_s
+            for p in procs:
+                try:
+                    p.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    log.warning("worker pid %d did not stop in %.0f s: killing it", p.pid,
+                                self.grace_s)
+                    p.kill()
+                    p.wait(timeout=10)
+            for s in self._slots:
+                s.proc = None
+                if s.log is not None:
+                    s.log.close()
+                    s.log = None
+
+
+class _Terminated(Exception):
+    """SIGTERM received: shut down like on Ctrl+C."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise _Terminated()
+
+
+def serve(settings: Settings, *, workers: int = 2, demo: bool = False,
+          log_level: str = "info", grace_s: float = 10.0) -> int:
+    """Run the API and ``workers`` supervised worker processes until SIGINT/SIGTERM."""
+    import uvicorn
+
+    from backend.app import create_app
+    from backend.db import create_all
+    from backend.reaper import ReaperThread
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _raise_terminated)
+    logging.basicConfig(level=getattr(logging, log_level.upper(), logging.INFO),
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    settings.ensure_dirs()
+    create_all(settings)
+    app = create_app(settings)
+    supervisor = WorkerSupervisor(settings, workers, grace_s=grace_s)
+    app.state.supervisor = supervisor
+    reaper: ReaperThread | None = None
+    try:
+        supervisor.start()
+        reaper = ReaperThread(settings).start()
+        server = uvicorn.Server(uvicorn.Config(app, host=settings.host, port=settings.port,
+                                               log_level=log_level, lifespan="on"))
+        url = f"http://{_url_host(settings.host)}:{settings.port}/"
+        print(f"VMAST on {url}  ({workers} worker processes: pids "
+              f"{', '.join(map(str, supervisor.pids())) or '-'}; data in "
+              f"{settings.data_dir.resolve()}; logs in {supervisor.log_dir.resolve()})",
+              flush=True)
+        if demo:
+            threading.Thread(target=_demo_when_up, args=(settings, server, url),
+                             name="vmast-demo", daemon=True).start()
+        server.run()
+    except (KeyboardInterrupt, _Terminated):
+        pass
+    finally:
+        print("VMAST: stopping workers", file=sys.stderr, flush=True)
+        if reaper is not None:
+            reaper.stop()
+        supervisor.stop()
+        signal.signal(signal.SIGTERM, signal.SIG_DFL) \
+            if threading.current_thread() is threading.main_thread() else None
+    return 0
+
+
+def _url_host(host: str) -> str:
+    if host in ("0.0.0.0", "::", ""):
+        return "127.0.0.1"
+    return f"[{host}]" if ":" in host else host
+
+
+# -- the demo ----------------------------------------------------------------------------
+
+DEMO_DURATION_S = 30.0
+
+
+def _demo_when_up(settings: Settings, server: Any, url: str) -> None:
+    for _ in range(600):
+        if getattr(server, "started", False):
+            break
+        time.sleep(0.1)
+    else:
+        return
+    try:
+        job_id = load_demo(settings, url)
+    except Exception as e:  # the server keeps running without the demo
+        print(f"VMAST demo: could not load the demo event: {e}", file=sys.stderr, flush=True)
+        return
+    print(f"VMAST demo: synthetic event queued as job {job_id}: {url}jobs/{job_id}", flush=True)
+
+
+def load_demo(settings: Settings, url: str, *, duration_s: float = DEMO_DURATION_S) -> int:
+    """Upload a synthetic event and the PF 2.4 setups through the API; queue a ``full`` job.
+
+    Goes through the public API (as a first-time user's browser would), so the demo shows
+    exactly what any upload does. Returns the job id.
+    """
+    import httpx
+
+    from vmast.synthetic import make_event, write_event
+
+    root = Path(__file__).resolve().parents[1] / "examples" / "pf24"
+    folder = settings.data_dir / "demo"
+    folder.mkdir(parents=True, exist_ok=True)
+    event_dir = Path(write_event(folder, make_event(duration_s=duration_s, seed=0),
+                                 name="demo_synthetic"))
+    files = sorted(p for p in (event_dir.iterdir() if event_dir.is_dir() else [event_dir])
+                   if p.is_file())
+    headers = {"Authorization": f"Bearer {settings.api_token}"} if settings.api_token else {}
+    with httpx.Client(base_url=url, headers=headers, timeout=60.0) as client:
+        r = client.post("api/events", data={"name": "demo (synthetic, PF 2.4)"},
+                        files=[("files", (p.name, p.read_bytes(), "application/octet-stream"))
+                               for p in files])
+        r.raise_for_status()
+        event_id = r.json()["id"]
+        ids = {}
+        for kind, fname in (("vehicles", "vehicle.toml"), ("powertrains", "powertrain.toml")):
+            r = client.post(f"api/{kind}", content=(root / fname).read_bytes(),
+                            headers={"Content-Type": "application/toml"})
+            r.raise_for_status()
+            ids[kind] = r.json()["id"]
+        r = client.post("api/jobs", json={"kind": "full", "event_ids": [event_id],
+                                          "vehicle_id": ids["vehicles"],
+                                          "powertrain_ids": [ids["powertrains"]]})
+        r.raise_for_status()
+        return int(r.json()["jobs"][0]["id"])
