@@ -1,18 +1,34 @@
 """The powertrain file: mass, inertia, centre of mass and bushings.
 
 Accepted verbatim in the form shown in ``examples/pf24/powertrain.toml``. Units at this
-boundary: kg, kg·mm², mm, N/mm, N·s/mm. Products of inertia are integrals
-(``xy = ∫ x y dm``); the tensor is ``[[xx, -xy, -xz], [-xy, yy, -yz], [-xz, -yz, zz]]``.
+boundary: kg, kg·mm², mm, N/mm, N·s/mm, N·mm/deg, N·mm·s/deg, N·mm. Products of inertia are
+integrals (``xy = ∫ x y dm``); the tensor is ``[[xx, -xy, -xz], [-xy, yy, -yz], [-xz, -yz, zz]]``.
+
+Optional extensions (all additive; see ``docs/shaking.md``):
+
+* per bushing and axis a tabulated force–deflection curve (``[mounts.A.curve.z]`` with
+  ``deflection_mm`` and ``force_n``, both strictly increasing), which replaces the linear
+  ``stiffness_n_per_mm`` of that axis; interpolated by PCHIP, extrapolated linearly;
+* per bushing a rotational stiffness ``rotational_stiffness_n_mm_per_deg`` and damping
+  ``rotational_damping_n_mm_s_per_deg`` (thesis Table 6.2), the bushing then carrying a torque;
+* ``gravity_m_per_s2`` (default 9.80665);
+* ``[half_shaft]``: the event's half-shaft torque channel name(s) and a scale to N·mm; the
+  channels are summed and act on the powertrain about its y axis.
 """
 
 from __future__ import annotations
+
+from typing import Literal
 
 import numpy as np
 from pydantic import field_validator, model_validator
 
 from vmast.config._base import Finite, StrictModel, Vec3
 
-__all__ = ["PowertrainConfig", "InertiaConfig", "BushingConfig"]
+__all__ = ["PowertrainConfig", "InertiaConfig", "BushingConfig", "CurveConfig",
+           "HalfShaftConfig", "STANDARD_GRAVITY"]
+
+STANDARD_GRAVITY = 9.80665  # [m/s²]
 
 
 class InertiaConfig(StrictModel):
@@ -39,17 +55,71 @@ class InertiaConfig(StrictModel):
         return self
 
 
+class CurveConfig(StrictModel):
+    """A force–deflection curve of one bushing axis (force on the powertrain vs deflection).
+
+    ``deflection_mm`` [mm] and ``force_n`` [N], equally long (at least 2 points), both strictly
+    increasing (a monotonic, stable spring).
+    """
+
+    deflection_mm: list[Finite]
+    force_n: list[Finite]
+
+    @model_validator(mode="after")
+    def _monotonic(self) -> CurveConfig:
+        d, f = self.deflection_mm, self.force_n
+        if len(d) != len(f):
+            raise ValueError(f"deflection_mm has {len(d)} points but force_n has {len(f)}")
+        if len(d) < 2:
+            raise ValueError(f"a curve needs at least 2 points, got {len(d)}")
+        for i in range(1, len(d)):
+            if not d[i] > d[i - 1]:
+                raise ValueError(
+                    f"deflection_mm must be strictly increasing, but point {i} ({d[i]!r}) "
+                    f"follows {d[i - 1]!r}")
+            if not f[i] > f[i - 1]:
+                raise ValueError(
+                    f"force_n must be strictly increasing (a monotonic curve), but point {i} "
+                    f"({f[i]!r}) follows {f[i - 1]!r}")
+        return self
+
+
+def _non_negative_vec(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    for x in v:
+        if x < 0.0:
+            raise ValueError(f"must not be negative, got {x!r}")
+    return v
+
+
 class BushingConfig(StrictModel):
     location_mm: Vec3
     stiffness_n_per_mm: Vec3
     damping_n_s_per_mm: Vec3 = (0.0, 0.0, 0.0)
+    rotational_stiffness_n_mm_per_deg: Vec3 = (0.0, 0.0, 0.0)
+    rotational_damping_n_mm_s_per_deg: Vec3 = (0.0, 0.0, 0.0)
+    curve: dict[Literal["x", "y", "z"], CurveConfig] = {}
 
-    @field_validator("stiffness_n_per_mm", "damping_n_s_per_mm")
+    @field_validator("stiffness_n_per_mm", "damping_n_s_per_mm",
+                     "rotational_stiffness_n_mm_per_deg", "rotational_damping_n_mm_s_per_deg")
     @classmethod
     def _non_negative(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
-        for x in v:
-            if x < 0.0:
-                raise ValueError(f"must not be negative, got {x!r}")
+        return _non_negative_vec(v)
+
+
+class HalfShaftConfig(StrictModel):
+    """Half-shaft torque input: channel names in the event and the scale to N·mm.
+
+    The torque about the powertrain's y axis is ``scale_n_mm * Σ channels`` [N·mm].
+    """
+
+    channels: list[str]
+    scale_n_mm: Finite = 1.0
+
+    @field_validator("channels")
+    @classmethod
+    def _some(cls, v: list[str]) -> list[str]:
+        if not v:
+            raise ValueError("at least one torque channel name is needed")
         return v
 
 
@@ -59,12 +129,21 @@ class PowertrainConfig(StrictModel):
     cm_mm: Vec3
     inertia_kg_mm2: InertiaConfig
     mounts: dict[str, BushingConfig]
+    gravity_m_per_s2: Finite = STANDARD_GRAVITY
+    half_shaft: HalfShaftConfig | None = None
 
     @field_validator("mass_kg")
     @classmethod
     def _mass(cls, v: float) -> float:
         if v <= 0.0:
             raise ValueError(f"mass must be positive, got {v!r}")
+        return v
+
+    @field_validator("gravity_m_per_s2")
+    @classmethod
+    def _gravity(cls, v: float) -> float:
+        if v < 0.0:
+            raise ValueError(f"gravity must not be negative (it acts along -z), got {v!r}")
         return v
 
     @model_validator(mode="after")

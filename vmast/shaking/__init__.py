@@ -1,0 +1,12 @@
+"""Dynamic shaking: one rigid powertrain on its bushings, driven by a drive file.
+
+``shake(drive, powertrain, *, method="accurate", init="static", torque=None, progress=None)
+-> ShakeResult`` and ``modes(powertrain) -> ModalResult``. Model, integrators, frames and
+output channels: ``docs/shaking.md``.
+"""
+
+from vmast.shaking.model import ShakingModel, build_model, linearise, static_equilibrium
+from vmast.shaking.simulate import ShakeResult, shake, simulate
+
+__all__ = ["shake", "ShakeResult", "simulate", "ShakingModel", "build_model", "linearise",
+           "static_equilibrium"]

@@ -1,0 +1,300 @@
+"""The rigid powertrain on bushings as arrays (SI), its static equilibrium and its
+linearisation.
+
+:func:`build_model` converts a :class:`~vmast.config.PowertrainConfig` (mm, N/mm, kg·mm², deg)
+into a :class:`ShakingModel` (m, N/m, kg·m², rad). :func:`static_equilibrium` solves for the
+rest position under gravity (Newton iteration). :func:`linearise` gives the 6×6 mass, stiffness
+and damping matrices about a rest position, in the coordinates ``q = (u, θ)``: ``u`` the
+centre-of-mass displacement along the axes of P at that position [m], ``θ`` a small rotation
+about them [rad] (``x = x_eq + R_eq u``, ``R = R_eq exp([θ]×)``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+from scipy.spatial.transform import Rotation
+
+from vmast.config.powertrain import PowertrainConfig
+from vmast.errors import ModelError
+from vmast.shaking import _kernels as kern
+
+__all__ = ["ShakingModel", "build_model", "static_equilibrium", "Equilibrium", "linearise",
+           "LinearModel", "state_from_pose", "AXES"]
+
+AXES = ("x", "y", "z")
+MM = 1e-3
+DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True, eq=False)
+class ShakingModel:
+    """Arrays of the rigid-body model, all SI (see :mod:`vmast.shaking._kernels`).
+
+    Attributes
+    ----------
+    mounts : tuple of str
+        Mount names, in the order of the arrays' first axis.
+    r : (nm, 3) array [m]
+        Powertrain-side bushing points from the centre of mass, in P.
+    frame0 : (nm, 3) array [m]
+        Initial positions of the frame-side points in G (the bushing locations).
+    cm0 : (3,) array [m]
+        Initial position of the centre of mass in G.
+    klin, cdmp : (nm, 3) arrays [N/m], [N·s/m]
+    krot, crot : (nm, 3) arrays [N·m/rad], [N·m·s/rad]
+    ctab : (nm, 3) int array
+        −1 for a linear axis, else the index of its force–deflection table.
+    tab_off, tab_x, tab_c : table storage (breakpoints [m], PCHIP coefficients [N/m^k]).
+    mass : float [kg]
+    inertia, inv_inertia : (3, 3) arrays [kg·m²], [1/(kg·m²)]
+    gravity : float [m/s²]
+    """
+
+    mounts: tuple[str, ...]
+    r: np.ndarray
+    frame0: np.ndarray
+    cm0: np.ndarray
+    klin: np.ndarray
+    cdmp: np.ndarray
+    krot: np.ndarray
+    crot: np.ndarray
+    ctab: np.ndarray
+    tab_off: np.ndarray
+    tab_x: np.ndarray
+    tab_c: np.ndarray
+    mass: float
+    inertia: np.ndarray
+    inv_inertia: np.ndarray
+    gravity: float
+    name: str = ""
+    nonlinear: bool = False
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n_mounts(self) -> int:
+        return len(self.mounts)
+
+    def kernel_args(self) -> tuple:
+        """The model arrays in the order the kernels take them (after the drive arguments)."""
+        return (self.r, self.klin, self.cdmp, self.krot, self.crot,
+                bool(np.any(self.krot) or np.any(self.crot)), self.ctab, self.tab_off,
+                self.tab_x, self.tab_c, self.mass, self.inertia, self.inv_inertia,
+                self.gravity)
+
+
+def build_model(powertrain: PowertrainConfig, *, gravity: float | None = None) -> ShakingModel:
+    """Convert the powertrain file's boundary units to SI arrays.
+
+    Parameters
+    ----------
+    powertrain : PowertrainConfig
+    gravity : float, optional
+        Override of the file's ``gravity_m_per_s2`` [m/s²].
+    """
+    names = tuple(powertrain.mounts)
+    nm = len(names)
+    cm = np.asarray(powertrain.cm_mm, float) * MM
+    loc = np.array([powertrain.mounts[m].location_mm for m in names], float) * MM
+    klin = np.array([powertrain.mounts[m].stiffness_n_per_mm for m in names], float) * 1e3
+    cdmp = np.array([powertrain.mounts[m].damping_n_s_per_mm for m in names], float) * 1e3
+    # N·mm/deg -> N·m/rad
+    krot = np.array([powertrain.mounts[m].rotational_stiffness_n_mm_per_deg for m in names],
+                    float) * MM / DEG
+    crot = np.array([powertrain.mounts[m].rotational_damping_n_mm_s_per_deg for m in names],
+                    float) * MM / DEG
+    ctab = -np.ones((nm, 3), dtype=np.int64)
+    offs = [0]
+    xs: list[np.ndarray] = []
+    cs: list[np.ndarray] = []
+    for i, m in enumerate(names):
+        for a, ax in enumerate(AXES):
+            curve = powertrain.mounts[m].curve.get(ax)
+            if curve is None:
+                continue
+            d = np.asarray(curve.deflection_mm, float) * MM
+            f = np.asarray(curve.force_n, float)
+            pp = PchipInterpolator(d, f, extrapolate=True)
+            ctab[i, a] = len(xs)
+            xs.append(d)
+            cs.append(np.ascontiguousarray(pp.c.T))  # (n-1, 4), highest power first
+            offs.append(offs[-1] + d.size)
+            klin[i, a] = float(pp.derivative()(0.0))  # only informative
+    tab_x = np.concatenate(xs) if xs else np.zeros(1)
+    tab_c = np.concatenate(cs, axis=0) if cs else np.zeros((1, 4))
+    inertia = powertrain.inertia_kg_mm2.tensor_kg_mm2() * MM * MM
+    g = powertrain.gravity_m_per_s2 if gravity is None else float(gravity)
+    return ShakingModel(
+        mounts=names, r=np.ascontiguousarray(loc - cm), frame0=loc, cm0=cm,
+        klin=klin, cdmp=cdmp, krot=krot, crot=crot, ctab=ctab,
+        tab_off=np.asarray(offs, dtype=np.int64), tab_x=tab_x, tab_c=tab_c,
+        mass=float(powertrain.mass_kg), inertia=inertia, inv_inertia=np.linalg.inv(inertia),
+        gravity=float(g), name=powertrain.name, nonlinear=bool(xs))
+
+
+def state_from_pose(model: ShakingModel, x: np.ndarray, rotvec: np.ndarray,
+                    v: np.ndarray | None = None, w: np.ndarray | None = None) -> np.ndarray:
+    """The 13-element state from a CM position [m], rotation vector [rad] and velocities."""
+    q = Rotation.from_rotvec(rotvec).as_quat()  # scalar last
+    y = np.zeros(13)
+    y[0:3] = x
+    y[3] = q[3]
+    y[4:7] = q[0:3]
+    if v is not None:
+        y[7:10] = v
+    if w is not None:
+        y[10:13] = w
+    return y
+
+
+def _generalised_force(model: ShakingModel, y: np.ndarray, xf: np.ndarray, vf: np.ndarray,
+                       mh: float, r_eq: np.ndarray) -> np.ndarray:
+    """``[R_eqᵀ m v̇, I ω̇]`` [N, N·m] at state y (the net force and moment on the body)."""
+    nm = model.n_mounts
+    dy = np.empty(13)
+    F = np.empty((nm, 3))
+    D = np.empty((nm, 3))
+    T = np.empty((nm, 3))
+    R = np.empty((3, 3))
+    kern.rhs(y, xf, vf, float(mh), *model.kernel_args(), dy, F, D, T, R)
+    out = np.empty(6)
+    out[:3] = r_eq.T @ (model.mass * dy[7:10])
+    out[3:] = model.inertia @ dy[10:13]
+    return out
+
+
+def _perturbed_state(model: ShakingModel, x_eq: np.ndarray, r_eq: Rotation, q6: np.ndarray,
+                     qd6: np.ndarray) -> np.ndarray:
+    Req = r_eq.as_matrix()
+    rot = r_eq * Rotation.from_rotvec(q6[3:])
+    qq = rot.as_quat()
+    y = np.zeros(13)
+    y[0:3] = x_eq + Req @ q6[:3]
+    y[3] = qq[3]
+    y[4:7] = qq[:3]
+    y[7:10] = Req @ qd6[:3]
+    y[10:13] = qd6[3:]
+    return y
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """A rest position: CM position ``x`` [m] in G, rotation ``rotvec`` [rad], the residual
+    [N, N·m] and the number of Newton iterations."""
+
+    x: np.ndarray
+    rotvec: np.ndarray
+    residual: float
+    iterations: int
+
+
+def static_equilibrium(model: ShakingModel, *, frame: np.ndarray | None = None,
+                       torque: float = 0.0, tol: float = 1e-10,
+                       max_iter: int = 60) -> Equilibrium:
+    """Rest position under gravity (Newton iteration on the six rigid-body coordinates).
+
+    Parameters
+    ----------
+    model : ShakingModel
+    frame : (nm, 3) array [m], optional
+        Frame-side point positions in G (default: their initial positions).
+    torque : float [N·m]
+        Constant half-shaft torque about P's y axis.
+    tol : float
+        Convergence on the coordinate update [m or rad].
+    """
+    xf = model.frame0 if frame is None else np.ascontiguousarray(frame, float)
+    vf = np.zeros_like(xf)
+    x = model.cm0.copy()
+    rot = Rotation.identity()
+    zero6 = np.zeros(6)
+    scale = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    for it in range(1, max_iter + 1):
+        def Q(q6, x=x, rot=rot):
+            return _generalised_force(model, _perturbed_state(model, x, rot, q6, zero6), xf,
+                                      vf, torque, rot.as_matrix())
+        q0 = Q(zero6)
+        J = np.empty((6, 6))
+        for j in range(6):
+            e = np.zeros(6)
+            e[j] = 1e-7 * scale[j]
+            J[:, j] = (Q(e) - Q(-e)) / (2 * e[j])
+        try:
+            step = np.linalg.solve(J, -q0)
+        except np.linalg.LinAlgError:
+            raise ModelError(
+                f"powertrain {model.name or ''}: no static equilibrium: the mount system's "
+                "stiffness matrix is singular (a rigid-body direction without stiffness)"
+            ) from None
+        if not np.all(np.isfinite(step)):
+            raise ModelError("powertrain: static equilibrium: Newton step is not finite")
+        # damp very large steps (strongly nonlinear curves)
+        big = np.max(np.abs(step))
+        if big > 0.02:
+            step *= 0.02 / big
+        x = x + rot.as_matrix() @ step[:3]
+        rot = rot * Rotation.from_rotvec(step[3:])
+        if np.max(np.abs(step)) < tol:
+            res = float(np.max(np.abs(Q(zero6, x, rot))))
+            return Equilibrium(x=x, rotvec=rot.as_rotvec(), residual=res, iterations=it)
+    raise ModelError(
+        f"powertrain: static equilibrium did not converge in {max_iter} Newton iterations "
+        f"(last step {np.max(np.abs(step)):.3g}); check the stiffness curves")
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """Linearisation about a rest position, in the coordinates ``q = (u, θ)`` of this module.
+
+    ``M q̈ + C q̇ + K q = B_K x_f + B_C ẋ_f`` with ``x_f`` the frame-side displacements
+    (3 nm, global, mount-major order x, y, z) [m].
+    """
+
+    M: np.ndarray
+    K: np.ndarray
+    C: np.ndarray
+    BK: np.ndarray
+    BC: np.ndarray
+    equilibrium: Equilibrium
+
+
+def linearise(model: ShakingModel, equilibrium: Equilibrium | None = None, *,
+              frame: np.ndarray | None = None, torque: float = 0.0) -> LinearModel:
+    """Mass, stiffness, damping and input matrices about a rest position (central differences
+    of the compiled right-hand side)."""
+    eq = equilibrium or static_equilibrium(model, frame=frame, torque=torque)
+    xf0 = model.frame0 if frame is None else np.ascontiguousarray(frame, float)
+    rot = Rotation.from_rotvec(eq.rotvec)
+    Req = rot.as_matrix()
+    nm = model.n_mounts
+    zero6 = np.zeros(6)
+    vf0 = np.zeros_like(xf0)
+
+    def Q(q6, qd6, dxf, dvf):
+        return _generalised_force(model, _perturbed_state(model, eq.x, rot, q6, qd6),
+                                  np.ascontiguousarray(xf0 + dxf.reshape(nm, 3)),
+                                  np.ascontiguousarray(vf0 + dvf.reshape(nm, 3)), torque, Req)
+
+    h = 1e-7
+    z9 = np.zeros(3 * nm)
+    K = np.empty((6, 6))
+    C = np.empty((6, 6))
+    for j in range(6):
+        e = np.zeros(6)
+        e[j] = h
+        K[:, j] = -(Q(e, zero6, z9, z9) - Q(-e, zero6, z9, z9)) / (2 * h)
+        C[:, j] = -(Q(zero6, e, z9, z9) - Q(zero6, -e, z9, z9)) / (2 * h)
+    BK = np.empty((6, 3 * nm))
+    BC = np.empty((6, 3 * nm))
+    for j in range(3 * nm):
+        e = np.zeros(3 * nm)
+        e[j] = h
+        BK[:, j] = (Q(zero6, zero6, e, z9) - Q(zero6, zero6, -e, z9)) / (2 * h)
+        BC[:, j] = (Q(zero6, zero6, z9, e) - Q(zero6, zero6, z9, -e)) / (2 * h)
+    M = np.zeros((6, 6))
+    M[:3, :3] = model.mass * np.eye(3)
+    M[3:, 3:] = model.inertia
+    return LinearModel(M=M, K=K, C=C, BK=BK, BC=BC, equilibrium=eq)

@@ -1,0 +1,380 @@
+"""Dynamic shaking: the powertrain's response to a drive file (thesis Chapter 5).
+
+See ``docs/shaking.md`` for the model, the integrators and the output channels.
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation
+
+from vmast.config.powertrain import PowertrainConfig
+from vmast.errors import InputError, ModelError
+from vmast.io.channel import Channel, ChannelSet
+from vmast.shaking import _kernels as kern
+from vmast.shaking.model import (
+    AXES,
+    DEG,
+    MM,
+    ShakingModel,
+    build_model,
+    linearise,
+    state_from_pose,
+    static_equilibrium,
+)
+
+__all__ = ["shake", "ShakeResult", "simulate", "Simulation", "METHODS", "INITS"]
+
+METHODS = ("accurate", "heun")
+INITS = ("static", "undeflected")
+
+#: sanity bounds beyond which a simulation counts as diverged
+MAX_DEFLECTION_M = 0.1
+MAX_PITCH_RAD = 60.0 * DEG
+#: accuracy target of the automatic RK4 step: |λ|max · h ≤ this
+RK4_LAMBDA_H = 0.07
+
+
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """Raw result of :func:`simulate` (SI).
+
+    ``outputs`` (n, n_out) in the layout of :mod:`vmast.shaking._kernels`, ``states`` (n, 13),
+    ``substeps`` RK4 steps per sample (1 for Heun), ``seconds`` wall time of the time loop.
+    """
+
+    outputs: np.ndarray
+    states: np.ndarray
+    substeps: int
+    seconds: float
+
+
+def _torque_si(torque: Channel) -> np.ndarray:
+    """Half-shaft torque channel in N·m (units N·mm unless the channel says N·m / kN·m)."""
+    u = torque.units.strip().replace(" ", "").replace("·", "").replace("*", "").replace(".", "")
+    u = u.lower()
+    if u in ("", "nmm"):
+        f = MM
+    elif u == "nm":
+        f = 1.0
+    elif u == "knm":
+        f = 1e3
+    else:
+        raise InputError(f"torque channel {torque.name!r}: unknown units {torque.units!r} "
+                         "(expected N·mm or N·m)")
+    return torque.data * f
+
+
+_STATUS = {
+    kern.NONFINITE: "the state became non-finite",
+    kern.DEFLECTION: f"a bushing deflection exceeded {MAX_DEFLECTION_M / MM:g} mm",
+    kern.ROTATION: f"the powertrain pitch exceeded {MAX_PITCH_RAD / DEG:g}°",
+}
+
+
+def auto_substeps(model: ShakingModel, dt: float, *, lin=None) -> int:
+    """RK4 steps per sample interval so that |λ|max·h ≤ ``RK4_LAMBDA_H`` for the linearised
+    system's fastest eigenvalue (undamped and damped) and at least 2."""
+    lin = lin or linearise(model)
+    Minv = np.linalg.inv(lin.M)
+    A = np.zeros((12, 12))
+    A[:6, 6:] = np.eye(6)
+    A[6:, :6] = -Minv @ lin.K
+    A[6:, 6:] = -Minv @ lin.C
+    lam = float(np.max(np.abs(np.linalg.eigvals(A))))
+    # a nonlinear curve may stiffen: allow a factor two on the stiffest rate
+    if model.nonlinear:
+        lam *= 2.0
+    return max(2, int(math.ceil(lam * dt / RK4_LAMBDA_H)))
+
+
+def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, *,
+             method: str = "accurate", torque: np.ndarray | None = None,
+             substeps: int | None = None) -> Simulation:
+    """Integrate the model for frame-side positions ``frame`` (n, nm, 3) [m, G] from ``y0``.
+
+    Parameters
+    ----------
+    model : ShakingModel
+    frame : (n_samples, n_mounts, 3) array [m]
+        Absolute frame-side point positions in G at the samples.
+    y0 : (13,) array
+        Initial state (see :mod:`vmast.shaking._kernels`).
+    dt : float [s]
+        Sample interval.
+    method : {"accurate", "heun"}
+    torque : (n_samples,) array [N·m], optional
+        Half-shaft torque about P's y axis.
+    substeps : int, optional
+        RK4 steps per sample interval (``accurate``; default :func:`auto_substeps`).
+
+    Raises
+    ------
+    ModelError
+        If the simulation diverges (non-finite state, deflection beyond 100 mm, pitch beyond
+        60°).
+    """
+    frame = np.ascontiguousarray(frame, float)
+    n, nm = frame.shape[0], model.n_mounts
+    if frame.shape != (n, nm, 3):
+        raise InputError(f"frame positions must have shape (n, {nm}, 3), got {frame.shape}")
+    if n < 4:
+        raise InputError(f"the drive must have at least 4 samples, got {n}")
+    mh = np.zeros(n) if torque is None else np.ascontiguousarray(torque, float)
+    n_out = 12 * nm + 9
+    out = np.empty((n, n_out))
+    states = np.empty((n, 13))
+    y0 = np.ascontiguousarray(y0, float)
+    args = model.kernel_args()
+    t_start = _time.perf_counter()
+    if method == "heun":
+        vf = np.ascontiguousarray(np.gradient(frame, dt, axis=0, edge_order=2))
+        status, k = kern.run_heun(y0, frame, vf, mh, float(dt), *args, MAX_DEFLECTION_M,
+                                  MAX_PITCH_RAD, out, states)
+        nsub = 1
+    elif method == "accurate":
+        t = np.arange(n) * dt
+        cd = np.ascontiguousarray(CubicSpline(t, frame.reshape(n, 3 * nm), axis=0).c)
+        ct = np.ascontiguousarray(CubicSpline(t, mh).c)
+        nsub = int(substeps) if substeps is not None else auto_substeps(model, dt)
+        if nsub < 1:
+            raise InputError(f"substeps must be at least 1, got {substeps!r}")
+        status, k = kern.run_rk4(y0, cd, ct, float(dt), nsub, *args, MAX_DEFLECTION_M,
+                                 MAX_PITCH_RAD, out, states)
+    else:
+        raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    seconds = _time.perf_counter() - t_start
+    if status != kern.OK:
+        raise ModelError(
+            f"the shaking simulation diverged at t = {k * dt:.4f} s (sample {k}): "
+            f"{_STATUS.get(status, 'unknown failure')} (method {method!r}); check the "
+            "powertrain's stiffness, damping and mass, and the drive file's amplitude")
+    return Simulation(outputs=out, states=states, substeps=nsub, seconds=seconds)
+
+
+@dataclass(frozen=True, eq=False)
+class ShakeResult:
+    """Result of :func:`shake`.
+
+    Attributes
+    ----------
+    loads : ChannelSet
+        ``F_<m>_<axis>`` [N] and ``defl_<m>_<axis>`` [mm], in P, static preload included
+        (and ``M_<m>_<axis>`` [N·mm] when a bushing has rotational stiffness or damping).
+    motion : ChannelSet
+        ``roll, pitch, yaw`` [deg]; ``cm_a_x..z`` [mm/s²]; ``cm_alpha_x..z`` [deg/s²];
+        ``acc_<m>_<axis>`` [mm/s²]; P frame, accelerations without gravity.
+    summary : dict
+        JSON-able: per-channel max/min/RMS, method, initial state, static equilibrium,
+        settings, versions, timing.
+    states : (n, 13) array
+        SI state history (x [m], quaternion, v [m/s], ω [rad/s]; see ``docs/shaking.md``).
+    """
+
+    loads: ChannelSet
+    motion: ChannelSet
+    summary: dict
+    states: np.ndarray
+
+
+def _drive_frame(drive: ChannelSet, model: ShakingModel) -> np.ndarray:
+    missing = [f"{m}_{a}" for m in model.mounts for a in AXES if f"{m}_{a}" not in drive]
+    if missing:
+        raise InputError(
+            f"drive {drive.name or ''}: lacks channel(s) {', '.join(missing)} for the "
+            f"powertrain's mounts {', '.join(model.mounts)}; has {', '.join(drive.names)}")
+    n = drive.n
+    disp = np.empty((n, model.n_mounts, 3))
+    for i, m in enumerate(model.mounts):
+        for a, ax in enumerate(AXES):
+            ch = drive[f"{m}_{ax}"]
+            if ch.units.strip().lower() not in ("mm", ""):
+                raise InputError(f"drive channel {ch.name!r}: units {ch.units!r}, expected mm")
+            ch.check_finite(drive.name or None)
+            disp[:, i, a] = ch.data
+    return disp * MM + model.frame0[None, :, :]
+
+
+def _versions() -> dict:
+    import numba
+    import scipy
+
+    from vmast import __version__
+    return {"vmast": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
+            "numba": numba.__version__, "python": platform.python_version()}
+
+
+def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "accurate",
+          init: str = "static", torque: Channel | None = None, substeps: int | None = None,
+          progress: Callable[[float, str], None] | None = None) -> ShakeResult:
+    """Simulate the powertrain on its bushings driven by a drive file.
+
+    Parameters
+    ----------
+    drive : ChannelSet
+        Frame-side displacements ``<mount>_x/y/z`` [mm], global, from the initial positions.
+    powertrain : PowertrainConfig
+    method : {"accurate", "heun"}
+        ``accurate`` (default): RK4 on cubic-spline interpolants of the drive, automatic
+        sub-steps; ``heun``: the thesis's ODE2 at the sample step.
+    init : {"static", "undeflected"}
+        ``static`` (default): at rest at the static equilibrium for the drive's first sample;
+        ``undeflected``: at rest with all bushings undeflected (the thesis).
+    torque : Channel, optional
+        Half-shaft torque about P's y axis [N·mm, or N·m if its units say so], sampled like
+        the drive.
+    substeps : int, optional
+        Override of the automatic RK4 sub-step count (``accurate`` only).
+    progress : callable(fraction, message), optional
+
+    Returns
+    -------
+    ShakeResult
+
+    Raises
+    ------
+    InputError
+        Missing drive channels, torque at another rate or length, unknown method/init.
+    ModelError
+        No static equilibrium, or the simulation diverged.
+    """
+    if method not in METHODS:
+        raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if init not in INITS:
+        raise InputError(f"init must be one of {', '.join(INITS)}, got {init!r}")
+    prog = progress or (lambda f, m: None)
+    model = build_model(powertrain)
+    frame = _drive_frame(drive, model)
+    dt, n = drive.dt, drive.n
+    mh = None
+    if torque is not None:
+        if abs(torque.dt - dt) > 1e-6 * dt:
+            raise InputError(
+                f"torque channel {torque.name!r} is sampled at {torque.fs:g} Hz but the drive "
+                f"at {drive.fs:g} Hz: resample one of them")
+        if torque.n != n:
+            raise InputError(
+                f"torque channel {torque.name!r} has {torque.n} samples but the drive has {n}")
+        torque.check_finite()
+        mh = _torque_si(torque)
+    prog(0.0, "static equilibrium")
+    m0 = 0.0 if mh is None else float(mh[0])
+    eq = static_equilibrium(model, frame=frame[0], torque=m0)
+    if init == "static":
+        y0 = state_from_pose(model, eq.x, eq.rotvec)
+    else:
+        # undeflected (thesis): at rest, unrotated, the powertrain-side points on the
+        # frame-side ones (exactly so when the drive starts at zero or with a common offset;
+        # otherwise the mean offset of the first sample is used)
+        y0 = state_from_pose(model, model.cm0 + (frame[0] - model.frame0).mean(axis=0),
+                             np.zeros(3))
+    substeps_used = None
+    if method == "accurate":
+        lin = linearise(model, eq, frame=frame[0], torque=m0)
+        substeps_used = substeps or auto_substeps(model, dt, lin=lin)
+    prog(0.05, f"integrating ({method})")
+    sim = simulate(model, frame, y0, dt, method=method, torque=mh, substeps=substeps_used)
+    prog(0.9, "outputs")
+    return _package(drive, model, sim, eq, method=method, init=init, torque=torque,
+                    progress=prog)
+
+
+def _package(drive, model, sim, eq, *, method, init, torque, progress) -> ShakeResult:
+    out = sim.outputs
+    nm = model.n_mounts
+    dt, t0 = drive.dt, drive.t0
+    names = model.mounts
+    has_rot = bool(np.any(model.krot) or np.any(model.crot))
+    cols = {}
+    c = 0
+    for m in names:
+        for a in AXES:
+            cols[f"F_{m}_{a}"] = (out[:, c], "N")
+            c += 1
+    for m in names:
+        for a in AXES:
+            cols[f"defl_{m}_{a}"] = (out[:, c] / MM, "mm")
+            c += 1
+    for m in names:
+        for a in AXES:
+            if has_rot:
+                cols[f"M_{m}_{a}"] = (out[:, c] / MM, "N·mm")
+            c += 1
+    mot = {}
+    for j, k in enumerate(("roll", "pitch", "yaw")):
+        mot[k] = (out[:, c + j] / DEG, "deg")
+    c += 3
+    for j, a in enumerate(AXES):
+        mot[f"cm_a_{a}"] = (out[:, c + j] / MM, "mm/s²")
+    c += 3
+    for j, a in enumerate(AXES):
+        mot[f"cm_alpha_{a}"] = (out[:, c + j] / DEG, "deg/s²")
+    c += 3
+    for m in names:
+        for a in AXES:
+            mot[f"acc_{m}_{a}"] = (out[:, c] / MM, "mm/s²")
+            c += 1
+    base = drive.name or "drive"
+    loads = ChannelSet([Channel(name=k, units=u, dt=dt, data=d.copy(), t0=t0)
+                        for k, (d, u) in cols.items()], name=f"{base}_loads")
+    motion = ChannelSet([Channel(name=k, units=u, dt=dt, data=d.copy(), t0=t0)
+                         for k, (d, u) in mot.items()], name=f"{base}_motion")
+    chan_stats = {}
+    for cs in (loads, motion):
+        for ch in cs.channels:
+            d = ch.data
+            chan_stats[ch.name] = {"units": ch.units, "max": float(d.max()),
+                                   "min": float(d.min()),
+                                   "rms": float(np.sqrt(np.mean(d * d)))}
+    # static preload at the equilibrium (first sample's frame positions)
+    y_eq = state_from_pose(model, eq.x, eq.rotvec)
+    dy = np.empty(13)
+    F = np.empty((nm, 3))
+    D = np.empty((nm, 3))
+    T = np.empty((nm, 3))
+    R = np.empty((3, 3))
+    xf0 = model.frame0 + np.array([[drive[f"{m}_{a}"].data[0] for a in AXES]
+                                   for m in names]) * MM
+    mh0 = 0.0 if torque is None else float(_torque_si(torque)[0])
+    kern.rhs(y_eq, np.ascontiguousarray(xf0), np.zeros((nm, 3)), mh0, *model.kernel_args(),
+             dy, F, D, T, R)
+    euler = Rotation.from_rotvec(eq.rotvec).as_euler("ZYX") / DEG  # yaw, pitch, roll
+    static = {
+        "cm_mm": (eq.x / MM).tolist(),
+        "sag_mm": ((eq.x - model.cm0) / MM).tolist(),
+        "roll_deg": float(euler[2]), "pitch_deg": float(euler[1]), "yaw_deg": float(euler[0]),
+        "newton_iterations": eq.iterations,
+        "residual": eq.residual,
+        "force_n": {m: F[i].tolist() for i, m in enumerate(names)},
+        "deflection_mm": {m: (D[i] / MM).tolist() for i, m in enumerate(names)},
+    }
+    summary = {
+        "drive": drive.name,
+        "powertrain": model.name,
+        "method": method,
+        "initial_state": init,
+        "static_equilibrium": static,
+        "settings": {
+            "method": method, "init": init,
+            "integrator": ("RK4 on cubic-spline drive interpolation" if method == "accurate"
+                           else "Heun (ODE2) at the sample step, 3-point velocities"),
+            "substeps_per_sample": sim.substeps,
+            "step_s": dt / sim.substeps,
+            "fs_hz": 1.0 / dt, "n_samples": drive.n, "duration_s": drive.n * dt,
+            "gravity_m_per_s2": model.gravity,
+            "half_shaft_torque": None if torque is None else torque.name,
+            "max_deflection_mm": MAX_DEFLECTION_M / MM,
+        },
+        "channels": chan_stats,
+        "runtime_s": sim.seconds,
+        "versions": _versions(),
+    }
+    progress(1.0, "done")
+    return ShakeResult(loads=loads, motion=motion, summary=summary, states=sim.states)
