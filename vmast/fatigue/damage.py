@@ -6,7 +6,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from vmast.errors import InputError
+from vmast.errors import ConfigError, InputError
 from vmast.fatigue import _kernels as K
 from vmast.fatigue._counting import RainflowResult, _as_signal, rainflow
 from vmast.fatigue.settings import FatigueSettings, as_settings
@@ -22,7 +22,12 @@ def damage_of_cycles(cycles: RainflowResult, *, k: float = 5.0, ref: float = 1.0
     """
     s = FatigueSettings(k=k, ref=ref, measure=measure, residue=cycles.residue, gate=cycles.gate)
     scale = (0.5 if s.measure == "amplitude" else 1.0) / s.ref
-    return float(K.damage_sum_kernel(cycles.range, cycles.count, scale, s.k))
+    d = float(K.damage_sum_kernel(cycles.range, cycles.count, scale, s.k))
+    if not np.isfinite(d):
+        raise ConfigError(f"pseudo-damage overflows (largest range {cycles.max_range:g}, "
+                          f"k={s.k:g}, ref={s.ref:g}): use a larger ref, e.g. of the order of "
+                          "the largest range")
+    return d
 
 
 def pseudo_damage(x, *, k: float = 5.0, ref: float = 1.0, measure: str = "range",
