@@ -126,3 +126,77 @@ export function plotRegistry() {
   if (!window.vmast) window.vmast = { plots: {}, pending: 0, errors: [], ready: false };
   return window.vmast;
 }
+
+/**
+ * Parse the subset of TOML the setup files use: [table.headers], key = value with strings,
+ * numbers, booleans and (possibly multi-line) arrays of those, # comments. Throws Error with the
+ * line number on anything else; the server remains the judge of validity.
+ */
+export function parseToml(text) {
+  const root = {};
+  let cur = root;
+  const lines = text.split(/\r?\n/);
+  const stripComment = (s) => {
+    let out = "", inStr = false, q = "";
+    for (let i = 0; i < s.length; i++) {
+      const c = s[i];
+      if (inStr) { out += c; if (c === "\\" && q === '"') { out += s[++i] || ""; continue; } if (c === q) inStr = false; continue; }
+      if (c === '"' || c === "'") { inStr = true; q = c; out += c; continue; }
+      if (c === "#") break;
+      out += c;
+    }
+    return out.trim();
+  };
+  const parseValue = (v, ln) => {
+    v = v.trim();
+    if (v.startsWith("[")) {
+      const inner = v.slice(1, v.lastIndexOf("]"));
+      const items = [];
+      let depth = 0, buf = "", inStr = false, q = "";
+      for (const c of inner) {
+        if (inStr) { buf += c; if (c === q) inStr = false; continue; }
+        if (c === '"' || c === "'") { inStr = true; q = c; buf += c; continue; }
+        if (c === "[") depth++;
+        if (c === "]") depth--;
+        if (c === "," && depth === 0) { if (buf.trim()) items.push(parseValue(buf, ln)); buf = ""; continue; }
+        buf += c;
+      }
+      if (buf.trim()) items.push(parseValue(buf, ln));
+      return items;
+    }
+    if (v.startsWith('"')) return JSON.parse(v);
+    if (v.startsWith("'")) return v.slice(1, -1);
+    if (v === "true") return true;
+    if (v === "false") return false;
+    const n = Number(v.replace(/_/g, ""));
+    if (v !== "" && Number.isFinite(n)) return n;
+    if (/^[+-]?(inf|nan)$/.test(v)) return v.includes("nan") ? NaN : (v.startsWith("-") ? -Infinity : Infinity);
+    throw new Error(`TOML line ${ln}: cannot read the value ${v}`);
+  };
+  const splitKey = (k) => k.split(".").map((p) => p.trim().replace(/^"(.*)"$/, "$1"));
+  for (let i = 0; i < lines.length; i++) {
+    let line = stripComment(lines[i]);
+    if (!line) continue;
+    const ln = i + 1;
+    if (line.startsWith("[")) {
+      if (line.startsWith("[[")) throw new Error(`TOML line ${ln}: arrays of tables are not used in setup files`);
+      const path = splitKey(line.slice(1, line.indexOf("]")));
+      cur = root;
+      for (const p of path) { if (typeof cur[p] !== "object" || cur[p] === null) cur[p] = {}; cur = cur[p]; }
+      continue;
+    }
+    const eq = line.indexOf("=");
+    if (eq < 0) throw new Error(`TOML line ${ln}: expected key = value, got ${line}`);
+    const keyPath = splitKey(line.slice(0, eq).trim());
+    let value = line.slice(eq + 1).trim();
+    // multi-line arrays: accumulate until the brackets balance
+    const balance = (s) => (s.match(/\[/g) || []).length - (s.match(/\]/g) || []).length;
+    while (value.startsWith("[") && balance(value) > 0 && i + 1 < lines.length) {
+      value += " " + stripComment(lines[++i]);
+    }
+    let target = cur;
+    for (const p of keyPath.slice(0, -1)) { if (typeof target[p] !== "object") target[p] = {}; target = target[p]; }
+    target[keyPath[keyPath.length - 1]] = parseValue(value, ln);
+  }
+  return root;
+}

@@ -1,0 +1,163 @@
+// Design comparison (/compare?job_ids=1,2,…): grouped bars of pseudo-damage per mount force
+// channel across designs and events (log axis), ratios to a chosen baseline, sim vs test.
+
+import { api, asList } from "./api.js";
+import { $, el, fmt, initTokenWidget, plotRegistry, status } from "./util.js";
+import { COLORS, PLOT_CONFIG, baseLayout, registerPlot } from "./plots.js";
+
+/* global Plotly */
+
+const reg = plotRegistry();
+let data = null;       // {jobs: [{id, label}], rows: [{channel, job_id, ...numbers}], simtest: [...]}
+
+/** Flatten the /api/compare answer into rows of (channel, job) numbers. */
+export function normalizeCompare(raw) {
+  const jobs = asList(raw.jobs).map((j) => (typeof j === "object" ? j : { id: j }));
+  let rows = [];
+  const channels = raw.channels ?? raw.table ?? raw.rows ?? [];
+  if (Array.isArray(channels)) {
+    for (const c of channels) {
+      const per = c.jobs ?? c.values ?? c.per_job;
+      if (Array.isArray(per)) per.forEach((v) => rows.push({ channel: c.channel ?? c.name, units: c.units, ...v, job_id: v.job_id ?? v.id }));
+      else if (per && typeof per === "object") Object.entries(per).forEach(([jid, v]) => rows.push({ channel: c.channel ?? c.name, units: c.units, ...v, job_id: v.job_id ?? jid }));
+      else rows.push({ ...c, channel: c.channel ?? c.name });
+    }
+  } else if (channels && typeof channels === "object") {
+    for (const [ch, per] of Object.entries(channels)) {
+      const list = Array.isArray(per) ? per : Object.entries(per.jobs ?? per).map(([jid, v]) => ({ job_id: jid, ...v }));
+      list.forEach((v) => rows.push({ channel: ch, units: per.units, ...v }));
+    }
+  }
+  rows = rows.map((r) => ({ ...r, job_id: String(r.job_id) }));
+  const jobIds = jobs.length ? jobs.map((j) => String(j.id ?? j.job_id)) : Array.from(new Set(rows.map((r) => r.job_id)));
+  const jobsOut = jobIds.map((id) => {
+    const j = jobs.find((x) => String(x.id ?? x.job_id) === id) || { id };
+    const ev = j.event_name ?? j.event?.name ?? j.event ?? (j.event_id != null ? `event ${j.event_id}` : "");
+    const pt = j.powertrain_name ?? j.powertrain?.name ?? j.powertrain ?? (j.powertrain_id != null ? `powertrain ${j.powertrain_id}` : "");
+    return { ...j, id, event: typeof ev === "object" ? JSON.stringify(ev) : ev, powertrain: typeof pt === "object" ? JSON.stringify(pt) : pt,
+      label: j.label ?? [pt, ev].filter(Boolean).join(" · ") ?? `job ${id}` };
+  });
+  const simtest = asList(raw.sim_vs_test ?? raw.simtest ?? raw.correlation ?? []);
+  return { jobs: jobsOut, rows, simtest, settings: raw.settings ?? rows[0]?.settings ?? null, raw };
+}
+
+function channelsOf(rows) {
+  const seen = [];
+  for (const r of rows) if (!seen.includes(r.channel)) seen.push(r.channel);
+  return seen;
+}
+
+function value(ch, jid, key) {
+  const r = data.rows.find((x) => x.channel === ch && x.job_id === jid);
+  return r ? r[key] : null;
+}
+
+function jobLabel(j, i) { return `#${j.id} ${j.label || ""}`.trim() || `job ${i + 1}`; }
+
+async function draw() {
+  const metric = $("#metric").value;
+  const baseline = $("#baseline").value;
+  const chans = channelsOf(data.rows);
+  const log = metric === "pseudo_damage" || metric === "rms";
+  $("#damage-title").textContent = `${$("#metric").selectedOptions[0].textContent} per mount force channel`;
+  const traces = data.jobs.map((j, i) => ({
+    type: "bar", name: jobLabel(j, i), x: chans, y: chans.map((c) => {
+      const v = value(c, j.id, metric);
+      return metric === "min" && v != null ? Math.abs(v) : v;
+    }),
+    marker: { color: COLORS[i % COLORS.length] },
+    hovertemplate: `%{x}: %{y:.4g}<extra>${jobLabel(j, i)}</extra>`,
+  }));
+  await Plotly.react("plot-damage", traces, baseLayout({ barmode: "group", height: 420, hovermode: "closest",
+    yaxis: { type: log ? "log" : "linear", title: { text: metric === "pseudo_damage" ? "pseudo-damage [-] (log)" : `${metric}${metric === "min" ? " (magnitude)" : ""} [N]` } },
+    xaxis: { title: { text: "mount force channel" } }, legend: { orientation: "h", y: -0.25 } }), PLOT_CONFIG);
+  registerPlot("plot-damage", $("#plot-damage"));
+
+  // ratios to the chosen baseline (computed here so any job can be the baseline)
+  const others = data.jobs.filter((j) => j.id !== baseline);
+  const ratio = (c, jid) => {
+    const b = value(c, baseline, metric), v = value(c, jid, metric);
+    return b && v != null ? v / b : null;
+  };
+  const rtr = others.map((j) => ({ type: "bar", name: jobLabel(j, data.jobs.indexOf(j)), x: chans, y: chans.map((c) => ratio(c, j.id)),
+    marker: { color: COLORS[data.jobs.indexOf(j) % COLORS.length] }, text: chans.map((c) => fmt(ratio(c, j.id), 3)), textposition: "outside" }));
+  await Plotly.react("plot-ratios", rtr, baseLayout({ barmode: "group", height: 380, hovermode: "closest",
+    yaxis: { type: "log", title: { text: `ratio to #${baseline} [-] (log)` } },
+    shapes: [{ type: "line", xref: "paper", x0: 0, x1: 1, y0: 1, y1: 1, line: { color: "#333", dash: "dash", width: 1 } }],
+    legend: { orientation: "h", y: -0.25 } }), PLOT_CONFIG);
+  registerPlot("plot-ratios", $("#plot-ratios"));
+
+  const tbl = el("table", { class: "grid numbers" },
+    el("thead", {}, el("tr", {}, el("th", {}, "Channel"), data.jobs.map((j, i) => el("th", { class: "num" }, jobLabel(j, i))),
+      others.map((j) => el("th", { class: "num" }, `ratio #${j.id}/#${baseline}`)))),
+    el("tbody", {}, chans.map((c) => el("tr", {}, el("td", {}, c),
+      data.jobs.map((j) => el("td", { class: "num" }, fmt(value(c, j.id, metric)))),
+      others.map((j) => el("td", { class: "num" }, fmt(ratio(c, j.id))))))));
+  $("#ratio-table").innerHTML = "";
+  $("#ratio-table").appendChild(tbl);
+}
+
+async function drawSimTest() {
+  const st = data.simtest.length ? data.simtest : data.rows.filter((r) => r.test_pseudo_damage != null || r.sim_vs_test != null);
+  if (!st.length) return;
+  $("#simtest").hidden = false;
+  const lab = (r) => `${r.sim ?? r.channel} vs ${r.test ?? "test"}${r.job_id ? ` (#${r.job_id})` : ""}`;
+  const keys = Array.from(new Set(st.flatMap((r) => Object.keys(r).filter((k) => typeof r[k] === "number" && k !== "job_id"))));
+  const rk = keys.filter((k) => /ratio/.test(k));
+  await Plotly.react("plot-simtest", rk.map((k, i) => ({ type: "bar", name: k.replace(/_/g, " "), x: st.map(lab), y: st.map((r) => r[k]), marker: { color: COLORS[i % COLORS.length] } })),
+    baseLayout({ barmode: "group", height: 340, hovermode: "closest", yaxis: { type: "log", title: { text: "simulation / test [-]" } } }), PLOT_CONFIG);
+  registerPlot("plot-simtest", $("#plot-simtest"));
+  $("#simtest-table").innerHTML = "";
+  $("#simtest-table").appendChild(el("table", { class: "grid numbers" },
+    el("thead", {}, el("tr", {}, el("th", {}, "Pair"), keys.map((k) => el("th", { class: "num" }, k.replace(/_/g, " "))))),
+    el("tbody", {}, st.map((r) => el("tr", {}, el("td", {}, lab(r)), keys.map((k) => el("td", { class: "num" }, fmt(r[k]))))))));
+}
+
+async function load(ids) {
+  status($("#compare-status"), `Loading the comparison of jobs ${ids}…`);
+  try {
+    data = normalizeCompare(await api(`/api/compare?job_ids=${encodeURIComponent(ids)}`));
+  } catch (e) {
+    status($("#compare-status"), `Could not compare jobs ${ids}: ${e.message}`, "error");
+    reg.ready = true;
+    return;
+  }
+  const sel = $("#baseline");
+  sel.innerHTML = "";
+  data.jobs.forEach((j, i) => sel.appendChild(el("option", { value: j.id }, jobLabel(j, i))));
+  const legend = $("#jobs-legend");
+  legend.innerHTML = "";
+  legend.appendChild(el("thead", {}, el("tr", {}, ["Job", "Event", "Powertrain design", "Status"].map((h) => el("th", {}, h)))));
+  legend.appendChild(el("tbody", {}, data.jobs.map((j) => el("tr", {},
+    el("td", {}, el("a", { href: `/jobs/${j.id}` }, `#${j.id}`)), el("td", {}, j.event || ""), el("td", {}, j.powertrain || ""),
+    el("td", {}, j.status || "")))));
+  const s = data.settings;
+  $("#settings").textContent = s ? `Fatigue settings: ${Object.entries(s).map(([k, v]) => `${k} = ${v}`).join(", ")}` : "";
+  if (!data.rows.length) {
+    status($("#compare-status"), "These jobs have no mount force channels to compare (drive-file-only jobs?).", "error");
+    reg.ready = true;
+    return;
+  }
+  status($("#compare-status"), "");
+  await draw();
+  await drawSimTest();
+  reg.ready = true;
+  reg.readyAt = performance.now();
+}
+
+function start() {
+  initTokenWidget();
+  const ids = new URLSearchParams(window.location.search).get("job_ids") || "";
+  $("#job-ids").value = ids;
+  $("#load-btn").addEventListener("click", () => {
+    const v = $("#job-ids").value.replace(/\s+/g, "");
+    window.history.replaceState(null, "", `/compare?job_ids=${v}`);
+    load(v);
+  });
+  $("#baseline").addEventListener("change", draw);
+  $("#metric").addEventListener("change", draw);
+  if (ids) load(ids);
+  else { status($("#compare-status"), "Give the ids of finished jobs, e.g. 1,2 (tick them on the start page)."); reg.ready = true; }
+}
+
+start();

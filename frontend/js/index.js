@@ -1,0 +1,586 @@
+// The start page: events (upload, list, quick look), setups (forms, TOML, new versions),
+// the batch runner and the live job list.
+
+import { api, asList, uploadForm } from "./api.js";
+import { $, $all, el, fmt, fmtBytes, fmtDuration, initTokenWidget, parseTime, parseToml,
+  plotRegistry, status, toToml } from "./util.js";
+import { plotError, timePlot } from "./plots.js";
+
+const SETUP_KINDS = {
+  vehicles: { url: "/api/vehicles", label: "vehicle" },
+  powertrains: { url: "/api/powertrains", label: "powertrain" },
+  params: { url: "/api/drivefile-params", label: "processing parameters" },
+};
+
+const state = {
+  events: [], setups: { vehicles: [], powertrains: [], params: [] },
+  kind: "vehicles", current: null, lastEdited: "form", files: [],
+  jobs: new Map(), selected: [], pollTimer: null,
+};
+const reg = plotRegistry();
+reg.progress = {};   // job id -> distinct progress fractions seen (read by the browser test)
+
+// ---------------------------------------------------------------- normalisation of API rows
+
+export function eventInfo(ev) {
+  const channels = asList(ev.channels).map((c) => (typeof c === "string" ? { id: c, name: c } : c));
+  const rate = ev.rate_hz ?? ev.rate ?? ev.fs ?? channels[0]?.rate ?? channels[0]?.rate_hz ?? null;
+  let duration = ev.duration ?? ev.duration_s ?? null;
+  if (duration == null && channels[0]?.samples && rate) duration = channels[0].samples / rate;
+  return { id: ev.id, name: ev.name || `event ${ev.id}`, channels, rate, duration,
+    created: ev.created_at ?? ev.created ?? null, raw: ev };
+}
+
+function chId(c) { return String(c.name ?? c.id); }
+
+function setupConfig(item) {
+  if (!item) return {};
+  for (const k of ["config", "content", "data", "spec", "body", "values"]) {
+    if (item[k] && typeof item[k] === "object" && !Array.isArray(item[k])) return item[k];
+  }
+  if (typeof item.toml === "string") { try { return parseToml(item.toml); } catch (e) { /* below */ } }
+  const { id, created_at, used, version, parent_id, kind, toml, sha256, hash, ...rest } = item;
+  return rest;
+}
+
+function setupName(item) {
+  const cfg = setupConfig(item);
+  return item.name || cfg.name || `${item.id}`;
+}
+
+// ---------------------------------------------------------------- events
+
+async function loadEvents() {
+  status($("#events-status"), "Loading events…");
+  try {
+    state.events = asList(await api("/api/events"), "events").map(eventInfo);
+    status($("#events-status"), state.events.length ? "" : "No events yet: drop DAC or RPC III files above.");
+  } catch (e) {
+    status($("#events-status"), `Could not load the events: ${e.message}`, "error");
+  }
+  renderEvents();
+  renderRunLists();
+}
+
+function renderEvents() {
+  const tbody = $("#events-table tbody");
+  tbody.innerHTML = "";
+  for (const ev of state.events) {
+    const details = el("tr", { class: "details", hidden: true },
+      el("td", { colspan: 7 }, channelTable(ev)));
+    const toggle = el("button", { type: "button", class: "link", "aria-label": "show channels",
+      onclick: () => { details.hidden = !details.hidden; toggle.textContent = details.hidden ? "▸" : "▾"; } }, "▸");
+    tbody.appendChild(el("tr", { dataset: { eventId: ev.id } },
+      el("td", {}, toggle),
+      el("td", {}, el("strong", {}, ev.name)),
+      el("td", {}, `${ev.channels.length}: ${ev.channels.slice(0, 9).map((c) => `${chId(c)} [${c.units ?? ""}]`).join(", ")}${ev.channels.length > 9 ? " …" : ""}`),
+      el("td", { class: "num" }, fmt(ev.rate)),
+      el("td", { class: "num" }, fmt(ev.duration)),
+      el("td", { class: "small" }, ev.created ? new Date(parseTime(ev.created)).toLocaleString() : ""),
+      el("td", {}, el("button", { type: "button", class: "link danger", onclick: () => deleteEvent(ev) }, "delete"))));
+    tbody.appendChild(details);
+  }
+  // quick look selectors
+  const sel = $("#ql-event");
+  const keep = sel.value;
+  sel.innerHTML = "";
+  for (const ev of state.events) sel.appendChild(el("option", { value: ev.id }, ev.name));
+  if (keep && state.events.some((e) => String(e.id) === keep)) sel.value = keep;
+  fillQuickChannels();
+}
+
+function channelTable(ev) {
+  return el("table", { class: "grid inner" },
+    el("thead", {}, el("tr", {}, ["Channel", "Title", "Units", "Samples", "Rate [Hz]", "File"].map((h) => el("th", {}, h)))),
+    el("tbody", {}, ev.channels.map((c) => el("tr", {},
+      el("td", {}, el("button", { type: "button", class: "link", onclick: () => quickLook(ev.id, chId(c)) }, chId(c))),
+      el("td", {}, c.title ?? c.name ?? ""),
+      el("td", {}, c.units ?? ""),
+      el("td", { class: "num" }, c.samples ?? c.n ?? ""),
+      el("td", { class: "num" }, fmt(c.rate ?? c.rate_hz ?? ev.rate)),
+      el("td", { class: "small" }, c.source ?? c.file ?? "")))));
+}
+
+function fillQuickChannels() {
+  const ev = state.events.find((e) => String(e.id) === $("#ql-event").value);
+  const sel = $("#ql-channel");
+  sel.innerHTML = "";
+  if (!ev) return;
+  for (const c of ev.channels) sel.appendChild(el("option", { value: chId(c) }, `${chId(c)} [${c.units ?? ""}]`));
+}
+
+async function quickLook(eventId, channel) {
+  $("#ql-event").value = String(eventId);
+  fillQuickChannels();
+  $("#ql-channel").value = channel;
+  const div = $("#ql-plot");
+  div.innerHTML = "";
+  div.appendChild(el("p", { class: "loading" }, `Loading channel ${channel}…`));
+  const ev = state.events.find((e) => String(e.id) === String(eventId));
+  const c = ev?.channels.find((x) => chId(x) === channel);
+  try {
+    if (div.data) window.Plotly.purge(div);
+    await timePlot(div, [{ url: `/api/events/${eventId}/channels/${encodeURIComponent(channel)}`,
+      label: channel, color: "#1f5fa8", units: c?.units }],
+    { title: `${ev?.name ?? ""} · channel ${channel}`, ytitle: c?.units ? `[${c.units}]` : "", height: 260, id: "ql-plot" });
+  } catch (e) {
+    plotError(div, `Could not load channel ${channel}: ${e.message}`);
+  }
+}
+
+async function deleteEvent(ev) {
+  if (!window.confirm(`Delete event ${ev.name}? Jobs already run keep their results.`)) return;
+  try {
+    await api(`/api/events/${ev.id}`, { method: "DELETE" });
+    await loadEvents();
+  } catch (e) { status($("#events-status"), `Could not delete ${ev.name}: ${e.message}`, "error"); }
+}
+
+function isRpc(name) { return /\.(rsp|drv|tim|rpc)$/i.test(name); }
+
+function setFiles(files) {
+  const list = Array.from(files || []);
+  state.files = list;
+  const st = $("#upload-status");
+  const rpc = list.filter((f) => isRpc(f.name));
+  let problem = "";
+  if (rpc.length && list.length > 1) problem = "An RPC III file holds a whole event: upload one RPC III file alone, or many DAC files.";
+  $("#upload-files").textContent = list.length
+    ? `${list.length} file${list.length > 1 ? "s" : ""}, ${fmtBytes(list.reduce((s, f) => s + f.size, 0))}: ${list.slice(0, 12).map((f) => f.name).join(", ")}${list.length > 12 ? " …" : ""}`
+    : "";
+  status(st, problem, problem ? "error" : "info");
+  $("#upload-btn").disabled = !list.length || !!problem;
+  if (list.length && !problem && !$("#event-name").value) {
+    // lap_cpg010_10.dac -> lap_cpg010 (the event name is the file name without the channel id)
+    const stem = list[0].name.replace(/\.[^.]+$/, "");
+    $("#event-name").placeholder = rpc.length ? stem : stem.replace(/_[^_]+$/, "");
+  }
+}
+
+async function upload() {
+  if (!state.files.length) return;
+  const fd = new FormData();
+  for (const f of state.files) fd.append("files", f, f.name);
+  const name = $("#event-name").value.trim();
+  if (name) fd.append("name", name);
+  const prog = $("#upload-progress");
+  prog.hidden = false;
+  setBar(prog, 0, "uploading…");
+  reg.uploadProgress = [];
+  $("#upload-btn").disabled = true;
+  status($("#upload-status"), `Uploading ${state.files.length} file(s)…`);
+  try {
+    const ev = eventInfo(await uploadForm("/api/events", fd, (f, loaded, total) => {
+      reg.uploadProgress.push(f);
+      setBar(prog, f, f < 1 ? `${fmtBytes(loaded)} of ${fmtBytes(total)}` : "parsing on the server…");
+    }));
+    setBar(prog, 1, "done");
+    status($("#upload-status"), `Event ${ev.name}: ${ev.channels.length} channels, ${fmt(ev.rate)} Hz, ${fmt(ev.duration)} s.`, "ok");
+    state.files = [];
+    $("#file-input").value = "";
+    $("#event-name").value = "";
+    $("#upload-files").textContent = "";
+    await loadEvents();
+    const box = $(`#run-events input[value="${ev.id}"]`);
+    if (box) box.checked = true;
+    updateRunCount();
+    if (ev.channels.length) quickLook(ev.id, chId(ev.channels[0]));
+  } catch (e) {
+    setBar(prog, 0, "failed");
+    status($("#upload-status"), `Upload refused: ${e.message}`, "error");
+    $("#upload-btn").disabled = false;
+  }
+}
+
+function setBar(node, fraction, label) {
+  const pct = Math.max(0, Math.min(100, 100 * (fraction || 0)));
+  $(".bar", node).style.width = `${pct.toFixed(1)}%`;
+  node.dataset.value = pct.toFixed(1);
+  $(".label", node).textContent = `${pct.toFixed(0)} %${label ? " · " + label : ""}`;
+}
+
+function initDropzone() {
+  const dz = $("#dropzone");
+  const input = $("#file-input");
+  input.addEventListener("change", () => setFiles(input.files));
+  ["dragenter", "dragover"].forEach((t) => dz.addEventListener(t, (e) => { e.preventDefault(); dz.classList.add("over"); }));
+  ["dragleave", "drop"].forEach((t) => dz.addEventListener(t, (e) => { e.preventDefault(); dz.classList.remove("over"); }));
+  dz.addEventListener("drop", (e) => setFiles(e.dataTransfer.files));
+  $("#upload-btn").addEventListener("click", upload);
+  $("#ql-event").addEventListener("change", () => { fillQuickChannels(); const c = $("#ql-channel").value; if (c) quickLook($("#ql-event").value, c); });
+  $("#ql-channel").addEventListener("change", () => quickLook($("#ql-event").value, $("#ql-channel").value));
+}
+
+// ---------------------------------------------------------------- setups
+
+async function loadSetups(kind) {
+  try {
+    state.setups[kind] = asList(await api(SETUP_KINDS[kind].url), kind);
+  } catch (e) {
+    state.setups[kind] = [];
+    if (kind === state.kind) status($("#setup-status"), `Could not load ${SETUP_KINDS[kind].label}s: ${e.message}`, "error");
+  }
+}
+
+async function loadAllSetups() {
+  await Promise.all(Object.keys(SETUP_KINDS).map(loadSetups));
+  renderSetupSelect();
+  renderRunLists();
+}
+
+function renderSetupSelect(selectId) {
+  const sel = $("#setup-select");
+  const items = state.setups[state.kind];
+  sel.innerHTML = "";
+  if (!items.length) sel.appendChild(el("option", { value: "" }, `no ${SETUP_KINDS[state.kind].label} yet: load a TOML file`));
+  for (const it of items) sel.appendChild(el("option", { value: it.id }, `#${it.id} ${setupName(it)}`));
+  if (selectId != null) sel.value = String(selectId);
+  else if (items.length) sel.value = String(items[items.length - 1].id);
+  showSetup(sel.value);
+}
+
+async function showSetup(id) {
+  const form = $("#setup-form");
+  $("#variant-tools").hidden = state.kind !== "powertrains";
+  status($("#setup-status"), "");
+  if (!id) { state.current = null; buildForm({}); $("#setup-toml").value = ""; $("#setup-meta").textContent = ""; return; }
+  form.innerHTML = "";
+  form.appendChild(el("p", { class: "loading" }, "Loading the setup…"));
+  let item = state.setups[state.kind].find((s) => String(s.id) === String(id));
+  try { item = await api(`${SETUP_KINDS[state.kind].url}/${id}`); } catch (e) { /* list row is enough */ }
+  state.current = item;
+  const cfg = setupConfig(item);
+  buildForm(cfg);
+  $("#setup-toml").value = typeof item.toml === "string" ? item.toml : toToml(cfg);
+  state.lastEdited = "form";
+  $("#setup-name").value = `${setupName(item)} (variant)`;
+  const meta = [];
+  if (item.created_at) meta.push(`created ${new Date(parseTime(item.created_at)).toLocaleString()}`);
+  if (item.parent_id) meta.push(`new version of #${item.parent_id}`);
+  if (item.used || item.locked) meta.push("used by jobs (immutable)");
+  $("#setup-meta").textContent = meta.join(" · ");
+  renderVariantMounts(cfg);
+}
+
+/** A form for any nested setup object: tables as fieldsets, 3-vectors as three number fields. */
+function buildForm(obj) {
+  const form = $("#setup-form");
+  form.innerHTML = "";
+  const walk = (o, path, parent) => {
+    for (const [k, v] of Object.entries(o)) {
+      const p = [...path, k];
+      const key = p.join(".");
+      if (v && typeof v === "object" && !Array.isArray(v)) {
+        const fs = el("fieldset", {}, el("legend", {}, k));
+        walk(v, p, fs);
+        parent.appendChild(fs);
+      } else if (Array.isArray(v)) {
+        const row = el("div", { class: "field" }, el("span", { class: "key" }, k));
+        v.forEach((x, i) => row.appendChild(input(x, `${key}[${i}]`, `${k} ${i + 1}`)));
+        parent.appendChild(row);
+      } else {
+        parent.appendChild(el("label", { class: "field" }, el("span", { class: "key" }, k), input(v, key, k)));
+      }
+    }
+  };
+  const input = (v, key, label) => {
+    if (typeof v === "boolean") return el("input", { type: "checkbox", dataset: { key, type: "bool" }, checked: v, "aria-label": label });
+    if (typeof v === "number") return el("input", { type: "number", step: "any", value: String(v), dataset: { key, type: "num" }, "aria-label": label });
+    return el("input", { type: "text", value: v == null ? "" : String(v), dataset: { key, type: "str" }, "aria-label": label });
+  };
+  if (!Object.keys(obj).length) form.appendChild(el("p", { class: "small" }, "Nothing here yet."));
+  walk(obj, [], form);
+}
+
+function readForm() {
+  const out = {};
+  for (const inp of $all("#setup-form input[data-key]")) {
+    const key = inp.dataset.key;
+    const t = inp.dataset.type;
+    const v = t === "bool" ? inp.checked : (t === "num" ? (inp.value === "" ? null : Number(inp.value)) : inp.value);
+    const parts = key.split(".");
+    let o = out;
+    for (const part of parts.slice(0, -1)) { o[part] = o[part] || {}; o = o[part]; }
+    const last = parts[parts.length - 1];
+    const m = /^(.*)\[(\d+)\]$/.exec(last);
+    if (m) { o[m[1]] = o[m[1]] || []; o[m[1]][Number(m[2])] = v; } else o[last] = v;
+  }
+  return out;
+}
+
+function renderVariantMounts(cfg) {
+  const box = $("#variant-mounts");
+  box.innerHTML = "";
+  for (const m of Object.keys(cfg.mounts || {})) {
+    box.appendChild(el("label", { class: "chip" }, el("input", { type: "checkbox", value: m, checked: true }), ` ${m}`));
+  }
+}
+
+function applyVariant() {
+  const factor = Number($("#variant-factor").value);
+  if (!Number.isFinite(factor) || factor < 0) { status($("#setup-status"), `The factor must be a non-negative number, got ${$("#variant-factor").value}`, "error"); return; }
+  const mounts = $all("#variant-mounts input:checked").map((i) => i.value);
+  const axes = $("#variant-axes").value;
+  const cfg = readForm();
+  for (const m of mounts) {
+    const k = cfg.mounts?.[m]?.stiffness_n_per_mm;
+    if (!Array.isArray(k)) continue;
+    cfg.mounts[m].stiffness_n_per_mm = k.map((x, i) => (axes.includes("xyz"[i]) ? Number((x * factor).toPrecision(12)) : x));
+  }
+  const pct = Math.round((factor - 1) * 100);
+  const base = setupName(state.current || {}) || "powertrain";
+  const label = `${base}, mounts ${mounts.join("")} ${axes === "xyz" ? "" : axes + " "}${pct >= 0 ? "+" : ""}${pct} % stiffness`;
+  cfg.name = label;
+  buildForm(cfg);
+  $("#setup-toml").value = toToml(cfg);
+  $("#setup-name").value = label;
+  state.lastEdited = "form";
+  status($("#setup-status"), `Stiffness of mounts ${mounts.join(", ")} (${axes}) × ${factor}: check and save as a new version.`, "info");
+}
+
+async function saveSetup() {
+  const kind = state.kind;
+  const name = $("#setup-name").value.trim();
+  let opts;
+  if (state.lastEdited === "toml") {
+    let text = $("#setup-toml").value;
+    if (name) {
+      text = /^name\s*=.*$/m.test(text) ? text.replace(/^name\s*=.*$/m, `name = ${JSON.stringify(name)}`)
+        : `name = ${JSON.stringify(name)}\n${text}`;
+    }
+    opts = { method: "POST", body: text, headers: { "Content-Type": "application/toml" } };
+  } else {
+    const cfg = readForm();
+    if (name) cfg.name = name;
+    opts = { method: "POST", json: cfg };
+  }
+  status($("#setup-status"), "Saving…");
+  try {
+    const created = await api(SETUP_KINDS[kind].url, opts);
+    await loadSetups(kind);
+    renderSetupSelect(created.id);
+    renderRunLists();
+    if (kind === "powertrains") {
+      const box = $(`#run-powertrains input[value="${created.id}"]`);
+      if (box) box.checked = true;
+      updateRunCount();
+    }
+    status($("#setup-status"), `Saved as ${SETUP_KINDS[kind].label} #${created.id}.`, "ok");
+  } catch (e) {
+    status($("#setup-status"), `Not saved: ${e.message}`, "error");
+  }
+}
+
+function initSetups() {
+  for (const tab of $all("#setups [role=tab]")) {
+    tab.addEventListener("click", () => {
+      $all("#setups [role=tab]").forEach((t) => t.setAttribute("aria-selected", String(t === tab)));
+      state.kind = tab.dataset.kind;
+      renderSetupSelect();
+    });
+  }
+  $("#setup-select").addEventListener("change", (e) => showSetup(e.target.value));
+  $("#setup-form").addEventListener("input", () => {
+    $("#setup-toml").value = toToml(readForm());
+    state.lastEdited = "form";
+  });
+  $("#setup-form").addEventListener("submit", (e) => e.preventDefault());
+  $("#setup-toml").addEventListener("input", () => {
+    state.lastEdited = "toml";
+    try { buildForm(parseToml($("#setup-toml").value)); status($("#setup-status"), ""); } catch (e) { status($("#setup-status"), e.message, "error"); }
+  });
+  $("#setup-file").addEventListener("change", async (e) => {
+    const f = e.target.files[0];
+    if (!f) return;
+    const text = await f.text();
+    $("#setup-toml").value = text;
+    state.lastEdited = "toml";
+    try {
+      const cfg = parseToml(text);
+      buildForm(cfg);
+      renderVariantMounts(cfg);
+      $("#setup-name").value = cfg.name || f.name.replace(/\.toml$/i, "");
+      status($("#setup-status"), `${f.name} loaded: save it to store it.`);
+    } catch (err) { status($("#setup-status"), `${f.name}: ${err.message}`, "error"); }
+    e.target.value = "";
+  });
+  $("#variant-apply").addEventListener("click", applyVariant);
+  $("#setup-save").addEventListener("click", saveSetup);
+}
+
+// ---------------------------------------------------------------- run
+
+function renderRunLists() {
+  const keepChecked = (sel) => new Set($all(`${sel} input:checked`).map((i) => i.value));
+  const evKeep = keepChecked("#run-events");
+  const ptKeep = keepChecked("#run-powertrains");
+  const evBox = $("#run-events");
+  evBox.innerHTML = "";
+  if (!state.events.length) evBox.appendChild(el("p", { class: "small" }, "Upload an event first."));
+  for (const ev of state.events) {
+    evBox.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: ev.id, checked: evKeep.has(String(ev.id)) }),
+      ` ${ev.name} `, el("span", { class: "small" }, `(${ev.channels.length} ch, ${fmt(ev.duration)} s)`)));
+  }
+  const ptBox = $("#run-powertrains");
+  ptBox.innerHTML = "";
+  if (!state.setups.powertrains.length) ptBox.appendChild(el("p", { class: "small" }, "Add a powertrain under Setups."));
+  for (const pt of state.setups.powertrains) {
+    ptBox.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: pt.id, checked: ptKeep.has(String(pt.id)) }),
+      ` #${pt.id} ${setupName(pt)}`));
+  }
+  const fill = (sel, items, emptyLabel) => {
+    const s = $(sel);
+    const keep = s.value;
+    s.innerHTML = "";
+    if (emptyLabel) s.appendChild(el("option", { value: "" }, emptyLabel));
+    for (const it of items) s.appendChild(el("option", { value: it.id }, `#${it.id} ${setupName(it)}`));
+    if (keep && items.some((i) => String(i.id) === keep)) s.value = keep;
+    else if (!emptyLabel && items.length) s.value = String(items[items.length - 1].id);
+  };
+  fill("#run-vehicle", state.setups.vehicles, state.setups.vehicles.length ? null : "no vehicle yet");
+  fill("#run-params", state.setups.params, "default preset");
+  updateRunCount();
+}
+
+function updateRunCount() {
+  const ne = $all("#run-events input:checked").length;
+  const np = $all("#run-powertrains input:checked").length;
+  const kind = $("#run-kind").value;
+  const n = kind === "drivefile" ? ne : ne * np;
+  $("#run-count").textContent = `${n} job${n === 1 ? "" : "s"} (${ne} event${ne === 1 ? "" : "s"}${kind === "drivefile" ? "" : ` × ${np} design${np === 1 ? "" : "s"}`})`;
+  $("#run-btn").disabled = n === 0 || !$("#run-vehicle").value;
+}
+
+async function queueBatch() {
+  const body = {
+    kind: $("#run-kind").value,
+    event_ids: $all("#run-events input:checked").map((i) => Number(i.value)),
+    vehicle_id: Number($("#run-vehicle").value),
+    powertrain_ids: $all("#run-powertrains input:checked").map((i) => Number(i.value)),
+    options: {},
+  };
+  if ($("#run-params").value) body.params_id = Number($("#run-params").value);
+  status($("#run-status"), "Queuing…");
+  $("#run-btn").disabled = true;
+  try {
+    const res = await api("/api/jobs", { method: "POST", json: body });
+    const jobs = asList(res.jobs ?? res, "jobs");
+    for (const j of jobs) state.jobs.set(String(j.id), j);
+    status($("#run-status"), `Batch ${res.batch_id ?? ""} queued: ${jobs.length} job${jobs.length === 1 ? "" : "s"}.`, "ok");
+    renderJobs();
+    schedulePoll(200);
+  } catch (e) {
+    status($("#run-status"), `Not queued: ${e.message}`, "error");
+  } finally { updateRunCount(); }
+}
+
+function initRun() {
+  $("#run").addEventListener("change", updateRunCount);
+  $("#run-btn").addEventListener("click", queueBatch);
+}
+
+// ---------------------------------------------------------------- jobs
+
+const ACTIVE = new Set(["queued", "running", "pending", "started", "retry"]);
+
+function jobProgress(j) {
+  let p = j.progress;
+  let msg = j.progress_message ?? j.message ?? "";
+  if (p && typeof p === "object") { msg = p.message ?? msg; p = p.fraction ?? p.value ?? 0; }
+  p = Number(p) || 0;
+  if (p > 1.0001) p /= 100;
+  if (j.status === "succeeded") p = 1;
+  return { p, msg };
+}
+
+function elapsed(j) {
+  const start = parseTime(j.started_at ?? j.started);
+  if (!start) return null;
+  const end = parseTime(j.finished_at ?? j.finished ?? j.ended_at) ?? Date.now();
+  return Math.max(0, (end - start) / 1000);
+}
+
+function name(list, id) {
+  const it = list.find((x) => String(x.id) === String(id));
+  return it ? (it.name || setupName(it)) : (id == null ? "–" : `#${id}`);
+}
+
+function renderJobs() {
+  const tbody = $("#jobs-table tbody");
+  tbody.innerHTML = "";
+  const jobs = Array.from(state.jobs.values()).sort((a, b) => Number(b.id) - Number(a.id));
+  for (const j of jobs) {
+    const { p, msg } = jobProgress(j);
+    const id = String(j.id);
+    const seen = (reg.progress[id] = reg.progress[id] || []);
+    if (!seen.length || seen[seen.length - 1] !== p) seen.push(p);
+    const done = j.status === "succeeded";
+    const box = el("input", { type: "checkbox", value: id, disabled: !done, checked: state.selected.includes(id),
+      "aria-label": `compare job ${id}`,
+      onchange: (e) => {
+        if (e.target.checked) state.selected.push(id); else state.selected = state.selected.filter((x) => x !== id);
+        $("#compare-btn").disabled = state.selected.length < 1;
+      } });
+    const evId = j.event_id ?? j.inputs?.event_id;
+    const ptId = j.powertrain_id ?? j.inputs?.powertrain_id;
+    const bar = el("div", { class: `progress ${j.status}`, dataset: { value: (100 * p).toFixed(1), job: id } },
+      el("div", { class: "bar", style: `width:${(100 * p).toFixed(1)}%` }),
+      el("span", { class: "label" }, `${(100 * p).toFixed(0)} %${msg ? " · " + msg : ""}`));
+    tbody.appendChild(el("tr", { dataset: { jobId: id, status: j.status } },
+      el("td", {}, box),
+      el("td", {}, done ? el("a", { href: `/jobs/${id}` }, `#${id}`) : el("a", { href: `/jobs/${id}` }, `#${id}`)),
+      el("td", {}, name(state.events, evId)),
+      el("td", {}, ptId == null ? "–" : name(state.setups.powertrains, ptId)),
+      el("td", {}, j.kind ?? ""),
+      el("td", {}, el("span", { class: `badge ${j.status}` }, j.status)),
+      el("td", {}, bar),
+      el("td", { class: "num" }, fmtDuration(elapsed(j)))));
+    if (j.status === "failed" || j.error) {
+      tbody.appendChild(el("tr", { class: "job-error" }, el("td", {}),
+        el("td", { colspan: 7 }, `Job #${id} failed: ${j.error || j.error_text || msg || "no message"}`)));
+    }
+  }
+  $("#jobs-status").hidden = !!jobs.length;
+  status($("#jobs-status"), jobs.length ? "" : "No jobs yet.");
+}
+
+async function pollJobs() {
+  state.pollTimer = null;
+  try {
+    const list = asList(await api("/api/jobs"), "jobs");
+    for (const j of list) state.jobs.set(String(j.id), j);
+  } catch (e) {
+    status($("#jobs-status"), `Could not read the jobs: ${e.message}`, "error");
+  }
+  renderJobs();
+  const active = Array.from(state.jobs.values()).some((j) => ACTIVE.has(j.status));
+  schedulePoll(active ? 500 : 5000);
+}
+
+function schedulePoll(ms) {
+  if (state.pollTimer) clearTimeout(state.pollTimer);
+  state.pollTimer = setTimeout(pollJobs, ms);
+}
+
+function initJobs() {
+  $("#compare-btn").addEventListener("click", () => {
+    if (state.selected.length) window.location.href = `/compare?job_ids=${state.selected.join(",")}`;
+  });
+}
+
+// ---------------------------------------------------------------- start
+
+async function start() {
+  initTokenWidget();
+  initDropzone();
+  initSetups();
+  initRun();
+  initJobs();
+  window.addEventListener("vmast-token", () => { loadEvents(); loadAllSetups(); pollJobs(); });
+  status($("#global-status"), "Loading events, setups and jobs…");
+  await Promise.all([loadEvents(), loadAllSetups(), pollJobs()]);
+  status($("#global-status"), "");
+  reg.ready = true;
+}
+
+start();

@@ -1,0 +1,474 @@
+// Results of one job (/jobs/{id}): every figure is a section of one printable page.
+
+import { api, asList, download } from "./api.js";
+import { $, el, fmt, fmtDuration, initTokenWidget, parseTime, plotRegistry, status } from "./util.js";
+import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotError, pointsFor,
+  registerPlot, seriesStats, timePlot } from "./plots.js";
+import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
+
+/* global Plotly */
+
+const G = 9806.65;                       // mm/s² per g
+const AXES = ["x", "y", "z"];
+const reg = plotRegistry();
+const jobId = decodeURIComponent(window.location.pathname.split("/").filter(Boolean).pop() || "");
+const chUrl = (group, ch) => `/api/jobs/${jobId}/channels/${group}/${encodeURIComponent(ch)}`;
+
+let result = null;
+let job = null;
+
+// ---------------------------------------------------------------- result accessors
+
+/** Channel names of a stored group, from the result's group list, else the expected names. */
+function groupChannels(group, fallback = []) {
+  const g = result?.groups?.[group] ?? result?.arrays?.[group] ?? result?.channels?.[group];
+  let list = null;
+  if (Array.isArray(g)) list = g;
+  else if (g && Array.isArray(g.channels)) list = g.channels;
+  if (!list && Array.isArray(result?.results)) {
+    const row = result.results.find((r) => r.group === group);
+    if (row?.meta?.channels) list = row.meta.channels;
+  }
+  if (!list) return fallback.map((name) => ({ name, units: "" }));
+  return list.map((c) => (typeof c === "string" ? { name: c, units: "" } : { name: c.name ?? c.id, units: c.units ?? "" }));
+}
+
+function hasGroup(group) {
+  if (result?.groups) return group in result.groups;
+  if (Array.isArray(result?.results)) return result.results.some((r) => r.group === group);
+  return true;
+}
+
+const summary = () => result?.summary ?? result ?? {};
+const report = () => summary().drivefile ?? result?.drivefile ?? {};
+const fatigue = () => summary().fatigue ?? result?.fatigue ?? {};
+const fatigueRows = () => asList(fatigue().table ?? fatigue(), "table");
+const modesOf = () => summary().modes ?? result?.modes ?? null;
+
+// ---------------------------------------------------------------- page scaffolding
+
+function section(id, title, intro) {
+  const s = el("section", { id, class: "card figure" },
+    el("h2", {}, title), intro ? el("p", { class: "small" }, intro) : null);
+  $("#sections").appendChild(s);
+  return s;
+}
+
+function numbersTable(rows, cols) {
+  return el("table", { class: "grid numbers" },
+    el("thead", {}, el("tr", {}, cols.map((c) => el("th", { class: c.num ? "num" : "" }, c.label)))),
+    el("tbody", {}, rows.map((r) => el("tr", {}, cols.map((c) => el("td", { class: c.num ? "num" : "" },
+      c.num ? fmt(r[c.key]) : String(r[c.key] ?? "")))))));
+}
+
+/** Max/min of what was plotted (envelopes keep the extremes exact); RMS from the server or full data. */
+function statsRows(plot, { scale = 1, units } = {}) {
+  const frows = new Map(fatigueRows().map((r) => [r.channel, r]));
+  return plot.series.map(({ spec, series }) => {
+    const f = frows.get(spec.channel);
+    const s = series.stats || {};
+    let mx = -Infinity, mn = Infinity;
+    for (const v of series.y) { if (v > mx) mx = v; if (v < mn) mn = v; }
+    const rms = s.rms != null ? s.rms * scale : (f?.rms ?? (series.envelope ? null : seriesStats(series.y).rms));
+    return { channel: spec.label, units: units ?? spec.units ?? series.units, max: s.max != null ? s.max * scale : mx,
+      min: s.min != null ? s.min * scale : mn, rms, pd: f?.pseudo_damage };
+  });
+}
+
+const STAT_COLS = [{ key: "channel", label: "Channel" }, { key: "units", label: "Units" },
+  { key: "max", label: "Max", num: true }, { key: "min", label: "Min", num: true }, { key: "rms", label: "RMS", num: true }];
+
+async function figure(sec, id, label, specs, opts = {}) {
+  const wrap = el("div", { class: "fig-row" });
+  sec.appendChild(wrap);
+  const div = plotBox(wrap, id, label);
+  const side = el("div", { class: "fig-numbers" });
+  wrap.appendChild(side);
+  try {
+    const p = await timePlot(div, specs, opts);
+    const rows = statsRows(p, opts.statsOpts);
+    if (!rows.some((r) => r.rms != null)) rows.forEach((r) => { r.rms = r.rms ?? null; });
+    side.appendChild(numbersTable(rows, opts.withDamage ? [...STAT_COLS, { key: "pd", label: "Pseudo-damage", num: true }] : STAT_COLS));
+    if (p.failures?.length) side.appendChild(el("p", { class: "error" }, `Not available: ${p.failures.map((f) => f.spec.label).join(", ")}`));
+    return p;
+  } catch (e) {
+    plotError(div, `Could not draw ${label}: ${e.message}`);
+    return null;
+  }
+}
+
+// ---------------------------------------------------------------- sections
+
+function reportFacts() {
+  const r = report();
+  const sec = section("drivefile-report", "Drive-file report",
+    "How well the rigid-body fit reproduces the measured accelerations, and what it found.");
+  const dl = el("dl", { class: "facts" });
+  const add = (k, v) => { if (v != null && v !== "") dl.append(el("dt", {}, k), el("dd", {}, v)); };
+  const flat = (obj, prefix = "") => {
+    for (const [k, v] of Object.entries(obj || {})) {
+      if (["params", "version", "input_hashes", "warnings", "channels", "per_channel", "fit"].includes(k)) continue;
+      if (v && typeof v === "object" && !Array.isArray(v)) flat(v, `${prefix}${k}.`);
+      else if (Array.isArray(v)) { if (v.length <= 9 && v.every((x) => typeof x !== "object")) add(prefix + k, v.map((x) => fmt(x)).join(", ")); }
+      else add(prefix + k, typeof v === "number" ? fmt(v) : String(v));
+    }
+  };
+  flat(r);
+  sec.appendChild(dl);
+  const warnings = asList(r.warnings);
+  if (warnings.length) sec.appendChild(el("ul", { class: "warnings" }, warnings.map((w) => el("li", {}, typeof w === "string" ? w : JSON.stringify(w)))));
+}
+
+/** Per-panel fit numbers from the report, if it carries them. */
+function fitNumbers(ch) {
+  const r = report();
+  for (const k of ["fit", "per_channel", "channels", "correlation"]) {
+    const d = r[k];
+    if (d && typeof d === "object" && d[ch]) return d[ch];
+    if (Array.isArray(d)) { const row = d.find((x) => x.channel === ch || x.name === ch); if (row) return row; }
+  }
+  return null;
+}
+
+async function correlationGrid() {
+  if (!hasGroup("accel_measured")) return;
+  const sec = section("correlation", "Correlation: measured vs rigid-regenerated vs reproduced accelerations [g]",
+    "Rows: accelerometers A, B, C; columns: x, y, z. Numbers per panel: the fit of the reproduced to the measured signal.");
+  const div = plotBox(sec, "plot-correlation", "the 3×3 correlation plot");
+  div.classList.add("tall");
+  const specs = [];
+  const groups = [["accel_measured", "measured", COLORS[0]], ["accel_rigid", "rigid-regenerated", COLORS[1]],
+    ["accel_reproduced", "reproduced", COLORS[2]]];
+  const layout = { grid: { rows: 3, columns: 3, pattern: "independent" }, showlegend: true, annotations: [] };
+  ["A", "B", "C"].forEach((acc, r) => AXES.forEach((ax, c) => {
+    const k = r * 3 + c + 1;
+    const ch = `${acc}_${ax}`;
+    const xa = k === 1 ? "x" : `x${k}`, ya = k === 1 ? "y" : `y${k}`;
+    groups.forEach(([g, label, color], gi) => {
+      if (!hasGroup(g)) return;
+      specs.push({ url: chUrl(g, ch), label, channel: ch, color, xaxis: xa, yaxis: ya, group: g,
+        legendgroup: label, showlegend: k === 1, dash: gi === 1 ? "dot" : undefined });
+    });
+    layout[`xaxis${k === 1 ? "" : k}`] = { title: r === 2 ? { text: "time [s]" } : undefined, matches: k === 1 ? undefined : "x" };
+    layout[`yaxis${k === 1 ? "" : k}`] = { title: c === 0 ? { text: `${acc} [g]` } : undefined };
+    const fit = fitNumbers(ch);
+    const txt = fit ? Object.entries(fit).filter(([, v]) => typeof v === "number").slice(0, 3)
+      .map(([kk, v]) => `${kk} ${fmt(v, 3)}`).join(" · ") : "";
+    layout.annotations.push({ text: `<b>${ch}</b>${txt ? " " + txt : ""}`, xref: `${xa} domain`, yref: `${ya} domain`,
+      x: 0.01, y: 1.0, xanchor: "left", yanchor: "bottom", showarrow: false, font: { size: 11 } });
+  }));
+  try {
+    const p = await timePlot(div, specs, { layout: { ...layout, margin: { l: 60, r: 10, t: 30, b: 60 } }, height: 720,
+      pointsFraction: 1 / 3, id: "plot-correlation", sharedX: true });
+    // legend once per series
+    const upd = { showlegend: p.series.map((s) => !!s.spec.showlegend), legendgroup: p.series.map((s) => s.spec.legendgroup) };
+    await Plotly.restyle(div, upd);
+    registerPlot("plot-correlation", div);
+    sec.appendChild(fitTable(p));
+  } catch (e) { plotError(div, `Could not draw the correlation plot: ${e.message}`); }
+}
+
+function fitTable(p) {
+  // extremes per channel and group, and the report's fit numbers when present
+  const rows = [];
+  for (const acc of ["A", "B", "C"]) for (const ax of AXES) {
+    const ch = `${acc}_${ax}`;
+    const row = { channel: ch };
+    for (const { spec, series } of p.series.filter((s) => s.spec.channel === ch)) {
+      let m = 0; for (const v of series.y) m = Math.max(m, Math.abs(v));
+      row[`peak_${spec.group}`] = m;
+    }
+    const fit = fitNumbers(ch) || {};
+    for (const [k, v] of Object.entries(fit)) if (typeof v === "number") row[`fit_${k}`] = v;
+    rows.push(row);
+  }
+  const keys = Array.from(new Set(rows.flatMap((r) => Object.keys(r)))).filter((k) => k !== "channel");
+  const label = (k) => k.replace(/^peak_accel_/, "|peak| ").replace(/^fit_/, "").replace(/_/g, " ");
+  return numbersTable(rows, [{ key: "channel", label: "Channel" }, ...keys.map((k) => ({ key: k, label: label(k) + (k.startsWith("peak") ? " [g]" : ""), num: true }))]);
+}
+
+async function eulerSection() {
+  if (!hasGroup("euler") && !hasGroup("motion")) return [];
+  const sec = section("euler", "Euler angles: chassis and powertrain [deg]",
+    "Left: chassis (from the rigid fit of the accelerometers). Right: powertrain on its mounts. Zoom is linked.");
+  const row = el("div", { class: "side-by-side" });
+  sec.appendChild(row);
+  const a = el("div", {}), b = el("div", {});
+  row.append(a, b);
+  const names = ["roll", "pitch", "yaw"];
+  const plots = await Promise.all([
+    hasGroup("euler") ? figure(a, "plot-euler-chassis", "chassis Euler angles",
+      names.map((n, i) => ({ url: chUrl("euler", n), label: `chassis ${n}`, channel: n, color: COLORS[i], units: "deg" })),
+      { title: "chassis", ytitle: "[deg]", height: 280, pointsFraction: 0.5 }) : null,
+    hasGroup("motion") ? figure(b, "plot-euler-powertrain", "powertrain Euler angles",
+      names.map((n, i) => ({ url: chUrl("motion", n), label: `powertrain ${n}`, channel: n, color: COLORS[i], units: "deg" })),
+      { title: "powertrain", ytitle: "[deg]", height: 280, pointsFraction: 0.5 }) : null,
+  ]);
+  linkZoom(plots.filter(Boolean));
+  return plots;
+}
+
+function relativeLimit() {
+  const r = report();
+  const rel = r.relative_displacement ?? r.relative ?? {};
+  const cand = [rel.limit_mm, rel.limit, r.relative_limit_mm, r.flex_limit_mm, r.params?.relative_limit_mm,
+    r.params?.flex_limit_mm];
+  return cand.find((x) => typeof x === "number") ?? null;
+}
+
+async function flexSection() {
+  if (!hasGroup("flex") && !hasGroup("relative")) return;
+  const sec = section("flex", "Flexible displacements and relative displacement between accelerometers [mm]",
+    "What the rigid body cannot explain. The relative displacement between accelerometer pairs is drawn against its limit.");
+  const flexCh = groupChannels("flex", ["A_x", "A_y", "A_z", "B_x", "B_y", "B_z", "C_x", "C_y", "C_z"]);
+  const relCh = groupChannels("relative", ["AB", "AC", "BC"]);
+  const limit = relativeLimit();
+  const shapes = limit != null ? [limit, -limit].map((y) => ({ type: "line", xref: "paper", x0: 0, x1: 1, y0: y, y1: y,
+    line: { color: "#c0392b", dash: "dash", width: 1 } })) : [];
+  const plots = await Promise.all([
+    hasGroup("flex") ? figure(sec, "plot-flex", "flexible displacements", flexCh.map((c, i) => ({ url: chUrl("flex", c.name),
+      label: c.name, channel: c.name, color: COLORS[i % COLORS.length], units: c.units || "mm" })), { ytitle: "flexible [mm]", height: 300 }) : null,
+    hasGroup("relative") ? figure(sec, "plot-relative", "relative displacements", relCh.map((c, i) => ({ url: chUrl("relative", c.name),
+      label: c.name, channel: c.name, color: COLORS[i], units: c.units || "mm" })),
+    { ytitle: "relative [mm]", height: 280, layout: { shapes, annotations: limit != null ? [{ text: `limit ±${fmt(limit)} mm`, xref: "paper", x: 1, y: limit, xanchor: "right", yanchor: "bottom", showarrow: false, font: { color: "#c0392b", size: 11 } }] : [] } }) : null,
+  ]);
+  linkZoom(plots.filter(Boolean));
+}
+
+async function driveSection() {
+  if (!hasGroup("drive")) return;
+  const sec = section("drive", "Drive file: displacements of the shaker attachment points [mm]",
+    "Global frame, x rearward, y to the right, z up. Download it below in RPC III, MAT, CSV or DAC.");
+  const chs = groupChannels("drive", ["A_x", "A_y", "A_z", "B_x", "B_y", "B_z", "C_x", "C_y", "C_z"]);
+  await figure(sec, "plot-drive", "the drive file", chs.map((c, i) => ({ url: chUrl("drive", c.name), label: c.name,
+    channel: c.name, color: COLORS[i % COLORS.length], units: c.units || "mm" })), { ytitle: "[mm]", height: 320 });
+}
+
+async function mountAccSection() {
+  if (!hasGroup("motion")) return;
+  const all = groupChannels("motion", []);
+  let acc = all.filter((c) => /^acc_/.test(c.name));
+  if (!all.length) acc = ["A", "B", "C"].flatMap((m) => AXES.map((a) => ({ name: `acc_${m}_${a}`, units: "mm/s^2" })));
+  if (!acc.length) return;
+  const sec = section("mount-acc", "Powertrain accelerations at the mount points [g]",
+    "From the shaking simulation, converted from mm/s² to g.");
+  await figure(sec, "plot-mount-acc", "mount-point accelerations", acc.map((c, i) => ({ url: chUrl("motion", c.name),
+    label: c.name.replace(/^acc_/, ""), channel: c.name, color: COLORS[i % COLORS.length], units: "g", scale: 1 / G })),
+  { ytitle: "[g]", height: 300, statsOpts: { units: "g" } });
+}
+
+function loadChannels() {
+  const all = groupChannels("loads", []);
+  const forces = all.filter((c) => /^F_/.test(c.name));
+  const defl = all.filter((c) => /^defl_/.test(c.name));
+  if (all.length) return { forces, defl };
+  const f = fatigueRows().map((r) => ({ name: r.channel, units: r.units || "N" }));
+  return { forces: f, defl: f.map((c) => ({ name: c.name.replace(/^F_/, "defl_"), units: "mm" })) };
+}
+
+async function bushingSection() {
+  if (!hasGroup("loads")) return;
+  const { forces, defl } = loadChannels();
+  const sec = section("bushings", "Bushing deflections [mm] and loads [N]", "Zoom in one and the other follows.");
+  const plots = await Promise.all([
+    figure(sec, "plot-deflections", "bushing deflections", defl.map((c, i) => ({ url: chUrl("loads", c.name),
+      label: c.name.replace(/^defl_/, ""), channel: c.name, color: COLORS[i % COLORS.length], units: c.units || "mm" })),
+    { ytitle: "deflection [mm]", height: 300 }),
+    figure(sec, "plot-loads", "bushing loads", forces.map((c, i) => ({ url: chUrl("loads", c.name),
+      label: c.name.replace(/^F_/, ""), channel: c.name, color: COLORS[i % COLORS.length], units: c.units || "N" })),
+    { ytitle: "force [N]", height: 300, withDamage: true }),
+  ]);
+  linkZoom(plots.filter(Boolean));
+}
+
+async function rainflowSection() {
+  if (!hasGroup("loads")) return;
+  const { forces } = loadChannels();
+  if (!forces.length) return;
+  const sec = section("rainflow", "Rainflow count per load channel",
+    "Cycle ranges of the selected mount force (ASTM E1049 three-point counting, residue as half cycles).");
+  const sel = el("select", { id: "rainflow-channel", "aria-label": "load channel" }, forces.map((c) => el("option", { value: c.name }, c.name)));
+  const mode = el("select", { id: "rainflow-mode", "aria-label": "histogram or matrix" },
+    el("option", { value: "hist" }, "range histogram"), el("option", { value: "matrix" }, "range × mean matrix"));
+  sec.appendChild(el("div", { class: "row no-print" }, el("label", {}, "Channel ", sel), el("label", {}, "Show ", mode)));
+  const div = plotBox(sec, "plot-rainflow", "the rainflow count");
+  const draw = async () => {
+    const ch = sel.value;
+    div.dataset.rendered = "false";
+    try {
+      const full = await fetchFull(chUrl("loads", ch));
+      const cycles = rainflow(full.y);
+      const units = full.units || "N";
+      let traces, layout;
+      if (mode.value === "hist") {
+        const h = rangeHistogram(cycles);
+        traces = [{ type: "bar", x: h.centers, y: h.counts, width: h.width * 0.95, name: ch, marker: { color: COLORS[0] } }];
+        layout = { xaxis: { title: { text: `range [${units}]` } }, yaxis: { title: { text: "cycles" }, type: "log" } };
+      } else {
+        const m = rainflowMatrix(cycles);
+        traces = [{ type: "heatmap", x: m.means, y: m.ranges, z: m.z, colorscale: "Viridis", colorbar: { title: { text: "cycles" } } }];
+        layout = { xaxis: { title: { text: `mean [${units}]` } }, yaxis: { title: { text: `range [${units}]` } } };
+      }
+      div.querySelectorAll(".loading").forEach((n) => n.remove());
+      await Plotly.react(div, traces, baseLayout({ ...layout, height: 300, title: { text: ch, x: 0, font: { size: 13 } }, hovermode: "closest" }), PLOT_CONFIG);
+      registerPlot("plot-rainflow", div);
+    } catch (e) { plotError(div, `Could not count ${ch}: ${e.message}`); }
+  };
+  sel.addEventListener("change", draw);
+  mode.addEventListener("change", draw);
+  await draw();
+}
+
+async function fatigueSection() {
+  const rows = fatigueRows();
+  if (!rows.length) return;
+  const f = fatigue();
+  const settings = f.settings ?? rows[0]?.settings ?? {};
+  const sec = section("fatigue", "Fatigue: pseudo-damage per mount force channel",
+    `Settings: ${Object.entries(settings).map(([k, v]) => `${k} = ${v}`).join(", ") || "defaults"}.`);
+  const wrap = el("div", { class: "fig-row" });
+  sec.appendChild(wrap);
+  const div = plotBox(wrap, "plot-fatigue", "fatigue bars");
+  const side = el("div", { class: "fig-numbers" });
+  wrap.appendChild(side);
+  div.querySelectorAll(".loading").forEach((n) => n.remove());
+  await Plotly.newPlot(div, [{ type: "bar", x: rows.map((r) => r.channel), y: rows.map((r) => r.pseudo_damage),
+    marker: { color: COLORS[0] }, name: "pseudo-damage", text: rows.map((r) => fmt(r.pseudo_damage, 3)), textposition: "outside" }],
+  baseLayout({ height: 300, yaxis: { type: "log", title: { text: "pseudo-damage [-]" } }, hovermode: "closest" }), PLOT_CONFIG);
+  registerPlot("plot-fatigue", div);
+  side.appendChild(numbersTable(rows, [{ key: "channel", label: "Channel" }, { key: "units", label: "Units" },
+    { key: "cycles", label: "Cycles", num: true }, { key: "max_range", label: "Max range", num: true },
+    { key: "pseudo_damage", label: "Pseudo-damage", num: true }, { key: "rms", label: "RMS", num: true },
+    { key: "max", label: "Max", num: true }, { key: "min", label: "Min", num: true }]));
+  const corr = asList(f.correlation);
+  if (corr.length) {
+    const keys = Array.from(new Set(corr.flatMap((c) => Object.keys(c).filter((k) => typeof c[k] === "number"))));
+    sec.appendChild(el("h3", {}, "Simulation vs test"));
+    sec.appendChild(numbersTable(corr, [{ key: "sim", label: "Simulated" }, { key: "test", label: "Measured" },
+      ...keys.map((k) => ({ key: k, label: k.replace(/_/g, " "), num: true }))]));
+  }
+}
+
+function modalSection() {
+  const m = modesOf();
+  if (!m) return;
+  const sec = section("modes", "Rigid-body modes of the powertrain on its mounts",
+    "Natural frequencies and the share of kinetic energy in each direction.");
+  const freqs = m.frequencies_hz ?? m.frequencies ?? m.freq_hz ?? [];
+  const energy = m.energy_distribution_pct ?? m.energy_pct ?? m.energy ?? m.energy_distribution ?? null;
+  const dirs = m.dofs ?? m.directions ?? ["x", "y", "z", "rx", "ry", "rz"];
+  const rows = freqs.map((f, i) => {
+    const r = { mode: i + 1, f };
+    const e = Array.isArray(energy) ? energy[i] : null;
+    if (Array.isArray(e)) e.forEach((v, j) => { r[`e${j}`] = v; });
+    if (e && typeof e === "object" && !Array.isArray(e)) Object.entries(e).forEach(([k, v], j) => { r[`e${j}`] = v; dirs[j] = k; });
+    return r;
+  });
+  const ecount = Math.max(0, ...rows.map((r) => Object.keys(r).filter((k) => /^e\d+$/.test(k)).length));
+  sec.appendChild(numbersTable(rows, [{ key: "mode", label: "Mode" }, { key: "f", label: "Frequency [Hz]", num: true },
+    ...Array.from({ length: ecount }, (_, j) => ({ key: `e${j}`, label: `${dirs[j] ?? j} [%]`, num: true }))]));
+  const tra = m.torque_roll_axis ?? m.tra;
+  if (tra) sec.appendChild(el("p", { class: "small" }, `Torque-roll axis: ${typeof tra === "object" ? JSON.stringify(tra) : tra}`));
+}
+
+function downloadsBox() {
+  const box = $("#downloads");
+  box.innerHTML = "";
+  box.appendChild(el("h3", {}, "Downloads"));
+  const whats = [["drive", "Drive file"], ["loads", "Mount loads"], ["motion", "Powertrain motion"]];
+  const formats = [["rsp", "RPC III"], ["mat", "MAT"], ["csv", "CSV"], ["dac", "DAC (zip)"]];
+  const tbl = el("table", { class: "grid" });
+  for (const [what, label] of whats) {
+    if (!hasGroup(what)) continue;
+    tbl.appendChild(el("tr", {}, el("th", {}, label), formats.map(([f, fl]) => el("td", {},
+      el("a", { href: `/api/jobs/${jobId}/download?what=${what}&format=${f}`, class: "dl", dataset: { what, format: f },
+        onclick: (e) => { e.preventDefault(); download(e.currentTarget.getAttribute("href"), `job${jobId}_${what}.${f === "dac" ? "zip" : f}`).catch((err) => status($("#job-status"), `Download failed: ${err.message}`, "error")); } }, fl)))));
+  }
+  box.appendChild(tbl);
+  box.appendChild(el("p", { class: "small" }, el("a", { href: `/api/jobs/${jobId}/result`, target: "_blank", rel: "noopener" }, "result as JSON")));
+}
+
+// ---------------------------------------------------------------- the job itself
+
+function facts(j, names) {
+  const dl = $("#job-facts");
+  dl.innerHTML = "";
+  const start = parseTime(j.started_at), end = parseTime(j.finished_at);
+  const items = [["Status", j.status], ["Kind", j.kind], ["Event", names.event], ["Vehicle", names.vehicle],
+    ["Powertrain", names.powertrain], ["Parameters", names.params], ["Batch", j.batch_id],
+    ["Started", start ? new Date(start).toLocaleString() : null], ["Elapsed", start ? fmtDuration(((end ?? Date.now()) - start) / 1000) : null],
+    ["Attempts", j.attempts], ["Worker", j.worker_id]];
+  for (const [k, v] of items) if (v != null && v !== "") dl.append(el("dt", {}, k), el("dd", {}, String(v)));
+}
+
+async function names(j) {
+  const get = async (url) => { try { return await api(url); } catch (e) { return null; } };
+  const [ev, veh, pt, par] = await Promise.all([
+    j.event_id != null ? get(`/api/events/${j.event_id}`) : null,
+    j.vehicle_id != null ? get(`/api/vehicles/${j.vehicle_id}`) : null,
+    j.powertrain_id != null ? get(`/api/powertrains/${j.powertrain_id}`) : null,
+    j.params_id != null ? get(`/api/drivefile-params/${j.params_id}`) : null]);
+  const n = (x, id) => (x ? `${x.name ?? ""} (#${x.id ?? id})` : (id != null ? `#${id}` : null));
+  return { event: n(ev, j.event_id), vehicle: n(veh, j.vehicle_id), powertrain: n(pt, j.powertrain_id),
+    params: j.params_id != null ? n(par, j.params_id) : "default preset", eventRow: ev, ptRow: pt };
+}
+
+async function waitForJob() {
+  const bar = $("#job-progress");
+  for (;;) {
+    job = await api(`/api/jobs/${jobId}`);
+    const p = Math.min(1, Number(job.progress) || 0);
+    if (["succeeded", "failed", "cancelled"].includes(job.status)) { bar.hidden = true; return job; }
+    bar.hidden = false;
+    $(".bar", bar).style.width = `${(100 * p).toFixed(1)}%`;
+    bar.dataset.value = (100 * p).toFixed(1);
+    $(".label", bar).textContent = `${(100 * p).toFixed(0)} % · ${job.message ?? job.status}`;
+    status($("#job-status"), `Job is ${job.status}: the results appear here when it is done.`);
+    await new Promise((r) => setTimeout(r, 700));
+  }
+}
+
+async function start() {
+  initTokenWidget();
+  $("#print-btn").addEventListener("click", () => window.print());
+  window.addEventListener("beforeprint", () => document.querySelectorAll(".js-plotly-plot").forEach((d) => Plotly.Plots.resize(d)));
+  window.addEventListener("afterprint", () => document.querySelectorAll(".js-plotly-plot").forEach((d) => Plotly.Plots.resize(d)));
+  $("#job-title").textContent = `Job #${jobId}`;
+  document.title = `VMAST — job ${jobId}`;
+  try {
+    await waitForJob();
+  } catch (e) {
+    status($("#job-status"), `Could not load job ${jobId}: ${e.message}`, "error");
+    reg.ready = true;
+    return;
+  }
+  const nm = await names(job);
+  facts(job, nm);
+  $("#job-subtitle").textContent = [nm.event, nm.powertrain].filter(Boolean).join(" · ");
+  if (job.status !== "succeeded") {
+    status($("#job-status"), job.status === "failed" ? `This job failed: ${job.error || job.message || "no message"}` : `This job was ${job.status}.`, "error");
+    reg.ready = true;
+    return;
+  }
+  status($("#job-status"), "Loading the results…");
+  try {
+    result = await api(`/api/jobs/${jobId}/result`);
+  } catch (e) {
+    status($("#job-status"), `Could not load the results: ${e.message}`, "error");
+    reg.ready = true;
+    return;
+  }
+  downloadsBox();
+  if (report() && Object.keys(report()).length) reportFacts();
+  // sections in reading order; their plots load in parallel
+  const tasks = [correlationGrid(), eulerSection(), flexSection(), driveSection(), mountAccSection(),
+    bushingSection(), rainflowSection(), fatigueSection()];
+  modalSection();
+  await Promise.all(tasks.map((t) => t.catch((e) => console.warn(e))));
+  const failed = document.querySelectorAll('.plot[data-rendered="error"]').length;
+  status($("#job-status"), failed ? `${failed} figure(s) could not be drawn; see the messages in their sections.` : "", failed ? "error" : "ok");
+  reg.ready = true;
+  reg.readyAt = performance.now();
+}
+
+start();

@@ -1,0 +1,302 @@
+// Plotting helpers: channel envelopes sized to the plot, full resolution on zoom, linked zoom.
+//
+// A long trace is first fetched as a min/max envelope of at most `max_points` points (about two
+// per horizontal pixel). When the user zooms (plotly_relayout), the visible window is fetched
+// again (t_start/t_end) at full resolution, or as an envelope of the same size if it still holds
+// more samples than pixels, so what is on screen is always exact to the pixel. Traces with many points on
+// screen use WebGL (scattergl) when the browser has it; envelopes stay SVG (crisp in print).
+
+import { api } from "./api.js";
+import { plotRegistry } from "./util.js";
+
+/* global Plotly */
+
+export const GL_THRESHOLD = 6000;     // points per trace above which WebGL is used
+const fullCache = new Map();          // url -> Promise<series>
+
+let webgl = null;
+export function hasWebGL() {
+  if (webgl !== null) return webgl;
+  try {
+    const c = document.createElement("canvas");
+    webgl = !!(window.WebGLRenderingContext && (c.getContext("webgl") || c.getContext("experimental-webgl")));
+  } catch (e) { webgl = false; }
+  return webgl;
+}
+
+export const COLORS = ["#1f5fa8", "#d9822b", "#2a9d5c", "#c0392b", "#7b4fa8", "#7f6b00",
+  "#d45d9a", "#5a6b7b", "#17a2b8"];
+
+export const PLOT_CONFIG = { responsive: true, displaylogo: false,
+  modeBarButtonsToRemove: ["lasso2d", "select2d"] };
+
+export function baseLayout(extra = {}) {
+  return {
+    margin: { l: 60, r: 16, t: 28, b: 44 },
+    font: { family: "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", size: 12 },
+    paper_bgcolor: "#fff", plot_bgcolor: "#fff",
+    legend: { orientation: "h", y: -0.2 },
+    hovermode: "x",
+    ...extra,
+  };
+}
+
+/** Points to ask for: about two per pixel of the plot's width. */
+export function pointsFor(div, fraction = 1) {
+  const w = Math.max(300, (div && div.clientWidth) || 800) * fraction;
+  return Math.min(4000, Math.max(200, Math.round(2 * w)));
+}
+
+function arr(x) { return x == null ? null : Array.from(x); }
+
+/**
+ * Normalise a channel payload from the API into {t, y, units, name, envelope, stats, n, dt}.
+ * Accepts {t|time|x, y|data|values} or {t, min, max} envelopes or {data, dt, t0}.
+ */
+export function normalizeSeries(p) {
+  if (!p || typeof p !== "object") throw new Error("empty channel payload");
+  const units = p.units ?? p.unit ?? "";
+  const name = p.name ?? p.channel ?? p.id ?? "";
+  let t = arr(p.t ?? p.time ?? p.x);
+  let y = arr(p.y ?? p.values ?? p.data ?? p.value);
+  const lo = arr(p.min ?? p.ymin ?? p.lower);
+  const hi = arr(p.max ?? p.ymax ?? p.upper);
+  if ((!y || !y.length) && lo && hi && Array.isArray(lo)) {
+    // interleave min and max at each bucket so one line traces the band
+    const tt = t || lo.map((_, i) => (p.t0 || 0) + i * (p.dt || 1));
+    t = []; y = [];
+    for (let i = 0; i < lo.length; i++) {
+      t.push(tt[i], tt[i]); y.push(lo[i], hi[i]);
+    }
+  }
+  if (!y) throw new Error(`channel ${name}: no data in the answer`);
+  if (!t) {
+    const dt = p.dt ?? (p.rate ? 1 / p.rate : (p.fs ? 1 / p.fs : 1));
+    const t0 = p.t0 ?? 0;
+    t = y.map((_, i) => t0 + i * dt);
+  }
+  return {
+    t, y, units, name,
+    envelope: !!(p.envelope ?? p.decimated ?? (p.n && p.n > y.length)),
+    n: p.n ?? p.samples ?? y.length,
+    dt: p.dt ?? (t.length > 1 ? t[1] - t[0] : null),
+    stats: p.stats ?? null,
+    raw: p,
+  };
+}
+
+function withParam(url, key, value) {
+  return url + (url.includes("?") ? "&" : "?") + `${key}=${encodeURIComponent(value)}`;
+}
+
+export async function fetchEnvelope(url, maxPoints) {
+  return normalizeSeries(await api(withParam(url, "max_points", maxPoints)));
+}
+
+/** Every sample of a channel (cached: used for rainflow counting in the page). */
+export function fetchFull(url) {
+  if (!fullCache.has(url)) {
+    const pr = api(url).then(normalizeSeries);
+    pr.catch(() => fullCache.delete(url));
+    fullCache.set(url, pr);
+  }
+  return fullCache.get(url);
+}
+
+const scaledCache = new WeakMap();
+/** The series with y multiplied by `scale` (unit conversion, e.g. mm/s² to g). */
+function scaled(series, scale) {
+  if (!scale || scale === 1) return series;
+  if (!scaledCache.has(series)) scaledCache.set(series, new Map());
+  const m = scaledCache.get(series);
+  if (!m.has(scale)) {
+    const st = series.stats;
+    m.set(scale, { ...series, y: series.y.map((v) => v * scale),
+      stats: st ? Object.fromEntries(Object.entries(st).map(([k, v]) => [k, typeof v === "number" ? v * Math.abs(scale) : v])) : null });
+  }
+  return m.get(scale);
+}
+
+/** Min/max envelope of (t, y) within [t0, t1] with at most maxPoints points. */
+export function envelope(t, y, t0, t1, maxPoints) {
+  let i0 = 0, i1 = t.length;
+  if (t0 != null) { i0 = lowerBound(t, t0); i0 = Math.max(0, i0 - 1); }
+  if (t1 != null) { i1 = Math.min(t.length, lowerBound(t, t1) + 1); }
+  const n = i1 - i0;
+  if (n <= maxPoints) return { t: t.slice(i0, i1), y: y.slice(i0, i1), exact: true };
+  const buckets = Math.max(1, Math.floor(maxPoints / 2));
+  const per = n / buckets;
+  const tt = [], yy = [];
+  for (let b = 0; b < buckets; b++) {
+    const a = i0 + Math.floor(b * per), e = Math.min(i1, i0 + Math.floor((b + 1) * per));
+    if (e <= a) continue;
+    let imin = a, imax = a;
+    for (let i = a + 1; i < e; i++) {
+      if (y[i] < y[imin]) imin = i;
+      if (y[i] > y[imax]) imax = i;
+    }
+    if (imin <= imax) { tt.push(t[imin], t[imax]); yy.push(y[imin], y[imax]); }
+    else { tt.push(t[imax], t[imin]); yy.push(y[imax], y[imin]); }
+  }
+  return { t: tt, y: yy, exact: false };
+}
+
+function lowerBound(a, x) {
+  let lo = 0, hi = a.length;
+  while (lo < hi) { const m = (lo + hi) >> 1; if (a[m] < x) lo = m + 1; else hi = m; }
+  return lo;
+}
+
+/** Statistics of a full-resolution series. */
+export function seriesStats(y) {
+  let mx = -Infinity, mn = Infinity, s2 = 0;
+  for (const v of y) { if (v > mx) mx = v; if (v < mn) mn = v; s2 += v * v; }
+  return { max: mx, min: mn, rms: y.length ? Math.sqrt(s2 / y.length) : NaN };
+}
+
+/** Register a rendered plot (for tests/benchmark: traces, axes, points). */
+export function registerPlot(id, div) {
+  const reg = plotRegistry();
+  const data = div.data || [];
+  const points = data.reduce((s, tr) => s + ((tr.y && tr.y.length) || (tr.z && tr.z.length) || 0), 0);
+  const axes = Object.keys(div._fullLayout || {}).filter((k) => /^[xy]axis\d*$/.test(k));
+  reg.plots[id] = { traces: data.length, points, axes: axes.length, types: data.map((d) => d.type || "scatter"),
+    at: performance.now() };
+  div.dataset.rendered = "true";
+  div.dataset.traces = String(data.length);
+  div.dataset.points = String(points);
+}
+
+/**
+ * A time-series plot of several channels sharing one x axis (or several y axes / subplots).
+ * specs: [{url, label, color, yaxis?, xaxis?, dash?, units?}]
+ * Returns {div, series, setRange(range), onRange(cb)}.
+ */
+export async function timePlot(div, specs, { title = "", ytitle = "", layout = {}, id, pointsFraction = 1,
+  height = 320, sharedX = false } = {}) {
+  div.classList.add("plot");
+  const maxPts = pointsFor(div, pointsFraction);
+  const results = await Promise.all(specs.map((s) => fetchEnvelope(s.url, maxPts)
+    .then((r) => scaled(r, s.scale)).catch((e) => ({ error: e, spec: s }))));
+  const failures = results.filter((r) => r.error);
+  if (failures.length === results.length) throw failures[0].error;
+  const traces = [];
+  const kept = [];
+  results.forEach((r, i) => {
+    if (r.error) return;
+    const s = specs[i];
+    kept.push({ spec: s, series: r });
+    traces.push({
+      type: r.y.length > GL_THRESHOLD && hasWebGL() ? "scattergl" : "scatter",
+      mode: "lines", x: r.t, y: r.y, name: s.label,
+      line: { width: 1, color: s.color, dash: s.dash },
+      xaxis: s.xaxis, yaxis: s.yaxis,
+      legendgroup: s.legendgroup, showlegend: s.showlegend,
+      hovertemplate: `${s.label}: %{y:.4g} ${r.units || s.units || ""}<extra></extra>`,
+    });
+  });
+  const lay = baseLayout({
+    title: title ? { text: title, x: 0, font: { size: 13 } } : undefined,
+    height,
+    xaxis: { title: { text: "time [s]" }, zeroline: false },
+    yaxis: { title: { text: ytitle }, zeroline: true },
+    ...layout,
+  });
+  div.querySelectorAll(".loading").forEach((n) => n.remove());
+  await Plotly.newPlot(div, traces, lay, PLOT_CONFIG);
+  registerPlot(id || div.id, div);
+  const ctl = makeZoomController(div, kept, maxPts, sharedX);
+  return { div, series: kept, failures, ...ctl };
+}
+
+/** Re-fetch the full channel on zoom; keep a list of linked plots in step. */
+function makeZoomController(div, kept, maxPts, sharedX) {
+  const listeners = [];
+  let busy = false;
+  let seq = 0;
+  const ranges = {};   // axis name ("xaxis", "xaxis2") -> [t0, t1] or null
+  async function refine() {
+    const my = ++seq;
+    const updates = await Promise.all(kept.map(async ({ spec, series }) => {
+      const axis = (spec.xaxis || "x").replace(/^x/, "xaxis");
+      const r = ranges[axis];
+      if (!r) return { t: series.t, y: series.y };
+      if (!series.envelope) return envelope(series.t, series.y, r[0], r[1], maxPts);
+      // the server cuts the window and returns every sample, or an envelope if still too many
+      const url = withParam(withParam(withParam(spec.url, "max_points", maxPts), "t_start", r[0]), "t_end", r[1]);
+      return scaled(normalizeSeries(await api(url)), spec.scale);
+    }));
+    if (my !== seq) return;
+    const x = updates.map((u) => u.t), y = updates.map((u) => u.y);
+    const type = updates.map((u) => (u.y.length > GL_THRESHOLD && hasWebGL() ? "scattergl" : "scatter"));
+    busy = true;
+    try { await Plotly.restyle(div, { x, y, type }); } finally { busy = false; }
+    registerPlot(div.id, div);
+    div.dataset.zoomed = Object.values(ranges).some(Boolean) ? "true" : "false";
+  }
+  div.on("plotly_relayout", (ev) => {
+    if (busy) return;
+    let changed = false;
+    for (const k of Object.keys(ev)) {
+      const m = /^(xaxis\d*)\.(range\[0\]|range|autorange)$/.exec(k);
+      if (!m) continue;
+      const ax = m[1];
+      if (m[2] === "autorange") ranges[ax] = null;
+      else if (m[2] === "range") ranges[ax] = ev[k];
+      else ranges[ax] = [ev[`${ax}.range[0]`], ev[`${ax}.range[1]`]];
+      changed = true;
+    }
+    if (!changed) return;
+    if (sharedX) {
+      const r = Object.values(ranges).find((v) => v !== undefined) ?? null;
+      for (const { spec } of kept) ranges[(spec.xaxis || "x").replace(/^x/, "xaxis")] = r;
+      ranges.xaxis = r;
+    }
+    refine().catch((e) => console.warn("zoom refetch failed", e));
+    listeners.forEach((fn) => fn(ranges.xaxis || null));
+  });
+  return {
+    onRange(fn) { listeners.push(fn); },
+    async setRange(r) {
+      ranges.xaxis = r;
+      busy = true;
+      try {
+        await Plotly.relayout(div, r ? { "xaxis.range": r } : { "xaxis.autorange": true });
+      } finally { busy = false; }
+      await refine();
+    },
+  };
+}
+
+/** Link the x zoom of several timePlot controllers. */
+export function linkZoom(plots) {
+  plots.forEach((p) => p.onRange((r) => {
+    plots.forEach((q) => { if (q !== p) q.setRange(r).catch((e) => console.warn(e)); });
+  }));
+}
+
+/** Placeholder that says what is loading; replaced by the plot or an error in words. */
+export function plotBox(parent, id, label) {
+  const box = document.createElement("div");
+  box.className = "plot-box";
+  const div = document.createElement("div");
+  div.id = id;
+  div.className = "plot";
+  div.dataset.rendered = "false";
+  const note = document.createElement("p");
+  note.className = "loading";
+  note.textContent = `Loading ${label}…`;
+  div.appendChild(note);
+  box.appendChild(div);
+  parent.appendChild(box);
+  return div;
+}
+
+export function plotError(div, text) {
+  div.innerHTML = "";
+  const p = document.createElement("p");
+  p.className = "error";
+  p.textContent = text;
+  div.appendChild(p);
+  div.dataset.rendered = "error";
+}
