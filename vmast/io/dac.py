@@ -191,7 +191,9 @@ def dac_bytes(channel: Channel, *, byteorder: str = "little") -> bytes:
     f4[1] = 1.0 / channel.dt
     f4[2] = channel.t0
     f4[3] = channel.dt
-    f4[4], f4[5], f4[8], f4[9], f4[17] = mean, std, y[imax], y[imin], rms
+    # the N−1 standard deviation of extreme data can exceed the float32 range
+    big = float(np.finfo(np.float32).max)
+    f4[4], f4[5], f4[8], f4[9], f4[17] = mean, min(std, big), y[imax], y[imin], rms
     f4[125], f4[126], f4[127] = imax + 1, imin + 1, iabs + 1
     head[:] = f4.tobytes()
     i4 = np.array([imax + 1, imin + 1, iabs + 1, n], dtype=f"{end}i4")
