@@ -1,0 +1,59 @@
+"""Writing a synthetic event folder: DAC files in g, vehicle file, ground truth."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from vmast.config import load_vehicle
+from vmast.synthetic import make_event, write_event
+
+dac = pytest.importorskip("vmast.io.dac")
+
+
+@pytest.fixture(scope="module")
+def ev():
+    return make_event(duration_s=4.0, seed=9, ramp_s=0.5, dc_coupled=True)
+
+
+def test_write_event_folder(tmp_path, ev):
+    out = write_event(tmp_path / "ev", ev, name="syn")
+    files = sorted(p.name for p in out.iterdir())
+    assert files == sorted([f"syn_{k}.dac" for k in range(1, 10)] + ["vehicle.toml", "truth"])
+    # DAC channels in g, float32 precision
+    for cid in ev.event.names:
+        ch = dac.read_dac(out / f"syn_{cid}.dac")
+        assert ch.units.strip() == "g"
+        assert ch.n == ev.event.n and ch.dt == pytest.approx(ev.event.dt, rel=1e-6)
+        np.testing.assert_allclose(ch.data, ev.event[cid].data, rtol=1e-6, atol=1e-6)
+    veh = load_vehicle(out / "vehicle.toml")
+    assert veh == ev.vehicle and veh.input.dc_coupled
+    meta = json.loads((out / "truth" / "syn_truth.json").read_text())
+    assert meta["params"]["seed"] == 9
+    assert meta["truth"]["drive"]["channels"] == ev.truth_drive.names
+    for rel in meta["files"]:
+        assert (out / rel).is_file(), rel
+    assert (out / "truth" / "syn_drive.npz").is_file()
+    # nothing temporary left behind
+    assert not [p for p in out.rglob(".*")]
+
+
+def test_truth_drive_round_trips(tmp_path, ev):
+    out = write_event(tmp_path / "ev", ev)
+    rpc = pytest.importorskip("vmast.io.rpc3")
+    rsp = out / "truth" / "synthetic_drive.rsp"
+    if not rsp.exists():
+        pytest.skip("RPC III writer not available")
+    chans = rpc.read_rpc3(rsp)
+    assert [c.name for c in chans] == ev.truth_drive.names
+    for c in chans:
+        np.testing.assert_allclose(c.data, ev.truth_drive[c.name].data, rtol=1e-6, atol=1e-6)
+
+
+def test_bad_name_writes_nothing(tmp_path, ev):
+    from vmast.errors import InputError
+    with pytest.raises(InputError, match="name"):
+        write_event(tmp_path / "ev", ev, name="a/b")
+    assert not (tmp_path / "ev").exists() or not any((tmp_path / "ev").iterdir())
