@@ -115,11 +115,11 @@ _PRESET_VALUES: dict[str, dict[str, Any]] = {
         flexibility=True, flex_window=129, relative_limit_mm=3.0,
     ),
     "accurate": dict(
-        preset="accurate", initial_processing="none", lowpass_hz=50.0, lowpass_order=4,
+        preset="accurate", initial_processing="none", lowpass_hz=80.0, lowpass_order=8,
         centripetal_iterations=2, integration="frequency_domain", highpass_hz=0.5,
         highpass_order=4, rms_recovery="none", euler_integrator="spectral",
         restore_dc_rate=True, kinematic_iterations=3, gravity_compensation="auto",
-        use_gyro=True, flexibility=True, flex_highpass_hz=0.5, relative_limit_mm=3.0,
+        use_gyro=True, flexibility=True, flex_highpass_hz=2.0, relative_limit_mm=3.0,
     ),
 }
 

@@ -1,0 +1,505 @@
+"""Drive-file generation: accelerations of N chassis accelerometers → global mount displacements.
+
+:func:`make_drive_file` runs the steps of ``docs/drivefile.md`` (thesis Chapter 4 and the
+corrected method) with the ``thesis`` or ``accurate`` parameters and returns a
+:class:`DriveFileResult`. SI inside; mm, g and degrees at the boundary.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from vmast.config.params import DriveFileParams, params_for_preset
+from vmast.config.vehicle import VehicleConfig
+from vmast.drivefile import signal as sg
+from vmast.drivefile.kinematics import body_rates, euler_rates, heun_euler, rotation_matrices
+from vmast.drivefile.rigid import centripetal, rigid_fit
+from vmast.errors import ConfigError, InputError, ModelError
+from vmast.io.channel import Channel, ChannelSet
+
+__all__ = ["DriveFileResult", "make_drive_file", "G0"]
+
+#: standard gravity [m/s²]
+G0 = 9.80665
+_UNIT_SCALE = {"g": G0, "mm/s^2": 1e-3, "m/s^2": 1.0}
+
+ProgressFn = Callable[[float, str], None]
+
+THESIS_ERROR_NOTE = (
+    "Eq. 4.9 compares only RMS values of the reproduced and measured accelerations; it "
+    "ignores phase and frequency content and scores the thesis recipe better than far more "
+    "accurate drive files. It is a plausibility figure, not an accuracy measure: judge a "
+    "drive file by the rigid-fit residuals, the relative displacements and, on synthetic "
+    "data, by the error against the known truth.")
+
+
+@dataclass(frozen=True)
+class DriveFileResult:
+    """Result of :func:`make_drive_file`.
+
+    Attributes
+    ----------
+    drive : ChannelSet
+        Global displacements of the frame-side mount points ``<mount>_x, _y, _z`` [mm]
+        from their initial positions (the drive file).
+    report : dict
+        JSON-able diagnostics (see ``docs/drivefile.md``).
+    arrays : dict of str to ChannelSet
+        Plot data: ``accel_measured``, ``accel_rigid``, ``accel_reproduced``
+        (``<accelerometer>_x…`` [g], chassis frame), ``euler`` (``roll``, ``pitch``, ``yaw``
+        [deg]), ``flex`` (``<accelerometer>_x…`` [mm], chassis frame), ``relative``
+        (``AB``, ``AC``, ``BC`` … change of accelerometer-to-accelerometer distance [mm]),
+        and ``locations`` (``<name>_x…`` [mm]) when the vehicle file defines additional
+        chassis locations.
+    """
+
+    drive: ChannelSet
+    report: dict[str, Any]
+    arrays: dict[str, ChannelSet] = field(default_factory=dict)
+
+    @property
+    def locations(self) -> ChannelSet | None:
+        """Global displacements of the additional chassis locations [mm], if any."""
+        return self.arrays.get("locations")
+
+
+# --------------------------------------------------------------------------- input
+
+def _gather(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfig,
+            use_gyro: bool) -> tuple[list[Channel], list[Channel] | None, str]:
+    if isinstance(event, ChannelSet):
+        chans = list(event.channels)
+        ev_name = event.name
+    else:
+        chans = list(event)
+        ev_name = ""
+    where = f"event {ev_name!r}" if ev_name else "event"
+    by_name: dict[str, Channel] = {}
+    for ch in chans:
+        if ch.name in by_name:
+            raise InputError(f"{where}: channel {ch.name!r} appears more than once")
+        by_name[ch.name] = ch
+
+    def pick(ids: Iterable[str], what: str) -> list[Channel]:
+        out = []
+        for axis, cid in zip("xyz", ids, strict=True):
+            if cid not in by_name:
+                raise InputError(
+                    f"{where}: channel {cid!r} ({what} {axis}) is missing; the event has "
+                    f"{', '.join(sorted(by_name)) or 'no channels'}")
+            out.append(by_name[cid])
+        return out
+
+    acc: list[Channel] = []
+    for name, a in vehicle.accelerometers.items():
+        acc += pick(a.channels, f"accelerometers.{name}")
+    gyro = None
+    if use_gyro and vehicle.gyro is not None:
+        gyro = pick(vehicle.gyro.channels, "gyro")
+    ref = acc[0]
+    for ch in acc + (gyro or []):
+        if not np.isclose(ch.dt, ref.dt, rtol=1e-6, atol=0.0):
+            raise InputError(
+                f"{where}: channel {ch.name!r} is sampled at {ch.fs:g} Hz but channel "
+                f"{ref.name!r} at {ref.fs:g} Hz; all channels need one sample rate")
+        if ch.n != ref.n:
+            raise InputError(
+                f"{where}: channel {ch.name!r} has {ch.n} samples but channel {ref.name!r} "
+                f"has {ref.n}; all channels need one length")
+        ch.check_finite(where=ch.meta.get("source") or where)
+    if ref.n < 16:
+        raise InputError(f"{where}: {ref.n} samples are too few for drive-file generation")
+    return acc, gyro, ev_name
+
+
+def _check_params(p: DriveFileParams, fs: float, n: int) -> None:
+    nyq = fs / 2.0
+    for name, v in (("lowpass_hz", p.lowpass_hz), ("highpass_hz", p.highpass_hz),
+                    ("flex_highpass_hz", p.flex_highpass_hz),
+                    ("rms_band_hz (high)", p.rms_band_hz[1])):
+        if v is not None and v >= nyq:
+            raise ConfigError(f"{name} = {v!r} Hz is not below the Nyquist frequency "
+                              f"{nyq:g} Hz (sample rate {fs:g} Hz)")
+    if p.integration == "running_mean":
+        sg.check_window(p.velocity_window, n, "velocity_window")
+        if p.flexibility:
+            sg.check_window(p.flex_window, n, "flex_window")
+
+
+def _hash(ch: Channel) -> str:
+    h = ch.meta.get("sha256")
+    if h:
+        return str(h)
+    return hashlib.sha256(np.ascontiguousarray(ch.data, dtype="<f8").tobytes()).hexdigest()
+
+
+# --------------------------------------------------------------------------- steps
+
+def _scale_factors(p: DriveFileParams, accel: np.ndarray, vel: np.ndarray, dt: float
+                   ) -> np.ndarray:
+    """Eq. 4.6–4.7: ``s = RMS(a) / RMS(d v_filtered / dt)`` per component."""
+    if p.rms_recovery == "none":
+        return np.ones(accel.shape[1])
+    dv = np.gradient(vel, dt, axis=0)
+    if p.rms_recovery == "bandpass":
+        a = sg.bandpass(accel, p.rms_band_hz, 1.0 / dt, order=p.rms_band_order, name="rms_band_hz")
+        dv = sg.bandpass(dv, p.rms_band_hz, 1.0 / dt, order=p.rms_band_order, name="rms_band_hz")
+    else:
+        a = accel
+    den = sg.rms(dv)
+    num = sg.rms(a)
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), 1.0)
+
+
+class _Orientation:
+    """Angular velocity and Euler angles from α (or gyro ω), per the parameters."""
+
+    def __init__(self, p: DriveFileParams, dt: float) -> None:
+        self.p, self.dt = p, dt
+        self.scale = np.ones(3)
+
+    def _hp(self, x: np.ndarray) -> np.ndarray:
+        return sg.fd_highpass(x, self.dt, highpass_hz=self.p.highpass_hz,
+                              order=self.p.highpass_order)
+
+    def _int(self, x: np.ndarray) -> np.ndarray:
+        return sg.fd_integrate(x, self.dt, times=1, highpass_hz=self.p.highpass_hz,
+                               order=self.p.highpass_order)
+
+    def base_rate(self, alpha: np.ndarray, gyro: np.ndarray | None) -> np.ndarray:
+        """ω with its integration constant removed (running mean or high-pass)."""
+        p, dt = self.p, self.dt
+        if gyro is not None:
+            if p.integration == "running_mean":
+                return sg.running_mean_removal(gyro, p.velocity_window, mode=p.edge_mode)
+            return self._hp(gyro)
+        if p.integration == "running_mean":
+            w = sg.running_mean_removal(sg.cumulative_integral(alpha, dt), p.velocity_window,
+                                        mode=p.edge_mode)
+            self.scale = _scale_factors(p, alpha, w, dt)
+            return w * self.scale
+        return self._int(alpha)
+
+    def euler(self, w_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Euler angles [rad] (n, 3) and the body rate ω [rad/s] actually used."""
+        p, dt = self.p, self.dt
+        if p.euler_integrator == "heun" and not p.restore_dc_rate:
+            return heun_euler(w_base, dt), w_base
+        w = w_base
+        E = np.zeros_like(w_base)
+        Edot = np.zeros_like(w_base)
+        for k in range(p.kinematic_iterations):
+            if p.restore_dc_rate and k > 0:
+                # the slow part of ω that the kinematics of the (zero-mean) angles produce:
+                # ωx ⊃ −ψ̇ sin θ, ... ; high-passing ω removed it, put it back.
+                w_kin = body_rates(E, Edot)
+                w = w_base + (w_kin - self._hp(w_kin))
+            if p.euler_integrator == "heun":
+                E = self._hp(heun_euler(w, dt))
+                Edot = sg.derivative(E, dt)
+            else:
+                rates = euler_rates(E, w)
+                E = self._int(rates)
+                Edot = self._hp(rates)
+        return E, w
+
+
+def _translation(p: DriveFileParams, a_glob: np.ndarray, dt: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Global displacement [m] of the reference point and the three velocity scale factors."""
+    if p.integration == "running_mean":
+        v = sg.running_mean_removal(sg.cumulative_integral(a_glob, dt), p.velocity_window,
+                                    mode=p.edge_mode)
+        s = _scale_factors(p, a_glob, v, dt)
+        return sg.cumulative_integral(v * s, dt), s
+    return sg.fd_integrate(a_glob, dt, times=2, highpass_hz=p.highpass_hz,
+                           order=p.highpass_order), np.ones(3)
+
+
+def _flex(p: DriveFileParams, resid: np.ndarray, dt: float, window: int) -> np.ndarray:
+    """Flexible displacements [m] (chassis frame) from the rigid-fit residual [m/s²]."""
+    if p.integration == "running_mean":
+        v = sg.running_mean_removal(sg.cumulative_integral(resid, dt), window, mode=p.edge_mode)
+        return sg.running_mean_removal(sg.cumulative_integral(v, dt), window, mode=p.edge_mode)
+    return sg.fd_integrate(resid, dt, times=2, highpass_hz=p.flex_highpass_hz,
+                           order=p.highpass_order)
+
+
+def _rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.einsum("nij,nj->ni", R, v)
+
+
+def _rotate_t(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.einsum("nji,nj->ni", R, v)
+
+
+# --------------------------------------------------------------------------- main
+
+def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfig,
+                    params: DriveFileParams | None = None, *, preset: str | None = None,
+                    progress: ProgressFn | None = None) -> DriveFileResult:
+    """Generate the drive file of one event.
+
+    Parameters
+    ----------
+    event : ChannelSet (or iterable of Channel)
+        The accelerometer channels (ids as in the vehicle file), in the vehicle file's
+        ``input.acceleration_units``; angular-rate channels too if the vehicle file names
+        them (``[gyro]``).
+    vehicle : VehicleConfig
+        Accelerometer, reference-point and mount locations [mm], channel map, polarities.
+    params : DriveFileParams, optional
+        Processing parameters; default: those of ``preset``.
+    preset : {"accurate", "thesis"}, optional
+        Used when ``params`` is not given (default ``accurate``).
+    progress : callable ``progress(fraction, message)``, optional
+
+    Returns
+    -------
+    DriveFileResult
+
+    Raises
+    ------
+    InputError
+        Missing/duplicated channel, unequal rate or length, non-finite samples, collinear
+        accelerometers.
+    ConfigError
+        A cut-off at or above Nyquist, a running-mean window even or longer than the record.
+    ModelError
+        The Euler angles approach the ZYX singularity (pitch near ±90°).
+    """
+    t_start = time.perf_counter()
+    report_progress = progress or (lambda f, m="": None)
+    if params is None:
+        params = params_for_preset(preset)
+    p = params
+    report_progress(0.0, "checking input")
+    acc_ch, gyro_ch, ev_name = _gather(event, vehicle, p.use_gyro)
+    dt = acc_ch[0].dt
+    fs = 1.0 / dt
+    n = acc_ch[0].n
+    _check_params(p, fs, n)
+
+    acc_names = list(vehicle.accelerometers)
+    n_acc = len(acc_names)
+    ref = np.asarray(vehicle.reference_point_mm) * 1e-3
+    r = np.array([vehicle.accelerometers[a].location_mm for a in acc_names]) * 1e-3 - ref
+    fit = rigid_fit(r, names=acc_names)
+    gravity = (p.gravity_compensation == "on"
+               or (p.gravity_compensation == "auto" and vehicle.input.dc_coupled))
+
+    # step 1: preprocessing ---------------------------------------------------------
+    raw = np.column_stack([c.data for c in acc_ch])
+    pol = np.array([s for a in acc_names for s in vehicle.accelerometers[a].polarity], float)
+    a_meas = sg.initial_processing(raw, p.initial_processing)
+    a_meas = a_meas * (_UNIT_SCALE[vehicle.input.acceleration_units] * pol)
+    if p.lowpass_hz is not None:
+        a_meas = sg.lowpass(a_meas, p.lowpass_hz, fs, order=p.lowpass_order)
+    gyro = None
+    if gyro_ch is not None and vehicle.gyro is not None:
+        g = np.column_stack([c.data for c in gyro_ch])
+        g = g * np.asarray(vehicle.gyro.polarity, float)
+        if vehicle.gyro.units == "deg/s":
+            g = np.deg2rad(g)
+        if p.lowpass_hz is not None:
+            g = sg.lowpass(g, p.lowpass_hz, fs, order=p.lowpass_order)
+        gyro = g
+    report_progress(0.15, "rigid fit")
+
+    # steps 2–3: rigid fit and orientation, refitted with the centripetal terms ----------
+    orient = _Orientation(p, dt)
+    a_g, alpha = fit.solve(a_meas)
+    w_base = orient.base_rate(alpha, gyro)
+    euler, omega = orient.euler(w_base)
+    cent = np.zeros_like(a_meas)
+    for k in range(p.centripetal_iterations):
+        report_progress(0.2 + 0.3 * k / max(1, p.centripetal_iterations),
+                        f"centripetal refit {k + 1}")
+        cent = centripetal(omega, r)
+        a_g, alpha = fit.solve(a_meas - cent)
+        if gyro is None:
+            w_base = orient.base_rate(alpha, gyro)
+        euler, omega = orient.euler(w_base)
+    a_rigid = fit.regenerate(a_g, alpha) + cent
+    if np.max(np.abs(euler[:, 1])) > np.deg2rad(80.0):
+        raise ModelError(
+            f"event {ev_name!r}: the pitch angle reaches "
+            f"{np.rad2deg(np.max(np.abs(euler[:, 1]))):.1f}°, near the ZYX singularity at "
+            f"±90°; the small-rotation method does not apply (check the input units and the "
+            f"running-mean/high-pass settings)")
+    R = rotation_matrices(euler)
+    report_progress(0.55, "reference-point displacement")
+
+    # step 4: global displacement of the reference point ----------------------------------
+    a_glob = _rotate(R, a_g)
+    if gravity:
+        a_glob[:, 2] -= G0
+    x_g, s_trans = _translation(p, a_glob, dt)
+    x_g = x_g - x_g[:1]
+
+    # step 5: flexibility ------------------------------------------------------------------
+    report_progress(0.7, "flexibility")
+    flex_window = p.flex_window
+    pair_idx = [(i, j) for i in range(n_acc) for j in range(i + 1, n_acc)]
+    pair_names = [acc_names[i] + acc_names[j] for i, j in pair_idx]
+
+    def positions(u: np.ndarray) -> np.ndarray:  # (n, n_acc, 3) [m], relative to G0
+        return np.stack([x_g + _rotate(R, r[i] + u[:, 3 * i:3 * i + 3]) for i in range(n_acc)],
+                        axis=1)
+
+    def relative(pos: np.ndarray) -> np.ndarray:  # change of distance [m] (n, n_pairs)
+        return np.column_stack([
+            np.linalg.norm(pos[:, i] - pos[:, j], axis=1) - np.linalg.norm(r[i] - r[j])
+            for i, j in pair_idx])
+
+    resid = a_meas - a_rigid
+    if p.flexibility:
+        u = _flex(p, resid, dt, flex_window)
+        pos = positions(u)
+        rel = relative(pos)
+        if p.flex_window_auto and p.integration == "running_mean":
+            while np.max(np.abs(rel)) * 1e3 > p.relative_limit_mm and flex_window > 3:
+                flex_window = max(3, (flex_window // 2) | 1)
+                u = _flex(p, resid, dt, flex_window)
+                pos = positions(u)
+                rel = relative(pos)
+    else:
+        u = np.zeros_like(a_meas)
+        pos = positions(u)
+        rel = relative(pos)
+
+    # the drive file: mounts carried with their accelerometers --------------------------
+    drive_cols: list[Channel] = []
+    for m_name, m in vehicle.mounts.items():
+        i = acc_names.index(m.accelerometer)
+        rm = np.asarray(m.location_mm) * 1e-3 - ref
+        d = x_g + _rotate(R, rm + u[:, 3 * i:3 * i + 3]) - rm
+        for k, axis in enumerate("xyz"):
+            drive_cols.append(Channel(name=f"{m_name}_{axis}", units="mm", dt=dt,
+                                      data=d[:, k] * 1e3, t0=acc_ch[0].t0,
+                                      meta={"title": f"{m_name}_{axis}",
+                                            "description": f"mount {m_name} global {axis} "
+                                                           f"displacement"}))
+    drive = ChannelSet(drive_cols, name=f"{ev_name}_drive" if ev_name else "drive")
+
+    # additional chassis locations (thesis 4.5, Eq. 4.10) ----------------------------------
+    loc_cols: list[Channel] = []
+    for l_name, loc in vehicle.locations.items():
+        rl = np.asarray(loc.location_mm) * 1e-3 - ref
+        ul = np.zeros((n, 3))
+        for a_name, ratio in loc.flex_ratios.items():
+            i = acc_names.index(a_name)
+            ul += ratio * u[:, 3 * i:3 * i + 3]
+        d = x_g + _rotate(R, rl + ul) - rl
+        for k, axis in enumerate("xyz"):
+            loc_cols.append(Channel(name=f"{l_name}_{axis}", units="mm", dt=dt,
+                                    data=d[:, k] * 1e3, t0=acc_ch[0].t0))
+
+    # step 6: quality -----------------------------------------------------------------------
+    report_progress(0.85, "diagnostics")
+    a_rep = np.hstack([_rotate_t(R, sg.second_derivative(pos[:, i], dt)) for i in range(n_acc)])
+    if gravity:
+        a_rep += np.tile(G0 * R[:, 2, :], (1, n_acc))
+    rms_m = sg.rms(a_meas)
+    rms_rep = sg.rms(a_rep)
+    rms_rig = sg.rms(a_rigid)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        thesis_error = float(np.sqrt(np.sum((rms_m / rms_rep - 1.0) ** 2)))
+    ch_names = [f"{a}_{ax}" for a in acc_names for ax in "xyz"]
+    fit_rows: dict[str, dict[str, float]] = {}
+    for k, nm in enumerate(ch_names):
+        am, ar = a_meas[:, k], a_rigid[:, k]
+        sm = float(np.std(am))
+        sr = float(np.std(ar))
+        corr = float(np.corrcoef(am, ar)[0, 1]) if sm > 0 and sr > 0 else float("nan")
+        fit_rows[nm] = {
+            "rms_ratio": float(rms_rig[k] / rms_m[k]) if rms_m[k] > 0 else float("nan"),
+            "residual_ratio": float(sg.rms(am - ar) / rms_m[k]) if rms_m[k] > 0 else float("nan"),
+            "correlation": corr,
+            "reproduced_rms_ratio": float(rms_rep[k] / rms_m[k]) if rms_m[k] > 0 else float("nan"),
+        }
+    euler_deg = np.rad2deg(euler)
+    max_euler = {nm: float(np.max(np.abs(euler_deg[:, k])))
+                 for k, nm in enumerate(("roll", "pitch", "yaw"))}
+    rel_mm = rel * 1e3
+    rel_max = {nm: float(np.max(np.abs(rel_mm[:, k]))) for k, nm in enumerate(pair_names)}
+    max_rel = max(rel_max.values()) if rel_max else 0.0
+    warnings: list[str] = []
+    big = [f"{k} {v:.2f}°" for k, v in max_euler.items() if v > p.small_rotation_limit_deg]
+    if big:
+        warnings.append(f"small-rotation assumption violated: largest {', '.join(big)} "
+                        f"exceed {p.small_rotation_limit_deg:g}°")
+    if max_rel > p.relative_limit_mm:
+        worst = max(rel_max, key=rel_max.get)  # type: ignore[arg-type]
+        warnings.append(f"rigidity limit violated: the distance {worst} changes by up to "
+                        f"{max_rel:.3g} mm, more than relative_limit_mm = "
+                        f"{p.relative_limit_mm:g} mm")
+    worst_fit = [nm for nm, row in fit_rows.items() if row["residual_ratio"] > 0.5]
+    if worst_fit:
+        warnings.append("poor rigid fit (residual above 50 % of the measured RMS) on "
+                        f"{', '.join(worst_fit)}: check channel map, polarity and units")
+    if gyro_ch is None and vehicle.gyro is not None and not p.use_gyro:
+        warnings.append("the vehicle file names gyro channels but use_gyro = false")
+
+    from vmast import __version__
+    inputs = [{"channel": c.name, "source": str(c.meta.get("source", "")), "sha256": _hash(c)}
+              for c in acc_ch + (gyro_ch or [])]
+    report: dict[str, Any] = {
+        "event": ev_name,
+        "vehicle": vehicle.name,
+        "preset": p.preset,
+        "n_samples": n,
+        "fs_hz": fs,
+        "duration_s": n * dt,
+        "drive_channels": drive.names,
+        "thesis_error": thesis_error,
+        "thesis_error_note": THESIS_ERROR_NOTE,
+        "rigid_fit": fit_rows,
+        "rigid_fit_condition": fit.condition,
+        "scale_factors": {
+            "v_x": float(s_trans[0]), "v_y": float(s_trans[1]), "v_z": float(s_trans[2]),
+            "w_x": float(orient.scale[0]), "w_y": float(orient.scale[1]),
+            "w_z": float(orient.scale[2]),
+        },
+        "max_euler_deg": max_euler,
+        "relative_displacement_mm": rel_max,
+        "max_relative_displacement_mm": max_rel,
+        "relative_limit_mm": p.relative_limit_mm,
+        "flex_window": flex_window if p.integration == "running_mean" else None,
+        "max_drive_mm": {c.name: float(np.max(np.abs(c.data))) for c in drive_cols},
+        "gravity_compensation": bool(gravity),
+        "gyro_used": gyro is not None,
+        "warnings": warnings,
+        "params": p.model_dump(mode="json"),
+        "version": __version__,
+        "inputs": inputs,
+        "additional_locations": {nm: {"location_mm": list(loc.location_mm),
+                                      "flex_ratios": dict(loc.flex_ratios)}
+                                 for nm, loc in vehicle.locations.items()},
+    }
+
+    # plot arrays ---------------------------------------------------------------------------
+    t0 = acc_ch[0].t0
+
+    def cs(data: np.ndarray, names: list[str], units: str, name: str) -> ChannelSet:
+        return ChannelSet.from_array(data, names, units, dt, t0=t0, name=name)
+
+    arrays = {
+        "accel_measured": cs(a_meas / G0, ch_names, "g", "accel_measured"),
+        "accel_rigid": cs(a_rigid / G0, ch_names, "g", "accel_rigid"),
+        "accel_reproduced": cs(a_rep / G0, ch_names, "g", "accel_reproduced"),
+        "euler": cs(euler_deg, ["roll", "pitch", "yaw"], "deg", "euler"),
+        "flex": cs(u * 1e3, ch_names, "mm", "flex"),
+        "relative": cs(rel_mm, pair_names, "mm", "relative"),
+    }
+    if loc_cols:
+        arrays["locations"] = ChannelSet(loc_cols, name="locations")
+    report["elapsed_s"] = time.perf_counter() - t_start
+    report_progress(1.0, "done")
+    return DriveFileResult(drive=drive, report=report, arrays=arrays)

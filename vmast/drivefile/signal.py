@@ -1,0 +1,236 @@
+"""Signal-processing building blocks of drive-file generation.
+
+All functions work on arrays shaped ``(n_samples, n_channels)`` (or 1-D), time on
+axis 0, and return new arrays. Units are those of the input; integration multiplies by
+[s] per order.
+
+* :func:`initial_processing` — ``none``, ``offset``, ``detrend``, ``offset+detrend``.
+* :func:`lowpass` — zero-phase Butterworth (second-order sections, forward and backward).
+* :func:`running_mean` / :func:`running_mean_removal` — the thesis's running mean
+  (window ``m = 2n + 1`` samples) with the edge modes of thesis 2.2.3.
+* :func:`cumulative_integral` — trapezoidal time integration starting at 0.
+* :func:`fd_integrate`, :func:`fd_highpass`, :func:`derivative` — exact
+  frequency-domain integration / high-pass / derivative with a zero-phase Butterworth
+  magnitude high-pass (``|H|² = 1 / (1 + (fc/f)^(2N))``, the gain of ``sosfiltfilt``
+  with an order-N filter).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import fft as sfft
+from scipy import signal as ss
+
+from vmast.errors import ConfigError
+
+__all__ = [
+    "initial_processing", "lowpass", "running_mean", "running_mean_removal",
+    "cumulative_integral", "fd_integrate", "fd_highpass", "derivative",
+    "second_derivative", "bandpass", "rms",
+]
+
+
+def rms(x: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Root mean square along ``axis``."""
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+def initial_processing(x: np.ndarray, mode: str) -> np.ndarray:
+    """Thesis 4.5 initial processing of raw channels (time on axis 0).
+
+    ``none``; ``offset`` subtracts the first sample; ``detrend`` removes the
+    least-squares straight line over the whole record; ``offset+detrend`` does both.
+    """
+    x = np.array(x, dtype=np.float64, copy=True)
+    if mode in ("offset", "offset+detrend"):
+        x -= x[:1]
+    if mode in ("detrend", "offset+detrend"):
+        x = ss.detrend(x, axis=0, type="linear")
+    elif mode not in ("none", "offset"):
+        raise ConfigError(f"initial_processing = {mode!r}: expected none, offset, detrend "
+                          f"or offset+detrend")
+    return x
+
+
+def _check_cutoff(name: str, fc: float, fs: float) -> None:
+    if not 0.0 < fc < fs / 2.0:
+        raise ConfigError(f"{name} = {fc!r} Hz must be above 0 and below the Nyquist "
+                          f"frequency {fs / 2.0:g} Hz (sample rate {fs:g} Hz)")
+
+
+def lowpass(x: np.ndarray, fc: float, fs: float, *, order: int = 4,
+            name: str = "lowpass_hz") -> np.ndarray:
+    """Zero-phase Butterworth low-pass, ``sosfiltfilt`` along axis 0.
+
+    Parameters
+    ----------
+    x : (n_samples, ...) array
+    fc : float
+        Cut-off frequency [Hz] (−3 dB of the single pass; −6 dB zero-phase).
+    fs : float
+        Sample rate [Hz].
+    """
+    _check_cutoff(name, fc, fs)
+    sos = ss.butter(order, fc, btype="low", fs=fs, output="sos")
+    return ss.sosfiltfilt(sos, x, axis=0)
+
+
+def bandpass(x: np.ndarray, band: tuple[float, float], fs: float, *, order: int = 4,
+             name: str = "band") -> np.ndarray:
+    """Zero-phase Butterworth band-pass (``sosfiltfilt``) along axis 0 [Hz]."""
+    lo, hi = band
+    _check_cutoff(f"{name} low", lo, fs)
+    _check_cutoff(f"{name} high", hi, fs)
+    sos = ss.butter(order, [lo, hi], btype="band", fs=fs, output="sos")
+    return ss.sosfiltfilt(sos, x, axis=0)
+
+
+def check_window(window: int, n: int, name: str) -> int:
+    """Validate a running-mean window against the record length."""
+    if window < 3 or window % 2 == 0:
+        raise ConfigError(f"{name} = {window!r}: the running-mean window must be an odd "
+                          f"number of samples >= 3 (m = 2n + 1)")
+    if window > n:
+        raise ConfigError(f"{name} = {window!r} samples is longer than the record "
+                          f"({n} samples)")
+    return window
+
+
+def running_mean(x: np.ndarray, window: int, *, mode: str = "edge") -> np.ndarray:
+    """Centred running mean over ``window = 2n + 1`` samples (thesis 2.2.3).
+
+    Edge treatment for the first and last ``n`` samples:
+
+    * ``edge`` — pad with the first / last value;
+    * ``zero`` — pad with zeros;
+    * ``mean`` — average over the part of the window inside the record (equivalent to
+      padding with the mean of that subset);
+    * ``window`` — pad the start with the first half-window ``x[:n]`` and the end with
+      the last half-window ``x[-n:]`` (copied, not mirrored).
+
+    Computed with cumulative sums, O(n_samples) per channel.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n_samp = x.shape[0]
+    check_window(window, n_samp, "window")
+    h = window // 2
+    if mode == "mean":
+        c = np.cumsum(x, axis=0)
+        c = np.concatenate([np.zeros((1,) + x.shape[1:]), c], axis=0)
+        idx = np.arange(n_samp)
+        lo = np.clip(idx - h, 0, n_samp)
+        hi = np.clip(idx + h + 1, 0, n_samp)
+        cnt = (hi - lo).reshape((-1,) + (1,) * (x.ndim - 1))
+        return (c[hi] - c[lo]) / cnt
+    if mode == "edge":
+        pad_lo = np.repeat(x[:1], h, axis=0)
+        pad_hi = np.repeat(x[-1:], h, axis=0)
+    elif mode == "zero":
+        pad_lo = np.zeros((h,) + x.shape[1:])
+        pad_hi = pad_lo
+    elif mode == "window":
+        pad_lo = x[:h]
+        pad_hi = x[n_samp - h:]
+    else:
+        raise ConfigError(f"edge_mode = {mode!r}: expected edge, zero, mean or window")
+    xp = np.concatenate([pad_lo, x, pad_hi], axis=0)
+    c = np.cumsum(xp, axis=0)
+    c = np.concatenate([np.zeros((1,) + x.shape[1:]), c], axis=0)
+    return (c[window:] - c[:-window]) / window
+
+
+def running_mean_removal(x: np.ndarray, window: int, *, mode: str = "edge") -> np.ndarray:
+    """``x`` minus its :func:`running_mean`."""
+    return np.asarray(x, dtype=np.float64) - running_mean(x, window, mode=mode)
+
+
+def cumulative_integral(x: np.ndarray, dt: float) -> np.ndarray:
+    """Trapezoidal integral along axis 0, starting at 0 [units·s]."""
+    x = np.asarray(x, dtype=np.float64)
+    out = np.empty_like(x)
+    out[:1] = 0.0
+    np.cumsum(0.5 * dt * (x[1:] + x[:-1]), axis=0, out=out[1:])
+    return out
+
+
+def _spectrum(x: np.ndarray) -> tuple[np.ndarray, int, int]:
+    n = x.shape[0]
+    nfft = sfft.next_fast_len(2 * n, real=True)
+    return sfft.rfft(x, n=nfft, axis=0), n, nfft
+
+
+def _hp_gain(f: np.ndarray, fc: float, order: int) -> np.ndarray:
+    g = np.zeros_like(f)
+    nz = f > 0
+    g[nz] = 1.0 / (1.0 + (fc / f[nz]) ** (2 * order))
+    return g
+
+
+def _shape(v: np.ndarray, ndim: int) -> np.ndarray:
+    return v.reshape((-1,) + (1,) * (ndim - 1))
+
+
+def fd_integrate(x: np.ndarray, dt: float, *, times: int = 1, highpass_hz: float,
+                 order: int = 4) -> np.ndarray:
+    """Integrate ``times`` times in the frequency domain with a zero-phase high-pass.
+
+    ``X(f) · H(f) / (i 2π f)^times`` with the zero-phase Butterworth gain
+    ``H = 1 / (1 + (fc/f)^(2N))`` (that of ``sosfiltfilt`` with an order-N filter). The
+    mean is removed and the record zero-padded to at least twice its length (no
+    wrap-around). Exact for content well above ``fc`` (no trapezoid gain error: the
+    trapezoid rule loses 2 % per integration at fs/13). The record's ends are where the
+    unknown integration constants show: expect transients of about ``1/fc`` seconds there
+    when the record does not start and end near rest.
+
+    Parameters
+    ----------
+    x : (n_samples, ...) array
+    dt : float
+        Sample interval [s].
+    times : int
+        0 (high-pass only), 1 (velocity from acceleration) or 2 (displacement).
+    highpass_hz : float
+        High-pass cut-off ``fc`` [Hz].
+    order : int
+        Butterworth order N.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    x = x - x.mean(axis=0)
+    X, n, nfft = _spectrum(x)
+    f = sfft.rfftfreq(nfft, dt)
+    g = _hp_gain(f, highpass_hz, order).astype(complex)
+    if times:
+        nz = f > 0
+        g[nz] /= (2j * np.pi * f[nz]) ** times
+    return sfft.irfft(X * _shape(g, x.ndim), n=nfft, axis=0)[:n]
+
+
+def fd_highpass(x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4) -> np.ndarray:
+    """The zero-phase high-pass of :func:`fd_integrate` without integration."""
+    return fd_integrate(x, dt, times=0, highpass_hz=highpass_hz, order=order)
+
+
+def derivative(x: np.ndarray, dt: float) -> np.ndarray:
+    """Time derivative: interior by the 4th-order central difference [units/s].
+
+    (A spectral derivative of a non-periodic record rings at the ends; the five-point
+    stencil is accurate to 0.1 % up to fs/8 and needs no padding.)
+    """
+    x = np.asarray(x, dtype=np.float64)
+    d = np.empty_like(x)
+    d[2:-2] = (x[:-4] - 8.0 * x[1:-3] + 8.0 * x[3:-1] - x[4:]) / (12.0 * dt)
+    d[:2] = np.gradient(x[:3], dt, axis=0)[:2]
+    d[-2:] = np.gradient(x[-3:], dt, axis=0)[-2:]
+    return d
+
+
+def second_derivative(x: np.ndarray, dt: float) -> np.ndarray:
+    """Second time derivative by the 4th-order five-point stencil [units/s²]."""
+    x = np.asarray(x, dtype=np.float64)
+    d = np.empty_like(x)
+    d[2:-2] = (-x[:-4] + 16.0 * x[1:-3] - 30.0 * x[2:-2] + 16.0 * x[3:-1] - x[4:]) / (12.0 * dt * dt)
+    d[1] = (x[0] - 2.0 * x[1] + x[2]) / (dt * dt)
+    d[-2] = (x[-3] - 2.0 * x[-2] + x[-1]) / (dt * dt)
+    d[0] = d[1]
+    d[-1] = d[-2]
+    return d
