@@ -31,9 +31,10 @@ from vmast.io.channel import Channel, ChannelSet
 __all__ = ["read_csv", "write_csv"]
 
 _UNITS = re.compile(r"^(.*?)\s*\[([^\[\]]*)\]$")
-# equal spacing: steps may deviate from the mean step by this fraction (printed times
-# from other tools are rounded)
-SPACING_RTOL = 0.01
+# equal spacing: each time may lie this fraction of a step off the grid t0 + k·dt
+# (other tools print rounded times, e.g. 4 decimals at 512 Hz is 5 % of a step; a
+# missing or repeated sample is a whole step)
+SPACING_RTOL = 0.1
 
 
 def split_header_cell(cell: str) -> tuple[str, str]:
@@ -119,15 +120,14 @@ def read_csv(path: str | os.PathLike) -> ChannelSet:
             data[i, j] = v
     t = data[:, 0]
     dt = (t[-1] - t[0]) / (len(t) - 1)
-    steps = np.diff(t)
     if not dt > 0:
         raise FileFormatError(f"{name}: the time column does not increase")
-    dev = np.abs(steps - dt)
+    dev = np.abs(t - (t[0] + dt * np.arange(len(t))))
     if dev.max() > SPACING_RTOL * dt:
         k = int(np.argmax(dev))
         raise FileFormatError(
-            f"{name}: the time column is not equally spaced: step {steps[k]!r} s at line "
-            f"{start + 3 + k} against a mean step of {dt!r} s")
+            f"{name}: the time column is not equally spaced: t = {float(t[k])!r} s at line "
+            f"{start + 2 + k} is {float(dev[k]):.3g} s off the grid of step {float(dt)!r} s")
     t0 = float(t[0])
     chans = []
     for j, (nm, un) in enumerate(header[1:], start=1):
