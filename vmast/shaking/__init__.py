@@ -10,3 +10,7 @@ from vmast.shaking.simulate import ShakeResult, shake, simulate
 
 __all__ = ["shake", "ShakeResult", "simulate", "ShakingModel", "build_model", "linearise",
            "static_equilibrium"]
+
+from vmast.shaking.modal import ModalResult, modes  # noqa: E402
+
+__all__ += ["modes", "ModalResult"]

@@ -97,7 +97,8 @@ def auto_substeps(model: ShakingModel, dt: float, *, lin=None) -> int:
 
 def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, *,
              method: str = "accurate", torque: np.ndarray | None = None,
-             substeps: int | None = None) -> Simulation:
+             substeps: int | None = None, progress: Callable[[float, str], None] | None = None,
+             chunk_samples: int = 1 << 14) -> Simulation:
     """Integrate the model for frame-side positions ``frame`` (n, nm, 3) [m, G] from ``y0``.
 
     Parameters
@@ -114,6 +115,8 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         Half-shaft torque about P's y axis.
     substeps : int, optional
         RK4 steps per sample interval (``accurate``; default :func:`auto_substeps`).
+    progress : callable(fraction, message), optional
+        Called between compiled chunks of ``chunk_samples`` samples.
 
     Raises
     ------
@@ -133,11 +136,14 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     states = np.empty((n, 13))
     y0 = np.ascontiguousarray(y0, float)
     args = model.kernel_args()
-    t_start = _time.perf_counter()
+    prog = progress or (lambda f, m: None)
+    # the time loop runs compiled, in chunks so that progress can be reported between them;
+    # each chunk starts from the state recorded at the last sample of the previous one, so
+    # chunking does not change the result
+    chunk = max(int(chunk_samples), 16)
+    bounds = list(range(0, n - 1, chunk)) + [n - 1]
     if method == "heun":
         vf = np.ascontiguousarray(np.gradient(frame, dt, axis=0, edge_order=2))
-        status, k = kern.run_heun(y0, frame, vf, mh, float(dt), *args, MAX_DEFLECTION_M,
-                                  MAX_PITCH_RAD, out, states)
         nsub = 1
     elif method == "accurate":
         t = np.arange(n) * dt
@@ -146,10 +152,26 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         nsub = int(substeps) if substeps is not None else auto_substeps(model, dt)
         if nsub < 1:
             raise InputError(f"substeps must be at least 1, got {substeps!r}")
-        status, k = kern.run_rk4(y0, cd, ct, float(dt), nsub, *args, MAX_DEFLECTION_M,
-                                 MAX_PITCH_RAD, out, states)
     else:
         raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    t_start = _time.perf_counter()
+    y = y0
+    status, k = kern.OK, 0
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        o = out[a:b + 1]
+        st = states[a:b + 1]
+        if method == "heun":
+            status, k = kern.run_heun(y, frame[a:b + 1], vf[a:b + 1], mh[a:b + 1], float(dt),
+                                      *args, MAX_DEFLECTION_M, MAX_PITCH_RAD, o, st)
+        else:
+            status, k = kern.run_rk4(y, np.ascontiguousarray(cd[:, a:b, :]),
+                                     np.ascontiguousarray(ct[:, a:b]), float(dt), nsub, *args,
+                                     MAX_DEFLECTION_M, MAX_PITCH_RAD, o, st)
+        k += a
+        if status != kern.OK:
+            break
+        y = states[b].copy()
+        prog(b / (n - 1), f"{b * dt:.1f} s of {(n - 1) * dt:.1f} s")
     seconds = _time.perf_counter() - t_start
     if status != kern.OK:
         raise ModelError(
@@ -280,7 +302,8 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
         lin = linearise(model, eq, frame=frame[0], torque=m0)
         substeps_used = substeps or auto_substeps(model, dt, lin=lin)
     prog(0.05, f"integrating ({method})")
-    sim = simulate(model, frame, y0, dt, method=method, torque=mh, substeps=substeps_used)
+    sim = simulate(model, frame, y0, dt, method=method, torque=mh, substeps=substeps_used,
+                   progress=lambda f, msg: prog(0.05 + 0.85 * f, msg))
     prog(0.9, "outputs")
     return _package(drive, model, sim, eq, method=method, init=init, torque=torque,
                     progress=prog)

@@ -1,0 +1,116 @@
+"""``vmast shake DRIVE --powertrain PT.toml --out OUT_DIR``: powertrain mount loads and motion
+from a drive file (dynamic shaking, thesis Chapter 5).
+
+Writes ``<name>_loads.rsp``, ``<name>_motion.rsp``, ``<name>_loads.mat``,
+``<name>_motion.mat`` and ``<name>_shake.json`` into OUT_DIR; all files appear together or
+not at all (written to a temporary folder, then moved).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from vmast.cli._common import format_table, progress_bar
+from vmast.config import load_powertrain
+from vmast.errors import ConfigError, InputError
+from vmast.io import Channel, discover_events, read_event, read_timeseries, write_mat, write_rpc3
+from vmast.shaking import shake
+from vmast.shaking.simulate import INITS, METHODS
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "shake", help="powertrain mount loads and motion from a drive file",
+        description="Simulate the rigid powertrain on its bushings driven by a drive file "
+                    "(channels <mount>_x/y/z in mm, global) and write bushing loads and "
+                    "deflections, powertrain motion and a JSON summary.")
+    p.add_argument("drive", metavar="DRIVE",
+                   help="drive file: RPC III (.rsp/.drv/.tim/.rpc), .mat, .npz, .csv or a "
+                        "folder of DAC files")
+    p.add_argument("--powertrain", required=True, metavar="PT.toml", help="powertrain file")
+    p.add_argument("--event-dir", metavar="DIR",
+                   help="event (folder of DAC files or an RPC III file) holding the half-shaft "
+                        "torque channels named in the powertrain file's [half_shaft]")
+    p.add_argument("--method", choices=METHODS, default="accurate",
+                   help="integrator (default: accurate)")
+    p.add_argument("--init", choices=INITS, default="static",
+                   help="initial state (default: static equilibrium)")
+    p.add_argument("--out", required=True, metavar="OUT_DIR", help="output folder")
+    p.add_argument("--name", help="output name prefix (default: the drive's name)")
+    p.set_defaults(func=run)
+
+
+def _torque(event_dir: str, pt, drive_name: str, n: int) -> Channel:
+    if pt.half_shaft is None:
+        raise ConfigError("--event-dir was given but the powertrain file has no [half_shaft] "
+                          "section naming the torque channels")
+    path = Path(event_dir)
+    name = None
+    if path.is_dir():
+        events = discover_events(path)
+        if len(events) > 1 and any(e.name == drive_name for e in events):
+            name = drive_name
+    ev = read_event(path, name=name) if name else read_event(path)
+    chans = []
+    for c in pt.half_shaft.channels:
+        if c not in ev:
+            raise InputError(f"{event_dir}: no torque channel {c!r} (the powertrain file's "
+                             f"half_shaft.channels); has {', '.join(ev.names)}")
+        chans.append(ev[c])
+    data = pt.half_shaft.scale_n_mm * np.sum([c.data for c in chans], axis=0)
+    return Channel(name="+".join(pt.half_shaft.channels), units="N·mm", dt=chans[0].dt,
+                   data=data, t0=chans[0].t0)
+
+
+def run(args: argparse.Namespace) -> int:
+    pt = load_powertrain(args.powertrain)
+    drive = read_timeseries(args.drive)
+    src = Path(args.drive)
+    name = args.name or drive.name or src.stem
+    torque = None
+    if args.event_dir:
+        torque = _torque(args.event_dir, pt, name, drive.n)
+    elif pt.half_shaft is not None:
+        print(f"vmast shake: warning: {args.powertrain} names half-shaft torque channels but no "
+              "--event-dir was given; simulating without half-shaft torque", file=sys.stderr)
+    with progress_bar(f"shake {name}") as prog:
+        res = shake(drive, pt, method=args.method, init=args.init, torque=torque,
+                    progress=prog)
+    summary = dict(res.summary)
+    summary["inputs"] = {"drive": str(src), "powertrain": str(args.powertrain),
+                         "event_dir": args.event_dir}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {
+        f"{name}_loads.rsp": lambda p: write_rpc3(p, res.loads),
+        f"{name}_motion.rsp": lambda p: write_rpc3(p, res.motion),
+        f"{name}_loads.mat": lambda p: write_mat(p, res.loads),
+        f"{name}_motion.mat": lambda p: write_mat(p, res.motion),
+        f"{name}_shake.json": lambda p: p.write_text(json.dumps(summary, indent=2),
+                                                      encoding="utf-8"),
+    }
+    tmp = Path(tempfile.mkdtemp(dir=out, prefix=f".{name}.shake-"))
+    try:
+        for fn, write in files.items():
+            write(tmp / fn)
+        for fn in files:
+            os.replace(tmp / fn, out / fn)
+    finally:
+        with contextlib.suppress(OSError):
+            shutil.rmtree(tmp)
+    st = summary["channels"]
+    rows = [[k, st[k]["units"], f"{st[k]['min']:.4g}", f"{st[k]['max']:.4g}",
+             f"{st[k]['rms']:.4g}"] for k in res.loads.names if k.startswith("F_")]
+    print(format_table(rows, ["channel", "units", "min", "max", "rms"]))
+    print(f"{args.method}, init {args.init}, {drive.n} samples at {drive.fs:g} Hz, "
+          f"{summary['runtime_s']:.2f} s; wrote {', '.join(files)} to {out}")
+    return 0
