@@ -134,20 +134,28 @@ class WorkerSupervisor:
 
     # -- supervision ---------------------------------------------------------------------
     def start(self) -> WorkerSupervisor:
-        """Start the workers and the thread that restarts them."""
-        with self._lock:
-            for slot in self._slots:
-                self._spawn(slot)
-        self._thread = threading.Thread(target=self._watch, name="vmast-supervisor",
-                                        daemon=True)
+        """Start the workers and the thread that restarts them; return once they run.
+
+        Every worker is spawned, restarted and stopped by that one thread: Linux ties
+        ``PR_SET_PDEATHSIG`` to the thread that forked a child, so the thread lives until
+        its children are gone.
+        """
+        ready = threading.Event()
+        self._thread = threading.Thread(target=self._watch, args=(ready,),
+                                        name="vmast-supervisor", daemon=True)
         self._thread.start()
+        ready.wait(timeout=30)
         return self
 
-    def _watch(self) -> None:
+    def _watch(self, ready: threading.Event) -> None:
+        try:
+            with self._lock:
+                for slot in self._slots:
+                    self._spawn(slot)
+        finally:
+            ready.set()
         while not self._stopping.wait(0.2):
             with self._lock:
-                if self._stopping.is_set():
-                    return
                 now = time.monotonic()
                 for slot in self._slots:
                     if slot.proc is None:
@@ -169,12 +177,9 @@ class WorkerSupervisor:
                     self.restarts += 1
                     if not slot.delay:
                         self._spawn(slot)
+        self._terminate_all()
 
-    def stop(self) -> None:
-        """Stop the workers: SIGTERM, then SIGKILL after ``grace_s``; wait for them."""
-        self._stopping.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
+    def _terminate_all(self) -> None:
         with self._lock:
             procs = [s.proc for s in self._slots if s.proc is not None]
             for p in procs:
@@ -197,6 +202,13 @@ class WorkerSupervisor:
                 if s.log is not None:
                     s.log.close()
                     s.log = None
+
+    def stop(self) -> None:
+        """Stop the workers: SIGTERM, then SIGKILL after ``grace_s``; wait for them."""
+        self._stopping.set()
+        if self._thread is not None:
+            self._thread.join(timeout=self.grace_s + 20)
+            self._thread = None
 
 
 class _Terminated(Exception):
@@ -247,8 +259,8 @@ def serve(settings: Settings, *, workers: int = 2, demo: bool = False,
         if reaper is not None:
             reaper.stop()
         supervisor.stop()
-        signal.signal(signal.SIGTERM, signal.SIG_DFL) \
-            if threading.current_thread() is threading.main_thread() else None
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
     return 0
 
 
@@ -286,13 +298,15 @@ def load_demo(settings: Settings, url: str, *, duration_s: float = DEMO_DURATION
     """
     import httpx
 
+    from vmast.config import load_vehicle
     from vmast.synthetic import make_event, write_event
 
     root = Path(__file__).resolve().parents[1] / "examples" / "pf24"
     folder = settings.data_dir / "demo"
     folder.mkdir(parents=True, exist_ok=True)
-    event_dir = Path(write_event(folder, make_event(duration_s=duration_s, seed=0),
-                                 name="demo_synthetic"))
+    synthetic = make_event(duration_s=duration_s, seed=0,
+                           vehicle=load_vehicle(root / "vehicle.toml"))
+    event_dir = Path(write_event(folder, synthetic, name="demo_synthetic"))
     files = sorted(p for p in (event_dir.iterdir() if event_dir.is_dir() else [event_dir])
                    if p.is_file())
     headers = {"Authorization": f"Bearer {settings.api_token}"} if settings.api_token else {}

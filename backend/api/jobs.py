@@ -121,7 +121,7 @@ def compare_jobs(settings: SettingsDep, s: SessionDep,
                  job_ids: Annotated[list[str], Query(description="comma-separated job ids")],
                  k: float | None = Query(None, gt=0), ref: float | None = Query(None, gt=0),
                  measure: Literal["range", "amplitude"] | None = None,
-                 residue: Literal["half", "full", "none", "repeated"] | None = None,
+                 residue: Literal["half", "repeat"] | None = None,
                  gate: float | None = Query(None, ge=0)) -> dict:
     ids = _ids(job_ids)
     overrides = {key: v for key, v in (("k", k), ("ref", ref), ("measure", measure),

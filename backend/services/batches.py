@@ -174,10 +174,12 @@ def enqueue(settings: Settings, job_ids: list[int]) -> str:
         log.warning("backend.dispatch is not available: jobs %s stay queued", job_ids)
         return "no dispatcher: jobs stay queued"
     try:
-        dispatch.enqueue(settings, job_ids)
+        sent = dispatch.enqueue(settings, job_ids)
     except Exception as e:  # broker down: the jobs stay queued in the table (the truth)
         log.exception("enqueue of jobs %s failed", job_ids)
         return f"enqueue failed ({type(e).__name__}: {e}); jobs stay queued"
+    if sent is not None and len(list(sent)) < len(job_ids):
+        return "some jobs could not be published; they stay queued for the reaper"
     return "enqueued"
 
 

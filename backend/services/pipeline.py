@@ -42,7 +42,7 @@ class FatigueOptions(BaseModel):
     k: float = Field(5.0, gt=0, description="S-N slope exponent [-]")
     ref: float = Field(1.0, gt=0, description="Reference range for pseudo-damage [N]")
     measure: Literal["range", "amplitude"] = "range"
-    residue: Literal["half", "full", "none", "repeated"] = "half"
+    residue: Literal["half", "repeat"] = "half"
     gate: float = Field(0.0, ge=0, description="Gate (hysteresis) filter [N]")
 
 
