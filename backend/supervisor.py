@@ -307,8 +307,7 @@ def load_demo(settings: Settings, url: str, *, duration_s: float = DEMO_DURATION
     synthetic = make_event(duration_s=duration_s, seed=0,
                            vehicle=load_vehicle(root / "vehicle.toml"))
     event_dir = Path(write_event(folder, synthetic, name="demo_synthetic"))
-    files = sorted(p for p in (event_dir.iterdir() if event_dir.is_dir() else [event_dir])
-                   if p.is_file())
+    files = sorted(event_dir.glob("demo_synthetic_*.dac"))
     headers = {"Authorization": f"Bearer {settings.api_token}"} if settings.api_token else {}
     with httpx.Client(base_url=url, headers=headers, timeout=60.0) as client:
         r = client.post("api/events", data={"name": "demo (synthetic, PF 2.4)"},
