@@ -33,14 +33,14 @@ export function eventInfo(ev) {
 
 function chId(c) { return String(c.name ?? c.id); }
 
+/** The setup's content: the TOML as written (no defaults added) if it reads, else the JSON. */
 function setupConfig(item) {
   if (!item) return {};
-  for (const k of ["config", "content", "data", "spec", "body", "values"]) {
+  if (typeof item.toml === "string") { try { return parseToml(item.toml); } catch (e) { /* below */ } }
+  for (const k of ["data", "config", "content"]) {
     if (item[k] && typeof item[k] === "object" && !Array.isArray(item[k])) return item[k];
   }
-  if (typeof item.toml === "string") { try { return parseToml(item.toml); } catch (e) { /* below */ } }
-  const { id, created_at, used, version, parent_id, kind, toml, sha256, hash, ...rest } = item;
-  return rest;
+  return {};
 }
 
 function setupName(item) {
@@ -243,12 +243,13 @@ async function showSetup(id) {
   const form = $("#setup-form");
   $("#variant-tools").hidden = state.kind !== "powertrains";
   status($("#setup-status"), "");
-  if (!id) { state.current = null; buildForm({}); $("#setup-toml").value = ""; $("#setup-meta").textContent = ""; return; }
+  if (!id) { state.current = null; state.fromFile = false; buildForm({}); $("#setup-toml").value = ""; $("#setup-meta").textContent = ""; return; }
   form.innerHTML = "";
   form.appendChild(el("p", { class: "loading" }, "Loading the setup…"));
   let item = state.setups[state.kind].find((s) => String(s.id) === String(id));
   try { item = await api(`${SETUP_KINDS[state.kind].url}/${id}`); } catch (e) { /* list row is enough */ }
   state.current = item;
+  state.fromFile = false;
   const cfg = setupConfig(item);
   buildForm(cfg);
   $("#setup-toml").value = typeof item.toml === "string" ? item.toml : toToml(cfg);
@@ -284,6 +285,7 @@ function buildForm(obj) {
     }
   };
   const input = (v, key, label) => {
+    if (v === null) return el("input", { type: "text", value: "", placeholder: "not set", dataset: { key, type: "null" }, "aria-label": label });
     if (typeof v === "boolean") return el("input", { type: "checkbox", dataset: { key, type: "bool" }, checked: v, "aria-label": label });
     if (typeof v === "number") return el("input", { type: "number", step: "any", value: String(v), dataset: { key, type: "num" }, "aria-label": label });
     return el("input", { type: "text", value: v == null ? "" : String(v), dataset: { key, type: "str" }, "aria-label": label });
@@ -297,6 +299,7 @@ function readForm() {
   for (const inp of $all("#setup-form input[data-key]")) {
     const key = inp.dataset.key;
     const t = inp.dataset.type;
+    if (t === "null" && inp.value === "") continue;   // not set: the server's default applies
     const v = t === "bool" ? inp.checked : (t === "num" ? (inp.value === "" ? null : Number(inp.value)) : inp.value);
     const parts = key.split(".");
     let o = out;
@@ -354,9 +357,12 @@ async function saveSetup() {
     if (name) cfg.name = name;
     opts = { method: "POST", json: cfg };
   }
+  const q = new URLSearchParams();
+  if (state.current && !state.fromFile) q.set("parent_id", state.current.id);
+  if (name) q.set("name", name);
   status($("#setup-status"), "Saving…");
   try {
-    const created = await api(SETUP_KINDS[kind].url, opts);
+    const created = await api(`${SETUP_KINDS[kind].url}${q.toString() ? "?" + q : ""}`, opts);
     await loadSetups(kind);
     renderSetupSelect(created.id);
     renderRunLists();
@@ -395,6 +401,7 @@ function initSetups() {
     const text = await f.text();
     $("#setup-toml").value = text;
     state.lastEdited = "toml";
+    state.fromFile = true;
     try {
       const cfg = parseToml(text);
       buildForm(cfg);
@@ -419,7 +426,7 @@ function renderRunLists() {
   if (!state.events.length) evBox.appendChild(el("p", { class: "small" }, "Upload an event first."));
   for (const ev of state.events) {
     evBox.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: ev.id, checked: evKeep.has(String(ev.id)) }),
-      ` ${ev.name} `, el("span", { class: "small" }, `(${ev.channels.length} ch, ${fmt(ev.duration)} s)`)));
+      ` #${ev.id} ${ev.name} `, el("span", { class: "small" }, `(${ev.channels.length} ch, ${fmt(ev.duration)} s)`)));
   }
   const ptBox = $("#run-powertrains");
   ptBox.innerHTML = "";

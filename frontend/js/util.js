@@ -107,7 +107,8 @@ export function initTokenWidget() {
   const input = $("#token-input", box);
   const state = $("#token-state", box);
   const show = () => { state.textContent = getToken() ? "token set" : "no token"; };
-  $("#token-save", box).addEventListener("click", () => {
+  box.addEventListener("submit", (e) => {
+    e.preventDefault();
     setToken(input.value.trim());
     input.value = "";
     show();
