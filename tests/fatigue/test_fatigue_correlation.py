@@ -43,6 +43,8 @@ def test_test_twice_the_simulation():
     assert r["ratios"]["pseudo_damage"] == pytest.approx(2.0**-k, rel=1e-12)
     for key in ("rms", "max", "min", "max_range"):
         assert r["ratios"][key] == pytest.approx(0.5, rel=1e-12)
+        assert r[f"{key}_ratio"] == r["ratios"][key]
+    assert r["pseudo_damage_ratio"] == r["ratios"]["pseudo_damage"]
     assert r["nrmse"] == pytest.approx(0.5, rel=1e-12)  # RMS(x − 2x) / RMS(2x)
     assert r["correlation"] == pytest.approx(1.0, abs=1e-12)
     assert r["sim"]["pseudo_damage"] == pseudo_damage(a.data, k=k, ref=100.0)

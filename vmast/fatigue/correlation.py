@@ -76,7 +76,8 @@ def correlate(sim, test, settings: FatigueSettings | dict | None = None, *,
         * ``sim``, ``test`` — fatigue rows (``channel, units, cycles, max_range,
           pseudo_damage, rms, max, min, mean, n_samples``) over the compared span;
         * ``ratios`` — sim / test of ``pseudo_damage``, ``rms``, ``max``, ``min``,
-          ``max_range``; ``pseudo_damage_error`` = ratio − 1 (thesis: "within 50 %");
+          ``max_range``, also flat as ``pseudo_damage_ratio``, ``rms_ratio``, … for tables;
+          ``pseudo_damage_error`` = ratio − 1 (thesis: "within 50 %");
         * ``nrmse`` — ``RMS(sim − test) / RMS(test)`` [-]; ``rmse`` [units];
         * ``correlation`` — Pearson coefficient (``None`` if a channel is constant);
         * ``psd`` — ``frequency_hz``, ``sim``, ``test`` [units²/Hz] (Welch, Hann);
@@ -161,6 +162,7 @@ def correlate(sim, test, settings: FatigueSettings | dict | None = None, *,
         "sim": row_s,
         "test": row_t,
         "ratios": ratios,
+        **{f"{key}_ratio": v for key, v in ratios.items()},
         "pseudo_damage_error": None if pd_ratio is None else pd_ratio - 1.0,
         "nrmse": _ratio(rmse, row_t["rms"]),
         "rmse": rmse,
