@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.linalg import eig
 from scipy.spatial.transform import Rotation
-
 from shaking_helpers import NAMES, analytic_matrices, random_drive, variant, zero_drive
+
 from vmast.errors import ModelError
 from vmast.io import Channel, ChannelSet
 from vmast.shaking import build_model, modes, shake, simulate
