@@ -153,7 +153,7 @@ def _fatigue(loads: ChannelSet, event: ChannelSet | None, opts: JobOptions) -> d
                 raise ConfigError(f"options.measured_loads.{sim_name} = {test_name!r}: no such "
                                   f"channel in the event (have {', '.join(event.names)})")
             c = correlate(loads[sim_name], event[test_name], settings)
-            corr.append({"sim": sim_name, "test": test_name, **c})
+            corr.append({**c, "sim_channel": sim_name, "test_channel": test_name})
         out["correlation"] = corr
     return out
 

@@ -161,12 +161,11 @@ def compare(settings: Settings, s: Session, job_ids: list[int],
                 for sim, test in mapping.items():
                     if sim in loads and test in ecs:
                         c = correlate(loads[sim], ecs[test], fs)
+                        # the numbers only (PSD and histogram overlays are in /result)
                         scalars = {k: v for k, v in c.items()
-                                   if isinstance(v, (int, float, str, bool, dict)) and
-                                   not (isinstance(v, dict) and any(
-                                       isinstance(x, (list, tuple)) for x in v.values()))}
-                        sim_vs_test.append({"job_id": job.id, "sim": sim, "test": test,
-                                            **scalars})
+                                   if k not in ("psd", "histogram")}
+                        sim_vs_test.append({**scalars, "job_id": job.id, "sim_channel": sim,
+                                            "test_channel": test})
     base_id = jobs[0].id
     for ch in channels.values():
         base = next((r for r in ch["jobs"] if r["job_id"] == base_id), None)
