@@ -38,7 +38,7 @@ def files(tmp_path: Path) -> dict[str, Path]:
 def test_table_of_the_astm_example(files, capsys):
     assert main(["fatigue", str(files["astm"])]) == 0
     out = capsys.readouterr().out
-    assert "settings: k=5, ref=1 N, range, residue half, gate 0 N" in out
+    assert "settings: k=5, ref=1 N, range, residue half, gate 0 N\n" in out
     line = next(ln for ln in out.splitlines() if ln.startswith("x "))
     cells = line.split()
     assert cells[:5] == ["x", "N", "4", "9.000", "6.784e+04"]
@@ -88,7 +88,12 @@ def test_several_files(files, capsys):
     assert main(["fatigue", str(files["sim"]), str(files["astm"])]) == 0
     out = capsys.readouterr().out
     assert str(files["sim"]) in out and str(files["astm"]) in out
-    assert "ref=1 N" in out
+    assert "ref=1 N" in out and "each channel's units" not in out
+
+
+def test_mixed_units_say_so(real_data_dir, capsys):
+    assert main(["fatigue", str(real_data_dir / "test1.rsp")]) == 0
+    assert "(ref and gate in each channel's units)" in capsys.readouterr().out
 
 
 def test_vs_with_map(files, capsys, tmp_path):

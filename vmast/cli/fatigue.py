@@ -195,8 +195,9 @@ def run(args: argparse.Namespace) -> int:
             return 0
 
     units = {r["units"] for _, _, rows in tables for r in rows}
-    line = settings.describe(units.pop() if len(units) == 1 else "")
-    if len(units) != 1:
+    one_unit = len(units) == 1
+    line = settings.describe(next(iter(units)) if one_unit else "")
+    if not one_unit:
         line += " (ref and gate in each channel's units)"
     print(f"settings: {line}")
     for label, cs, rows in tables:
