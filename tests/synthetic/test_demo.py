@@ -51,3 +51,21 @@ def test_demo_end_to_end(tmp_path, capsys):
     acc = json.loads((tmp_path / "d" / "accuracy.json").read_text())["accuracy"]
     assert acc["drive"]["mean"] is not None
     assert (tmp_path / "d" / "drive" / "synthetic_drive.rsp").is_file()
+
+
+HAVE_SHAKE = all(importlib.util.find_spec(m) is not None for m in ("vmast.shaking", "vmast.fatigue"))
+
+
+@pytest.mark.skipif(not (HAVE_DRIVEFILE and HAVE_SHAKE), reason="drive file/shaking not built")
+def test_demo_with_shaking_prints_the_fatigue_table(tmp_path, capsys):
+    rc = main(["demo", "--out", str(tmp_path / "d"), "--duration", "8", "--preset", "thesis"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "thesis preset" in out and "pseudo-damage" in out
+    for m in "ABC":
+        for a in "xyz":
+            assert f"F_{m}_{a}" in out
+    res = json.loads((tmp_path / "d" / "accuracy.json").read_text())
+    assert [r["channel"] for r in res["fatigue"]][:3] == ["F_A_x", "F_A_y", "F_A_z"]
+    assert all(r["pseudo_damage"] > 0 for r in res["fatigue"])
+    assert (tmp_path / "d" / "loads" / "synthetic_loads.rsp").is_file()

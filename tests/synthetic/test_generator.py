@@ -194,7 +194,7 @@ def test_seed_reproducibility():
 
 
 def test_noise_switches():
-    kw = dict(duration_s=8.0, seed=5, ramp_s=0.5)
+    kw = dict(duration_s=8.0, seed=5, ramp_s=0.5, n_components=8)
     clean = make_event(noise=False, **kw)
     noisy = make_event(noise=True, **kw)
     # the switch changes the readings only, never the motion or the truth

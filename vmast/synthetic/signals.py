@@ -94,8 +94,15 @@ class SineSum:
     def n_outputs(self) -> int:
         return int(self.freq_hz.shape[1])
 
-    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def evaluate(self, t: np.ndarray, *, derivatives: bool = True
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Value and exact first and second time derivatives at times ``t``.
+
+        Parameters
+        ----------
+        t : (n,) array [s]
+        derivatives : bool
+            ``False`` skips the derivatives (returned as ``None``), for speed.
 
         Returns
         -------
@@ -104,19 +111,28 @@ class SineSum:
         t = np.asarray(t, dtype=np.float64).reshape(-1)
         n, m = t.shape[0], self.n_outputs
         s = np.zeros((n, m))
-        ds = np.zeros((n, m))
-        dds = np.zeros((n, m))
+        ds = np.zeros((n, m)) if derivatives else None
+        dds = np.zeros((n, m)) if derivatives else None
+        arg = np.empty((n, m))
+        sn = np.empty((n, m))
+        cs = np.empty((n, m)) if derivatives else None
         tcol = t[:, None]
         for k in range(self.freq_hz.shape[0]):
             w = 2.0 * np.pi * self.freq_hz[k]           # (m,)
-            arg = tcol * w + self.phase[k]               # (n, m)
-            sn, cs = np.sin(arg), np.cos(arg)
             a = self.amplitude[k]
-            s += a * sn
-            ds += (a * w) * cs
-            dds -= (a * w * w) * sn
+            np.multiply(tcol, w, out=arg)
+            arg += self.phase[k]
+            np.sin(arg, out=sn)
+            if derivatives:
+                np.cos(arg, out=cs)
+                ds += cs * (a * w)
+                dds -= sn * (a * w * w)
+            sn *= a
+            s += sn
         win, dwin, ddwin = smooth_window(t, self.duration_s, self.ramp_s)
         win, dwin, ddwin = win[:, None], dwin[:, None], ddwin[:, None]
+        if not derivatives:
+            return win * s, None, None
         return win * s, dwin * s + win * ds, ddwin * s + 2.0 * dwin * ds + win * dds
 
     def scaled(self, factor: np.ndarray) -> SineSum:
@@ -144,7 +160,7 @@ def band_limited(rng: np.random.Generator, band_hz: tuple[float, float], n_outpu
     phase = rng.uniform(0.0, 2.0 * np.pi, size=(n_components, n_outputs))
     amp = 1.0 / freq
     raw = SineSum(freq, amp, phase, float(duration_s), float(ramp_s))
-    y, _, _ = raw.evaluate(t)
+    y, _, _ = raw.evaluate(t, derivatives=False)
     cur = np.max(np.abs(y), axis=0) if y.shape[0] else np.ones(n_outputs)
     peak = np.broadcast_to(np.asarray(peak, dtype=np.float64), (n_outputs,))
     factor = np.where(cur > 0.0, peak / np.where(cur > 0.0, cur, 1.0), 0.0)
