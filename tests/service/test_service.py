@@ -1,0 +1,159 @@
+"""The service with real worker processes: ``vmast serve`` + Celery workers, end to end.
+
+(a) SQLite + filesystem broker: the demo and an uploaded event run as ``full`` jobs;
+(b) a worker SIGKILLed mid-job: the job still ends ``succeeded``, once, with one result set;
+(c) a batch of 15 events through two workers;
+(d) the main flow again against PostgreSQL + Redis.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+
+import pytest
+
+from tests.service.helpers import STALE_AFTER_S, _children
+
+pytestmark = pytest.mark.services
+
+RESULT_GROUPS = {"drive", "loads", "motion", "summary"}
+
+
+def _check_full_result(svc, job: dict) -> None:
+    assert job["status"] == "succeeded", (job, svc.logs())
+    assert job["progress"] == pytest.approx(1.0)
+    assert job["error"] is None
+    groups = {r["group"] for r in job["results"]}
+    assert {"drive", "loads", "motion"} <= groups, groups
+    r = svc.client.get(f"/api/jobs/{job['id']}/result")
+    assert r.status_code == 200, r.text
+    res = r.json()
+    text = repr(res)
+    for part in ("drive", "shak", "fatigue"):
+        assert part in text, f"result of job {job['id']} has no {part} part: {sorted(res)}"
+    loads = next(x for x in job["results"] if x["group"] == "loads")
+    force = next(c["name"] for c in loads["channels"] if c["name"].startswith("F_"))
+    r = svc.client.get(f"/api/jobs/{job['id']}/channels/loads/{force}", params={"max_points": 200})
+    assert r.status_code == 200, r.text
+
+
+def _worker_pid(job: dict) -> int:
+    wid = job["worker_id"]
+    assert wid and ":" in wid, job
+    return int(wid.rsplit(":", 1)[1])
+
+
+def _result_rows(svc, job_id: int) -> list[tuple[str, str, str]]:
+    with sqlite3.connect(svc.data_dir / "vmast.db") as c:
+        return c.execute('SELECT "group", path, content_hash FROM results WHERE job_id = ?',
+                         (job_id,)).fetchall()
+
+
+def test_refuses_public_host_without_token(tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
+    out = subprocess.run([sys.executable, "-m", "vmast.cli", "serve", "--host", "0.0.0.0",
+                          "--data-dir", str(tmp_path / "d")], env=env, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 2
+    assert "VMAST_API_TOKEN" in out.stderr
+    assert not (tmp_path / "d").exists(), "nothing may be created before the refusal"
+
+
+def test_sqlite_filesystem_demo_and_full_job(start_service, event_factory):
+    svc = start_service(args=["--demo"])
+    h = svc.health()
+    assert h["status"] == "ok" and h["database"] == "ok" and h["broker"].startswith("ok")
+    assert h["workers"] == 2 and len(h["worker_pids"]) == 2
+    assert set(h["worker_pids"]) <= set(_children(svc.proc.pid)), \
+        "worker_pids are not processes of this server"
+
+    folder, name = event_factory(10.0, seed=1)
+    event_id = svc.upload_event(folder, name)
+    (job_id,) = svc.submit([event_id])
+    (job,) = svc.wait_jobs([job_id], timeout=180)
+    _check_full_result(svc, job)
+    assert job["attempts"] == 1
+    assert _worker_pid(job) in h["worker_pids"]
+
+    # the demo: a synthetic event with the PF 2.4 setups, queued at start-up
+    deadline = time.monotonic() + 120
+    demo = []
+    while time.monotonic() < deadline and not demo:
+        demo = [j for j in svc.client.get("/api/jobs").json()
+                if j["id"] != job_id and j["status"] == "succeeded"]
+        time.sleep(0.3)
+    assert demo, "the --demo job did not succeed:\n" + svc.logs()
+    _check_full_result(svc, demo[0])
+
+
+def test_worker_killed_mid_job_still_succeeds_once(start_service, event_factory):
+    svc = start_service()
+    pids_before = svc.health()["worker_pids"]
+    folder, name = event_factory(150.0, seed=2)  # long enough to be killed while running
+    (job_id,) = svc.submit([svc.upload_event(folder, name)])
+
+    deadline = time.monotonic() + 120
+    job = svc.job(job_id)
+    while job["status"] == "queued" and time.monotonic() < deadline:
+        time.sleep(0.05)
+        job = svc.job(job_id)
+    assert job["status"] == "running", (job, svc.logs())
+    victim = _worker_pid(job)
+    assert victim in svc.health()["worker_pids"]
+    os.kill(victim, signal.SIGKILL)
+    killed_at = time.monotonic()
+
+    (job,) = svc.wait_jobs([job_id], timeout=180)
+    assert job["status"] == "succeeded", (job, svc.logs())
+    assert job["attempts"] == 2, job  # the killed attempt and the one that finished
+    assert _worker_pid(job) != victim
+    # recovered within a few stale periods, not after Redis-like hour-long timeouts
+    assert time.monotonic() - killed_at < 20 * STALE_AFTER_S
+    _check_full_result(svc, job)
+
+    # exactly one result set, every file complete (content hash matches)
+    rows = _result_rows(svc, job_id)
+    groups = [g for g, _, _ in rows]
+    assert len(groups) == len(set(groups)) and RESULT_GROUPS <= set(groups), groups
+    for _group, path, digest in rows:
+        assert hashlib.sha256((svc.data_dir / path).read_bytes()).hexdigest() == digest
+    assert [j["id"] for j in svc.client.get("/api/jobs").json()] == [job_id]
+
+    # the supervisor replaced the killed worker
+    h = svc.wait_workers(2)
+    assert victim not in h["worker_pids"] and len(h["worker_pids"]) == 2
+    assert set(h["worker_pids"]) != set(pids_before)
+
+
+def test_batch_of_15_events_through_two_workers(start_service, event_factory):
+    svc = start_service()
+    event_ids = [svc.upload_event(*event_factory(5.0, seed=100 + i)) for i in range(15)]
+    job_ids = svc.submit(event_ids)
+    assert len(job_ids) == 15
+    jobs = svc.wait_jobs(job_ids, timeout=240)
+    bad = [(j["id"], j["status"], j["error"]) for j in jobs if j["status"] != "succeeded"]
+    assert not bad, (bad, svc.logs())
+    assert all(j["attempts"] == 1 for j in jobs), [j["attempts"] for j in jobs]
+    workers = {j["worker_id"] for j in jobs}
+    assert len(workers) == 2, f"both workers should have taken jobs: {workers}"
+    for j in jobs[:: 7]:
+        _check_full_result(svc, j)
+
+
+def test_postgres_redis_main_flow(pg_redis_env, start_service, event_factory):
+    svc = start_service(env=pg_redis_env)
+    h = svc.health()
+    assert h["database"] == "ok" and h["broker"] == "ok", h
+    assert h["workers"] == 2 and len(h["worker_pids"]) == 2
+    folder, name = event_factory(10.0, seed=3)
+    ids = svc.submit([svc.upload_event(folder, name), svc.upload_event(folder, name)])
+    jobs = svc.wait_jobs(ids, timeout=180)
+    for j in jobs:
+        _check_full_result(svc, j)
+        assert j["attempts"] == 1
