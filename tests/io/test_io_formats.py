@@ -51,8 +51,11 @@ def test_double_precision_round_trip(tmp_path, ext):
     assert back.channels[0].meta["source"] == p.name
 
 
-# text that MATLAB cell strings, CSV cells and npz string arrays all keep unchanged
+# names and units as people write them (letters, digits, punctuation, symbols; no
+# whitespace or control characters, which CSV cells strip) and that MATLAB cell strings,
+# CSV cells and npz string arrays all keep unchanged
 cell_text = st.text(st.characters(min_codepoint=0x21, max_codepoint=0x24F,
+                                  categories=("L", "N", "P", "S"),
                                   exclude_characters="[],\"'"), min_size=1, max_size=20)
 
 

@@ -77,7 +77,8 @@ def read_csv(path: str | os.PathLike) -> ChannelSet:
     name = path.name
     with open(path, encoding="utf-8-sig", newline="") as fh:
         text = fh.read()
-    lines = text.splitlines()
+    # split on \n only (str.splitlines also breaks at U+0085, U+2028, ... inside names)
+    lines = text.replace("\r\n", "\n").split("\n")
     start = 0
     while start < len(lines) and (not lines[start].strip() or lines[start].lstrip().startswith("#")):
         start += 1
@@ -101,23 +102,13 @@ def read_csv(path: str | os.PathLike) -> ChannelSet:
             f"{name}: {len(body)} data row(s); at least two are needed to know the sample "
             "interval")
     ncol = len(header)
-    data = np.empty((len(body), ncol))
-    for i, r in enumerate(body):
-        line_no = start + 2 + i
-        if len(r) != ncol:
-            raise FileFormatError(
-                f"{name}: line {line_no} has {len(r)} columns, the header has {ncol}")
-        for j, cell in enumerate(r):
-            try:
-                v = float(cell)
-            except ValueError:
-                raise FileFormatError(
-                    f"{name}: line {line_no}, column {header[j][0]!r}: {cell!r} is not a "
-                    "number") from None
-            if not np.isfinite(v):
-                raise FileFormatError(
-                    f"{name}: line {line_no}, column {header[j][0]!r}: {cell!r} is not finite")
-            data[i, j] = v
+    try:  # fast path: numpy's C parser; _parse_cells explains what is wrong otherwise
+        data = np.loadtxt(lines[start + 1:], delimiter=delim, dtype=np.float64, ndmin=2,
+                          comments=None)
+        if data.shape != (len(body), ncol) or not np.all(np.isfinite(data)):
+            raise ValueError("check cell by cell")
+    except ValueError:
+        data = _parse_cells(name, body, header, start)
     t = data[:, 0]
     dt = (t[-1] - t[0]) / (len(t) - 1)
     if not dt > 0:
@@ -139,3 +130,27 @@ def read_csv(path: str | os.PathLike) -> ChannelSet:
         return ChannelSet(chans, name=path.stem, meta={"source": name, "format": "csv"})
     except ValueError as e:
         raise FileFormatError(f"{name}: {e}") from None
+
+
+def _parse_cells(name: str, body: list[list[str]], header: list[tuple[str, str]],
+                 start: int) -> np.ndarray:
+    """Convert the data rows cell by cell, naming the first bad cell."""
+    ncol = len(header)
+    data = np.empty((len(body), ncol))
+    for i, r in enumerate(body):
+        line_no = start + 2 + i
+        if len(r) != ncol:
+            raise FileFormatError(
+                f"{name}: line {line_no} has {len(r)} columns, the header has {ncol}")
+        for j, cell in enumerate(r):
+            try:
+                v = float(cell)
+            except ValueError:
+                raise FileFormatError(
+                    f"{name}: line {line_no}, column {header[j][0]!r}: {cell!r} is not a "
+                    "number") from None
+            if not np.isfinite(v):
+                raise FileFormatError(
+                    f"{name}: line {line_no}, column {header[j][0]!r}: {cell!r} is not finite")
+            data[i, j] = v
+    return data

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import Literal, cast
 
 import numpy as np
 
@@ -34,7 +35,7 @@ _MAX_N = 2**31 - 1
 def _int16(buf: bytes, k: int, bo: str) -> int:
     """INT#k: the k-th int16 counted from byte 128 (1-based)."""
     off = 128 + 2 * (k - 1)
-    return int.from_bytes(buf[off:off + 2], bo, signed=True)
+    return int.from_bytes(buf[off:off + 2], cast(Literal["little", "big"], bo), signed=True)
 
 
 def parse_dac(buf: bytes, *, source: str = "<bytes>") -> Channel:
@@ -201,7 +202,8 @@ def dac_bytes(channel: Channel, *, byteorder: str = "little") -> bytes:
     # the int16 area (bytes 128..) overlays words 33..; they are zero apart from these
     for k, v in ((1, 1), (2, _CODE_FOR[byteorder]), (4, -2), (11, -2), (27, 1), (32, 2)):
         off = 128 + 2 * (k - 1)
-        head[off:off + 2] = int(v).to_bytes(2, byteorder, signed=True)
+        head[off:off + 2] = int(v).to_bytes(2, cast(Literal["little", "big"], byteorder),
+                                            signed=True)
     units = channel.units.encode("latin-1", errors="replace")[:28]
     head[432:448] = units[:16].ljust(16, b" ")
     head[136:148] = units[16:28].ljust(12, b" ")

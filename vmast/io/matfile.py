@@ -73,7 +73,7 @@ def write_mat(path: str | os.PathLike,
     for var, ch in zip(varnames, chans, strict=True):
         out[var] = ch.data.reshape(-1, 1)
     with atomic_open(path, "wb") as fh:
-        scipy.io.savemat(fh, out, format="5", do_compression=True, oned_as="column")
+        scipy.io.savemat(fh, out, format="5", do_compression=False, oned_as="column")
 
 
 def _strings(value: object) -> list[str]:

@@ -11,6 +11,7 @@ import math
 import os
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -25,10 +26,10 @@ _KEYS = ("data", "names", "units", "dt", "t0")
 
 def write_npz(path: str | os.PathLike,
               channels: ChannelSet | Iterable[Channel] | Channel) -> None:
-    """Write channels of one rate and length as ``.npz`` (compressed). Written atomically."""
+    """Write channels of one rate and length as ``.npz`` (uncompressed: measured signals barely compress). Written atomically."""
     chans = channel_list(channels, f"{Path(path).name}")
     setname = channels.name if isinstance(channels, ChannelSet) else ""
-    arrays = {
+    arrays: dict[str, Any] = {
         "data": np.column_stack([ch.data for ch in chans]),
         "names": np.array([ch.name for ch in chans], dtype=np.str_),
         "units": np.array([ch.units for ch in chans], dtype=np.str_),
@@ -36,7 +37,7 @@ def write_npz(path: str | os.PathLike,
         "name": np.str_(setname),
     }
     with atomic_open(path, "wb") as fh:
-        np.savez_compressed(fh, **arrays)
+        np.savez(fh, **arrays)
 
 
 def read_npz(path: str | os.PathLike) -> ChannelSet:

@@ -222,9 +222,10 @@ def parse_rpc3(buf: bytes, *, source: str = "<bytes>") -> list[Channel]:
                 stats = dict(zip(("max", "min", "mean", "std", "rms"), vals, strict=False))
             except ValueError:
                 stats = None
+        units = header.get(f"UNITS.CHAN_{c}", "")
         meta = {
             "title": title, "source": name, "format": "rpc3", "channel": c,
-            "scale": scale, "units": header.get(f"UNITS.CHAN_{c}", ""),
+            "scale": scale, "units": units,
             "map": header.get(f"MAP.CHAN_{c}"),
             "lower_limit": header.get(f"LOWER_LIMIT.CHAN_{c}"),
             "upper_limit": header.get(f"UPPER_LIMIT.CHAN_{c}"),
@@ -232,7 +233,7 @@ def parse_rpc3(buf: bytes, *, source: str = "<bytes>") -> list[Channel]:
             "time_type": header.get("TIME_TYPE", ""), "ncode_stats": stats,
             "header": general,
         }
-        channels.append(Channel(name=title or f"CHAN_{c}", units=meta["units"], dt=dt,
+        channels.append(Channel(name=title or f"CHAN_{c}", units=units, dt=dt,
                                 data=data, t0=t0, meta=meta))
     return channels
 
