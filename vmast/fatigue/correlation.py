@@ -19,7 +19,6 @@ from __future__ import annotations
 from fractions import Fraction
 
 import numpy as np
-from scipy import signal as sps
 
 from vmast.errors import InputError
 from vmast.fatigue._counting import _as_signal, range_histogram
@@ -43,6 +42,8 @@ def _label(ch, role: str) -> str:
 
 
 def _resample(x: np.ndarray, fs_from: float, fs_to: float, label: str) -> np.ndarray:
+    from scipy import signal as sps  # imported here: keeps `import vmast.fatigue` light
+
     frac = Fraction(fs_to / fs_from).limit_denominator(1000)
     p, q = frac.numerator, frac.denominator
     if p == 0 or abs(fs_from * p / q - fs_to) > _RATE_RTOL * fs_to:
@@ -144,6 +145,8 @@ def correlate(sim, test, settings: FatigueSettings | dict | None = None, *,
     rmse = float(np.sqrt(np.mean(err * err)))
     sa, sb = float(a.std()), float(b.std())
     corr = float(np.corrcoef(a, b)[0, 1]) if sa > 0.0 and sb > 0.0 else None
+
+    from scipy import signal as sps
 
     seg = int(min(n, nperseg if nperseg is not None else 1024))
     if seg < 2:
