@@ -1,0 +1,103 @@
+# VMAST at scale on one host: PostgreSQL, Redis, the API and two workers (one process each).
+#
+#   VMAST_API_TOKEN=$(openssl rand -hex 24) docker-compose up -d --build
+#   curl -H "Authorization: Bearer $VMAST_API_TOKEN" http://127.0.0.1:8000/api/health
+#
+# The API binds 0.0.0.0 inside its container, so it refuses to start without VMAST_API_TOKEN.
+# More workers: `docker-compose up -d --scale worker-2=4`, or `vmast worker` on other
+# machines with the same VMAST_DATABASE_URL / VMAST_BROKER_URL and a shared data directory.
+# See docs/operations.md.
+version: "3.8"
+
+x-vmast-env: &vmast-env
+  VMAST_DATA_DIR: /data
+  VMAST_DATABASE_URL: postgresql+psycopg://vmast:${POSTGRES_PASSWORD:-vmast}@postgres:5432/vmast
+  VMAST_BROKER_URL: redis://redis:6379/0
+  VMAST_API_TOKEN: ${VMAST_API_TOKEN:-}
+  VMAST_HEARTBEAT_S: "2"
+  VMAST_STALE_AFTER_S: "30"
+  VMAST_MAX_ATTEMPTS: "3"
+
+x-vmast-worker: &vmast-worker
+  image: vmast:latest
+  command: ["vmast", "worker"]
+  environment: *vmast-env
+  volumes:
+    - vmast-data:/data
+  depends_on:
+    postgres:
+      condition: service_healthy
+    redis:
+      condition: service_healthy
+    api:
+      condition: service_started
+  healthcheck:
+    # this container's worker process wrote a heartbeat within stale_after_s
+    test: ["CMD", "python", "-m", "worker.health"]
+    interval: 15s
+    timeout: 10s
+    retries: 3
+    start_period: 30s
+  stop_grace_period: 60s   # SIGTERM lets the worker finish its current job
+  restart: unless-stopped
+
+services:
+  postgres:
+    image: postgres:16-alpine
+    environment:
+      POSTGRES_USER: vmast
+      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:-vmast}
+      POSTGRES_DB: vmast
+    volumes:
+      - pg-data:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD-SHELL", "pg_isready -U vmast -d vmast"]
+      interval: 5s
+      timeout: 5s
+      retries: 20
+    restart: unless-stopped
+
+  redis:
+    image: redis:7-alpine
+    command: ["redis-server", "--appendonly", "yes"]
+    volumes:
+      - redis-data:/data
+    healthcheck:
+      test: ["CMD", "redis-cli", "ping"]
+      interval: 5s
+      timeout: 5s
+      retries: 20
+    restart: unless-stopped
+
+  api:
+    build: .
+    image: vmast:latest
+    command: ["vmast", "serve", "--host", "0.0.0.0", "--port", "8000", "--workers", "0"]
+    environment: *vmast-env
+    ports:
+      - "${VMAST_PORT:-8000}:8000"
+    volumes:
+      - vmast-data:/data
+    depends_on:
+      postgres:
+        condition: service_healthy
+      redis:
+        condition: service_healthy
+    healthcheck:
+      test: ["CMD-SHELL", "curl -fsS -H \"Authorization: Bearer $$VMAST_API_TOKEN\" http://127.0.0.1:8000/api/health"]
+      interval: 10s
+      timeout: 5s
+      retries: 5
+      start_period: 20s
+    restart: unless-stopped
+
+  worker-1:
+    <<: *vmast-worker
+
+  worker-2:
+    <<: *vmast-worker
+
+volumes:
+  vmast-data:
+  pg-data:
+  redis-data:
