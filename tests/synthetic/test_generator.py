@@ -71,6 +71,20 @@ def test_signal_derivatives_are_exact(ev, times):
         assert rel(d2(f, times), ddy) < 1e-6
 
 
+def test_grid_fast_path_equals_direct_evaluation(ev):
+    """The sample-grid path (block phasors, one matrix product) = sin/cos term by term."""
+    t = ev.event.t0 + ev.event.dt * np.arange(ev.event.n)
+    for sig in (ev.motion.translation, ev.motion.euler, ev.motion.flex):
+        fast = sig._sums_grid(t.shape[0], t[0], ev.event.dt, derivatives=True)
+        direct = sig._sums_direct(t, derivatives=True)
+        for f, d in zip(fast, direct, strict=True):
+            assert rel(f, d) < 1e-12
+        # and evaluate() takes the fast path on a grid, the direct one off it
+        y = sig.evaluate(t)[0]
+        y_off = sig.evaluate(t + np.where(np.arange(t.shape[0]) % 2, 1e-9, 0.0))[0]
+        assert rel(y, y_off) < 1e-6
+
+
 def test_omega_from_rotation_matrix(ev, times):
     """[ω]× = Rᵀ Ṙ with Ṙ by finite differences: checks the Euler-rate formula independently."""
     st = ev.motion.state(times)

@@ -156,7 +156,7 @@ def make_event(*, duration_s: float = 60.0, fs_hz: float = 512.0,
                flex_band_hz: tuple[float, float] = (10.0, 40.0),
                n_components: int = 40, ramp_s: float = 2.0,
                noise_g: float = 0.002, bias_g: float = 0.02,
-               tone_g: float = 0.05, tone_hz: float = 120.0,
+               tone_g: float = 0.05, tone_hz: float | None = None,
                drift_g: float = 0.01, drift_hz: float = 0.02,
                gyro: bool = False, gyro_noise_dps: float = 0.02,
                gyro_bias_dps: float = 0.05, name: str = "synthetic") -> SyntheticEvent:
@@ -206,7 +206,8 @@ def make_event(*, duration_s: float = 60.0, fs_hz: float = 512.0,
         Each channel gets a constant bias drawn uniformly from ``[−bias_g, bias_g]``.
     tone_g, tone_hz : float [g], [Hz]
         A sinusoidal tone (e.g. electrical or engine pick-up) of amplitude ``tone_g``,
-        random phase per channel.
+        random phase per channel; ``tone_hz`` default 120 Hz, or ``0.4 fs_hz`` when that is
+        lower (a tone is above the drive file's band either way).
     drift_g, drift_hz : float [g], [Hz]
         A slow sinusoidal drift of amplitude ``drift_g``, random phase per channel.
     gyro : bool
@@ -256,7 +257,7 @@ def make_event(*, duration_s: float = 60.0, fs_hz: float = 512.0,
         (noise_g, "noise_g"), (bias_g, "bias_g"), (tone_g, "tone_g"), (drift_g, "drift_g")))
     gyro_noise_dps = _nonneg(gyro_noise_dps, "gyro_noise_dps")
     gyro_bias_dps = _nonneg(gyro_bias_dps, "gyro_bias_dps")
-    tone_hz = _nonneg(tone_hz, "tone_hz")
+    tone_hz = min(120.0, 0.4 * fs) if tone_hz is None else _nonneg(tone_hz, "tone_hz")
     drift_hz = _nonneg(drift_hz, "drift_hz")
     for v, k in ((tone_hz, "tone_hz"), (drift_hz, "drift_hz")):
         if v >= 0.5 * fs:

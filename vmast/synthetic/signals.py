@@ -95,8 +95,13 @@ class SineSum:
         return int(self.freq_hz.shape[1])
 
     def evaluate(self, t: np.ndarray, *, derivatives: bool = True
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Value and exact first and second time derivatives at times ``t``.
+
+        Equally spaced times (a sample grid) take a fast path that factors each phasor as
+        ``exp(iω(t_b + c dt)) = exp(iω t_b) · exp(iω c dt)`` over blocks ``b`` and offsets
+        ``c`` and sums the components with one complex matrix product; it agrees with the
+        direct evaluation to rounding (a test checks it).
 
         Parameters
         ----------
@@ -109,6 +114,18 @@ class SineSum:
         y, dy, ddy : (n, m) arrays [unit], [unit/s], [unit/s²]
         """
         t = np.asarray(t, dtype=np.float64).reshape(-1)
+        grid = _uniform_grid(t)
+        if grid is not None:
+            s, ds, dds = self._sums_grid(t.shape[0], *grid, derivatives=derivatives)
+        else:
+            s, ds, dds = self._sums_direct(t, derivatives=derivatives)
+        win, dwin, ddwin = smooth_window(t, self.duration_s, self.ramp_s)
+        win, dwin, ddwin = win[:, None], dwin[:, None], ddwin[:, None]
+        if not derivatives:
+            return win * s, None, None
+        return win * s, dwin * s + win * ds, ddwin * s + 2.0 * dwin * ds + win * dds
+
+    def _sums_direct(self, t: np.ndarray, *, derivatives: bool):
         n, m = t.shape[0], self.n_outputs
         s = np.zeros((n, m))
         ds = np.zeros((n, m)) if derivatives else None
@@ -129,17 +146,47 @@ class SineSum:
                 dds -= sn * (a * w * w)
             sn *= a
             s += sn
-        win, dwin, ddwin = smooth_window(t, self.duration_s, self.ramp_s)
-        win, dwin, ddwin = win[:, None], dwin[:, None], ddwin[:, None]
-        if not derivatives:
-            return win * s, None, None
-        return win * s, dwin * s + win * ds, ddwin * s + 2.0 * dwin * ds + win * dds
+        return s, ds, dds
+
+    def _sums_grid(self, n: int, t0: float, dt: float, *, derivatives: bool):
+        m = self.n_outputs
+        block = max(1, int(np.ceil(np.sqrt(n))))
+        n_blocks = -(-n // block)
+        tb = t0 + dt * block * np.arange(n_blocks)      # block start times
+        c = dt * np.arange(block)                       # offsets within a block
+        s = np.empty((n, m))
+        ds = np.empty((n, m)) if derivatives else None
+        dds = np.empty((n, m)) if derivatives else None
+        for j in range(m):
+            w = 2.0 * np.pi * self.freq_hz[:, j]        # (k,)
+            a = self.amplitude[:, j]
+            P = np.exp(1j * (tb[:, None] * w[None, :] + self.phase[None, :, j]))  # (nb, k)
+            Q = np.exp(1j * (c[:, None] * w[None, :])).T                          # (k, B)
+            s[:, j] = ((P * a) @ Q).imag.reshape(-1)[:n]
+            if derivatives:
+                ds[:, j] = ((P * (a * w)) @ Q).real.reshape(-1)[:n]
+                dds[:, j] = -((P * (a * w * w)) @ Q).imag.reshape(-1)[:n]
+        return s, ds, dds
 
     def scaled(self, factor: np.ndarray) -> SineSum:
         """The same signal with each output column multiplied by ``factor[j]``."""
         f = np.broadcast_to(np.asarray(factor, dtype=np.float64), (self.n_outputs,))
         return SineSum(self.freq_hz, self.amplitude * f[None, :], self.phase,
                        self.duration_s, self.ramp_s)
+
+
+def _uniform_grid(t: np.ndarray) -> tuple[float, float] | None:
+    """``(t0, dt)`` if ``t`` is an equally spaced increasing grid (to rounding), else None."""
+    n = t.shape[0]
+    if n < 64:
+        return None
+    dt = (t[-1] - t[0]) / (n - 1)
+    if not dt > 0.0:
+        return None
+    ideal = t[0] + dt * np.arange(n)
+    if np.max(np.abs(t - ideal)) > 1e-12 * max(1.0, abs(t[-1]), abs(t[0])):
+        return None
+    return float(t[0]), float(dt)
 
 
 def band_limited(rng: np.random.Generator, band_hz: tuple[float, float], n_outputs: int, *,
