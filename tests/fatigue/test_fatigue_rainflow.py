@@ -325,3 +325,15 @@ def test_rainflow_matrix_bad_bins():
 def test_range_histogram():
     h = range_histogram(rainflow(ASTM), [0, 3.5, 6.5, 10])
     np.testing.assert_array_equal(h, [0.5, 2.0, 1.5])
+
+
+@settings(max_examples=200, deadline=None)
+@given(histories, st.floats(0.0, 300.0))
+def test_gated_reversals_alternate_and_differ_by_the_gate(x, g):
+    idx, val = reversals(x, gate=g)
+    all_idx, _ = reversals(x)
+    assert set(idx.tolist()) <= set(all_idx.tolist()) and np.all(np.diff(idx) > 0)
+    d = np.diff(val)
+    assert np.all(np.abs(d) >= g)
+    assert np.all(d[1:] * d[:-1] < 0)  # peaks and valleys alternate
+    np.testing.assert_array_equal(val, np.asarray(x, float)[idx])

@@ -212,16 +212,16 @@ def run(args: argparse.Namespace) -> int:
     if comparisons:
         print()
         print(f"simulation vs test ({args.vs}); ratios are sim / test")
-        rows = []
+        vs_rows = []
         for c in comparisons:
             r = c["ratios"]
-            rows.append([c["sim"]["channel"], c["test"]["channel"],
+            vs_rows.append([c["sim"]["channel"], c["test"]["channel"],
                          _g(c["sim"]["pseudo_damage"], ".3e"),
                          _g(c["test"]["pseudo_damage"], ".3e"),
                          _g(r["pseudo_damage"], ".3f"), _g(r["rms"], ".3f"),
                          _g(r["max"], ".3f"), _g(r["min"], ".3f"), _g(c["nrmse"], ".3f"),
                          _g(c["correlation"], ".3f")])
-        print(format_table(rows, VS_HEADER))
+        print(format_table(vs_rows, VS_HEADER))
         for c in comparisons:
             for w in c["warnings"]:
                 print(f"warning: {w}", file=sys.stderr)

@@ -69,13 +69,13 @@ def _check_gate(gate: float) -> float:
     return g
 
 
-def _check_residue(residue: str) -> str:
+def _check_residue(residue: str) -> Residue:
     if residue not in RESIDUES:
         raise InputError(f"residue must be one of {', '.join(map(repr, RESIDUES))}, got {residue!r}")
-    return residue
+    return residue  # type: ignore[return-value]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RainflowResult:
     """Cycles counted from one time history.
 
@@ -183,7 +183,7 @@ def reversals(x, *, gate: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     return idx, arr[idx]
 
 
-def rainflow(x, *, residue: Residue = "half", gate: float = 0.0) -> RainflowResult:
+def rainflow(x, *, residue: Residue | str = "half", gate: float = 0.0) -> RainflowResult:
     """Rainflow cycles of a time history per ASTM E1049-85, unbinned.
 
     Parameters
@@ -241,7 +241,7 @@ def rainflow(x, *, residue: Residue = "half", gate: float = 0.0) -> RainflowResu
     return RainflowResult(rng, mean, cnt, loop_ids[p1], loop_ids[p2], residue, g, n)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RainflowMatrix:
     """A range × mean rainflow matrix.
 
