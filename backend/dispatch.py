@@ -99,18 +99,20 @@ def enqueue(settings: Settings, job_ids: Iterable[int]) -> list[int]:
 
 
 def enqueue_after_commit(session: Session, settings: Settings, job_ids: Iterable[int]) -> None:
-    """Publish ``job_ids`` once ``session`` commits (nothing is published on a rollback)."""
+    """Publish ``job_ids`` once ``session``'s transaction commits; never after a rollback."""
     ids = [int(j) for j in job_ids]
+    state = {"done": False}
 
     def _after_commit(_session: Session) -> None:
-        enqueue(settings, ids)
+        if not state["done"]:
+            state["done"] = True
+            enqueue(settings, ids)
 
     def _after_rollback(_session: Session) -> None:
-        if event.contains(session, "after_commit", _after_commit):
-            event.remove(session, "after_commit", _after_commit)
+        state["done"] = True  # the rows are gone: a later commit must not publish them
 
     event.listen(session, "after_commit", _after_commit, once=True)
-    event.listen(session, "after_soft_rollback", _after_rollback, once=True)
+    event.listen(session, "after_rollback", _after_rollback, once=True)
 
 
 def queue_size(settings: Settings) -> int | None:
