@@ -170,11 +170,11 @@ def test_negating_keeps_ranges_and_negates_means(x):
 # --- repeating history (§5.4.5) ------------------------------------------------------
 
 @settings(max_examples=200, deadline=None)
-@given(histories, st.integers(0, 200))
-def test_repeat_does_not_depend_on_where_the_period_starts(x, shift):
+@given(histories, st.integers(0, 200), st.one_of(st.just(0.0), st.floats(0.0, 60.0)))
+def test_repeat_does_not_depend_on_where_the_period_starts(x, shift, gate):
     # a repeating history rotated by any number of samples is the same history
-    a = rainflow(x, residue="repeat")
-    b = rainflow(np.roll(np.asarray(x, float), shift % len(x)), residue="repeat")
+    a = rainflow(x, residue="repeat", gate=gate)
+    b = rainflow(np.roll(np.asarray(x, float), shift % len(x)), residue="repeat", gate=gate)
     assert _multiset(a) == _multiset(b)
 
 
