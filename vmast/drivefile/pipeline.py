@@ -164,13 +164,13 @@ class _Orientation:
         self.p, self.dt = p, dt
         self.scale = np.ones(3)
 
-    def _hp(self, x: np.ndarray) -> np.ndarray:
+    def _hp(self, x: np.ndarray, baseline: bool = False) -> np.ndarray:
         return sg.fd_highpass(x, self.dt, highpass_hz=self.p.highpass_hz,
-                              order=self.p.highpass_order)
+                              order=self.p.highpass_order, baseline=baseline)
 
-    def _int(self, x: np.ndarray) -> np.ndarray:
+    def _int(self, x: np.ndarray, baseline: bool = False) -> np.ndarray:
         return sg.fd_integrate(x, self.dt, times=1, highpass_hz=self.p.highpass_hz,
-                               order=self.p.highpass_order)
+                               order=self.p.highpass_order, baseline=baseline)
 
     def base_rate(self, alpha: np.ndarray, gyro: np.ndarray | None) -> np.ndarray:
         """ω with its integration constant removed (running mean or high-pass)."""
@@ -178,13 +178,13 @@ class _Orientation:
         if gyro is not None:
             if p.integration == "running_mean":
                 return sg.running_mean_removal(gyro, p.velocity_window, mode=p.edge_mode)
-            return self._hp(gyro)
+            return self._hp(gyro, baseline=True)
         if p.integration == "running_mean":
             w = sg.running_mean_removal(sg.cumulative_integral(alpha, dt), p.velocity_window,
                                         mode=p.edge_mode)
             self.scale = _scale_factors(p, alpha, w, dt)
             return w * self.scale
-        return self._int(alpha)
+        return self._int(alpha, baseline=True)
 
     def euler(self, w_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Euler angles [rad] (n, 3) and the body rate ω [rad/s] actually used."""
@@ -219,7 +219,7 @@ def _translation(p: DriveFileParams, a_glob: np.ndarray, dt: float
         s = _scale_factors(p, a_glob, v, dt)
         return sg.cumulative_integral(v * s, dt), s
     return sg.fd_integrate(a_glob, dt, times=2, highpass_hz=p.highpass_hz,
-                           order=p.highpass_order), np.ones(3)
+                           order=p.highpass_order, baseline=True), np.ones(3)
 
 
 def _flex(p: DriveFileParams, resid: np.ndarray, dt: float, window: int) -> np.ndarray:
@@ -228,7 +228,7 @@ def _flex(p: DriveFileParams, resid: np.ndarray, dt: float, window: int) -> np.n
         v = sg.running_mean_removal(sg.cumulative_integral(resid, dt), window, mode=p.edge_mode)
         return sg.running_mean_removal(sg.cumulative_integral(v, dt), window, mode=p.edge_mode)
     return sg.fd_integrate(resid, dt, times=2, highpass_hz=p.flex_highpass_hz,
-                           order=p.highpass_order)
+                           order=p.highpass_order, baseline=True)
 
 
 def _rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:

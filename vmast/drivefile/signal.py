@@ -159,6 +159,30 @@ def _spectrum(x: np.ndarray) -> tuple[np.ndarray, int, int]:
     return sfft.rfft(x, n=nfft, axis=0), n, nfft
 
 
+def _baseline(x: np.ndarray, dt: float, highpass_hz: float) -> np.ndarray:
+    """The slow baseline (drift, offset) below half the high-pass cut-off.
+
+    A zero-phase order-4 Butterworth low-pass at ``fc/2`` whose odd padding is anchored
+    on the mean of the first and last 1/32 s (not on one noisy sample; short enough to
+    follow in-band content, so a record that does not start at rest keeps its value). Removing
+    it before zero-padding means the record's ends carry no step of drift or offset,
+    which the integration would turn into transients of ``step / (2π fc)²``. Its gain is
+    below 2·10⁻⁵ at 2·fc, so in-band content is untouched.
+    """
+    n = x.shape[0]
+    fs = 1.0 / dt
+    fb = 0.5 * highpass_hz
+    if not 0.0 < fb < 0.5 * fs or n < 8:
+        return np.zeros_like(x)
+    pad = int(min(n - 1, np.ceil(3.0 * fs / fb)))
+    q = int(max(1, min(n // 4, round(fs / 32.0))))
+    m0 = x[:q].mean(axis=0, keepdims=True)
+    m1 = x[-q:].mean(axis=0, keepdims=True)
+    xe = np.concatenate([2.0 * m0 - x[pad:0:-1], x, 2.0 * m1 - x[-2:-pad - 2:-1]], axis=0)
+    sos = ss.butter(4, fb, btype="low", fs=fs, output="sos")
+    return ss.sosfiltfilt(sos, xe, axis=0, padtype=None)[pad:pad + n]
+
+
 def _hp_gain(f: np.ndarray, fc: float, order: int) -> np.ndarray:
     g = np.zeros_like(f)
     nz = f > 0
@@ -171,7 +195,7 @@ def _shape(v: np.ndarray, ndim: int) -> np.ndarray:
 
 
 def fd_integrate(x: np.ndarray, dt: float, *, times: int = 1, highpass_hz: float,
-                 order: int = 4) -> np.ndarray:
+                 order: int = 4, baseline: bool = False) -> np.ndarray:
     """Integrate ``times`` times in the frequency domain with a zero-phase high-pass.
 
     ``X(f) · H(f) / (i 2π f)^times`` with the zero-phase Butterworth gain
@@ -193,9 +217,14 @@ def fd_integrate(x: np.ndarray, dt: float, *, times: int = 1, highpass_hz: float
         High-pass cut-off ``fc`` [Hz].
     order : int
         Butterworth order N.
+    baseline : bool
+        First subtract the slow baseline of :func:`_baseline` (for measured signals with
+        drift and offsets; not needed for signals that are already high-passed).
     """
     x = np.asarray(x, dtype=np.float64)
     x = x - x.mean(axis=0)
+    if baseline:
+        x = x - _baseline(x, dt, highpass_hz)
     X, n, nfft = _spectrum(x)
     f = sfft.rfftfreq(nfft, dt)
     g = _hp_gain(f, highpass_hz, order).astype(complex)
@@ -205,9 +234,11 @@ def fd_integrate(x: np.ndarray, dt: float, *, times: int = 1, highpass_hz: float
     return sfft.irfft(X * _shape(g, x.ndim), n=nfft, axis=0)[:n]
 
 
-def fd_highpass(x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4) -> np.ndarray:
+def fd_highpass(x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4,
+                baseline: bool = False) -> np.ndarray:
     """The zero-phase high-pass of :func:`fd_integrate` without integration."""
-    return fd_integrate(x, dt, times=0, highpass_hz=highpass_hz, order=order)
+    return fd_integrate(x, dt, times=0, highpass_hz=highpass_hz, order=order,
+                        baseline=baseline)
 
 
 def derivative(x: np.ndarray, dt: float) -> np.ndarray:
