@@ -52,6 +52,18 @@ def test_truth_drive_round_trips(tmp_path, ev):
         np.testing.assert_allclose(c.data, ev.truth_drive[c.name].data, rtol=1e-6, atol=1e-6)
 
 
+def test_truth_files_read_back(tmp_path, ev):
+    from vmast.io import read_timeseries
+    out = write_event(tmp_path / "ev", ev)
+    drive = read_timeseries(out / "truth" / "synthetic_drive.npz")
+    assert drive.names == ev.truth_drive.names
+    np.testing.assert_array_equal(drive.to_array(), ev.truth_drive.to_array())
+    allt = read_timeseries(out / "truth" / "synthetic_truth.npz")
+    np.testing.assert_array_equal(allt.to_array(["euler_roll", "euler_pitch", "euler_yaw"]),
+                                  ev.truth_euler.to_array())
+    assert allt["flex_A_x"].units == "mm" and allt["omega_x"].units == "deg/s"
+
+
 def test_bad_name_writes_nothing(tmp_path, ev):
     from vmast.errors import InputError
     with pytest.raises(InputError, match="name"):
