@@ -69,3 +69,18 @@ def test_bad_name_writes_nothing(tmp_path, ev):
     with pytest.raises(InputError, match="name"):
         write_event(tmp_path / "ev", ev, name="a/b")
     assert not (tmp_path / "ev").exists() or not any((tmp_path / "ev").iterdir())
+
+
+def test_rewriting_an_event_replaces_it(tmp_path):
+    from vmast.io import read_event
+    folder = tmp_path / "ev"
+    write_event(folder, make_event(duration_s=3.0, ramp_s=0.5, gyro=True))
+    (folder / "other_1.dac").write_bytes(b"not ours")
+    ev = make_event(duration_s=2.0, ramp_s=0.5)
+    write_event(folder, ev)
+    assert not (folder / "synthetic_10.dac").exists()
+    assert (folder / "other_1.dac").read_bytes() == b"not ours"
+    from vmast.io import discover_events
+    src = [s for s in discover_events(folder) if s.name == "synthetic"][0]
+    event = read_event(src)
+    assert event.names == ev.event.names and event.n == ev.event.n

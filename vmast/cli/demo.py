@@ -58,6 +58,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="peak frame flexibility at each accelerometer [mm] (default 0.05)")
     p.add_argument("--dc-coupled", action="store_true",
                    help="accelerometers also read gravity (+1 g on z when still)")
+    p.add_argument("--gyro", action="store_true",
+                   help="also generate angular-rate channels (10, 11, 12 in deg/s), which the "
+                        "pipeline then uses for the body rates")
     p.add_argument("--no-noise", action="store_true",
                    help="exact readings: no noise, bias, tone or drift")
     p.add_argument("--preset", choices=PRESETS, default="accurate",
@@ -122,7 +125,8 @@ def fatigue_rows(table: list[dict]) -> list[list[str]]:
 
 def run_demo(out: str | Path, *, duration_s: float = 60.0, fs_hz: float = 512.0,
              rotation_deg: float = 1.0, translation_mm: float = 2.0, flex_mm: float = 0.05,
-             dc_coupled: bool = False, noise: bool = True, preset: str = "accurate",
+             dc_coupled: bool = False, noise: bool = True, gyro: bool = False,
+             preset: str = "accurate",
              seed: int = 0, powertrain: str | Path | None = None, shake: bool = True,
              generate_only: bool = False, progress=None) -> dict:
     """Everything ``vmast demo`` does, returning the results (JSON-able dict).
@@ -167,7 +171,7 @@ def run_demo(out: str | Path, *, duration_s: float = 60.0, fs_hz: float = 512.0,
     prog(0.0, "generating the synthetic event")
     ev = make_event(duration_s=duration_s, fs_hz=fs_hz, rotation_deg=rotation_deg,
                     translation_mm=translation_mm, flex_mm=flex_mm, noise=noise,
-                    dc_coupled=dc_coupled, seed=seed)
+                    dc_coupled=dc_coupled, gyro=gyro, seed=seed)
     if pt_cfg is not None:
         from vmast.config import check_compatible
         check_compatible(ev.vehicle, pt_cfg, vehicle_name="synthetic vehicle",
@@ -219,7 +223,8 @@ def run(args: argparse.Namespace) -> int:
         res = run_demo(args.out, duration_s=args.duration, fs_hz=args.fs,
                        rotation_deg=args.rotation_deg, translation_mm=args.translation_mm,
                        flex_mm=args.flex_mm, dc_coupled=args.dc_coupled,
-                       noise=not args.no_noise, preset=args.preset, seed=args.seed,
+                       noise=not args.no_noise, gyro=args.gyro, preset=args.preset,
+                       seed=args.seed,
                        powertrain=args.powertrain, shake=not args.no_shake,
                        generate_only=args.generate_only, progress=progress)
     if args.json:
@@ -230,7 +235,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"synthetic event: {p['duration_s']:g} s at {p['fs_hz']:g} Hz, peak rotations "
           f"{p['rotation_deg'][0]:g} deg, peak translations {p['translation_mm'][0]:g} mm, "
           f"flexibility {p['flex_mm']:g} mm, noise {'on' if p['noise'] else 'off'}, "
-          f"{'DC-coupled' if p['dc_coupled'] else 'AC-coupled'}, seed {p['seed']}")
+          f"{'DC-coupled' if p['dc_coupled'] else 'AC-coupled'}"
+          f"{', gyros' if p['gyro'] else ''}, seed {p['seed']}")
     print(f"written to {res['event_dir']}")
     if "accuracy" not in res:
         return 0

@@ -432,7 +432,9 @@ def write_event(folder: str | Path, synthetic_event: SyntheticEvent, *,
         folder/truth/<name>_truth.json     generation parameters, channel lists, peaks, files
 
     The truth lives in a sub-folder so that event discovery in ``folder`` finds only the
-    event. Every file is written to a temporary name first and renamed at the end, so an
+    event. An earlier event of the same ``name`` in ``folder`` is replaced as a whole (its
+    ``<name>_<id>.dac`` and ``truth/<name>_*`` files that the new event does not have are
+    removed); other files are left alone. Every file is written to a temporary name first and renamed at the end, so an
     error leaves no partial output.
 
     Returns
@@ -440,6 +442,7 @@ def write_event(folder: str | Path, synthetic_event: SyntheticEvent, *,
     Path
         ``folder``.
     """
+    import glob
     import os
     import shutil
     import tempfile
@@ -503,8 +506,16 @@ def write_event(folder: str | Path, synthetic_event: SyntheticEvent, *,
         (tmp / "truth" / f"{name}_truth.json").write_text(json.dumps(meta, indent=2),
                                                          encoding="utf-8")
         (folder / "truth").mkdir(exist_ok=True)
+        # the event is replaced as a whole: channels of an earlier event of this name that
+        # the new one does not have would otherwise join it on reading
+        stale = [p for p in folder.glob(f"{glob.escape(name)}_*.dac")
+                 if p.name not in files and p.stem.rpartition("_")[0] == name]
+        stale += [p for p in (folder / "truth").glob(f"{glob.escape(name)}_*")
+                  if f"truth/{p.name}" not in files]
         for rel in files:
             os.replace(tmp / rel, folder / rel)
+        for p in stale:
+            p.unlink(missing_ok=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return folder
