@@ -325,6 +325,8 @@ def test_rainflow_matrix_bad_bins():
 def test_range_histogram():
     h = range_histogram(rainflow(ASTM), [0, 3.5, 6.5, 10])
     np.testing.assert_array_equal(h, [0.5, 2.0, 1.5])
+    # three equal bins [0, 3) [3, 6) [6, 9]: none | 3 (½), 4 (½), 4 (1) | 6, 8, 8, 9 (½ each)
+    np.testing.assert_array_equal(range_histogram(rainflow(ASTM), 3), [0.0, 2.0, 2.0])
 
 
 @settings(max_examples=200, deadline=None)

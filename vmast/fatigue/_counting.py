@@ -315,8 +315,20 @@ def rainflow_matrix(cycles: RainflowResult, *, range_bins=32, mean_bins=32,
 
 
 def range_histogram(cycles: RainflowResult, edges) -> np.ndarray:
-    """Cycles per range bin [-] for bin ``edges`` [units of the signal]
-    (``numpy.histogram`` convention, half cycles count ½)."""
-    e = _edges(edges, 0.0, 1.0, "edges")
+    """Cycles per range bin (half cycles count ½).
+
+    Parameters
+    ----------
+    cycles : RainflowResult
+        From :func:`rainflow`.
+    edges : int or sequence of float [units of the signal]
+        Bin edges (increasing), or a number of equal bins from 0 to the largest range.
+
+    Returns
+    -------
+    (n_bins,) ndarray [-]
+        ``numpy.histogram`` convention: bins closed on the left, the last on both sides.
+    """
+    e = _edges(edges, 0.0, cycles.max_range, "edges")
     h, _ = np.histogram(cycles.range, bins=e, weights=cycles.count)
     return h

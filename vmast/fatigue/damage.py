@@ -16,9 +16,23 @@ __all__ = ["pseudo_damage", "damage_of_cycles", "fatigue_table", "channel_summar
 
 def damage_of_cycles(cycles: RainflowResult, *, k: float = 5.0, ref: float = 1.0,
                      measure: str = "range") -> float:
-    """``Σ count · (S / ref)^k`` over counted cycles, ``S`` = range or range / 2 [-].
+    """Pseudo-damage ``Σ count · (S / ref)^k`` of already counted cycles.
 
-    Settings are validated as in :class:`FatigueSettings`.
+    Parameters
+    ----------
+    cycles : RainflowResult
+        From :func:`vmast.fatigue.rainflow`.
+    k : float, optional [-]
+        S–N exponent, > 0. Default 5.
+    ref : float, optional [units of the signal]
+        Reference, > 0. Default 1.
+    measure : {"range", "amplitude"}, optional
+        ``S`` is the cycle range, or the amplitude = range / 2. Default ``"range"``.
+
+    Returns
+    -------
+    float [-]
+        Validated as in :class:`FatigueSettings`; an overflow is a ``ConfigError``.
     """
     s = FatigueSettings(k=k, ref=ref, measure=measure, residue=cycles.residue, gate=cycles.gate)
     scale = (0.5 if s.measure == "amplitude" else 1.0) / s.ref
