@@ -1,0 +1,210 @@
+"""Service benchmark: upload + ``full`` job wall time, and worker-pool throughput.
+
+Starts ``vmast serve`` (SQLite + filesystem broker, the embedded defaults) in a temporary
+data directory and measures, through the public API:
+
+1. a 200 s, 9-channel synthetic event at 512 Hz: upload, then a ``full`` job (drive file →
+   shaking → fatigue) to its result — median over ``--repeats`` runs of the whole wall time,
+   split into upload, queue latency (submit → a worker starts), compute (the job's own
+   ``elapsed_s``) and the rest (result fetch, polling). Target: at most 3 s plus the compute.
+2. a batch of ``--batch`` (15) such events with one worker and with two: jobs per minute
+   and the ratio (target ≥ 1.7×; the machine needs at least two free cores for that).
+
+Each worker runs a warm-up job first (numba compilation is not the service's cost).
+
+    .venv/bin/python bench/bench_service.py [--repeats 5] [--batch 15] [--duration 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[1]
+PF24 = ROOT / "examples" / "pf24"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Server:
+    def __init__(self, data_dir: Path, workers: int) -> None:
+        self.port = free_port()
+        env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
+        self.log = open(data_dir.parent / f"serve-{workers}.log", "wb")  # noqa: SIM115
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "vmast.cli", "serve", "--port", str(self.port),
+             "--data-dir", str(data_dir), "--workers", str(workers), "--log-level", "warning"],
+            env=env, stdout=self.log, stderr=subprocess.STDOUT)
+        self.client = httpx.Client(base_url=f"http://127.0.0.1:{self.port}", timeout=120.0)
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline:
+            try:
+                h = self.client.get("/api/health").json()
+                if h["workers"] >= workers and len(h["worker_pids"]) >= workers:
+                    break
+            except Exception:
+                pass
+            if self.proc.poll() is not None:
+                raise SystemExit(f"vmast serve exited: see {self.log.name}")
+            time.sleep(0.2)
+        else:
+            raise SystemExit("workers did not come up within 180 s")
+        ids = []
+        for kind, fname in (("vehicles", "vehicle.toml"), ("powertrains", "powertrain.toml")):
+            r = self.client.post(f"/api/{kind}", content=(PF24 / fname).read_bytes(),
+                                 headers={"Content-Type": "application/toml"})
+            r.raise_for_status()
+            ids.append(r.json()["id"])
+        self.vehicle_id, self.powertrain_id = ids
+
+    def upload(self, files: list[Path], name: str) -> int:
+        r = self.client.post("/api/events", data={"name": name},
+                             files=[("files", (p.name, p.read_bytes(), "application/octet-stream"))
+                                    for p in files])
+        r.raise_for_status()
+        return int(r.json()["id"])
+
+    def submit(self, event_ids: list[int]) -> list[int]:
+        r = self.client.post("/api/jobs", json={"kind": "full", "event_ids": event_ids,
+                                                "vehicle_id": self.vehicle_id,
+                                                "powertrain_ids": [self.powertrain_id]})
+        r.raise_for_status()
+        return [int(j["id"]) for j in r.json()["jobs"]]
+
+    def wait(self, job_ids: list[int], *, poll_s: float = 0.05) -> list[dict]:
+        pending = set(job_ids)
+        done: dict[int, dict] = {}
+        while pending:
+            for jid in list(pending):
+                j = self.client.get(f"/api/jobs/{jid}").json()
+                if j["status"] in ("succeeded", "failed", "cancelled"):
+                    if j["status"] != "succeeded":
+                        raise SystemExit(f"job {jid} {j['status']}: {j['error']}")
+                    done[jid] = j
+                    pending.discard(jid)
+            if pending:
+                time.sleep(poll_s)
+        return [done[j] for j in job_ids]
+
+    def stop(self) -> None:
+        self.client.close()
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        self.log.close()
+
+
+def make_events(folder: Path, n: int, duration_s: float) -> list[tuple[list[Path], str]]:
+    from vmast.config import load_vehicle
+    from vmast.synthetic import make_event, write_event
+
+    vehicle = load_vehicle(PF24 / "vehicle.toml")
+    out = []
+    for i in range(n):
+        name = f"bench{i:02d}"
+        sub = folder / name
+        write_event(sub, make_event(duration_s=duration_s, seed=i, vehicle=vehicle), name=name)
+        out.append((sorted(sub.glob(f"{name}_*.dac")), name))
+    return out
+
+
+def warm_up(server: Server, events, n_workers: int) -> None:
+    files, name = events[0]
+    eid = server.upload(files, f"warm-{name}")
+    server.wait([j for _ in range(2 * n_workers) for j in server.submit([eid])])
+
+
+def batch(server: Server, events) -> float:
+    ids = [server.upload(files, name) for files, name in events]
+    t0 = time.perf_counter()
+    jobs = server.wait(server.submit(ids), poll_s=0.2)
+    dt = time.perf_counter() - t0
+    workers = {j["worker_id"] for j in jobs}
+    print(f"    {len(jobs)} jobs in {dt:.1f} s ({60 * len(jobs) / dt:.1f} jobs/min) "
+          f"over {len(workers)} worker(s)")
+    return len(jobs) / dt
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--batch", type=int, default=15)
+    ap.add_argument("--duration", type=float, default=200.0, help="event length [s]")
+    ap.add_argument("--skip-batch", action="store_true")
+    args = ap.parse_args()
+    print(f"cpus: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}")
+
+    with tempfile.TemporaryDirectory(prefix="vmast-bench-") as tmp:
+        tmp = Path(tmp)
+        n_events = max(args.batch, 1)
+        print(f"generating {n_events} synthetic events of {args.duration:.0f} s (9 channels, "
+              "512 Hz)")
+        events = make_events(tmp / "events", n_events, args.duration)
+
+        server = Server(tmp / "data1", workers=1)
+        try:
+            warm_up(server, events, 1)
+            print(f"1) upload + full job to its result, {args.duration:.0f} s event, "
+                  f"{args.repeats} runs")
+            total, upload, latency, compute = [], [], [], []
+            for i in range(args.repeats):
+                files, name = events[i % len(events)]
+                t0 = time.perf_counter()
+                eid = server.upload(files, f"single-{i}")
+                t1 = time.perf_counter()
+                (jid,) = server.submit([eid])
+                (job,) = server.wait([jid])
+                r = server.client.get(f"/api/jobs/{jid}/result")
+                r.raise_for_status()
+                t3 = time.perf_counter()
+                total.append(t3 - t0)
+                upload.append(t1 - t0)
+                compute.append(job["elapsed_s"])
+                from datetime import datetime
+
+                created = datetime.fromisoformat(job["created_at"])
+                started = datetime.fromisoformat(job["started_at"])
+                latency.append((started - created).total_seconds())
+            med = statistics.median
+            print(f"    median wall time {med(total):.2f} s = upload {med(upload):.2f} s + "
+                  f"queue latency {med(latency):.2f} s + compute {med(compute):.2f} s + rest "
+                  f"{med(total) - med(upload) - med(latency) - med(compute):.2f} s")
+            print(f"    service overhead (wall - compute) median "
+                  f"{med([t - c for t, c in zip(total, compute, strict=True)]):.2f} s "
+                  "(target <= 3 s)")
+            if args.skip_batch:
+                return 0
+            print(f"2) batch of {args.batch} events, one worker")
+            one = batch(server, events[:args.batch])
+        finally:
+            server.stop()
+
+        server = Server(tmp / "data2", workers=2)
+        try:
+            warm_up(server, events, 2)
+            print(f"   batch of {args.batch} events, two workers")
+            two = batch(server, events[:args.batch])
+        finally:
+            server.stop()
+        print(f"    throughput ratio two/one workers: {two / one:.2f}x (target >= 1.7x)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
