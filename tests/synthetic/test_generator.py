@@ -288,3 +288,13 @@ def test_gyro_channels_are_body_rates():
 def test_bad_parameters_are_named(kw, word):
     with pytest.raises(InputError, match=word):
         make_event(**kw)
+
+
+def test_gyro_in_rad_per_s_with_noise():
+    veh = load_vehicle({**DEFAULT_VEHICLE, "gyro": {"channels": ["g1", "g2", "g3"],
+                                                    "units": "rad/s", "polarity": [1, -1, 1]}})
+    ev = make_event(duration_s=8.0, gyro=True, vehicle=veh, ramp_s=0.5, gyro_noise_dps=0.5,
+                    gyro_bias_dps=0.0, n_components=8)
+    assert ev.vehicle.gyro.channels == ("g1", "g2", "g3") and ev.event["g1"].units == "rad/s"
+    err = ev.event.to_array(["g1", "g2", "g3"]) - np.deg2rad(ev.truth_omega.to_array()) * [1, -1, 1]
+    assert np.sqrt(np.mean(err ** 2)) == pytest.approx(np.deg2rad(0.5), rel=0.05)

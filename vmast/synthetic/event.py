@@ -327,16 +327,14 @@ def make_event(*, duration_s: float = 60.0, fs_hz: float = 512.0,
                            "accelerometer": acc_names[k // 3], "axis": AXES[k % 3]})
              for k, cid in enumerate(ids)]
     if gyro_cfg is not None:
-        omega_dps = st.omega * RAD2DEG
-        if gyro_cfg.units == "rad/s":
-            omega_dps = st.omega
+        per_rad = RAD2DEG if gyro_cfg.units == "deg/s" else 1.0   # rad/s → channel units
         gpol = np.array(gyro_cfg.polarity, dtype=np.float64)
         g_white = rng_dist.standard_normal((n, 3))
         g_bias = rng_dist.uniform(-1.0, 1.0, 3)
-        scale = 1.0 if gyro_cfg.units == "deg/s" else 1.0 / RAD2DEG
-        g_data = gpol[None, :] * omega_dps
-        if noise:
-            g_data = g_data + scale * (gyro_noise_dps * g_white + gyro_bias_dps * g_bias[None, :])
+        g_data = gpol[None, :] * st.omega * per_rad
+        if noise:   # noise and bias are given in deg/s
+            g_data = g_data + (per_rad / RAD2DEG) * (gyro_noise_dps * g_white
+                                                     + gyro_bias_dps * g_bias[None, :])
         for k, cid in enumerate(gyro_cfg.channels):
             chans.append(Channel(name=cid, units=gyro_cfg.units, dt=dt, data=g_data[:, k],
                                  meta={"title": f"{name} gyro {AXES[k]}", "axis": AXES[k]}))
