@@ -299,6 +299,11 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     pol = np.array([s for a in acc_names for s in vehicle.accelerometers[a].polarity], float)
     a_meas = sg.initial_processing(raw, p.initial_processing)
     a_meas = a_meas * (_UNIT_SCALE[vehicle.input.acceleration_units] * pol)
+    if gravity and p.initial_processing != "none":
+        # the chassis frame equals G at t = 0, so a DC-coupled accelerometer then read
+        # +1 g on its z axis; offset/detrend removed that static gravity: put it back so
+        # that R·f + g is the kinematic acceleration again.
+        a_meas[:, 2::3] += G0
     if p.lowpass_hz is not None:
         a_meas = sg.lowpass(a_meas, p.lowpass_hz, fs, order=p.lowpass_order)
     gyro = None
