@@ -298,3 +298,25 @@ def test_gyro_in_rad_per_s_with_noise():
     assert ev.vehicle.gyro.channels == ("g1", "g2", "g3") and ev.event["g1"].units == "rad/s"
     err = ev.event.to_array(["g1", "g2", "g3"]) - np.deg2rad(ev.truth_omega.to_array()) * [1, -1, 1]
     assert np.sqrt(np.mean(err ** 2)) == pytest.approx(np.deg2rad(0.5), rel=0.05)
+
+
+def test_rotation_matrix_convention_matches_scipy():
+    """R = Rz(ψ) Ry(θ) Rx(φ) = scipy Rotation.from_euler("ZYX", [ψ, θ, φ]) (conventions.md)."""
+    from scipy.spatial.transform import Rotation
+    rng = np.random.default_rng(1)
+    e = rng.uniform(-0.6, 0.6, (50, 3))
+    ref = Rotation.from_euler("ZYX", e[:, ::-1]).as_matrix()
+    np.testing.assert_allclose(rotation_matrix(e), ref, atol=1e-15)
+    # a positive roll turns the body y axis toward global +z
+    R = rotation_matrix(np.array([[0.1, 0.0, 0.0]]))[0]
+    assert R[2, 1] > 0
+
+
+def test_inverse_euler_rates_recover_the_rates(ev):
+    """The inverse formulas of method.md applied to ω give back the Euler rates."""
+    st = ev.state()
+    f, t = st.euler[:, 0], st.euler[:, 1]
+    wx, wy, wz = st.omega.T
+    q = wy * np.sin(f) + wz * np.cos(f)
+    rates = np.column_stack([wx + q * np.tan(t), wy * np.cos(f) - wz * np.sin(f), q / np.cos(t)])
+    np.testing.assert_allclose(rates, st.euler_rate, atol=1e-12)
