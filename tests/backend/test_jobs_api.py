@@ -459,3 +459,21 @@ def test_progress_and_heartbeat_while_running(client, settings, pf24, event, mon
     with session_scope(settings) as s:
         job = s.get(Job, b["jobs"][0]["id"])
         assert job.heartbeat_at is not None and job.status == "succeeded"
+
+
+def test_drivefile_with_a_parameters_setup(client, settings, pf24, event):
+    p = client.post("/api/drivefile-params", content='preset = "thesis"\n', headers=TOML).json()
+    b = _queue(client, kind="drivefile", event_ids=[event["id"]],
+               vehicle_id=pf24["vehicle_id"], params_id=p["id"])
+    assert b["jobs"][0]["params_id"] == p["id"]
+    assert client.get(f"/api/drivefile-params/{p['id']}").json()["used"] is True
+    _run_all(settings, b)
+    jid = b["jobs"][0]["id"]
+    assert client.get(f"/api/jobs/{jid}").json()["status"] == "succeeded"
+    assert client.get(f"/api/jobs/{jid}/result").json()["drivefile"]["preset"] == "thesis"
+    # the default preset otherwise, or the one named in the options
+    b = _queue(client, kind="drivefile", event_ids=[event["id"]],
+               vehicle_id=pf24["vehicle_id"], options={"preset": "thesis"})
+    _run_all(settings, b)
+    jid = b["jobs"][0]["id"]
+    assert client.get(f"/api/jobs/{jid}/result").json()["drivefile"]["preset"] == "thesis"

@@ -140,3 +140,19 @@ def test_pages_and_static(make_client, tmp_path):
     assert "javascript" in js.headers["content-type"]
     assert client.get("/api/nope").status_code == 404
     assert "/api/events" in client.get("/openapi.json").json()["paths"]
+
+
+def test_health_with_a_real_redis_broker(make_client):
+    import socket
+
+    from tests.conftest import require_or_skip
+
+    try:
+        socket.create_connection(("127.0.0.1", 6379), timeout=1).close()
+        up = True
+    except OSError:
+        up = False
+    require_or_skip(up, "Redis at 127.0.0.1:6379")
+    client = make_client(broker_url="redis://127.0.0.1:6379/0")
+    h = client.get("/api/health").json()
+    assert h["broker"] == "ok" and h["status"] == "ok"
