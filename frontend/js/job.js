@@ -62,20 +62,25 @@ function numbersTable(rows, cols) {
 }
 
 /** Max/min of what was plotted (envelopes keep the extremes exact); RMS from the server or full data. */
-function statsRows(plot, { scale = 1, units } = {}) {
+function statsRows(plot, { units } = {}) {
   const frows = new Map(fatigueRows().map((r) => [r.channel, r]));
+  const shakeStats = summary().shaking?.channels ?? {};
   return plot.series.map(({ spec, series }) => {
     const f = frows.get(spec.channel);
-    const s = series.stats || {};
+    const sc = spec.scale ?? 1;
+    const group = spec.group ?? decodeURIComponent(spec.url.split("/channels/")[1].split("/")[0]);
+    const ss = group === "loads" || group === "motion" ? shakeStats[spec.channel] : null;
+    const s = series.stats || (ss ? { max: ss.max * sc, min: ss.min * sc, rms: ss.rms * sc } : {});
     let mx = -Infinity, mn = Infinity;
     for (const v of series.y) { if (v > mx) mx = v; if (v < mn) mn = v; }
-    const rms = s.rms != null ? s.rms * scale : (f?.rms ?? (series.envelope ? null : seriesStats(series.y).rms));
-    return { channel: spec.label, units: units ?? spec.units ?? series.units, max: s.max != null ? s.max * scale : mx,
-      min: s.min != null ? s.min * scale : mn, rms, pd: f?.pseudo_damage };
+    const rms = s.rms ?? f?.rms ?? (series.envelope ? null : seriesStats(series.y).rms);
+    const u = units ?? spec.units ?? series.units;
+    return { channel: u ? `${spec.label} [${u}]` : spec.label, units: u, max: s.max ?? mx,
+      min: s.min ?? mn, rms, pd: f?.pseudo_damage };
   });
 }
 
-const STAT_COLS = [{ key: "channel", label: "Channel" }, { key: "units", label: "Units" },
+const STAT_COLS = [{ key: "channel", label: "Channel [units]" },
   { key: "max", label: "Max", num: true }, { key: "min", label: "Min", num: true }, { key: "rms", label: "RMS", num: true }];
 
 async function figure(sec, id, label, specs, opts = {}) {
@@ -103,11 +108,12 @@ function reportFacts() {
   const r = report();
   const sec = section("drivefile-report", "Drive-file report",
     "How well the rigid-body fit reproduces the measured accelerations, and what it found.");
-  const dl = el("dl", { class: "facts" });
+  const dl = el("dl", { class: "facts columns" });
   const add = (k, v) => { if (v != null && v !== "") dl.append(el("dt", {}, k), el("dd", {}, v)); };
   const flat = (obj, prefix = "") => {
     for (const [k, v] of Object.entries(obj || {})) {
-      if (["params", "version", "input_hashes", "warnings", "channels", "per_channel", "fit"].includes(k)) continue;
+      if (["params", "version", "inputs", "input_hashes", "warnings", "channels", "per_channel", "fit", "rigid_fit",
+        "max_drive_mm", "drive_channels", "additional_locations", "thesis_error_note"].includes(k)) continue;
       if (v && typeof v === "object" && !Array.isArray(v)) flat(v, `${prefix}${k}.`);
       else if (Array.isArray(v)) { if (v.length <= 9 && v.every((x) => typeof x !== "object")) add(prefix + k, v.map((x) => fmt(x)).join(", ")); }
       else add(prefix + k, typeof v === "number" ? fmt(v) : String(v));
@@ -115,19 +121,31 @@ function reportFacts() {
   };
   flat(r);
   sec.appendChild(dl);
+  if (r.thesis_error_note) sec.appendChild(el("p", { class: "small" }, `Thesis error: ${r.thesis_error_note}`));
+  if (r.params) sec.appendChild(el("details", {}, el("summary", {}, "Processing parameters used"),
+    el("p", { class: "small mono" }, Object.entries(r.params).map(([k, v]) => `${k} = ${Array.isArray(v) ? v.join(", ") : v}`).join(" · "))));
   const warnings = asList(r.warnings);
   if (warnings.length) sec.appendChild(el("ul", { class: "warnings" }, warnings.map((w) => el("li", {}, typeof w === "string" ? w : JSON.stringify(w)))));
 }
 
-/** Per-panel fit numbers from the report, if it carries them. */
+/** Per-panel fit numbers from the drive-file report (rigid_fit per channel). */
 function fitNumbers(ch) {
   const r = report();
-  for (const k of ["fit", "per_channel", "channels", "correlation"]) {
+  for (const k of ["rigid_fit", "fit", "per_channel", "channels"]) {
     const d = r[k];
-    if (d && typeof d === "object" && d[ch]) return d[ch];
+    if (d && typeof d === "object" && !Array.isArray(d) && d[ch]) return d[ch];
     if (Array.isArray(d)) { const row = d.find((x) => x.channel === ch || x.name === ch); if (row) return row; }
   }
   return null;
+}
+
+const FIT_LABELS = { correlation: "r", residual_ratio: "resid", reproduced_rms_ratio: "RMS ratio", rms_ratio: "rigid RMS ratio" };
+
+function fitText(fit) {
+  if (!fit) return "";
+  const keys = Object.keys(FIT_LABELS).filter((k) => typeof fit[k] === "number");
+  const use = keys.length ? keys.slice(0, 3) : Object.keys(fit).filter((k) => typeof fit[k] === "number").slice(0, 3);
+  return use.map((k) => `${FIT_LABELS[k] ?? k} ${fmt(fit[k], 4)}`).join(" · ");
 }
 
 async function correlationGrid() {
@@ -139,7 +157,8 @@ async function correlationGrid() {
   const specs = [];
   const groups = [["accel_measured", "measured", COLORS[0]], ["accel_rigid", "rigid-regenerated", COLORS[1]],
     ["accel_reproduced", "reproduced", COLORS[2]]];
-  const layout = { grid: { rows: 3, columns: 3, pattern: "independent" }, showlegend: true, annotations: [] };
+  const layout = { grid: { rows: 3, columns: 3, pattern: "independent" }, showlegend: true, annotations: [],
+    legend: { orientation: "h", x: 0, xanchor: "left", y: -0.07, yanchor: "top" } };
   ["A", "B", "C"].forEach((acc, r) => AXES.forEach((ax, c) => {
     const k = r * 3 + c + 1;
     const ch = `${acc}_${ax}`;
@@ -152,18 +171,13 @@ async function correlationGrid() {
     layout[`xaxis${k === 1 ? "" : k}`] = { title: r === 2 ? { text: "time [s]" } : undefined, matches: k === 1 ? undefined : "x" };
     layout[`yaxis${k === 1 ? "" : k}`] = { title: c === 0 ? { text: `${acc} [g]` } : undefined };
     const fit = fitNumbers(ch);
-    const txt = fit ? Object.entries(fit).filter(([, v]) => typeof v === "number").slice(0, 3)
-      .map(([kk, v]) => `${kk} ${fmt(v, 3)}`).join(" · ") : "";
+    const txt = fitText(fit);
     layout.annotations.push({ text: `<b>${ch}</b>${txt ? " " + txt : ""}`, xref: `${xa} domain`, yref: `${ya} domain`,
       x: 0.01, y: 1.0, xanchor: "left", yanchor: "bottom", showarrow: false, font: { size: 11 } });
   }));
   try {
     const p = await timePlot(div, specs, { layout: { ...layout, margin: { l: 60, r: 10, t: 30, b: 60 } }, height: 720,
       pointsFraction: 1 / 3, id: "plot-correlation", sharedX: true });
-    // legend once per series
-    const upd = { showlegend: p.series.map((s) => !!s.spec.showlegend), legendgroup: p.series.map((s) => s.spec.legendgroup) };
-    await Plotly.restyle(div, upd);
-    registerPlot("plot-correlation", div);
     sec.appendChild(fitTable(p));
   } catch (e) { plotError(div, `Could not draw the correlation plot: ${e.message}`); }
 }
@@ -183,7 +197,7 @@ function fitTable(p) {
     rows.push(row);
   }
   const keys = Array.from(new Set(rows.flatMap((r) => Object.keys(r)))).filter((k) => k !== "channel");
-  const label = (k) => k.replace(/^peak_accel_/, "|peak| ").replace(/^fit_/, "").replace(/_/g, " ");
+  const label = (k) => (k.startsWith("fit_") ? (FIT_LABELS[k.slice(4)] ?? k.slice(4)) : k.replace(/^peak_accel_/, "|peak| ")).replace(/_/g, " ");
   return numbersTable(rows, [{ key: "channel", label: "Channel" }, ...keys.map((k) => ({ key: k, label: label(k) + (k.startsWith("peak") ? " [g]" : ""), num: true }))]);
 }
 
@@ -353,22 +367,27 @@ function modalSection() {
   const m = modesOf();
   if (!m) return;
   const sec = section("modes", "Rigid-body modes of the powertrain on its mounts",
-    "Natural frequencies and the share of kinetic energy in each direction.");
-  const freqs = m.frequencies_hz ?? m.frequencies ?? m.freq_hz ?? [];
-  const energy = m.energy_distribution_pct ?? m.energy_pct ?? m.energy ?? m.energy_distribution ?? null;
-  const dirs = m.dofs ?? m.directions ?? ["x", "y", "z", "rx", "ry", "rz"];
-  const rows = freqs.map((f, i) => {
-    const r = { mode: i + 1, f };
-    const e = Array.isArray(energy) ? energy[i] : null;
-    if (Array.isArray(e)) e.forEach((v, j) => { r[`e${j}`] = v; });
-    if (e && typeof e === "object" && !Array.isArray(e)) Object.entries(e).forEach(([k, v], j) => { r[`e${j}`] = v; dirs[j] = k; });
+    "Natural frequencies, damping and the share of kinetic energy in each direction (decoupling).");
+  const dirs = m.directions ?? ["x", "y", "z", "rx", "ry", "rz"];
+  const list = asList(m.modes).length ? asList(m.modes)
+    : asList(m.frequencies_hz ?? m.frequencies).map((f, i) => ({ mode: i + 1, frequency_hz: f }));
+  const rows = list.map((md, i) => {
+    const r = { mode: md.mode ?? i + 1, f: md.frequency_hz ?? md.frequency, zeta: md.damping_ratio,
+      dominant: md.dominant ?? "", decoupling: md.decoupling_percent, tra: md.tra_angle_deg };
+    const e = md.energy_percent ?? md.energy ?? {};
+    dirs.forEach((d, j) => { r[`e${j}`] = Array.isArray(e) ? e[j] : e[d]; });
     return r;
   });
-  const ecount = Math.max(0, ...rows.map((r) => Object.keys(r).filter((k) => /^e\d+$/.test(k)).length));
   sec.appendChild(numbersTable(rows, [{ key: "mode", label: "Mode" }, { key: "f", label: "Frequency [Hz]", num: true },
-    ...Array.from({ length: ecount }, (_, j) => ({ key: `e${j}`, label: `${dirs[j] ?? j} [%]`, num: true }))]));
-  const tra = m.torque_roll_axis ?? m.tra;
-  if (tra) sec.appendChild(el("p", { class: "small" }, `Torque-roll axis: ${typeof tra === "object" ? JSON.stringify(tra) : tra}`));
+    { key: "zeta", label: "Damping ratio", num: true }, { key: "dominant", label: "Dominant" },
+    { key: "decoupling", label: "Decoupling [%]", num: true },
+    ...dirs.map((d, j) => ({ key: `e${j}`, label: `${d} [%]`, num: true })),
+    { key: "tra", label: "Angle to TRA [deg]", num: true }]));
+  const tra = m.torque_roll_axis;
+  if (tra && typeof tra === "object") {
+    sec.appendChild(el("p", { class: "small" }, `Torque-roll axis direction (${asList(tra.direction).map((x) => fmt(x, 3)).join(", ")}); `
+      + `closest mode ${tra.closest_mode ?? "–"} at ${fmt(tra.angle_deg, 3)} deg.`));
+  }
 }
 
 function downloadsBox() {
@@ -429,6 +448,7 @@ async function waitForJob() {
 }
 
 async function start() {
+  reg.startAt = performance.now();
   initTokenWidget();
   $("#print-btn").addEventListener("click", () => window.print());
   window.addEventListener("beforeprint", () => document.querySelectorAll(".js-plotly-plot").forEach((d) => Plotly.Plots.resize(d)));
@@ -458,6 +478,7 @@ async function start() {
     reg.ready = true;
     return;
   }
+  result.groups = Object.fromEntries(asList(job.results).map((r) => [r.group, r]));
   downloadsBox();
   if (report() && Object.keys(report()).length) reportFacts();
   // sections in reading order; their plots load in parallel

@@ -32,10 +32,10 @@ export const PLOT_CONFIG = { responsive: true, displaylogo: false,
 
 export function baseLayout(extra = {}) {
   return {
-    margin: { l: 60, r: 16, t: 28, b: 44 },
+    margin: { l: 60, r: 16, t: 40, b: 44 },
     font: { family: "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", size: 12 },
     paper_bgcolor: "#fff", plot_bgcolor: "#fff",
-    legend: { orientation: "h", y: -0.2 },
+    legend: { orientation: "h", x: 1, xanchor: "right", y: 1.0, yanchor: "bottom" },
     hovermode: "x",
     ...extra,
   };

@@ -20,7 +20,12 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, require_or_skip
+# ``tests.conftest`` importable with a bare ``pytest`` too (as in tests/backend)
+_ROOT = str(Path(__file__).resolve().parents[2])
+if _ROOT not in sys.path:
+    sys.path.insert(0, _ROOT)
+
+from tests.conftest import ROOT, require_or_skip  # noqa: E402
 
 CHROMIUM = os.environ.get("VMAST_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -125,35 +130,3 @@ def service(tmp_path_factory):
 def artifacts() -> Path:
     ARTIFACTS.mkdir(exist_ok=True)
     return ARTIFACTS
-
-
-class PageWatch:
-    """Console errors, failed requests and every request's host, for one page."""
-
-    def __init__(self, page, base_url: str):
-        self.console_errors: list[str] = []
-        self.page_errors: list[str] = []
-        self.foreign: list[str] = []
-        self.failed: list[str] = []
-        self.requests: list[str] = []
-        host = base_url.split("//", 1)[1].split("/", 1)[0]
-
-        def on_request(req):
-            self.requests.append(req.url)
-            url = req.url
-            if url.startswith(("data:", "blob:", "about:")):
-                return
-            netloc = url.split("//", 1)[1].split("/", 1)[0] if "//" in url else url
-            if netloc != host and not netloc.startswith("127.0.0.1:"):
-                self.foreign.append(url)
-
-        page.on("request", on_request)
-        page.on("console", lambda m: self.console_errors.append(f"{m.text} @ {m.location}")
-                if m.type == "error" else None)
-        page.on("pageerror", lambda e: self.page_errors.append(str(e)))
-        page.on("requestfailed", lambda r: self.failed.append(f"{r.url}: {r.failure}"))
-
-    def assert_clean(self) -> None:
-        assert not self.foreign, f"requests left 127.0.0.1: {self.foreign}"
-        assert not self.page_errors, f"uncaught page errors: {self.page_errors}"
-        assert not self.console_errors, f"console errors: {self.console_errors}"
