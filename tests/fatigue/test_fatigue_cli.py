@@ -166,3 +166,19 @@ def test_nan_sample_is_an_error_naming_file_and_channel(tmp_path, capsys):
     assert main(["fatigue", str(p)]) == 2
     err = capsys.readouterr().err
     assert "nan.csv" in err and "'F'" in err
+
+
+@pytest.mark.parametrize("target", ["loads.mat", "loads.npz", "loads.rsp", "loads_dac"])
+def test_every_format_gives_the_same_numbers(tmp_path, capsys, target):
+    cs = _loads(5)
+    path = tmp_path / target
+    write_timeseries(path, cs)
+    out = tmp_path / "o.json"
+    assert main(["fatigue", str(path), "--json", str(out)]) == 0
+    rows = {r["channel"]: r for r in json.loads(out.read_text())["files"][0]["channels"]}
+    assert sorted(rows) == sorted(cs.names)
+    for exp in fatigue_table(cs):
+        got = rows[exp["channel"]]
+        # float32 formats (RPC III floats, DAC) round the data: compare to that precision
+        assert got["pseudo_damage"] == pytest.approx(exp["pseudo_damage"], rel=1e-5)
+        assert got["max_range"] == pytest.approx(exp["max_range"], rel=1e-6)
