@@ -38,8 +38,9 @@ class FatigueSettings:
     Parameters
     ----------
     k : float, optional [-]
-        S–N (Basquin / Wöhler) slope exponent, > 0. Default 5 (rubber mounts, welded steel
-        uses 3, unnotched steel 5–12).
+        S–N (Basquin / Wöhler) slope exponent, > 0. Default 5. Typical values: 3 for welded
+        steel joints, about 5–8 for notched components, up to 10–12 for smooth steel; use the
+        value of the component's own S–N curve when there is one.
     ref : float, optional [units of the signal, e.g. N or N·mm]
         Reference range / amplitude that makes ``D`` dimensionless, > 0. Default 1.
     measure : {"range", "amplitude"}, optional
