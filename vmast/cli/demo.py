@@ -142,7 +142,6 @@ def run_demo(out: str | Path, *, duration_s: float = 60.0, fs_hz: float = 512.0,
     prog = progress or (lambda f, m="": None)
     if preset not in PRESETS:
         raise InputError(f"--preset must be one of {', '.join(PRESETS)}, got {preset!r}")
-    make_drive_file = None
     if not generate_only:
         try:
             from vmast.drivefile import make_drive_file

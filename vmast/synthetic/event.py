@@ -259,9 +259,9 @@ def make_event(*, duration_s: float = 60.0, fs_hz: float = 512.0,
     gyro_bias_dps = _nonneg(gyro_bias_dps, "gyro_bias_dps")
     tone_hz = min(120.0, 0.4 * fs) if tone_hz is None else _nonneg(tone_hz, "tone_hz")
     drift_hz = _nonneg(drift_hz, "drift_hz")
-    for v, k in ((tone_hz, "tone_hz"), (drift_hz, "drift_hz")):
+    for v, key in ((tone_hz, "tone_hz"), (drift_hz, "drift_hz")):
         if v >= 0.5 * fs:
-            raise InputError(f"{k} = {v:g} Hz is not below the Nyquist frequency {0.5 * fs:g} Hz")
+            raise InputError(f"{key} = {v:g} Hz is not below the Nyquist frequency {0.5 * fs:g} Hz")
     try:
         seed = int(seed)
     except (TypeError, ValueError):
@@ -274,7 +274,7 @@ def make_event(*, duration_s: float = 60.0, fs_hz: float = 512.0,
         raise InputError(f"vehicle: expected a VehicleConfig, got {type(veh).__name__}")
     gyro_cfg: GyroConfig | None = None
     if gyro:
-        gyro_cfg = veh.gyro or GyroConfig(channels=_free_ids(veh, 3), units="deg/s")
+        gyro_cfg = veh.gyro or GyroConfig(channels=_free_ids(veh), units="deg/s")
     veh = veh.model_copy(update={
         "input": InputConfig(acceleration_units="g", dc_coupled=bool(dc_coupled)),
         "gyro": gyro_cfg,
@@ -289,14 +289,17 @@ def make_event(*, duration_s: float = 60.0, fs_hz: float = 512.0,
     mount_r = np.array([np.asarray(m.location_mm) / G_MM - ref for m in veh.mounts.values()])
     mount_acc = tuple(acc_names.index(m.accelerometer) for m in veh.mounts.values())
 
-    common = {"n_components": n_components, "duration_s": n / fs, "ramp_s": ramp, "t": t}
     rng_motion = np.random.default_rng([seed, 1])
     rng_flex = np.random.default_rng([seed, 2])
     rng_dist = np.random.default_rng([seed, 3])
-    translation = band_limited(rng_motion, tr_band, 3, peak=tr_peak, **common)
-    euler = band_limited(rng_motion, rot_band, 3, peak=rot_peak, **common)
-    flex = band_limited(rng_flex, fl_band, 3 * len(acc_names),
-                        peak=np.full(3 * len(acc_names), flex_peak), **common)
+
+    def signal(rng: np.random.Generator, band: tuple[float, float], peak: np.ndarray):
+        return band_limited(rng, band, peak.shape[0], n_components=n_components,
+                            duration_s=n / fs, ramp_s=ramp, t=t, peak=peak)
+
+    translation = signal(rng_motion, tr_band, tr_peak)
+    euler = signal(rng_motion, rot_band, rot_peak)
+    flex = signal(rng_flex, fl_band, np.full(3 * len(acc_names), flex_peak))
     motion = ChassisMotion(translation=translation, euler=euler, flex=flex, ref_point=ref,
                            accel_names=acc_names, accel_r=acc_r, mount_names=mount_names,
                            mount_r=mount_r, mount_accel=mount_acc)
@@ -387,12 +390,11 @@ def make_event(*, duration_s: float = 60.0, fs_hz: float = 512.0,
     )
 
 
-def _free_ids(veh: VehicleConfig, k: int) -> tuple[str, ...]:
-    """``k`` channel ids following the vehicle's largest numeric id (10, 11, 12 for PF 2.4)."""
-    used = set(veh.channel_ids)
-    nums = [int(c) for c in used if c.isdigit()]
+def _free_ids(veh: VehicleConfig) -> tuple[str, str, str]:
+    """Three channel ids following the vehicle's largest numeric id (10, 11, 12 for PF 2.4)."""
+    nums = [int(c) for c in veh.channel_ids if c.isdigit()]
     start = max(nums) + 1 if nums else 1
-    return tuple(str(start + j) for j in range(k))
+    return (str(start), str(start + 1), str(start + 2))
 
 
 # ---- files ------------------------------------------------------------------------------

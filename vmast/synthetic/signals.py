@@ -10,6 +10,7 @@ which is what makes the synthetic events' ground truth exact.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -94,8 +95,17 @@ class SineSum:
     def n_outputs(self) -> int:
         return int(self.freq_hz.shape[1])
 
-    def evaluate(self, t: np.ndarray, *, derivatives: bool = True
-                 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    def value(self, t: np.ndarray) -> np.ndarray:
+        """The value alone at times ``t`` (n, m) [unit]: cheaper than :meth:`evaluate`."""
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        grid = _uniform_grid(t)
+        if grid is not None:
+            s = self._sums_grid(t.shape[0], *grid, derivatives=False)[0]
+        else:
+            s = self._sums_direct(t, derivatives=False)[0]
+        return smooth_window(t, self.duration_s, self.ramp_s)[0][:, None] * s
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Value and exact first and second time derivatives at times ``t``.
 
         Equally spaced times (a sample grid) take a fast path that factors each phasor as
@@ -106,8 +116,6 @@ class SineSum:
         Parameters
         ----------
         t : (n,) array [s]
-        derivatives : bool
-            ``False`` skips the derivatives (returned as ``None``), for speed.
 
         Returns
         -------
@@ -116,16 +124,16 @@ class SineSum:
         t = np.asarray(t, dtype=np.float64).reshape(-1)
         grid = _uniform_grid(t)
         if grid is not None:
-            s, ds, dds = self._sums_grid(t.shape[0], *grid, derivatives=derivatives)
+            s, ds_, dds_ = self._sums_grid(t.shape[0], *grid, derivatives=True)
         else:
-            s, ds, dds = self._sums_direct(t, derivatives=derivatives)
+            s, ds_, dds_ = self._sums_direct(t, derivatives=True)
+        ds, dds = cast(np.ndarray, ds_), cast(np.ndarray, dds_)
         win, dwin, ddwin = smooth_window(t, self.duration_s, self.ramp_s)
         win, dwin, ddwin = win[:, None], dwin[:, None], ddwin[:, None]
-        if not derivatives:
-            return win * s, None, None
         return win * s, dwin * s + win * ds, ddwin * s + 2.0 * dwin * ds + win * dds
 
-    def _sums_direct(self, t: np.ndarray, *, derivatives: bool):
+    def _sums_direct(self, t: np.ndarray, *, derivatives: bool
+                     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         n, m = t.shape[0], self.n_outputs
         s = np.zeros((n, m))
         ds = np.zeros((n, m)) if derivatives else None
@@ -140,7 +148,7 @@ class SineSum:
             np.multiply(tcol, w, out=arg)
             arg += self.phase[k]
             np.sin(arg, out=sn)
-            if derivatives:
+            if ds is not None and dds is not None and cs is not None:
                 np.cos(arg, out=cs)
                 ds += cs * (a * w)
                 dds -= sn * (a * w * w)
@@ -148,7 +156,8 @@ class SineSum:
             s += sn
         return s, ds, dds
 
-    def _sums_grid(self, n: int, t0: float, dt: float, *, derivatives: bool):
+    def _sums_grid(self, n: int, t0: float, dt: float, *, derivatives: bool
+                   ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         m = self.n_outputs
         block = max(1, int(np.ceil(np.sqrt(n))))
         n_blocks = -(-n // block)
@@ -163,7 +172,7 @@ class SineSum:
             P = np.exp(1j * (tb[:, None] * w[None, :] + self.phase[None, :, j]))  # (nb, k)
             Q = np.exp(1j * (c[:, None] * w[None, :])).T                          # (k, B)
             s[:, j] = ((P * a) @ Q).imag.reshape(-1)[:n]
-            if derivatives:
+            if ds is not None and dds is not None:
                 ds[:, j] = ((P * (a * w)) @ Q).real.reshape(-1)[:n]
                 dds[:, j] = -((P * (a * w * w)) @ Q).imag.reshape(-1)[:n]
         return s, ds, dds
@@ -207,7 +216,7 @@ def band_limited(rng: np.random.Generator, band_hz: tuple[float, float], n_outpu
     phase = rng.uniform(0.0, 2.0 * np.pi, size=(n_components, n_outputs))
     amp = 1.0 / freq
     raw = SineSum(freq, amp, phase, float(duration_s), float(ramp_s))
-    y, _, _ = raw.evaluate(t, derivatives=False)
+    y = raw.value(t)
     cur = np.max(np.abs(y), axis=0) if y.shape[0] else np.ones(n_outputs)
     peak = np.broadcast_to(np.asarray(peak, dtype=np.float64), (n_outputs,))
     factor = np.where(cur > 0.0, peak / np.where(cur > 0.0, cur, 1.0), 0.0)
