@@ -64,3 +64,19 @@ def test_real_files_through_the_cli(real_data_dir: Path, tmp_path: Path, capsys)
                  str(real_data_dir / "SignalExample.rsp")]) == 0
     text = capsys.readouterr().out
     assert text.count("FDO_54xLoc_sh") >= 3
+
+
+def test_real_rate_mismatch_policy_through_the_cli(real_data_dir: Path, capsys):
+    argv = ["fatigue", str(real_data_dir / "test1.rsp"), "--vs",
+            str(real_data_dir / "kerb_lhfz.dac"), "--map", "FDO_54xLoc_sh=001 LHF Wheel Vertic"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "250 Hz" in err and "800 Hz" in err and "--resample" in err
+    assert main([*argv, "--resample", "--json", "-"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    (c,) = doc["comparisons"]
+    assert c["alignment"]["resampled"] is True and c["alignment"]["fs_hz"] == pytest.approx(250.0)
+    # 2048 samples (8.192 s) of simulation against 4001 test samples at 800 Hz, which
+    # resample_poly(up=5, down=16) turns into ceil(4001 · 5 / 16) = 1251: the common span
+    assert c["alignment"]["n_samples"] == 1251
+    assert any("trimmed" in w for w in c["warnings"])
