@@ -84,7 +84,8 @@ def parse_dac(buf: bytes, *, source: str = "<bytes>") -> Channel:
             f"{name}: DAC file kind INT#1 = {kind}, not 1: only time-series DAC files are "
             "supported (X-Y and histogram files are not)")
     end = ">" if bo == "big" else "<"
-    w = np.frombuffer(buf, dtype=f"{end}f4", count=128).astype(np.float64)
+    with np.errstate(invalid="ignore"):  # words holding int16/text may be signalling NaNs
+        w = np.frombuffer(buf, dtype=f"{end}f4", count=128).astype(np.float64)
     iw = np.frombuffer(buf, dtype=f"{end}i4", count=128)
     version = _int16(buf, 32, bo)
     if version >= 2:
@@ -121,7 +122,9 @@ def parse_dac(buf: bytes, *, source: str = "<bytes>") -> Channel:
     t0 = float(w[2])
     if not math.isfinite(t0):
         raise FileFormatError(f"{name}: x origin (word 3) is not finite ({t0!r})")
-    data = np.frombuffer(buf, dtype=f"{end}f4", count=n, offset=HEADER_BYTES).astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        data = np.frombuffer(buf, dtype=f"{end}f4", count=n,
+                             offset=HEADER_BYTES).astype(np.float64)
     k = first_nonfinite(data)
     if k is not None:
         bad = int((~np.isfinite(data)).sum())

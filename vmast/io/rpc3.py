@@ -209,7 +209,8 @@ def parse_rpc3(buf: bytes, *, source: str = "<bytes>") -> list[Channel]:
             raise FileFormatError(
                 f"{name}: RPC III header misses {key} (required for SHORT_INTEGER data)")
         scale = _float(header, key, name, default=1.0)
-        data = raw[i, :n].astype(np.float64) * scale
+        with np.errstate(invalid="ignore", over="ignore"):
+            data = raw[i, :n].astype(np.float64) * scale
         k = first_nonfinite(data)
         if k is not None:
             raise FileFormatError(
