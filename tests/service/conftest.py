@@ -37,31 +37,42 @@ PG_ADMIN = os.environ.get("VMAST_TEST_PG_ADMIN", "postgresql://postgres@127.0.0.
 REDIS_HOST, REDIS_PORT = "127.0.0.1", 6379
 
 
+def launch(tmp_dir: Path, *, workers: int = 2, env: dict[str, str] | None = None,
+           args: list[str] | None = None, wait: bool = True) -> Service:
+    """Start ``vmast serve`` with a data directory in ``tmp_dir``; wait for its workers."""
+    tmp_dir.mkdir(parents=True, exist_ok=True)
+    data_dir = tmp_dir / "data"
+    port = free_port()
+    full_env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
+    full_env.update({"VMAST_HEARTBEAT_S": str(HEARTBEAT_S),
+                     "VMAST_STALE_AFTER_S": str(STALE_AFTER_S),
+                     "VMAST_MAX_ATTEMPTS": "3", "PYTHONUNBUFFERED": "1"})
+    full_env.update(env or {})
+    log = tmp_dir / "serve.log"
+    with open(log, "wb") as fh:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "vmast.cli", "serve", "--port", str(port),
+             "--data-dir", str(data_dir), "--workers", str(workers),
+             "--log-level", "warning", *(args or [])],
+            cwd=tmp_dir, env=full_env, stdout=fh, stderr=subprocess.STDOUT)
+    svc = Service(proc, f"http://127.0.0.1:{port}", data_dir, log)
+    if wait:
+        try:
+            svc.wait_workers(workers)
+        except BaseException:
+            svc.proc.kill()
+            raise
+    return svc
+
+
 @pytest.fixture
 def start_service(tmp_path):
     """``start_service(workers=2, env={...}, args=[...])`` → a running :class:`Service`."""
     started: list[Service] = []
 
-    def start(*, workers: int = 2, env: dict[str, str] | None = None,
-              args: list[str] | None = None, wait: bool = True) -> Service:
-        data_dir = tmp_path / f"data{len(started)}"
-        port = free_port()
-        full_env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
-        full_env.update({"VMAST_HEARTBEAT_S": str(HEARTBEAT_S),
-                         "VMAST_STALE_AFTER_S": str(STALE_AFTER_S),
-                         "VMAST_MAX_ATTEMPTS": "3", "PYTHONUNBUFFERED": "1"})
-        full_env.update(env or {})
-        log = tmp_path / f"serve{len(started)}.log"
-        with open(log, "wb") as fh:
-            proc = subprocess.Popen(
-                [sys.executable, "-m", "vmast.cli", "serve", "--port", str(port),
-                 "--data-dir", str(data_dir), "--workers", str(workers),
-                 "--log-level", "warning", *(args or [])],
-                cwd=tmp_path, env=full_env, stdout=fh, stderr=subprocess.STDOUT)
-        svc = Service(proc, f"http://127.0.0.1:{port}", data_dir, log)
+    def start(**kwargs) -> Service:
+        svc = launch(tmp_path / f"svc{len(started)}", **kwargs)
         started.append(svc)
-        if wait:
-            svc.wait_workers(workers)
         return svc
 
     yield start
@@ -72,6 +83,14 @@ def start_service(tmp_path):
         except AssertionError as e:
             errors.append(str(e))
     assert not errors, "\n".join(errors)
+
+
+@pytest.fixture(scope="module")
+def sqlite_service(tmp_path_factory):
+    """One ``vmast serve --demo`` (SQLite + filesystem broker, two workers) per module."""
+    svc = launch(tmp_path_factory.mktemp("sqlite-service"), args=["--demo"])
+    yield svc
+    svc.stop()
 
 
 @pytest.fixture(scope="session")

@@ -65,8 +65,8 @@ def test_refuses_public_host_without_token(tmp_path):
     assert not (tmp_path / "d").exists(), "nothing may be created before the refusal"
 
 
-def test_sqlite_filesystem_demo_and_full_job(start_service, event_factory):
-    svc = start_service(args=["--demo"])
+def test_sqlite_filesystem_demo_and_full_job(sqlite_service, event_factory):
+    svc = sqlite_service
     h = svc.health()
     assert h["status"] == "ok" and h["database"] == "ok" and h["broker"].startswith("ok")
     assert h["workers"] == 2 and len(h["worker_pids"]) == 2
@@ -83,20 +83,23 @@ def test_sqlite_filesystem_demo_and_full_job(start_service, event_factory):
 
     # the demo: a synthetic event with the PF 2.4 setups, queued at start-up
     deadline = time.monotonic() + 120
-    demo = []
+    demo: list[dict] = []
     while time.monotonic() < deadline and not demo:
+        events = [e["id"] for e in svc.client.get("/api/events").json()
+                  if e["name"].startswith("demo")]
         demo = [j for j in svc.client.get("/api/jobs").json()
-                if j["id"] != job_id and j["status"] == "succeeded"]
+                if j["event_id"] in events and j["status"] == "succeeded"]
         time.sleep(0.3)
     assert demo, "the --demo job did not succeed:\n" + svc.logs()
     _check_full_result(svc, demo[0])
 
 
-def test_worker_killed_mid_job_still_succeeds_once(start_service, event_factory):
-    svc = start_service()
-    pids_before = svc.health()["worker_pids"]
-    folder, name = event_factory(150.0, seed=2)  # long enough to be killed while running
+def test_worker_killed_mid_job_still_succeeds_once(sqlite_service, event_factory):
+    svc = sqlite_service
+    pids_before = svc.wait_workers(2)["worker_pids"]
+    folder, name = event_factory(90.0, seed=2)  # long enough to be killed while running
     (job_id,) = svc.submit([svc.upload_event(folder, name)])
+    batch_id = svc.job(job_id)["batch_id"]
 
     deadline = time.monotonic() + 120
     job = svc.job(job_id)
@@ -123,7 +126,8 @@ def test_worker_killed_mid_job_still_succeeds_once(start_service, event_factory)
     assert len(groups) == len(set(groups)) and RESULT_GROUPS <= set(groups), groups
     for _group, path, digest in rows:
         assert hashlib.sha256((svc.data_dir / path).read_bytes()).hexdigest() == digest
-    assert [j["id"] for j in svc.client.get("/api/jobs").json()] == [job_id]
+    batch = svc.client.get("/api/jobs", params={"batch_id": batch_id}).json()
+    assert [j["id"] for j in batch] == [job_id], "no job was duplicated"
 
     # the supervisor replaced the killed worker
     h = svc.wait_workers(2)
@@ -131,8 +135,9 @@ def test_worker_killed_mid_job_still_succeeds_once(start_service, event_factory)
     assert set(h["worker_pids"]) != set(pids_before)
 
 
-def test_batch_of_15_events_through_two_workers(start_service, event_factory):
-    svc = start_service()
+def test_batch_of_15_events_through_two_workers(sqlite_service, event_factory):
+    svc = sqlite_service
+    svc.wait_workers(2)
     event_ids = [svc.upload_event(*event_factory(5.0, seed=100 + i)) for i in range(15)]
     job_ids = svc.submit(event_ids)
     assert len(job_ids) == 15
