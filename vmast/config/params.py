@@ -118,7 +118,7 @@ _PRESET_VALUES: dict[str, dict[str, Any]] = {
         preset="accurate", initial_processing="none", lowpass_hz=80.0, lowpass_order=8,
         centripetal_iterations=2, integration="frequency_domain", highpass_hz=0.5,
         highpass_order=4, rms_recovery="none", euler_integrator="spectral",
-        restore_dc_rate=True, kinematic_iterations=3, gravity_compensation="auto",
+        restore_dc_rate=True, kinematic_iterations=2, gravity_compensation="auto",
         use_gyro=True, flexibility=True, flex_highpass_hz=2.0, relative_limit_mm=3.0,
     ),
 }

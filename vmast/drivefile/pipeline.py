@@ -163,6 +163,7 @@ class _Orientation:
     def __init__(self, p: DriveFileParams, dt: float) -> None:
         self.p, self.dt = p, dt
         self.scale = np.ones(3)
+        self._state: tuple[np.ndarray, np.ndarray] | None = None
 
     def _hp(self, x: np.ndarray, baseline: bool = False) -> np.ndarray:
         return sg.fd_highpass(x, self.dt, highpass_hz=self.p.highpass_hz,
@@ -186,15 +187,24 @@ class _Orientation:
             return w * self.scale
         return self._int(alpha, baseline=True)
 
-    def euler(self, w_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Euler angles [rad] (n, 3) and the body rate ω [rad/s] actually used."""
+    def euler(self, w_base: np.ndarray, *, warm: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Euler angles [rad] (n, 3) and the body rate ω [rad/s] actually used.
+
+        ``warm=True`` starts from the previous call's angles (the centripetal refits change
+        ω only slightly), so one kinematic iteration less is needed.
+        """
         p, dt = self.p, self.dt
         if p.euler_integrator == "heun" and not p.restore_dc_rate:
             return heun_euler(w_base, dt), w_base
         w = w_base
-        E = np.zeros_like(w_base)
-        Edot = np.zeros_like(w_base)
-        for k in range(p.kinematic_iterations):
+        start = 0
+        if warm and self._state is not None:
+            E, Edot = self._state
+            start = 1
+        else:
+            E = np.zeros_like(w_base)
+            Edot = np.zeros_like(w_base)
+        for k in range(start, max(p.kinematic_iterations, start + 1)):
             if p.restore_dc_rate and k > 0:
                 # the slow part of ω that the kinematics of the (zero-mean) angles produce:
                 # ωx ⊃ −ψ̇ sin θ, ... ; high-passing ω removed it, put it back.
@@ -205,8 +215,9 @@ class _Orientation:
                 Edot = sg.derivative(E, dt)
             else:
                 rates = euler_rates(E, w)
-                E = self._int(rates)
-                Edot = self._hp(rates)
+                E, Edot = sg.fd_filter(rates, dt, times=(1, 0), highpass_hz=p.highpass_hz,
+                                       order=p.highpass_order)
+        self._state = (E, Edot)
         return E, w
 
 
@@ -330,7 +341,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         a_g, alpha = fit.solve(a_meas - cent)
         if gyro is None:
             w_base = orient.base_rate(alpha, gyro)
-        euler, omega = orient.euler(w_base)
+        euler, omega = orient.euler(w_base, warm=True)
     a_rigid = fit.regenerate(a_g, alpha) + cent
     if np.max(np.abs(euler[:, 1])) > np.deg2rad(80.0):
         raise ModelError(

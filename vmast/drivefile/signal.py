@@ -17,6 +17,8 @@ axis 0, and return new arrays. Units are those of the input; integration multipl
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy import fft as sfft
 from scipy import signal as ss
@@ -25,7 +27,7 @@ from vmast.errors import ConfigError
 
 __all__ = [
     "initial_processing", "lowpass", "running_mean", "running_mean_removal",
-    "cumulative_integral", "fd_integrate", "fd_highpass", "derivative",
+    "cumulative_integral", "fd_integrate", "fd_highpass", "fd_filter", "derivative",
     "second_derivative", "bandpass", "rms",
 ]
 
@@ -153,10 +155,23 @@ def cumulative_integral(x: np.ndarray, dt: float) -> np.ndarray:
     return out
 
 
-def _spectrum(x: np.ndarray) -> tuple[np.ndarray, int, int]:
-    n = x.shape[0]
-    nfft = sfft.next_fast_len(2 * n, real=True)
-    return sfft.rfft(x, n=nfft, axis=0), n, nfft
+def _fft_length(n: int, dt: float, fc: float) -> int:
+    """Zero padding of eight cut-off periods (at least n/4): no wrap-around of the
+    integrator's decaying response, at a fraction of the cost of doubling the length."""
+    pad = max(n // 4, int(np.ceil(8.0 / (fc * dt))))
+    return sfft.next_fast_len(n + pad, real=True)
+
+
+@lru_cache(maxsize=32)
+def _gain(nfft: int, dt: float, fc: float, order: int, times: int) -> np.ndarray:
+    f = sfft.rfftfreq(nfft, dt)
+    g = np.zeros(f.shape, dtype=complex)
+    nz = f > 0
+    g[nz] = 1.0 / (1.0 + (fc / f[nz]) ** (2 * order))
+    if times:
+        g[nz] /= (2j * np.pi * f[nz]) ** times
+    g.setflags(write=False)
+    return g
 
 
 def _baseline(x: np.ndarray, dt: float, highpass_hz: float) -> np.ndarray:
@@ -183,15 +198,23 @@ def _baseline(x: np.ndarray, dt: float, highpass_hz: float) -> np.ndarray:
     return ss.sosfiltfilt(sos, xe, axis=0, padtype=None)[pad:pad + n]
 
 
-def _hp_gain(f: np.ndarray, fc: float, order: int) -> np.ndarray:
-    g = np.zeros_like(f)
-    nz = f > 0
-    g[nz] = 1.0 / (1.0 + (fc / f[nz]) ** (2 * order))
-    return g
-
-
 def _shape(v: np.ndarray, ndim: int) -> np.ndarray:
     return v.reshape((-1,) + (1,) * (ndim - 1))
+
+
+def fd_filter(x: np.ndarray, dt: float, *, times: tuple[int, ...], highpass_hz: float,
+              order: int = 4, baseline: bool = False) -> tuple[np.ndarray, ...]:
+    """Several outputs of :func:`fd_integrate` (one per entry of ``times``) from one FFT."""
+    x = np.asarray(x, dtype=np.float64)
+    x = x - x.mean(axis=0)
+    if baseline:
+        x = x - _baseline(x, dt, highpass_hz)
+    n = x.shape[0]
+    nfft = _fft_length(n, dt, highpass_hz)
+    X = sfft.rfft(x, n=nfft, axis=0)
+    return tuple(sfft.irfft(X * _shape(_gain(nfft, float(dt), float(highpass_hz), int(order),
+                                             int(k)), x.ndim), n=nfft, axis=0)[:n]
+                 for k in times)
 
 
 def fd_integrate(x: np.ndarray, dt: float, *, times: int = 1, highpass_hz: float,
@@ -200,7 +223,7 @@ def fd_integrate(x: np.ndarray, dt: float, *, times: int = 1, highpass_hz: float
 
     ``X(f) · H(f) / (i 2π f)^times`` with the zero-phase Butterworth gain
     ``H = 1 / (1 + (fc/f)^(2N))`` (that of ``sosfiltfilt`` with an order-N filter). The
-    mean is removed and the record zero-padded to at least twice its length (no
+    mean is removed and the record zero-padded by eight cut-off periods (no
     wrap-around). Exact for content well above ``fc`` (no trapezoid gain error: the
     trapezoid rule loses 2 % per integration at fs/13). The record's ends are where the
     unknown integration constants show: expect transients of about ``1/fc`` seconds there
@@ -221,17 +244,8 @@ def fd_integrate(x: np.ndarray, dt: float, *, times: int = 1, highpass_hz: float
         First subtract the slow baseline of :func:`_baseline` (for measured signals with
         drift and offsets; not needed for signals that are already high-passed).
     """
-    x = np.asarray(x, dtype=np.float64)
-    x = x - x.mean(axis=0)
-    if baseline:
-        x = x - _baseline(x, dt, highpass_hz)
-    X, n, nfft = _spectrum(x)
-    f = sfft.rfftfreq(nfft, dt)
-    g = _hp_gain(f, highpass_hz, order).astype(complex)
-    if times:
-        nz = f > 0
-        g[nz] /= (2j * np.pi * f[nz]) ** times
-    return sfft.irfft(X * _shape(g, x.ndim), n=nfft, axis=0)[:n]
+    return fd_filter(x, dt, times=(times,), highpass_hz=highpass_hz, order=order,
+                     baseline=baseline)[0]
 
 
 def fd_highpass(x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4,
