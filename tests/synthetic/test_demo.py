@@ -69,3 +69,9 @@ def test_demo_with_shaking_prints_the_fatigue_table(tmp_path, capsys):
     assert [r["channel"] for r in res["fatigue"]][:3] == ["F_A_x", "F_A_y", "F_A_z"]
     assert all(r["pseudo_damage"] > 0 for r in res["fatigue"])
     assert (tmp_path / "d" / "loads" / "synthetic_loads.rsp").is_file()
+
+
+def test_builtin_powertrain_is_the_pf24_example(pf24_dir):
+    from vmast.cli.demo import DEFAULT_POWERTRAIN
+    from vmast.config import load_powertrain
+    assert load_powertrain(DEFAULT_POWERTRAIN) == load_powertrain(pf24_dir / "powertrain.toml")

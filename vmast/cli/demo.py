@@ -9,7 +9,8 @@
    error band-passed 1–15 Hz; the largest change of a mount-to-mount distance), and writes
    ``DIR/drive/synthetic_drive.rsp`` and ``DIR/accuracy.json``.
 4. When the shaking and fatigue modules are available, shakes the PF 2.4 powertrain
-   (``examples/pf24/powertrain.toml`` or ``--powertrain``) with the drive file and prints the
+   (``examples/pf24/powertrain.toml``, built in when that file is not at hand, or
+   ``--powertrain``) with the drive file and prints the
    mount-load fatigue table; the loads go to ``DIR/loads/synthetic_loads.rsp``.
 
 ``--generate-only`` stops after step 1.
@@ -30,6 +31,19 @@ from vmast.errors import InputError, VmastError
 
 EVENT_NAME = "synthetic"
 PRESETS = ("accurate", "thesis")
+
+
+#: The PF 2.4 powertrain on its basic bushings (thesis Table 6.1), identical to
+#: ``examples/pf24/powertrain.toml`` (a test checks it); used when that file is not at hand.
+DEFAULT_POWERTRAIN: dict[str, Any] = {
+    "name": "PF 2.4 basic", "mass_kg": 244.0, "cm_mm": [-223.0, 25.0, 145.0],
+    "inertia_kg_mm2": {"xx": 19.062e6, "yy": 9.324e6, "zz": 16.234e6, "xy": -1.510e6,
+                       "yz": 0.272e6, "xz": 2.417e6},
+    "mounts": {m: {"location_mm": loc, "stiffness_n_per_mm": [2000.0] * 3,
+                   "damping_n_s_per_mm": [15.0] * 3}
+               for m, loc in (("A", [-182.0, -453.0, 370.0]), ("B", [-200.0, 492.0, 391.0]),
+                              ("C", [184.0, -131.0, -86.0]))},
+}
 
 
 def default_powertrain_path() -> Path | None:
@@ -158,13 +172,10 @@ def run_demo(out: str | Path, *, duration_s: float = 60.0, fs_hz: float = 512.0,
             skipped.append("shaking/fatigue (modules not available)")
             shake = False
         else:
-            from vmast.config import check_compatible, load_powertrain
+            from vmast.config import load_powertrain
             pt_path = Path(powertrain) if powertrain else default_powertrain_path()
-            if pt_path is None:
-                skipped.append("shaking (no powertrain file: pass --powertrain)")
-                shake = False
-            else:
-                pt_cfg = load_powertrain(pt_path)
+            pt_cfg = (load_powertrain(pt_path) if pt_path is not None
+                      else load_powertrain(DEFAULT_POWERTRAIN, name="<PF 2.4 powertrain>"))
 
     out = Path(out)
     prog(0.0, "generating the synthetic event")
