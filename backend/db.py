@@ -11,14 +11,15 @@ from __future__ import annotations
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import Any, cast
 
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import CursorResult, Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.models import Base
 from backend.settings import Settings
 
-__all__ = ["get_engine", "session_factory", "session_scope", "create_all", "dispose_engines"]
+__all__ = ["rows_changed", "get_engine", "session_factory", "session_scope", "create_all", "dispose_engines"]
 
 _lock = threading.Lock()
 _engines: dict[str, Engine] = {}
@@ -44,6 +45,11 @@ def _make_engine(url: str) -> Engine:
 
         return engine
     return create_engine(url, pool_pre_ping=True, pool_size=5, max_overflow=10)
+
+
+def rows_changed(result: Any) -> int:
+    """Rows matched by an UPDATE/DELETE (the result of ``Session.execute``)."""
+    return cast(CursorResult, result).rowcount
 
 
 def get_engine(settings: Settings) -> Engine:

@@ -11,7 +11,8 @@ cluster without the serve process still reaps):
 * a ``queued`` job that has waited longer than ``stale_after_s`` while the broker holds
   fewer messages than there are such jobs has lost its message (a worker took it and died
   before claiming the job, the publish failed, the API stopped between commit and publish):
-  the oldest of them are re-published.
+  the oldest of them are re-published;
+* a ``queued`` job out of attempts (``max_attempts`` lowered since) ends ``failed``.
 
 Every change is one conditional UPDATE that re-checks the condition it acts on (status and
 heartbeat age), so two reapers running at once never double-queue a job; and a duplicate
@@ -28,10 +29,10 @@ from datetime import timedelta
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sqlalchemy import and_, func, or_, select, update
+from sqlalchemy import and_, delete, func, or_, select, update
 
 from backend.db import session_scope
-from backend.models import Job, utcnow
+from backend.models import Job, WorkerHeartbeat, utcnow
 
 if TYPE_CHECKING:  # pragma: no cover
     from backend.settings import Settings
@@ -43,6 +44,8 @@ log = logging.getLogger("vmast.reaper")
 #: processed messages of the filesystem broker are kept this long, then deleted [s]
 PROCESSED_KEEP_S = 3600.0
 _last_prune = float("-inf")
+#: heartbeat rows of workers silent for this long are deleted [s]
+WORKER_ROW_KEEP_S = 3600.0
 
 
 @dataclass(frozen=True)
@@ -103,6 +106,33 @@ def _reap_running(settings: Settings, cutoff, now) -> tuple[list[int], list[int]
                     log.warning("job %s: worker %s lost: re-queued (attempt %s of %s)",
                                 job_id, worker_id, attempts, settings.max_attempts)
     return requeued, failed
+
+
+def _fail_exhausted_queued(settings: Settings, now) -> list[int]:
+    # a queued job no worker may claim any more (max_attempts lowered since it was queued)
+    with session_scope(settings) as s:
+        ids = s.scalars(select(Job.id).where(Job.status == "queued",
+                                             Job.attempts >= settings.max_attempts)).all()
+        failed = []
+        for job_id in ids:
+            n = s.execute(update(Job)
+                          .where(Job.id == job_id, Job.status == "queued",
+                                 Job.attempts >= settings.max_attempts)
+                          .values(status="failed", finished_at=now, message="failed",
+                                  error=(f"out of attempts: {settings.max_attempts} allowed "
+                                         "(max_attempts) and all used"))
+                          .execution_options(synchronize_session=False)).rowcount
+            if n == 1:
+                failed.append(job_id)
+    return failed
+
+
+def _prune_worker_rows(settings: Settings, now) -> None:
+    # rows of workers gone for long (killed, or their host lost); live ones keep beating
+    limit = now - timedelta(seconds=max(WORKER_ROW_KEEP_S, 10 * settings.stale_after_s))
+    with session_scope(settings) as s:
+        s.execute(delete(WorkerHeartbeat).where(WorkerHeartbeat.last_seen < limit)
+                  .execution_options(synchronize_session=False))
 
 
 def _reap_queued(settings: Settings, cutoff, now, *, exclude: list[int]) -> list[int]:
@@ -171,11 +201,13 @@ def reap(settings: Settings) -> ReapReport:
     now = utcnow()
     cutoff = now - timedelta(seconds=settings.stale_after_s)
     requeued, failed = _reap_running(settings, cutoff, now)
+    failed += _fail_exhausted_queued(settings, now)
     republished = _reap_queued(settings, cutoff, now, exclude=requeued)
     report = ReapReport(requeued=requeued, failed=failed, republished=republished)
     if report.enqueued:
         enqueue(settings, report.enqueued)
     _prune_processed(settings)
+    _prune_worker_rows(settings, now)
     return report
 
 

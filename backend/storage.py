@@ -66,7 +66,7 @@ def channelset_npz(cs: ChannelSet | list[Channel]) -> tuple[bytes, dict[str, Any
     chans = cs.channels if isinstance(cs, ChannelSet) else list(cs)
     buf = io.BytesIO()
     arrays = {f"c{i}": np.asarray(c.data, dtype=np.float64) for i, c in enumerate(chans)}
-    np.savez(buf, **arrays)
+    np.savez(buf, **arrays)  # type: ignore[arg-type]
     meta = {
         "channels": [{"name": c.name, "units": c.units} for c in chans],
         "dt": float(chans[0].dt) if chans else None,

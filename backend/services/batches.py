@@ -41,7 +41,7 @@ class JobRequest(BaseModel):
     drive_job_ids: list[int] = Field(
         default_factory=list,
         description="shake only: succeeded drivefile/full jobs whose drive files are shaken")
-    options: JobOptions = Field(default_factory=JobOptions)
+    options: JobOptions = Field(default_factory=lambda: JobOptions.model_validate({}))
 
 
 def _setup(s: Session, sid: int | None, kind: str, field: str) -> Setup | None:
@@ -81,7 +81,11 @@ def create_batch(s: Session, req: JobRequest) -> Batch:
         events.append(ev)
     vehicle = _setup(s, req.vehicle_id, "vehicle", "vehicle_id")
     params = _setup(s, req.params_id, "params", "params_id")
-    pts = [_setup(s, pid, "powertrain", "powertrain_ids") for pid in req.powertrain_ids]
+    pts: list[Setup] = []
+    for pid in req.powertrain_ids:
+        row = _setup(s, pid, "powertrain", "powertrain_ids")
+        assert row is not None
+        pts.append(row)
     sources: list[Job] = []
     for jid in req.drive_job_ids:
         src = s.get(Job, jid)
@@ -118,7 +122,7 @@ def create_batch(s: Session, req: JobRequest) -> Batch:
         raise InputError("powertrain_ids is not used by a drivefile job")
 
     vcfg = load_vehicle(f"vehicle {vehicle.id}", text=vehicle.toml) if vehicle else None
-    if vcfg is not None:
+    if vcfg is not None and vehicle is not None:
         for ev in events:
             names = set(s.scalars(select(EventChannel.name)
                                   .where(EventChannel.event_id == ev.id)))
@@ -147,19 +151,19 @@ def create_batch(s: Session, req: JobRequest) -> Batch:
     if kind == "drivefile":
         combos = [(ev, None, None) for ev in events]
     elif sources:
-        combos = [(None, pt, src) for src in sources for pt in pts]
+        combos = [(None, p, src) for src in sources for p in pts]
     else:
-        combos = [(ev, pt, None) for ev in events for pt in pts]
-    for ev, pt, src in combos:
-        event_id = ev.id if ev else (src.event_id if src else None)
+        combos = [(e, p, None) for e in events for p in pts]
+    for ev_row, pt_row, src in combos:
+        event_id = ev_row.id if ev_row else (src.event_id if src else None)
         batch.jobs.append(Job(
             kind=kind, event_id=event_id, options=opts,
             vehicle_id=vehicle.id if vehicle else (src.vehicle_id if src else None),
-            powertrain_id=pt.id if pt else None, params_id=params.id if params else None,
+            powertrain_id=pt_row.id if pt_row else None, params_id=params.id if params else None,
             source_job_id=src.id if src else None, status="queued", message="queued"))
-    for row in [vehicle, params, *pts]:
-        if row is not None:
-            row.used = True
+    for used in [vehicle, params, *pts]:
+        if used is not None:
+            used.used = True
     s.flush()
     return batch
 
@@ -191,13 +195,14 @@ def cancel_job(s: Session, job: Job) -> Job:
     """
     from sqlalchemy import update
 
+    from backend.db import rows_changed
     from backend.models import utcnow
 
     res = s.execute(update(Job).where(Job.id == job.id, Job.status.in_(("queued", "running")))
                     .values(status="cancelled", message="cancelled", finished_at=utcnow())
                     .execution_options(synchronize_session=False))
     s.refresh(job)
-    if res.rowcount != 1:
+    if rows_changed(res) != 1:
         raise JobStateError(f"job {job.id} is already {job.status}; only queued or running "
                             "jobs can be cancelled")
     return job

@@ -17,10 +17,10 @@ import time
 from datetime import timedelta
 from typing import Any
 
-from sqlalchemy import and_, or_, select, update
+from sqlalchemy import and_, delete, or_, select, update
 from sqlalchemy.orm import Session
 
-from backend.db import session_factory
+from backend.db import rows_changed, session_factory
 from backend.models import Event, Job, Result, Setup, utcnow
 from backend.services.pipeline import PipelineInputs, PipelineOutput, run_pipeline
 from backend.settings import Settings
@@ -56,7 +56,7 @@ def claim_job(settings: Settings, job_id: int, *, worker_id: str) -> bool:
                     heartbeat_at=now, started_at=now, progress=0.0, message="started",
                     error=None)
             .execution_options(synchronize_session=False))
-        return res.rowcount == 1
+        return rows_changed(res) == 1
 
 
 def _still_mine(s: Session, job_id: int, worker_id: str):
@@ -68,7 +68,7 @@ def _touch(settings: Settings, job_id: int, worker_id: str, **values: Any) -> bo
         res = s.execute(update(Job).where(_still_mine(s, job_id, worker_id))
                         .values(heartbeat_at=utcnow(), **values)
                         .execution_options(synchronize_session=False))
-        return res.rowcount == 1
+        return rows_changed(res) == 1
 
 
 def load_event_channelset(settings: Settings, s: Session, event: Event):
@@ -118,11 +118,11 @@ def _inputs(settings: Settings, job_id: int) -> PipelineInputs:
             event_cs = load_event_channelset(settings, s, ev)
         drive = None
         if job.source_job_id is not None:
-            row = s.scalar(select(Result).where(Result.job_id == job.source_job_id,
-                                                Result.group == "drive"))
-            if row is None:
+            drive_row = s.scalar(select(Result).where(Result.job_id == job.source_job_id,
+                                                      Result.group == "drive"))
+            if drive_row is None:
                 raise VmastError(f"job {job_id}: job {job.source_job_id} has no drive file")
-            drive = load_result_group(settings, row)
+            drive = load_result_group(settings, drive_row)
         return PipelineInputs(kind=job.kind, event=event_cs, drive=drive,
                               vehicle_toml=texts["vehicle"], powertrain_toml=texts["powertrain"],
                               params_toml=texts["params"], options=dict(job.options or {}),
@@ -209,10 +209,10 @@ def run_job(settings: Settings, job_id: int, *, worker_id: str) -> None:
                             .values(status="succeeded", progress=1.0, message="done",
                                     finished_at=utcnow(), heartbeat_at=utcnow(), error=None)
                             .execution_options(synchronize_session=False))
-            if res.rowcount != 1:
+            if rows_changed(res) != 1:
                 s.rollback()
                 return
-            s.execute(Result.__table__.delete().where(Result.job_id == job_id))
+            s.execute(delete(Result).where(Result.job_id == job_id))
             for r in rows:
                 s.add(Result(job_id=job_id, **r))
     finally:

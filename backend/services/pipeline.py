@@ -53,7 +53,7 @@ class JobOptions(BaseModel):
     preset: str | None = Field(None, description="Drive-file preset when no params_id is given")
     method: str = Field("accurate", description="Shaking integration method")
     init: str = Field("static", description="Initial state of the shaking simulation")
-    fatigue: FatigueOptions = Field(default_factory=FatigueOptions)
+    fatigue: FatigueOptions = Field(default_factory=lambda: FatigueOptions.model_validate({}))
     measured_loads: dict[str, str] = Field(
         default_factory=dict,
         description="Simulated load channel (e.g. 'F_A_z') → measured event channel id")

@@ -9,6 +9,7 @@ same family ``root_id``), so every result stays reproducible.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from typing import Any
 
 from sqlalchemy import func, select
@@ -28,6 +29,7 @@ KIND_LABEL = {"vehicle": "vehicle", "powertrain": "powertrain",
 def _load(kind: str, source: str | dict[str, Any], label: str):
     from vmast import config
 
+    fn: Callable[..., Any]
     if kind == "vehicle":
         fn = config.load_vehicle
     elif kind == "powertrain":
@@ -64,8 +66,9 @@ def _hash(model) -> str:
     return sha256(json.dumps(model.model_dump(mode="json"), sort_keys=True).encode())
 
 
-def _name(model, kind: str, name: str | None) -> str:
-    return (name or getattr(model, "name", "") or KIND_LABEL[kind]).strip()[:200]
+def _name(model: Any, kind: str, name: str | None) -> str:
+    own = str(getattr(model, "name", None) or "")
+    return (name or own or KIND_LABEL[kind]).strip()[:200]
 
 
 def create_setup(s: Session, kind: str, source: str | dict[str, Any], *,
@@ -80,7 +83,7 @@ def create_setup(s: Session, kind: str, source: str | dict[str, Any], *,
         root = parent.root_id or parent.id
         last = s.scalar(select(func.max(Setup.version)).where(Setup.root_id == root)) or 1
         row.root_id, row.parent_id, row.version = root, parent.id, last + 1
-        if name is None and getattr(model, "name", ""):
+        if name is None and getattr(model, "name", None):
             row.name = _name(model, kind, None)
     s.add(row)
     s.flush()
