@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -29,8 +30,9 @@ def dac_bytes_of(channel: Channel) -> bytes:
     return dac_bytes(channel)
 
 
+@functools.lru_cache(maxsize=16)
 def synthetic_event(*, duration_s: float = 6.0, fs_hz: float = 256.0, seed: int = 0):
-    """A ``vmast.synthetic`` event on the PF 2.4 vehicle."""
+    """A ``vmast.synthetic`` event on the PF 2.4 vehicle (cached: treat it as read-only)."""
     from vmast.config import load_vehicle
     from vmast.synthetic import make_event
 
