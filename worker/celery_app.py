@@ -26,6 +26,7 @@ lazily from the environment), but ``vmast worker`` is the supported way to run a
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -70,6 +71,15 @@ def broker_transport_options(settings: Settings) -> dict[str, Any]:
     if url.startswith(("redis://", "rediss://", "redis+socket://")):
         return {"visibility_timeout": REDIS_VISIBILITY_TIMEOUT_S}
     return {}
+
+
+def _quiet_kombu_hostname(record: logging.LogRecord) -> bool:
+    # "No hostname was supplied. Reverting to default 'localhost'": true of every
+    # ``filesystem://`` connection, and noise in every log
+    return "No hostname was supplied" not in record.getMessage()
+
+
+logging.getLogger("kombu.connection").addFilter(_quiet_kombu_hostname)
 
 
 def make_celery(settings: Settings) -> Celery:

@@ -232,3 +232,24 @@ def test_reaper_thread_runs_periodically(settings):
         t.stop()
     assert _job(settings, job_id).status == "queued"
     assert reaper.reap_interval_s(settings) == pytest.approx(STALE / 3)
+
+
+def test_queued_job_out_of_attempts_fails(settings):
+    job_id = _add(settings, status="queued", attempts=3, created_at=_ago(10 * STALE))
+    report = reaper.reap(settings)
+    assert report.failed == [job_id] and report.enqueued == []
+    job = _job(settings, job_id)
+    assert job.status == "failed" and "out of attempts" in job.error
+
+
+def test_rows_of_long_gone_workers_are_pruned(settings):
+    from backend.models import WorkerHeartbeat
+
+    with session_scope(settings) as s:
+        s.add_all([WorkerHeartbeat(worker_id="gone:1", pid=1, hostname="gone",
+                                   last_seen=_ago(2 * reaper.WORKER_ROW_KEEP_S)),
+                   WorkerHeartbeat(worker_id="here:2", pid=2, hostname="here",
+                                   last_seen=utcnow())])
+    reaper.reap(settings)
+    with session_scope(settings) as s:
+        assert list(s.scalars(select(WorkerHeartbeat.worker_id))) == ["here:2"]
