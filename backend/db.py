@@ -83,8 +83,23 @@ def session_scope(settings: Settings) -> Iterator[Session]:
 
 
 def create_all(settings: Settings) -> None:
-    """Create the tables that do not exist yet."""
-    Base.metadata.create_all(get_engine(settings))
+    """Create the tables that do not exist yet.
+
+    Several processes (the API, workers) may start at once: a race on ``CREATE TABLE`` is
+    retried, and the second round finds the tables in place.
+    """
+    import time
+
+    from sqlalchemy.exc import DBAPIError
+
+    for attempt in range(5):
+        try:
+            Base.metadata.create_all(get_engine(settings))
+            return
+        except DBAPIError:
+            if attempt == 4:
+                raise
+            time.sleep(0.2 * (attempt + 1))
 
 
 def dispose_engines() -> None:
