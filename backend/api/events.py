@@ -6,10 +6,17 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
 from sqlalchemy import select
+from sqlalchemy.orm import selectinload
 
 from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.models import Event
-from backend.services.events import UploadedFile, delete_event, envelope, ingest_event
+from backend.services.events import (
+    UploadedFile,
+    delete_event,
+    envelope,
+    ingest_event,
+    remove_unreferenced,
+)
 from backend.storage import read_npz_channel
 from vmast.errors import InputError
 
@@ -69,7 +76,8 @@ async def upload_event(request: Request, settings: SettingsDep, s: SessionDep) -
 
 @router.get("", summary="List events")
 def list_events(s: SessionDep) -> list[dict]:
-    return [event_dict(e) for e in s.scalars(select(Event).order_by(Event.id))]
+    q = select(Event).order_by(Event.id).options(selectinload(Event.channels))
+    return [event_dict(e) for e in s.scalars(q)]
 
 
 @router.get("/{event_id}", summary="One event with its channels")
@@ -103,5 +111,7 @@ def event_channel(event_id: int, channel: str, settings: SettingsDep, s: Session
 
 
 @router.delete("/{event_id}", status_code=204, summary="Delete an event no job uses")
-def remove_event(event_id: int, s: SessionDep) -> None:
-    delete_event(s, get_or_404(s, Event, event_id, "event"))
+def remove_event(event_id: int, settings: SettingsDep, s: SessionDep) -> None:
+    files = delete_event(s, get_or_404(s, Event, event_id, "event"))
+    s.commit()
+    remove_unreferenced(settings, s, files)

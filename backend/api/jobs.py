@@ -6,6 +6,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Response
 from sqlalchemy import select
+from sqlalchemy.orm import selectinload
 
 from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.api.events import MAX_POINTS_LIMIT
@@ -33,7 +34,7 @@ def queue_jobs(req: JobRequest, settings: SettingsDep, s: SessionDep) -> dict:
 def list_jobs(s: SessionDep, batch_id: int | None = None,
               status: Annotated[str | None, Query()] = None,
               limit: Annotated[int, Query(ge=1, le=10_000)] = 1000) -> list[dict]:
-    q = select(Job).order_by(Job.id.desc()).limit(limit)
+    q = select(Job).order_by(Job.id.desc()).limit(limit).options(selectinload(Job.results))
     if batch_id is not None:
         get_or_404(s, Batch, batch_id, "batch")
         q = q.where(Job.batch_id == batch_id)

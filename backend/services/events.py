@@ -23,7 +23,8 @@ from backend.storage import channelset_npz, sha256, write_file
 from vmast.errors import FileFormatError, InputError
 from vmast.io.channel import Channel
 
-__all__ = ["UploadedFile", "safe_filename", "ingest_event", "delete_event", "envelope",
+__all__ = ["UploadedFile", "safe_filename", "ingest_event", "delete_event",
+           "remove_unreferenced", "envelope",
            "RPC3_SUFFIXES", "EventInUse"]
 
 RPC3_SUFFIXES = (".rsp", ".drv", ".tim", ".rpc")
@@ -158,13 +159,36 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
     return ev
 
 
-def delete_event(s: Session, event: Event) -> None:
-    """Delete an event unless jobs refer to it (their results must stay reproducible)."""
+def delete_event(s: Session, event: Event) -> list[str]:
+    """Delete an event unless jobs refer to it (their results must stay reproducible).
+
+    Returns the stored files it referenced; pass them to :func:`remove_unreferenced` after
+    the transaction commits.
+    """
     used = s.scalars(select(Job.id).where(Job.event_id == event.id).limit(20)).all()
     if used:
         raise EventInUse(f"event {event.id} ({event.name!r}) is used by job(s) "
                          f"{', '.join(map(str, used))}; delete those results first")
+    files = [event.array_path, *(c.file_path for c in event.channels)]
     s.delete(event)
+    return sorted(set(files))
+
+
+def remove_unreferenced(settings: Settings, s: Session, paths: list[str]) -> list[str]:
+    """Unlink those stored event files that no row refers to any more; return them."""
+    from backend.storage import resolve
+
+    removed = []
+    for rel in paths:
+        still = s.scalar(select(Event.id).where(Event.array_path == rel).limit(1)) or \
+            s.scalar(select(EventChannel.id).where(EventChannel.file_path == rel).limit(1))
+        if still is None:
+            try:
+                resolve(settings.data_dir, rel).unlink()
+                removed.append(rel)
+            except FileNotFoundError:
+                pass
+    return removed
 
 
 def envelope(data: np.ndarray, *, t0: float, dt: float, max_points: int | None,

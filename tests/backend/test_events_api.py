@@ -75,8 +75,15 @@ def test_upload_rpc3_event(client):
 
 
 def test_delete_event(client, settings):
-    ev = upload_event(client, sine_dac_files(n=64)).json()
+    files = sine_dac_files(n=64)
+    ev = upload_event(client, files).json()
+    twin = upload_event(client, files[:3]).json()  # shares three stored files
     assert client.delete(f"/api/events/{ev['id']}").status_code == 204
+    stored = sorted(p for p in (settings.events_dir / "raw").rglob("*.dac"))
+    assert len(stored) == 3  # the other six are gone, the shared ones stay
+    assert client.get(f"/api/events/{twin['id']}/channels/1").status_code == 200
+    assert client.delete(f"/api/events/{twin['id']}").status_code == 204
+    assert not list((settings.events_dir / "raw").rglob("*.dac"))
     assert client.get(f"/api/events/{ev['id']}").status_code == 404
     assert client.delete(f"/api/events/{ev['id']}").status_code == 404
     assert client.get("/api/events").json() == []
