@@ -151,6 +151,10 @@ class _LivenessStep(bootsteps.StartStopStep):
             log.info("create_all: %s (retrying once)", e)
             create_all(settings)
         self.heartbeat = Heartbeat(settings).start()
+        try:  # import the job code (and the core it uses) now, not in the first job
+            import backend.services.jobs  # noqa: F401
+        except Exception as e:  # the task reports the real error on its job
+            log.warning("backend.services.jobs does not import: %s", e)
         if getattr(app, "vmast_reap", False):
             from backend.reaper import ReaperThread
 
