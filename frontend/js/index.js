@@ -175,12 +175,11 @@ async function upload() {
       setBar(prog, f, f < 1 ? `${fmtBytes(loaded)} of ${fmtBytes(total)}` : "parsing on the server…");
     }));
     setBar(prog, 1, "done");
-    status($("#upload-status"), `Event ${ev.name}: ${ev.channels.length} channels, ${fmt(ev.rate)} Hz, ${fmt(ev.duration)} s.`, "ok");
     state.files = [];
     $("#file-input").value = "";
     $("#event-name").value = "";
-    $("#upload-files").textContent = "";
     await loadEvents();
+    status($("#upload-status"), `Event ${ev.name}: ${ev.channels.length} channels, ${fmt(ev.rate)} Hz, ${fmt(ev.duration)} s.`, "ok");
     const box = $(`#run-events input[value="${ev.id}"]`);
     if (box) box.checked = true;
     updateRunCount();

@@ -47,7 +47,10 @@ def wait_js(page, expr: str, timeout: float = 60.0, what: str = ""):
         if v:
             return v
         time.sleep(0.1)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what or expr}")
+    notes = page.evaluate("Array.from(document.querySelectorAll('.status:not([hidden]), .error'))"
+                          ".map(n => (n.id || n.className) + ': ' + n.textContent).join(' | ')")
+    raise AssertionError(f"timed out after {timeout} s waiting for {what or expr}; "
+                         f"the page says: {notes}")
 
 
 def plot_facts(page, plot_id: str) -> dict:
