@@ -244,7 +244,7 @@ def serve(settings: Settings, *, workers: int = 2, demo: bool = False,
         server = uvicorn.Server(uvicorn.Config(app, host=settings.host, port=settings.port,
                                                log_level=log_level, lifespan="on"))
         url = f"http://{_url_host(settings.host)}:{settings.port}/"
-        print(f"VMAST on {url}  ({workers} worker processes: pids "
+        print(f"VMAST on {url}  ({workers} worker process{'es' if workers != 1 else ''}: pids "
               f"{', '.join(map(str, supervisor.pids())) or '-'}; data in "
               f"{settings.data_dir.resolve()}; logs in {supervisor.log_dir.resolve()})",
               flush=True)
@@ -273,6 +273,7 @@ def _url_host(host: str) -> str:
 # -- the demo ----------------------------------------------------------------------------
 
 DEMO_DURATION_S = 30.0
+DEMO_NAME = "demo (synthetic, PF 2.4)"
 
 
 def _demo_when_up(settings: Settings, server: Any, url: str) -> None:
@@ -287,7 +288,8 @@ def _demo_when_up(settings: Settings, server: Any, url: str) -> None:
     except Exception as e:  # the server keeps running without the demo
         print(f"VMAST demo: could not load the demo event: {e}", file=sys.stderr, flush=True)
         return
-    print(f"VMAST demo: synthetic event queued as job {job_id}: {url}jobs/{job_id}", flush=True)
+    print(f"VMAST demo: synthetic event with the PF 2.4 vehicle and powertrain, job {job_id}: "
+          f"{url}jobs/{job_id}", flush=True)
 
 
 def load_demo(settings: Settings, url: str, *, duration_s: float = DEMO_DURATION_S) -> int:
@@ -297,6 +299,22 @@ def load_demo(settings: Settings, url: str, *, duration_s: float = DEMO_DURATION
     exactly what any upload does. Returns the job id.
     """
     import httpx
+
+    logging.getLogger("httpx").setLevel(logging.WARNING)
+    headers = {"Authorization": f"Bearer {settings.api_token}"} if settings.api_token else {}
+    with httpx.Client(base_url=url, headers=headers, timeout=60.0) as client:
+        # a restart on the same data directory shows the demo already there
+        r = client.get("api/events")
+        r.raise_for_status()
+        demo_events = {e["id"] for e in r.json() if e.get("name") == DEMO_NAME}
+        if demo_events:
+            r = client.get("api/jobs")
+            r.raise_for_status()
+            jobs = [j for j in r.json() if j.get("event_id") in demo_events
+                    and j.get("kind") == "full" and j.get("status") != "failed"
+                    and j.get("status") != "cancelled"]
+            if jobs:
+                return int(max(j["id"] for j in jobs))
 
     from vmast.config import load_vehicle
     from vmast.synthetic import make_event, write_event
@@ -308,9 +326,8 @@ def load_demo(settings: Settings, url: str, *, duration_s: float = DEMO_DURATION
                            vehicle=load_vehicle(root / "vehicle.toml"))
     event_dir = Path(write_event(folder, synthetic, name="demo_synthetic"))
     files = sorted(event_dir.glob("demo_synthetic_*.dac"))
-    headers = {"Authorization": f"Bearer {settings.api_token}"} if settings.api_token else {}
     with httpx.Client(base_url=url, headers=headers, timeout=60.0) as client:
-        r = client.post("api/events", data={"name": "demo (synthetic, PF 2.4)"},
+        r = client.post("api/events", data={"name": DEMO_NAME},
                         files=[("files", (p.name, p.read_bytes(), "application/octet-stream"))
                                for p in files])
         r.raise_for_status()
