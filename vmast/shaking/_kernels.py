@@ -64,7 +64,7 @@ def _table_eval(k, d, tab_off, tab_x, tab_c):
     return ((tab_c[j, 0] * t + tab_c[j, 1]) * t + tab_c[j, 2]) * t + tab_c[j, 3]
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def rot_matrix(q, R):
     """R (3, 3) from the quaternion q (normalised here)."""
     nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
@@ -329,7 +329,7 @@ def run_heun(y0, xf, vf, mh, h, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off
     return OK, n
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _spline_at(c, seg, tau, nm, xf, vf):
     """Drive spline (coefficients c (4, n-1, 3 nm), local time tau in segment seg)."""
     for i in range(nm):
@@ -346,6 +346,11 @@ def _spline_at(c, seg, tau, nm, xf, vf):
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _torque_at(ct, seg, tau):
     return ((ct[0, seg] * tau + ct[1, seg]) * tau + ct[2, seg]) * tau + ct[3, seg]
+
+
+#: the right-hand side inlined into the RK4 time loop (its four call sites); about 1.5× faster
+#: there than a call, at the price of a longer first compilation (cached afterwards)
+_rhs_inline = njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")(rhs.py_func)
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
@@ -391,23 +396,23 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, r, klin, cdmp, krot, crot, rot_on, ct
             if s > 0:
                 _spline_at(cdrive, k, tau, nm, xf, vf)
                 mh = _torque_at(ctorque, k, tau)
-                rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
+                _rhs_inline(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
                     mass, inertia, inv_inertia, grav, k1, F, D, T, R)
             _spline_at(cdrive, k, tau + 0.5 * h, nm, xf, vf)
             mh = _torque_at(ctorque, k, tau + 0.5 * h)
             for j in range(13):
                 yt[j] = y[j] + 0.5 * h * k1[j]
-            rhs(yt, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
+            _rhs_inline(yt, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
                 mass, inertia, inv_inertia, grav, k2, F, D, T, R)
             for j in range(13):
                 yt[j] = y[j] + 0.5 * h * k2[j]
-            rhs(yt, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
+            _rhs_inline(yt, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
                 mass, inertia, inv_inertia, grav, k3, F, D, T, R)
             _spline_at(cdrive, k, tau + h, nm, xf, vf)
             mh = _torque_at(ctorque, k, tau + h)
             for j in range(13):
                 yt[j] = y[j] + h * k3[j]
-            rhs(yt, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
+            _rhs_inline(yt, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
                 mass, inertia, inv_inertia, grav, k4, F, D, T, R)
             for j in range(13):
                 y[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])

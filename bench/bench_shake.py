@@ -1,0 +1,100 @@
+"""Benchmark of the dynamic shaking time loop (``vmast.shaking``).
+
+Target (issue 4): a 200 s drive file at 512 Hz, linear bushings (PF 2.4 basic): at most 0.3 s with
+``heun`` and 2 s with ``accurate`` on one core, compile time excluded and reported separately.
+
+Run: ``.venv/bin/python bench/bench_shake.py [--seconds 200] [--repeat 5]``. Prints the first-call
+time (numba compilation or cache load), then the median and spread of the time-loop wall time
+(``Simulation.seconds``) and of the whole ``shake()`` call (static equilibrium, linearisation,
+spline, packaging included; wall and CPU time: on a shared, loaded machine the CPU time is the
+fairer figure), per method and powertrain file. Numba is limited to one thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+from scipy.signal import butter, sosfiltfilt  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from vmast.config import load_powertrain  # noqa: E402
+from vmast.io import ChannelSet  # noqa: E402
+from vmast.shaking import shake  # noqa: E402
+
+NAMES = [f"{m}_{a}" for m in "ABC" for a in "xyz"]
+
+
+def drive(seconds: float, fs: float = 512.0, seed: int = 0) -> ChannelSet:
+    n = int(seconds * fs)
+    rng = np.random.default_rng(seed)
+    d = sosfiltfilt(butter(4, 50.0, fs=fs, output="sos"), rng.standard_normal((n, 9)), axis=0)
+    d *= 2.0 / d.std()
+    return ChannelSet.from_array(d, NAMES, "mm", 1.0 / fs, name="bench")
+
+
+def cold_compile() -> None:
+    """First call in a fresh process with an empty numba cache: the compile time."""
+    import subprocess
+    import tempfile
+    code = ("import time; c=time.process_time(); w=time.perf_counter(); "
+            "import sys; sys.path.insert(0, 'bench'); import bench_shake as b; from vmast.config import load_powertrain; "
+            "from vmast.shaking import shake; "
+            "pt=load_powertrain('examples/pf24/powertrain.toml'); d=b.drive(0.5); "
+            "shake(d, pt); shake(d, pt, method='heun'); "
+            "print(f'cold compile (empty numba cache): wall {time.perf_counter()-w:.1f} s, "
+            "CPU {time.process_time()-c:.1f} s')")
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=tmp, PYTHONPATH=str(ROOT))
+        subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=200.0)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--powertrain", action="append",
+                    help="powertrain file(s) (default: PF 2.4 basic and nonlinear)")
+    ap.add_argument("--no-cold", action="store_true",
+                    help="skip measuring the cold compilation (fresh numba cache, subprocess)")
+    args = ap.parse_args()
+    if not args.no_cold:
+        cold_compile()
+    files = args.powertrain or [str(ROOT / "examples/pf24/powertrain.toml"),
+                                str(ROOT / "examples/pf24/powertrain-nonlinear.toml")]
+    d = drive(args.seconds)
+    print(f"drive: {args.seconds:g} s at 512 Hz ({d.n} samples, band-limited 50 Hz, 2 mm RMS)")
+    small = drive(1.0)
+    for f in files:
+        pt = load_powertrain(f)
+        for method in ("heun", "accurate"):
+            t0 = time.perf_counter()
+            shake(small, pt, method=method)
+            first = time.perf_counter() - t0
+            loop, cpu, total = [], [], []
+            sub = 1
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                c0 = time.process_time()
+                res = shake(d, pt, method=method)
+                cpu.append(time.process_time() - c0)
+                total.append(time.perf_counter() - t0)
+                loop.append(res.summary["runtime_s"])
+                sub = res.summary["settings"]["substeps_per_sample"]
+            print(f"{pt.name:28s} {method:9s} substeps {sub:3d}  first call (compile/cache) "
+                  f"{first:6.2f} s  time loop median {statistics.median(loop):6.3f} s "
+                  f"[{min(loop):.3f}–{max(loop):.3f}]  shake() median "
+                  f"{statistics.median(total):6.3f} s (CPU {statistics.median(cpu):6.3f} s)")
+
+
+if __name__ == "__main__":
+    main()
