@@ -59,7 +59,8 @@ async function draw() {
   const baseline = $("#baseline").value;
   const chans = channelsOf(data.rows);
   const log = metric === "pseudo_damage" || metric === "rms";
-  $("#damage-title").textContent = `${$("#metric").selectedOptions[0].textContent} per mount force channel`;
+  const mlabel = $("#metric").selectedOptions[0].textContent;
+  $("#damage-title").textContent = `${mlabel[0].toUpperCase()}${mlabel.slice(1)} per mount force channel`;
   const traces = data.jobs.map((j, i) => ({
     type: "bar", name: jobLabel(j, i), x: chans, y: chans.map((c) => {
       const v = value(c, j.id, metric);
@@ -127,10 +128,10 @@ async function load(ids) {
   data.jobs.forEach((j, i) => sel.appendChild(el("option", { value: j.id }, jobLabel(j, i))));
   const legend = $("#jobs-legend");
   legend.innerHTML = "";
-  legend.appendChild(el("thead", {}, el("tr", {}, ["Job", "Event", "Powertrain design", "Status"].map((h) => el("th", {}, h)))));
+  legend.appendChild(el("thead", {}, el("tr", {}, ["Job", "Event", "Powertrain design", "Kind"].map((h) => el("th", {}, h)))));
   legend.appendChild(el("tbody", {}, data.jobs.map((j) => el("tr", {},
     el("td", {}, el("a", { href: `/jobs/${j.id}` }, `#${j.id}`)), el("td", {}, j.event || ""), el("td", {}, j.powertrain || ""),
-    el("td", {}, j.status || "")))));
+    el("td", {}, j.kind || "")))));
   const s = data.settings;
   $("#settings").textContent = s ? `Fatigue settings: ${Object.entries(s).map(([k, v]) => `${k} = ${v}`).join(", ")}` : "";
   if (!data.rows.length) {

@@ -58,7 +58,8 @@ function numbersTable(rows, cols) {
   return el("table", { class: "grid numbers" },
     el("thead", {}, el("tr", {}, cols.map((c) => el("th", { class: c.num ? "num" : "" }, c.label)))),
     el("tbody", {}, rows.map((r) => el("tr", {}, cols.map((c) => el("td", { class: c.num ? "num" : "" },
-      c.num ? fmt(r[c.key]) : String(r[c.key] ?? "")))))));
+      c.num ? (c.fixed != null && typeof r[c.key] === "number" ? r[c.key].toFixed(c.fixed) : fmt(r[c.key], c.digits ?? 4))
+        : String(r[c.key] ?? "")))))));
 }
 
 /** Max/min of what was plotted (envelopes keep the extremes exact); RMS from the server or full data. */
@@ -84,7 +85,7 @@ const STAT_COLS = [{ key: "channel", label: "Channel [units]" },
   { key: "max", label: "Max", num: true }, { key: "min", label: "Min", num: true }, { key: "rms", label: "RMS", num: true }];
 
 async function figure(sec, id, label, specs, opts = {}) {
-  const wrap = el("div", { class: "fig-row" });
+  const wrap = el("div", { class: opts.withDamage ? "fig-col" : "fig-row" });
   sec.appendChild(wrap);
   const div = plotBox(wrap, id, label);
   const side = el("div", { class: "fig-numbers" });
@@ -93,7 +94,7 @@ async function figure(sec, id, label, specs, opts = {}) {
     const p = await timePlot(div, specs, opts);
     const rows = statsRows(p, opts.statsOpts);
     if (!rows.some((r) => r.rms != null)) rows.forEach((r) => { r.rms = r.rms ?? null; });
-    side.appendChild(numbersTable(rows, opts.withDamage ? [...STAT_COLS, { key: "pd", label: "Pseudo-damage", num: true }] : STAT_COLS));
+    side.appendChild(numbersTable(rows, opts.withDamage ? [...STAT_COLS, { key: "pd", label: "Pseudo-damage [-]", num: true, digits: 4 }] : STAT_COLS));
     if (p.failures?.length) side.appendChild(el("p", { class: "error" }, `Not available: ${p.failures.map((f) => f.spec.label).join(", ")}`));
     return p;
   } catch (e) {
@@ -340,11 +341,9 @@ async function fatigueSection() {
   const settings = f.settings ?? rows[0]?.settings ?? {};
   const sec = section("fatigue", "Fatigue: pseudo-damage per mount force channel",
     `Settings: ${Object.entries(settings).map(([k, v]) => `${k} = ${v}`).join(", ") || "defaults"}.`);
-  const wrap = el("div", { class: "fig-row" });
-  sec.appendChild(wrap);
-  const div = plotBox(wrap, "plot-fatigue", "fatigue bars");
-  const side = el("div", { class: "fig-numbers" });
-  wrap.appendChild(side);
+  const div = plotBox(sec, "plot-fatigue", "fatigue bars");
+  const side = el("div", {});
+  sec.appendChild(side);
   div.querySelectorAll(".loading").forEach((n) => n.remove());
   await Plotly.newPlot(div, [{ type: "bar", x: rows.map((r) => r.channel), y: rows.map((r) => r.pseudo_damage),
     marker: { color: COLORS[0] }, name: "pseudo-damage", text: rows.map((r) => fmt(r.pseudo_damage, 3)), textposition: "outside" }],
@@ -352,7 +351,7 @@ async function fatigueSection() {
   registerPlot("plot-fatigue", div);
   side.appendChild(numbersTable(rows, [{ key: "channel", label: "Channel" }, { key: "units", label: "Units" },
     { key: "cycles", label: "Cycles", num: true }, { key: "max_range", label: "Max range", num: true },
-    { key: "pseudo_damage", label: "Pseudo-damage", num: true }, { key: "rms", label: "RMS", num: true },
+    { key: "pseudo_damage", label: "Pseudo-damage [-]", num: true }, { key: "rms", label: "RMS", num: true },
     { key: "max", label: "Max", num: true }, { key: "min", label: "Min", num: true }]));
   const corr = asList(f.correlation);
   if (corr.length) {
@@ -378,11 +377,11 @@ function modalSection() {
     dirs.forEach((d, j) => { r[`e${j}`] = Array.isArray(e) ? e[j] : e[d]; });
     return r;
   });
-  sec.appendChild(numbersTable(rows, [{ key: "mode", label: "Mode" }, { key: "f", label: "Frequency [Hz]", num: true },
-    { key: "zeta", label: "Damping ratio", num: true }, { key: "dominant", label: "Dominant" },
-    { key: "decoupling", label: "Decoupling [%]", num: true },
-    ...dirs.map((d, j) => ({ key: `e${j}`, label: `${d} [%]`, num: true })),
-    { key: "tra", label: "Angle to TRA [deg]", num: true }]));
+  sec.appendChild(numbersTable(rows, [{ key: "mode", label: "Mode" }, { key: "f", label: "Frequency [Hz]", num: true, fixed: 2 },
+    { key: "zeta", label: "Damping ratio", num: true, fixed: 3 }, { key: "dominant", label: "Dominant" },
+    { key: "decoupling", label: "Decoupling [%]", num: true, fixed: 1 },
+    ...dirs.map((d, j) => ({ key: `e${j}`, label: `${d} [%]`, num: true, fixed: 1 })),
+    { key: "tra", label: "Angle to TRA [deg]", num: true, fixed: 1 }]));
   const tra = m.torque_roll_axis;
   if (tra && typeof tra === "object") {
     sec.appendChild(el("p", { class: "small" }, `Torque-roll axis direction (${asList(tra.direction).map((x) => fmt(x, 3)).join(", ")}); `

@@ -347,3 +347,43 @@ def test_refused_and_failed_jobs_say_why(session, service, event_files):
     assert "stiffness" in page.text_content("#job-status")
     # the only console error is the browser's own note of the refused (422) request
     watch.assert_clean(allow=["status of 422"])
+
+
+def test_api_token_entered_once(chromium, tmp_path):
+    """With VMAST_API_TOKEN set, the page asks for the token, keeps it for the tab and sends it."""
+    from tests.frontend.conftest import Service
+
+    token = "s3cret-token-for-the-dashboard-test"
+    svc = Service(tmp_path / "data", workers=0, env={"VMAST_API_TOKEN": token})
+    try:
+        svc.wait_ready(60, token=token)
+        ctx = chromium.new_context(viewport={"width": 1280, "height": 800})
+        page = ctx.new_page()
+        watch = PageWatch(page, svc.url)
+        auth: list[str | None] = []
+        page.on("request", lambda r: auth.append(r.headers.get("authorization"))
+                if "/api/" in r.url else None)
+        page.goto(svc.url + "/")
+        wait_js(page, "window.vmast && window.vmast.ready", 30)
+        wait_js(page, "document.getElementById('token-box').classList.contains('needed')", 10,
+                "the token box to ask for the token")
+        assert "needs an API token" in page.text_content("#token-state")
+        page.fill("#token-input", token)
+        page.click("#token-save")
+        wait_js(page, "document.getElementById('events-status').textContent.startsWith('No events')",
+                10, "the events to load with the token")
+        assert page.evaluate("sessionStorage.getItem('vmast.apiToken')") == token
+        assert f"Bearer {token}" in auth
+        # the refused calls before the token was given are the only console errors
+        watch.assert_clean(allow=["status of 401"])
+        # a reload keeps the token: no 401 any more
+        watch2 = PageWatch(page, svc.url)
+        n_before = len(auth)
+        page.reload()
+        wait_js(page, "window.vmast && window.vmast.ready", 30)
+        assert all(a == f"Bearer {token}" for a in auth[n_before:]) and len(auth) > n_before
+        assert "no token" not in page.text_content("#token-state")
+        watch2.assert_clean()
+        ctx.close()
+    finally:
+        svc.stop()
