@@ -85,7 +85,7 @@ def test_flexibility_recovered(case) -> None:
 
 def test_report_is_json(case) -> None:
     _, ev, res = case
-    text = json.dumps(res.report, allow_nan=True)
+    text = json.dumps(res.report, allow_nan=False)
     back = json.loads(text)
     for key in ("thesis_error", "rigid_fit", "scale_factors", "max_euler_deg",
                 "relative_displacement_mm", "max_relative_displacement_mm", "warnings",

@@ -518,4 +518,20 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         arrays["locations"] = ChannelSet(loc_cols, name="locations")
     report["elapsed_s"] = time.perf_counter() - t_start
     report_progress(1.0, "done")
-    return DriveFileResult(drive=drive, report=report, arrays=arrays)
+    return DriveFileResult(drive=drive, report=_json_safe(report), arrays=arrays)
+
+
+def _json_safe(obj: Any) -> Any:
+    """NaN/inf → None, numpy scalars → Python numbers, tuples → lists (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if np.isfinite(v) else None
+    return obj
