@@ -38,7 +38,7 @@ def _odd_window(v: int) -> int:
 class DriveFileParams(StrictModel):
     """Every setting of drive-file generation (see ``docs/drivefile.md``)."""
 
-    preset: Literal["thesis", "accurate"] = DEFAULT_PRESET
+    preset: Literal["thesis", "accurate"] = "accurate"
 
     # step 1: preprocessing
     initial_processing: InitialProcessing = "none"

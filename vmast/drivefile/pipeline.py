@@ -286,7 +286,10 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         The Euler angles approach the ZYX singularity (pitch near ±90°).
     """
     t_start = time.perf_counter()
-    report_progress = progress or (lambda f, m="": None)
+    def report_progress(fraction: float, message: str = "") -> None:
+        if progress is not None:
+            progress(fraction, message)
+
     if params is None:
         params = params_for_preset(preset)
     p = params
