@@ -156,3 +156,44 @@ def test_health_with_a_real_redis_broker(make_client):
     client = make_client(broker_url="redis://127.0.0.1:6379/0")
     h = client.get("/api/health").json()
     assert h["broker"] == "ok" and h["status"] == "ok"
+
+
+def test_uvicorn_factory_mode_serves_the_api(tmp_path):
+    """``uvicorn backend.app:create_app --factory`` with settings from the environment."""
+    import os
+    import socket
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    import httpx
+
+    root = Path(__file__).resolve().parents[2]
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {**os.environ, "VMAST_DATA_DIR": str(tmp_path / "d"), "VMAST_API_TOKEN": "tok"}
+    proc = subprocess.Popen([sys.executable, "-m", "uvicorn", "backend.app:create_app",
+                             "--factory", "--host", "127.0.0.1", "--port", str(port),
+                             "--log-level", "warning"], cwd=root, env=env)
+    try:
+        url = f"http://127.0.0.1:{port}"
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                r = httpx.get(f"{url}/api/health", headers={"Authorization": "Bearer tok"})
+                break
+            except httpx.TransportError:
+                assert proc.poll() is None and time.monotonic() < deadline
+                time.sleep(0.1)
+        assert r.status_code == 200 and r.json()["database"] == "ok"
+        assert httpx.get(f"{url}/api/health").status_code == 401
+        files = sine_dac_files(n=128, n_channels=3)
+        r = httpx.post(f"{url}/api/events", files=[("files", f) for f in files],
+                       headers={"Authorization": "Bearer tok"})
+        assert r.status_code == 201, r.text
+        assert (tmp_path / "d" / "vmast.db").is_file()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
