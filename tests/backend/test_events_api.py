@@ -221,3 +221,19 @@ def test_concurrent_uploads(client):
     events = client.get("/api/events").json()
     assert sorted(e["name"] for e in events) == [f"ev{i}" for i in range(6)]
     assert all(len(e["channels"]) == 9 for e in events)
+
+
+def test_badly_formed_upload_requests(client, settings):
+    files = sine_dac_files(name="ev", n=64, n_channels=1)
+    r = upload_event(client, [("accel.dac", files[0][1])])  # no <event>_<channel id>
+    assert r.status_code == 422 and "accel.dac" in r.json()["detail"]
+    r = client.post("/api/events", content=files[0][1],
+                    headers={"Content-Type": "application/octet-stream"})
+    assert r.status_code == 422 and "multipart/form-data" in r.json()["detail"]
+    r = client.post("/api/events", files=[("files", files[0])], data={"path": "/etc/passwd"})
+    assert r.status_code == 422 and "path" in r.json()["detail"]
+    r = client.post("/api/events", files=[("upload", files[0])])
+    assert r.status_code == 422
+    r = client.post("/api/events", data={"files": "not a file"})
+    assert r.status_code == 422 and "files" in r.json()["detail"]
+    _assert_nothing_stored(client, settings)
