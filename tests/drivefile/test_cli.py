@@ -101,3 +101,18 @@ def test_unknown_event(event_dir: Path, tmp_path: Path, capsys) -> None:
     rc = main(["drivefile", str(event_dir), "--vehicle", str(event_dir / "vehicle.toml"),
                "--event", "nope", "--out", str(tmp_path / "o")])
     assert rc == 2 and "nope" in capsys.readouterr().err
+
+
+def test_location_option(event_dir: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "out"
+    rc = main(["drivefile", str(event_dir), "--vehicle", str(event_dir / "vehicle.toml"),
+               "--event", "ev1", "--location", "sub=300,0,-50:C=1", "--out", str(out)])
+    assert rc == 0
+    rep = json.loads((out / "ev1_drive.json").read_text())
+    assert rep["additional_locations"] == {"sub": {"location_mm": [300.0, 0.0, -50.0],
+                                                   "flex_ratios": {"C": 1.0}}}
+    assert read_dac(out / "ev1_loc_sub_x.dac").units == "mm"
+    rc = main(["drivefile", str(event_dir), "--vehicle", str(event_dir / "vehicle.toml"),
+               "--event", "ev1", "--location", "bad=1,2:Q=2", "--out", str(tmp_path / "o2")])
+    assert rc == 2 and "--location" in capsys.readouterr().err
+    assert _files(tmp_path / "o2") == []

@@ -39,7 +39,29 @@ def register(subparsers: Any) -> None:
     p.add_argument("--event", metavar="NAME",
                    help="process only this event (default: every event in the folder)")
     p.add_argument("--out", required=True, metavar="OUT_DIR", help="output folder")
+    p.add_argument("--location", action="append", default=[], metavar="NAME=X,Y,Z[:A=r,B=r]",
+                   help="an additional chassis location [mm] with flexibility ratios per "
+                        "accelerometer (thesis Eq. 4.10), e.g. 'sub=300,0,-50:C=1'; repeatable; "
+                        "adds to the vehicle file's [locations]")
     p.set_defaults(func=run)
+
+
+def parse_location(text: str) -> tuple[str, dict[str, Any]]:
+    """``NAME=X,Y,Z[:A=r,B=r,...]`` → (name, {"location_mm": [...], "flex_ratios": {...}})."""
+    try:
+        name, rest = text.split("=", 1)
+        coords, _, ratios = rest.partition(":")
+        xyz = [float(v) for v in coords.split(",")]
+        flex = {}
+        for item in filter(None, ratios.split(",")):
+            k, v = item.split("=", 1)
+            flex[k.strip()] = float(v)
+    except ValueError:
+        raise InputError(f"--location {text!r}: expected NAME=X,Y,Z[:A=ratio,B=ratio,...] "
+                         f"(mm, ratios in [0, 1])") from None
+    if not name.strip() or len(xyz) != 3:
+        raise InputError(f"--location {text!r}: expected a name and three coordinates [mm]")
+    return name.strip(), {"location_mm": xyz, "flex_ratios": flex}
 
 
 def _json_safe(obj: Any) -> Any:
@@ -93,6 +115,12 @@ def run(args: argparse.Namespace) -> int:
     from vmast.io import discover_events, read_event
 
     vehicle = load_vehicle(args.vehicle)
+    if args.location:
+        data = vehicle.model_dump()
+        for text in args.location:
+            name, loc = parse_location(text)
+            data["locations"][name] = loc
+        vehicle = load_vehicle(data, name=f"{args.vehicle} + --location")
     params = (load_params(args.params, preset=args.preset) if args.params
               else params_for_preset(args.preset))
     src = Path(args.event_dir)
