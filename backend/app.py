@@ -85,7 +85,9 @@ class GuardMiddleware:
         path: str = scope.get("path", "")
         headers = {k.decode("latin-1").lower(): v.decode("latin-1")
                    for k, v in scope.get("headers", [])}
-        if self.token is not None and (path == "/api" or path.startswith("/api/")):
+        # CORS preflights (OPTIONS) carry no credentials and return no data
+        if self.token is not None and scope.get("method") != "OPTIONS" and (
+                path == "/api" or path.startswith("/api/")):
             auth = headers.get("authorization", "")
             scheme, _, given = auth.partition(" ")
             if scheme.lower() != "bearer" or not hmac.compare_digest(

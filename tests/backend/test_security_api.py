@@ -119,6 +119,21 @@ def test_cors_opens_only_for_configured_origins(make_client):
     assert "access-control-allow-origin" not in r.headers
 
 
+def test_cors_preflight_with_a_token(make_client):
+    client = make_client(cors_origins=["http://dash.local:9000"], api_token="tok")
+    r = client.options("/api/events", headers={"Origin": "http://dash.local:9000",
+                                               "Access-Control-Request-Method": "POST",
+                                               "Access-Control-Request-Headers":
+                                                   "authorization"})
+    assert r.status_code == 200
+    assert r.headers["access-control-allow-origin"] == "http://dash.local:9000"
+    r = client.get("/api/events", headers={"Origin": "http://dash.local:9000"})
+    assert r.status_code == 401
+    r = client.get("/api/events", headers={"Origin": "http://dash.local:9000",
+                                           "Authorization": "Bearer tok"})
+    assert r.status_code == 200 and r.json() == []
+
+
 def test_pages_and_static(make_client, tmp_path):
     fe = tmp_path / "fe"
     (fe / "js").mkdir(parents=True)
