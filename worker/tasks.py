@@ -5,8 +5,9 @@ pipeline, writing the results atomically, ending ``succeeded`` or ``failed`` —
 :func:`backend.services.jobs.run_job`, which is idempotent (a message delivered twice
 finds the job already claimed or finished and does nothing).
 
-Every worker process also runs a heartbeat thread (a Celery bootstep, so it starts and
-stops with the worker however it is launched) that every ``settings.heartbeat_s``
+Every worker process also runs a heartbeat thread (started by a Celery bootstep once the
+worker consumes — so a live row means "ready for jobs" — and stopped with the worker,
+however it is launched) that every ``settings.heartbeat_s``
 
 writes the process's ``WorkerHeartbeat`` row (``worker_id``, pid, host, ``last_seen``),
 from which ``/api/health`` counts live workers. The job being run has its own heartbeat
@@ -26,7 +27,7 @@ import socket
 import threading
 from typing import TYPE_CHECKING, Any
 
-from celery import bootsteps
+from celery import bootsteps, signals
 
 from worker.celery_app import TASK_RUN_JOB
 
@@ -82,6 +83,7 @@ class Heartbeat:
         self.worker_id = worker_id or worker_identity()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._wrote = False
 
     def beat(self) -> None:
         """Write one heartbeat (this process's ``WorkerHeartbeat`` row)."""
@@ -99,6 +101,7 @@ class Heartbeat:
                 s.add(WorkerHeartbeat(worker_id=self.worker_id, pid=os.getpid(),
                                       hostname=socket.gethostname(), started_at=now,
                                       last_seen=now))
+        self._wrote = True
 
     def _loop(self) -> None:
         while not self._stop.is_set():
@@ -117,6 +120,8 @@ class Heartbeat:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=10)
+        if not self._wrote:
+            return  # never beat: no row to remove
         try:
             from sqlalchemy import delete
 
@@ -139,6 +144,7 @@ class _LivenessStep(bootsteps.StartStopStep):
         super().__init__(parent, **kwargs)
         self.heartbeat: Heartbeat | None = None
         self.reaper: Any = None
+        self._on_ready: Any = None
 
     def start(self, parent: Any) -> None:
         app = parent.app
@@ -150,7 +156,16 @@ class _LivenessStep(bootsteps.StartStopStep):
         except Exception as e:  # another process may be creating the same tables right now
             log.info("create_all: %s (retrying once)", e)
             create_all(settings)
-        self.heartbeat = Heartbeat(settings).start()
+        # the first heartbeat says "ready for jobs": write it once the consumer consumes
+        self.heartbeat = Heartbeat(settings)
+        hb = self.heartbeat
+
+        def on_ready(sender: Any = None, **_: Any) -> None:
+            if getattr(sender, "app", None) is app and hb._thread is None:
+                hb.start()
+
+        self._on_ready = on_ready
+        signals.worker_ready.connect(on_ready, weak=False)
         try:  # import the job code (and the core it uses) now, not in the first job
             import backend.services.jobs  # noqa: F401
         except Exception as e:  # the task reports the real error on its job
@@ -159,10 +174,13 @@ class _LivenessStep(bootsteps.StartStopStep):
             from backend.reaper import ReaperThread
 
             self.reaper = ReaperThread(settings).start()
-        log.info("vmast worker %s ready (broker %s)", self.heartbeat.worker_id,
+        log.info("vmast worker %s starting (broker %s)", self.heartbeat.worker_id,
                  settings.broker_url.split("@")[-1])
 
     def stop(self, parent: Any) -> None:
+        if self._on_ready is not None:
+            signals.worker_ready.disconnect(self._on_ready)
+            self._on_ready = None
         if self.reaper is not None:
             self.reaper.stop()
             self.reaper = None
