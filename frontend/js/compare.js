@@ -3,7 +3,7 @@
 
 import { api, asList } from "./api.js";
 import { $, el, fmt, initTokenWidget, plotRegistry, status } from "./util.js";
-import { COLORS, PLOT_CONFIG, baseLayout, registerPlot } from "./plots.js";
+import { COLORS, PLOT_CONFIG, baseLayout, plotlyReady, registerPlot } from "./plots.js";
 
 /* global Plotly */
 
@@ -55,6 +55,7 @@ function value(ch, jid, key) {
 function jobLabel(j, i) { return `#${j.id} ${j.label || ""}`.trim() || `job ${i + 1}`; }
 
 async function draw() {
+  await plotlyReady();
   const metric = $("#metric").value;
   const baseline = $("#baseline").value;
   const chans = channelsOf(data.rows);
@@ -102,6 +103,7 @@ async function drawSimTest() {
   const st = data.simtest.length ? data.simtest : data.rows.filter((r) => r.test_pseudo_damage != null || r.sim_vs_test != null);
   if (!st.length) return;
   $("#simtest").hidden = false;
+  await plotlyReady();
   const lab = (r) => `${r.sim ?? r.channel} vs ${r.test ?? "test"}${r.job_id ? ` (#${r.job_id})` : ""}`;
   const keys = Array.from(new Set(st.flatMap((r) => Object.keys(r).filter((k) => typeof r[k] === "number" && k !== "job_id"))));
   const rk = keys.filter((k) => /ratio/.test(k));

@@ -2,7 +2,7 @@
 
 import { api, asList, download } from "./api.js";
 import { $, el, fmt, fmtDuration, initTokenWidget, parseTime, plotRegistry, status } from "./util.js";
-import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotError, pointsFor,
+import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotError, plotlyReady,
   registerPlot, seriesStats, timePlot } from "./plots.js";
 import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
 
@@ -324,6 +324,7 @@ async function rainflowSection() {
         traces = [{ type: "heatmap", x: m.means, y: m.ranges, z: m.z, colorscale: "Viridis", colorbar: { title: { text: "cycles" } } }];
         layout = { xaxis: { title: { text: `mean [${units}]` } }, yaxis: { title: { text: `range [${units}]` } } };
       }
+      await plotlyReady();
       div.querySelectorAll(".loading").forEach((n) => n.remove());
       await Plotly.react(div, traces, baseLayout({ ...layout, height: 300, title: { text: ch, x: 0, font: { size: 13 } }, hovermode: "closest" }), PLOT_CONFIG);
       registerPlot("plot-rainflow", div);
@@ -344,6 +345,7 @@ async function fatigueSection() {
   const div = plotBox(sec, "plot-fatigue", "fatigue bars");
   const side = el("div", {});
   sec.appendChild(side);
+  await plotlyReady();
   div.querySelectorAll(".loading").forEach((n) => n.remove());
   await Plotly.newPlot(div, [{ type: "bar", x: rows.map((r) => r.channel), y: rows.map((r) => r.pseudo_damage),
     marker: { color: COLORS[0] }, name: "pseudo-damage", text: rows.map((r) => fmt(r.pseudo_damage, 3)), textposition: "outside" }],
@@ -450,8 +452,9 @@ async function start() {
   reg.startAt = performance.now();
   initTokenWidget();
   $("#print-btn").addEventListener("click", () => window.print());
-  window.addEventListener("beforeprint", () => document.querySelectorAll(".js-plotly-plot").forEach((d) => Plotly.Plots.resize(d)));
-  window.addEventListener("afterprint", () => document.querySelectorAll(".js-plotly-plot").forEach((d) => Plotly.Plots.resize(d)));
+  const resizeAll = () => { if (window.Plotly) document.querySelectorAll(".js-plotly-plot").forEach((d) => Plotly.Plots.resize(d)); };
+  window.addEventListener("beforeprint", resizeAll);
+  window.addEventListener("afterprint", resizeAll);
   $("#job-title").textContent = `Job #${jobId}`;
   document.title = `VMAST — job ${jobId}`;
   try {
@@ -461,6 +464,8 @@ async function start() {
     reg.ready = true;
     return;
   }
+  // the names of the inputs and the result are independent: fetch them together
+  const resultP = job.status === "succeeded" ? api(`/api/jobs/${jobId}/result`).then((r) => ({ r }), (e) => ({ e })) : null;
   const nm = await names(job);
   facts(job, nm);
   $("#job-subtitle").textContent = [nm.event, nm.powertrain].filter(Boolean).join(" · ");
@@ -470,13 +475,13 @@ async function start() {
     return;
   }
   status($("#job-status"), "Loading the results…");
-  try {
-    result = await api(`/api/jobs/${jobId}/result`);
-  } catch (e) {
-    status($("#job-status"), `Could not load the results: ${e.message}`, "error");
+  const got = await resultP;
+  if (got.e) {
+    status($("#job-status"), `Could not load the results: ${got.e.message}`, "error");
     reg.ready = true;
     return;
   }
+  result = got.r;
   result.groups = Object.fromEntries(asList(job.results).map((r) => [r.group, r]));
   downloadsBox();
   if (report() && Object.keys(report()).length) reportFacts();

@@ -14,6 +14,26 @@ import { plotRegistry } from "./util.js";
 export const GL_THRESHOLD = 6000;     // points per trace above which WebGL is used
 const fullCache = new Map();          // url -> Promise<series>
 
+let plotlyPromise = null;
+/**
+ * Plotly is loaded by a deferred script placed after the page's module, so that the API calls
+ * start while plotly.min.js is still being parsed; everything that draws awaits this first.
+ */
+export function plotlyReady() {
+  if (window.Plotly) return Promise.resolve(window.Plotly);
+  if (!plotlyPromise) {
+    plotlyPromise = new Promise((resolve, reject) => {
+      const tag = document.getElementById("plotly-js");
+      const done = () => (window.Plotly ? resolve(window.Plotly) : reject(new Error("plotly.min.js did not load")));
+      if (!tag) { window.addEventListener("load", done, { once: true }); return; }
+      tag.addEventListener("load", done, { once: true });
+      tag.addEventListener("error", () => reject(new Error("plotly.min.js could not be loaded from /static/vendor/")), { once: true });
+      window.addEventListener("load", done, { once: true });
+    });
+  }
+  return plotlyPromise;
+}
+
 let webgl = null;
 export function hasWebGL() {
   if (webgl !== null) return webgl;
@@ -41,10 +61,13 @@ export function baseLayout(extra = {}) {
   };
 }
 
-/** Points to ask for: about two per pixel of the plot's width. */
+/**
+ * Points to ask for: the min and max of one bucket per 1.5 px of the plot's width (the band a
+ * dense signal fills is exact to the pixel; more points only cost drawing time).
+ */
 export function pointsFor(div, fraction = 1) {
   const w = Math.max(300, (div && div.clientWidth) || 800) * fraction;
-  return Math.min(4000, Math.max(200, Math.round(2 * w)));
+  return Math.min(4000, Math.max(200, 2 * Math.round(w / 1.5)));
 }
 
 function arr(x) { return x == null ? null : Array.from(x); }
@@ -202,9 +225,12 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
     yaxis: { title: { text: ytitle }, zeroline: true },
     ...layout,
   });
+  await plotlyReady();
   div.querySelectorAll(".loading").forEach((n) => n.remove());
+  const t0 = performance.now();
   await Plotly.newPlot(div, traces, lay, PLOT_CONFIG);
   registerPlot(id || div.id, div);
+  plotRegistry().plots[id || div.id].drawMs = performance.now() - t0;
   const ctl = makeZoomController(div, kept, maxPts, sharedX);
   return { div, series: kept, failures, ...ctl };
 }
