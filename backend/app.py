@@ -161,7 +161,8 @@ def _add_handlers(app: FastAPI) -> None:
             loc = ".".join(str(p) for p in err.get("loc", ()) if p != "body")
             inp = err.get("input")
             val = "" if isinstance(inp, dict) or err.get("type") == "missing" else f" = {inp!r}"
-            msg = "unknown key" if err.get("type") == "extra_forbidden" else err.get("msg")
+            msg = "unknown key" if err.get("type") == "extra_forbidden" else \
+                str(err.get("msg", "invalid")).removeprefix("Value error, ")
             parts.append(f"{loc}{val}: {msg}")
         return JSONResponse({"detail": "; ".join(parts),
                              "errors": jsonable_encoder(exc.errors())}, status_code=422)

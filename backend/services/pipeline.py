@@ -22,7 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from vmast.errors import ConfigError, InputError
 from vmast.io.channel import ChannelSet
@@ -57,6 +57,33 @@ class JobOptions(BaseModel):
     measured_loads: dict[str, str] = Field(
         default_factory=dict,
         description="Simulated load channel (e.g. 'F_A_z') → measured event channel id")
+
+    @field_validator("method")
+    @classmethod
+    def _method(cls, v: str) -> str:
+        from vmast.shaking.simulate import METHODS
+
+        if v not in METHODS:
+            raise ValueError(f"must be one of {', '.join(METHODS)}")
+        return v
+
+    @field_validator("init")
+    @classmethod
+    def _init(cls, v: str) -> str:
+        from vmast.shaking.simulate import INITS
+
+        if v not in INITS:
+            raise ValueError(f"must be one of {', '.join(INITS)}")
+        return v
+
+    @field_validator("preset")
+    @classmethod
+    def _preset(cls, v: str | None) -> str | None:
+        from vmast.config.params import PRESETS
+
+        if v is not None and v not in PRESETS:
+            raise ValueError(f"must be one of {', '.join(PRESETS)}")
+        return v
 
 
 def fatigue_settings(opts: FatigueOptions | dict[str, Any]):
