@@ -29,8 +29,10 @@ def test_file_overrides_preset(tmp_path: Path) -> None:
     assert load_params(f, preset="accurate").integration == "frequency_domain"
 
 
-def test_round_trip_through_toml() -> None:
-    p = params_for_preset("thesis", flex_window=65)
+@pytest.mark.parametrize("preset,over", [("thesis", dict(flex_window=65)),
+                                         ("accurate", dict(lowpass_hz=0.0))])
+def test_round_trip_through_toml(preset: str, over: dict) -> None:
+    p = params_for_preset(preset, **over)
     assert load_params(None, text=dump_toml(p)) == p
 
 

@@ -78,7 +78,7 @@ def test_units_m_per_s2(short) -> None:
     dict(edge_mode="zero"), dict(edge_mode="mean"), dict(edge_mode="window"),
     dict(rms_recovery="bandpass"), dict(rms_recovery="none"),
     dict(initial_processing="detrend"), dict(initial_processing="offset+detrend"),
-    dict(flexibility=False), dict(lowpass_hz=None),
+    dict(flexibility=False), dict(lowpass_hz=0.0),
 ])
 def test_thesis_options_run(short, over) -> None:
     res = make_drive_file(short.event, short.vehicle, params_for_preset("thesis", **over))

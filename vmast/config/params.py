@@ -42,8 +42,8 @@ class DriveFileParams(StrictModel):
 
     # step 1: preprocessing
     initial_processing: InitialProcessing = "none"
-    lowpass_hz: Finite | None = Field(50.0, description="zero-phase Butterworth low-pass "
-                                      "cut-off [Hz]; none to skip")
+    lowpass_hz: Finite = Field(50.0, description="zero-phase Butterworth low-pass cut-off "
+                               "[Hz]; 0 skips the filter")
     lowpass_order: int = Field(4, ge=1, le=12)
 
     # step 2: rigid fit
@@ -90,11 +90,18 @@ class DriveFileParams(StrictModel):
     def _windows(cls, v: int) -> int:
         return _odd_window(v)
 
-    @field_validator("lowpass_hz", "highpass_hz", "flex_highpass_hz")
+    @field_validator("highpass_hz", "flex_highpass_hz")
     @classmethod
-    def _positive(cls, v: float | None) -> float | None:
-        if v is not None and v <= 0.0:
+    def _positive(cls, v: float) -> float:
+        if v <= 0.0:
             raise ValueError(f"cut-off frequency must be positive, got {v!r}")
+        return v
+
+    @field_validator("lowpass_hz")
+    @classmethod
+    def _lowpass(cls, v: float) -> float:
+        if v < 0.0:
+            raise ValueError(f"cut-off frequency must be positive (or 0: no low-pass), got {v!r}")
         return v
 
     @model_validator(mode="after")

@@ -123,7 +123,7 @@ def _check_params(p: DriveFileParams, fs: float, n: int) -> None:
     for name, v in (("lowpass_hz", p.lowpass_hz), ("highpass_hz", p.highpass_hz),
                     ("flex_highpass_hz", p.flex_highpass_hz),
                     ("rms_band_hz (high)", p.rms_band_hz[1])):
-        if v is not None and v >= nyq:
+        if v and v >= nyq:
             raise ConfigError(f"{name} = {v!r} Hz is not below the Nyquist frequency "
                               f"{nyq:g} Hz (sample rate {fs:g} Hz)")
     if p.integration == "running_mean":
@@ -318,7 +318,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         # +1 g on its z axis; offset/detrend removed that static gravity: put it back so
         # that R·f + g is the kinematic acceleration again.
         a_meas[:, 2::3] += G0
-    if p.lowpass_hz is not None:
+    if p.lowpass_hz > 0.0:
         a_meas = sg.lowpass(a_meas, p.lowpass_hz, fs, order=p.lowpass_order)
     gyro = None
     if gyro_ch is not None and vehicle.gyro is not None:
@@ -326,7 +326,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         g = g * np.asarray(vehicle.gyro.polarity, float)
         if vehicle.gyro.units == "deg/s":
             g = np.deg2rad(g)
-        if p.lowpass_hz is not None:
+        if p.lowpass_hz > 0.0:
             g = sg.lowpass(g, p.lowpass_hz, fs, order=p.lowpass_order)
         gyro = g
     report_progress(0.15, "rigid fit")
