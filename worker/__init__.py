@@ -54,7 +54,7 @@ def worker_argv(*, loglevel: str = "INFO") -> list[str]:
 
 
 def run_worker(settings: Settings, *, reap: bool = True, loglevel: str = "INFO",
-               parent_pid: int | None = None) -> int:
+               parent_pid: int | None = None, exit_process: bool = False) -> int:
     """Run one worker process against the settings' broker and database until stopped.
 
     Parameters
@@ -68,6 +68,10 @@ def run_worker(settings: Settings, *, reap: bool = True, loglevel: str = "INFO",
         Celery log level.
     parent_pid
         Supervising process: this worker dies with it (``vmast serve`` passes its pid).
+    exit_process
+        End the process right after the worker stopped (``os._exit``), skipping the
+        interpreter's slow teardown of the scientific stack: the worker has committed its
+        last transaction and removed its heartbeat by then. For ``vmast worker``.
     """
     die_with_parent(parent_pid)
     from worker.celery_app import make_celery
@@ -77,8 +81,14 @@ def run_worker(settings: Settings, *, reap: bool = True, loglevel: str = "INFO",
     settings.ensure_dirs()
     app = make_celery(settings)
     app.vmast_reap = reap  # type: ignore[attr-defined]
+    code = 0
     try:
         app.worker_main(worker_argv(loglevel=loglevel))
     except SystemExit as e:
-        return int(e.code or 0) if not isinstance(e.code, str) else 1
-    return 0
+        code = int(e.code or 0) if not isinstance(e.code, str) else 1
+    if exit_process:
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code

@@ -38,4 +38,4 @@ def run(args: argparse.Namespace) -> int:
     overrides = {} if args.data_dir is None else {"data_dir": args.data_dir}
     settings = settings_mod.get_settings(**overrides)
     return worker_mod.run_worker(settings, reap=not args.no_reap, loglevel=args.loglevel,
-                                 parent_pid=args.parent_pid)
+                                 parent_pid=args.parent_pid, exit_process=True)
