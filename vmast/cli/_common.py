@@ -19,7 +19,9 @@ def progress_bar(desc: str, *, enabled: bool | None = None) -> Iterator[Progress
     """
     on = sys.stderr.isatty() if enabled is None else enabled
     if not on:
-        yield lambda fraction, message="": None
+        def quiet(fraction: float, message: str = "") -> None:
+            return None
+        yield quiet
         return
     bar = tqdm(total=1000, desc=desc, unit="‰", leave=False, file=sys.stderr,
                bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
