@@ -203,9 +203,13 @@ def envelope(data: np.ndarray, *, t0: float, dt: float, max_points: int | None,
     i1 = n_all if t_end is None else int(np.clip(np.ceil((t_end - t0) / dt) + 1, i0, n_all))
     y = np.asarray(data[i0:i1], dtype=np.float64)
     n = len(y)
+    # max, min and RMS of every sample in the window (an envelope keeps max/min but not RMS)
+    stats = ({"max": float(y.max()), "min": float(y.min()),
+              "rms": float(np.sqrt(np.mean(y * y)))} if n else None)
     if max_points is None or n <= max_points or n == 0:
         idx = np.arange(i0, i1)
-        return {"envelope": False, "n": n, "t": (t0 + idx * dt).tolist(), "y": y.tolist()}
+        return {"envelope": False, "n": n, "t": (t0 + idx * dt).tolist(), "y": y.tolist(),
+                "stats": stats}
     nb = max(1, max_points // 2)
     b = -(-n // nb)  # ceil
     pad = nb * b - n
@@ -224,4 +228,4 @@ def envelope(data: np.ndarray, *, t0: float, dt: float, max_points: int | None,
     keep[1:] = pos[1:] != pos[:-1]
     pos = pos[keep]
     return {"envelope": True, "n": n, "t": (t0 + (pos + i0) * dt).tolist(),
-            "y": y[pos].tolist()}
+            "y": y[pos].tolist(), "stats": stats}
