@@ -161,13 +161,32 @@ def _shake(drive: ChannelSet, inp: PipelineInputs, progress: Progress):
     return res, modes(pt)
 
 
+RAINFLOW_BINS = 32
+
+
+def _rainflow_plots(forces: ChannelSet, fo: FatigueOptions) -> dict[str, Any]:
+    """Per force channel: the range histogram and range × mean matrix (same count as the
+    fatigue table: residue and gate from the options)."""
+    from vmast.fatigue import rainflow, rainflow_matrix, range_histogram
+
+    out: dict[str, Any] = {}
+    for c in forces.channels:
+        cycles = rainflow(c.data, residue=fo.residue, gate=fo.gate)
+        m = rainflow_matrix(cycles, range_bins=RAINFLOW_BINS, mean_bins=RAINFLOW_BINS)
+        out[c.name] = {"units": c.units, "range_edges": m.range_edges.tolist(),
+                       "range_counts": range_histogram(cycles, m.range_edges).tolist(),
+                       "matrix": m.to_dict()}
+    return out
+
+
 def _fatigue(loads: ChannelSet, event: ChannelSet | None, opts: JobOptions) -> dict[str, Any]:
     from vmast.fatigue import correlate, fatigue_table
 
     settings = fatigue_settings(opts.fatigue)
     forces = _force_channels(loads)
     out: dict[str, Any] = {"settings": opts.fatigue.model_dump(),
-                           "table": fatigue_table(forces, settings)}
+                           "table": fatigue_table(forces, settings),
+                           "rainflow": _rainflow_plots(forces, opts.fatigue)}
     if opts.measured_loads:
         if event is None:
             raise InputError("options.measured_loads needs an event carrying measured loads")

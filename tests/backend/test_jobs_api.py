@@ -78,6 +78,13 @@ def test_full_job_end_to_end(client, settings, pf24, event):
     table = {row["channel"]: row for row in res["fatigue"]["table"]}
     assert set(table) == set(forces)
     assert all(row["settings"]["k"] == 6.0 for row in table.values())
+    rf = res["fatigue"]["rainflow"]
+    assert set(rf) == set(forces)
+    for ch, plot in rf.items():  # the pictures count the same cycles as the table
+        assert len(plot["range_counts"]) == len(plot["range_edges"]) - 1 == 32
+        assert sum(plot["range_counts"]) == pytest.approx(table[ch]["cycles"])
+        assert np.sum(plot["matrix"]["counts"]) == pytest.approx(table[ch]["cycles"])
+        assert plot["range_edges"][-1] == pytest.approx(table[ch]["max_range"])
 
     # the stored force channel agrees with the fatigue numbers computed from it
     f = forces[0]
