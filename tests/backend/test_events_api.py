@@ -55,6 +55,8 @@ def test_channel_envelope_keeps_peaks(client):
     assert len(env["y"]) <= 200
     assert max(env["y"]) == pytest.approx(7.0) and min(env["y"]) == pytest.approx(-5.0)
     assert env["t"][int(np.argmax(env["y"]))] == pytest.approx(12.345)
+    assert env["stats"]["max"] == 7.0 and env["stats"]["min"] == -5.0
+    assert env["stats"]["rms"] == pytest.approx(np.sqrt((49 + 25) / n))
     assert np.all(np.diff(env["t"]) > 0)
     # a zoom window at full resolution
     win = client.get(f"/api/events/{ev['id']}/channels/1",
