@@ -192,14 +192,17 @@ function fitTable(p) {
     for (const { spec, series } of p.series.filter((s) => s.spec.channel === ch)) {
       let m = 0; for (const v of series.y) m = Math.max(m, Math.abs(v));
       row[`peak_${spec.group}`] = m;
+      if (series.stats?.rms != null) row[`rms_${spec.group}`] = series.stats.rms;
     }
     const fit = fitNumbers(ch) || {};
     for (const [k, v] of Object.entries(fit)) if (typeof v === "number") row[`fit_${k}`] = v;
     rows.push(row);
   }
   const keys = Array.from(new Set(rows.flatMap((r) => Object.keys(r)))).filter((k) => k !== "channel");
-  const label = (k) => (k.startsWith("fit_") ? (FIT_LABELS[k.slice(4)] ?? k.slice(4)) : k.replace(/^peak_accel_/, "|peak| ")).replace(/_/g, " ");
-  return numbersTable(rows, [{ key: "channel", label: "Channel" }, ...keys.map((k) => ({ key: k, label: label(k) + (k.startsWith("peak") ? " [g]" : ""), num: true }))]);
+  const label = (k) => (k.startsWith("fit_") ? (FIT_LABELS[k.slice(4)] ?? k.slice(4))
+    : k.replace(/^peak_accel_/, "|peak| ").replace(/^rms_accel_/, "RMS ")).replace(/_/g, " ");
+  const unit = (k) => (k.startsWith("peak") || k.startsWith("rms") ? " [g]" : "");
+  return numbersTable(rows, [{ key: "channel", label: "Channel" }, ...keys.map((k) => ({ key: k, label: label(k) + unit(k), num: true }))]);
 }
 
 async function eulerSection() {

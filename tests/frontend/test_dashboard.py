@@ -217,6 +217,11 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
     # long traces come as envelopes sized to the plot, not as every sample
     drive = plot_facts(job_page, "plot-drive")
     assert max(drive["points"]) < EVENT_S * FS_HZ
+    # numbers beside the pictures: max, min and RMS of every channel (exact, not of the envelope)
+    for sec in ("drive", "flex", "euler", "mount-acc", "bushings"):
+        cells = job_page.eval_on_selector_all(
+            f"#{sec} .fig-numbers tbody td.num", "ts => ts.map(t => t.textContent)")
+        assert cells and all(c not in ("", "–") for c in cells), (sec, cells)
     # the fatigue bars are on a log axis, with the numbers beside them
     assert plot_facts(job_page, "plot-fatigue")["yType"] == "log"
     fat_rows = job_page.eval_on_selector_all("#fatigue table.numbers tbody tr",
