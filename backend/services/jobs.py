@@ -172,15 +172,18 @@ def run_job(settings: Settings, job_id: int, *, worker_id: str) -> None:
     hb = threading.Thread(target=beat, name=f"heartbeat-job-{job_id}", daemon=True)
     hb.start()
     last = [0.0]
+    highest = [0.0]
 
     def progress(fraction: float, message: str) -> None:
         if lost.is_set():
             raise JobLost(job_id)
+        # never backwards: a bar that shrinks looks like a fault
+        highest[0] = max(highest[0], min(max(float(fraction), 0.0), 1.0))
         now = time.monotonic()
-        if now - last[0] < PROGRESS_INTERVAL_S and fraction < 1.0:
+        if now - last[0] < PROGRESS_INTERVAL_S and highest[0] < 1.0:
             return
         last[0] = now
-        if not _touch(settings, job_id, worker_id, progress=float(min(max(fraction, 0.0), 1.0)),
+        if not _touch(settings, job_id, worker_id, progress=highest[0],
                       message=str(message)[:500]):
             lost.set()
             raise JobLost(job_id)
@@ -209,8 +212,7 @@ def run_job(settings: Settings, job_id: int, *, worker_id: str) -> None:
                             .values(status="succeeded", progress=1.0, message="done",
                                     finished_at=utcnow(), heartbeat_at=utcnow(), error=None)
                             .execution_options(synchronize_session=False))
-            if rows_changed(res) != 1:
-                s.rollback()
+            if rows_changed(res) != 1:  # cancelled or taken over meanwhile: nothing to write
                 return
             s.execute(delete(Result).where(Result.job_id == job_id))
             for r in rows:

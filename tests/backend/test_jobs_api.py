@@ -487,3 +487,24 @@ def test_drivefile_with_a_parameters_setup(client, settings, pf24, event):
     _run_all(settings, b)
     jid = b["jobs"][0]["id"]
     assert client.get(f"/api/jobs/{jid}/result").json()["drivefile"]["preset"] == "thesis"
+
+
+def test_results_of_a_job_cancelled_while_finishing_are_discarded(client, settings, pf24,
+                                                                   event, monkeypatch):
+    import backend.services.jobs as jobs_mod
+
+    real_store = jobs_mod._store
+
+    def store_then_cancel(st, out):
+        rows = real_store(st, out)
+        assert client.post(f"/api/jobs/{jid}/cancel").status_code == 200  # the race
+        return rows
+
+    monkeypatch.setattr(jobs_mod, "_store", store_then_cancel)
+    b = _queue(client, kind="drivefile", event_ids=[event["id"]],
+               vehicle_id=pf24["vehicle_id"])
+    jid = b["jobs"][0]["id"]
+    run_job(settings, jid, worker_id="w")
+    j = client.get(f"/api/jobs/{jid}").json()
+    assert j["status"] == "cancelled" and j["results"] == []
+    assert _result_count(settings, jid) == 0
