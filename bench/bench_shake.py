@@ -58,15 +58,47 @@ def cold_compile() -> None:
         subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True)
 
 
+def compare(seconds: float, powertrain: str) -> None:
+    """Markdown table: heun vs accurate per channel on the synthetic event's truth drive."""
+    from vmast.synthetic import make_event
+    ev = make_event(duration_s=seconds, seed=0)
+    drv = ev.truth_drive
+    pt = load_powertrain(powertrain)
+    a = shake(drv, pt)
+    h = shake(drv, pt, method="heun")
+    rms_d = ", ".join(f"{c.name} {c.stats()['rms']:.2f}" for c in drv.channels)
+    print(f"drive: vmast.synthetic truth drive, {seconds:g} s at {drv.fs:g} Hz, seed 0 "
+          f"(RMS mm: {rms_d}); powertrain {pt.name}; accurate with "
+          f"{a.summary['settings']['substeps_per_sample']} RK4 steps per sample\n")
+    print("| channel | units | RMS accurate | RMS heun | RMS ratio heun/accurate | "
+          "NRMS difference [%] | peak accurate | peak heun |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|")
+    for cs_a, cs_h in ((a.loads, h.loads), (a.motion, h.motion)):
+        for k in cs_a.names:
+            x, y = cs_a[k].data, cs_h[k].data
+            ra, rh = np.sqrt(np.mean(x * x)), np.sqrt(np.mean(y * y))
+            ac = np.sqrt(np.mean((x - x.mean()) ** 2))
+            nrms = 100 * np.sqrt(np.mean((x - y) ** 2)) / ac
+            pa, ph = x[np.argmax(np.abs(x))], y[np.argmax(np.abs(y))]
+            print(f"| {k} | {cs_a[k].units} | {ra:.4g} | {rh:.4g} | {rh / ra:.4f} | "
+                  f"{nrms:.2f} | {pa:.4g} | {ph:.4g} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=200.0)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--powertrain", action="append",
                     help="powertrain file(s) (default: PF 2.4 basic and nonlinear)")
+    ap.add_argument("--compare", action="store_true",
+                    help="print the heun-vs-accurate table (docs/shaking.md) and exit")
     ap.add_argument("--no-cold", action="store_true",
                     help="skip measuring the cold compilation (fresh numba cache, subprocess)")
     args = ap.parse_args()
+    if args.compare:
+        compare(min(args.seconds, 60.0), (args.powertrain or
+                                          [str(ROOT / "examples/pf24/powertrain.toml")])[0])
+        return
     if not args.no_cold:
         cold_compile()
     files = args.powertrain or [str(ROOT / "examples/pf24/powertrain.toml"),
