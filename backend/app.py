@@ -21,6 +21,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 from sqlalchemy import func, select, text
+from sqlalchemy.exc import IntegrityError
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from backend.api.deps import NotFound, SessionDep, SettingsDep
@@ -147,6 +148,13 @@ def _add_handlers(app: FastAPI) -> None:
     @app.exception_handler(VmastError)
     async def vmast_error(request: Request, exc: VmastError) -> JSONResponse:
         return JSONResponse({"detail": str(exc)}, status_code=_status_for(exc))
+
+    @app.exception_handler(IntegrityError)
+    async def conflict(request: Request, exc: IntegrityError) -> JSONResponse:
+        log.info("integrity error: %s", exc)
+        return JSONResponse({"detail": "the request conflicts with a concurrent change "
+                                       "(e.g. two new versions of one setup at once); retry"},
+                            status_code=409)
 
     @app.exception_handler(NotFound)
     async def not_found(request: Request, exc: NotFound) -> JSONResponse:

@@ -9,7 +9,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
 from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
-from backend.models import Event
+from backend.models import Event, as_utc
 from backend.services.events import (
     UploadedFile,
     delete_event,
@@ -28,7 +28,7 @@ MAX_POINTS_LIMIT = 2_000_000
 def event_dict(ev: Event) -> dict[str, Any]:
     return {
         "id": ev.id, "name": ev.name, "kind": ev.kind, "duration_s": ev.duration_s,
-        "rate_hz": ev.rate_hz, "samples": ev.n_samples, "created_at": ev.created_at,
+        "rate_hz": ev.rate_hz, "samples": ev.n_samples, "created_at": as_utc(ev.created_at),
         "channels": [{"id": c.id, "name": c.name, "title": c.title, "units": c.units,
                       "samples": c.samples, "rate": c.rate_hz, "source": c.source}
                      for c in ev.channels],

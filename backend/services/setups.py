@@ -15,7 +15,7 @@ from typing import Any
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from backend.models import Setup
+from backend.models import Setup, as_utc
 from backend.storage import sha256
 from vmast.errors import ConfigError, InputError
 
@@ -115,7 +115,7 @@ def setup_dict(row: Setup, *, with_content: bool = True) -> dict[str, Any]:
     d: dict[str, Any] = {
         "id": row.id, "kind": row.kind, "name": row.name, "version": row.version,
         "root_id": row.root_id, "parent_id": row.parent_id, "content_hash": row.content_hash,
-        "used": row.used, "created_at": row.created_at,
+        "used": row.used, "created_at": as_utc(row.created_at),
     }
     if with_content:
         d["toml"] = row.toml
