@@ -85,7 +85,7 @@ const STAT_COLS = [{ key: "channel", label: "Channel [units]" },
   { key: "max", label: "Max", num: true }, { key: "min", label: "Min", num: true }, { key: "rms", label: "RMS", num: true }];
 
 async function figure(sec, id, label, specs, opts = {}) {
-  const wrap = el("div", { class: opts.withDamage ? "fig-col" : "fig-row" });
+  const wrap = el("div", { class: "fig-row" });
   sec.appendChild(wrap);
   const div = plotBox(wrap, id, label);
   const side = el("div", { class: "fig-numbers" });
@@ -94,7 +94,7 @@ async function figure(sec, id, label, specs, opts = {}) {
     const p = await timePlot(div, specs, opts);
     const rows = statsRows(p, opts.statsOpts);
     if (!rows.some((r) => r.rms != null)) rows.forEach((r) => { r.rms = r.rms ?? null; });
-    side.appendChild(numbersTable(rows, opts.withDamage ? [...STAT_COLS, { key: "pd", label: "Pseudo-damage [-]", num: true, digits: 4 }] : STAT_COLS));
+    side.appendChild(numbersTable(rows, opts.withDamage ? [...STAT_COLS, { key: "pd", label: "Pseudo-damage", num: true, digits: 3 }] : STAT_COLS));
     if (p.failures?.length) side.appendChild(el("p", { class: "error" }, `Not available: ${p.failures.map((f) => f.spec.label).join(", ")}`));
     return p;
   } catch (e) {
