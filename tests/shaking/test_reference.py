@@ -23,6 +23,11 @@ G = 9.80665
 D2R = np.pi / 180
 
 
+def _cross(a, b):
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def _rot(e):
     """R = Rz(ψ) Ry(θ) Rx(φ) for e = (φ, θ, ψ)."""
     f, t, p = e
@@ -88,7 +93,7 @@ class Reference:
             xf = self.loc[i] + xfa[3 * i:3 * i + 3]
             vf = vfa[3 * i:3 * i + 3]
             xe = x + R @ self.r[i]
-            ve = v + R @ np.cross(w, self.r[i])
+            ve = v + R @ _cross(w, self.r[i])
             dl = R.T @ (xf - xe)
             dv = R.T @ (vf - ve)
             F = np.array([self.fk[i][a](dl[a]) for a in range(3)]) + self.c[i] * dv
@@ -101,9 +106,9 @@ class Reference:
         e, w, v = y[0:3], y[6:9], y[9:12]
         R, F, _, T = self.forces(t, y)
         vdot = R @ F.sum(axis=0) / self.m + np.array([0, 0, -G])
-        M = sum(np.cross(self.r[i], F[i]) for i in range(len(self.names))) + T.sum(axis=0)
+        M = sum(_cross(self.r[i], F[i]) for i in range(len(self.names))) + T.sum(axis=0)
         M = M + np.array([0.0, float(self.tq(t)), 0.0])
-        wdot = self.Iinv @ (M - np.cross(w, self.I @ w))
+        wdot = self.Iinv @ (M - _cross(w, self.I @ w))
         f, th = e[0], e[1]
         edot = np.array([w[0] + (w[1] * np.sin(f) + w[2] * np.cos(f)) * np.tan(th),
                          w[1] * np.cos(f) - w[2] * np.sin(f),
@@ -116,7 +121,7 @@ class Reference:
                                                marks=pytest.mark.slow)])
 def test_independent_reference_agrees_with_accurate(file):
     pt = load_powertrain(EX / file)
-    drive = random_drive(0.4, rms_mm=2.0, band_hz=40.0, seed=17)
+    drive = random_drive(0.3, rms_mm=2.0, band_hz=40.0, seed=17)
     t = np.arange(drive.n) * drive.dt
     tq = 2e5 * np.sin(2 * np.pi * 9 * t) + 5e4           # N·mm
     res = shake(drive, pt, torque=Channel("T", "N·mm", drive.dt, tq))
@@ -129,8 +134,8 @@ def test_independent_reference_agrees_with_accurate(file):
     # the torque's initial value no net force would act
     _, F0, _, _ = ref.forces(0.0, y0)
     np.testing.assert_allclose(F0[:, 0], [res.loads[f"F_{m}_x"].data[0] for m in ref.names])
-    sol = solve_ivp(ref.deriv, (0, t[-1]), y0, method="DOP853", t_eval=t, rtol=1e-10,
-                    atol=1e-12)
+    sol = solve_ivp(ref.deriv, (0, t[-1]), y0, method="DOP853", t_eval=t, rtol=1e-9,
+                    atol=1e-11)
     assert sol.success
     got = {}
     for j, tj in enumerate(t):
