@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from shaking_helpers import EX, NAMES, PF24, random_drive, variant, zero_drive
 
-from vmast.config import load_powertrain
+from vmast.config import dump_toml, load_powertrain
 from vmast.errors import ConfigError, InputError, ModelError
 from vmast.io import Channel, ChannelSet
 from vmast.shaking import shake
@@ -53,6 +53,11 @@ def test_example_variants_load():
     nl = load_powertrain(EX / "powertrain-nonlinear.toml")
     assert set(nl.mounts["C"].curve) == {"x", "y", "z"}
     assert nl.mounts["A"].rotational_stiffness_n_mm_per_deg == (2e6, 5e6, 1e6)
+    for p in (base, nl):   # the extended file round-trips through TOML
+        assert load_powertrain("again.toml", text=dump_toml(p)) == p
+    hs = load_powertrain("hs.toml", text=PT + '\n[half_shaft]\nchannels = ["21", "22"]\n')
+    assert hs.half_shaft.channels == ["21", "22"] and hs.half_shaft.scale_n_mm == 1.0
+    assert load_powertrain("again.toml", text=dump_toml(hs)) == hs
     sf = load_powertrain(EX / "powertrain-stiff-front.toml")
     assert sf.mounts["A"].stiffness_n_per_mm == (2400.0,) * 3
     assert sf.mounts["C"].stiffness_n_per_mm == (2000.0,) * 3
