@@ -12,6 +12,8 @@ const SETUP_KINDS = {
   params: { url: "/api/drivefile-params", label: "processing parameters" },
 };
 
+const PRESETS = ["accurate", "thesis"];   // drive-file presets of vmast.config.params
+
 const state = {
   events: [], setups: { vehicles: [], powertrains: [], params: [] },
   kind: "vehicles", current: null, lastEdited: "form", files: [],
@@ -87,6 +89,12 @@ function renderEvents() {
   for (const ev of state.events) sel.appendChild(el("option", { value: ev.id }, ev.name));
   if (keep && state.events.some((e) => String(e.id) === keep)) sel.value = keep;
   fillQuickChannels();
+  // a first look without asking: the first channel of the newest event
+  const ql = $("#ql-plot");
+  if (!ql.data && ql.dataset.rendered !== "pending" && state.events.length) {
+    const ev = state.events[state.events.length - 1];
+    if (ev.channels.length) quickLook(ev.id, chId(ev.channels[0]));
+  }
 }
 
 function channelTable(ev) {
@@ -114,12 +122,13 @@ async function quickLook(eventId, channel) {
   fillQuickChannels();
   $("#ql-channel").value = channel;
   const div = $("#ql-plot");
+  div.dataset.rendered = "pending";
+  if (div.data) window.Plotly.purge(div);
   div.innerHTML = "";
   div.appendChild(el("p", { class: "loading" }, `Loading channel ${channel}…`));
   const ev = state.events.find((e) => String(e.id) === String(eventId));
   const c = ev?.channels.find((x) => chId(x) === channel);
   try {
-    if (div.data) window.Plotly.purge(div);
     await timePlot(div, [{ url: `/api/events/${eventId}/channels/${encodeURIComponent(channel)}`,
       label: channel, color: "#1f5fa8", units: c?.units }],
     { title: `${ev?.name ?? ""} · channel ${channel}`, ytitle: c?.units ? `[${c.units}]` : "", height: 260, id: "ql-plot" });
@@ -241,6 +250,7 @@ function renderSetupSelect(selectId) {
 async function showSetup(id) {
   const form = $("#setup-form");
   $("#variant-tools").hidden = state.kind !== "powertrains";
+  $("#preset-tools").hidden = state.kind !== "params";
   status($("#setup-status"), "");
   if (!id) { state.current = null; state.fromFile = false; buildForm({}); $("#setup-toml").value = ""; $("#setup-meta").textContent = ""; return; }
   form.innerHTML = "";
@@ -376,6 +386,19 @@ async function saveSetup() {
   }
 }
 
+/** A processing-parameters setup that starts from a preset (edit it, then save a new version). */
+async function fromPreset(preset) {
+  status($("#setup-status"), `Storing the ${preset} preset…`);
+  try {
+    const created = await api(`${SETUP_KINDS.params.url}?name=${encodeURIComponent(`${preset} preset`)}`,
+      { method: "POST", json: { preset } });
+    await loadSetups("params");
+    renderSetupSelect(created.id);
+    renderRunLists();
+    status($("#setup-status"), `Stored as processing parameters #${created.id}: edit and save as a new version.`, "ok");
+  } catch (e) { status($("#setup-status"), `Not stored: ${e.message}`, "error"); }
+}
+
 function initSetups() {
   for (const tab of $all("#setups [role=tab]")) {
     tab.addEventListener("click", () => {
@@ -411,6 +434,9 @@ function initSetups() {
     e.target.value = "";
   });
   $("#variant-apply").addEventListener("click", applyVariant);
+  for (const pr of PRESETS) {
+    $("#preset-tools").appendChild(el("button", { type: "button", dataset: { preset: pr }, onclick: () => fromPreset(pr) }, pr));
+  }
   $("#setup-save").addEventListener("click", saveSetup);
 }
 
@@ -445,6 +471,11 @@ function renderRunLists() {
   };
   fill("#run-vehicle", state.setups.vehicles, state.setups.vehicles.length ? null : "no vehicle yet");
   fill("#run-params", state.setups.params, "default preset");
+  // the built-in presets, without storing a parameters file (options.preset)
+  const rp = $("#run-params");
+  const keepP = rp.value;
+  for (const pr of PRESETS) rp.insertBefore(el("option", { value: `preset:${pr}` }, `preset: ${pr}`), rp.children[1] || null);
+  if (keepP.startsWith("preset:")) rp.value = keepP;
   updateRunCount();
 }
 
@@ -465,7 +496,9 @@ async function queueBatch() {
     powertrain_ids: $all("#run-powertrains input:checked").map((i) => Number(i.value)),
     options: {},
   };
-  if ($("#run-params").value) body.params_id = Number($("#run-params").value);
+  const pv = $("#run-params").value;
+  if (pv.startsWith("preset:")) body.options.preset = pv.slice(7);
+  else if (pv) body.params_id = Number(pv);
   status($("#run-status"), "Queuing…");
   $("#run-btn").disabled = true;
   try {

@@ -176,6 +176,17 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
     assert variant["data"]["mounts"]["B"]["stiffness_n_per_mm"] == [2000.0, 2000.0, 2400.0]
     assert variant["data"]["mounts"]["C"]["stiffness_n_per_mm"] == [2000.0, 2000.0, 2000.0]
 
+    # processing parameters from a preset, offered in the run selector with the presets
+    page.click("#setups [data-kind=params]")
+    page.click("#preset-tools button[data-preset=thesis]")
+    wait_js(page, "document.querySelector('#setup-status').textContent.includes('parameters #')",
+            10, "the preset to be stored")
+    assert page.input_value('#setup-form input[data-key="preset"]') == "thesis"
+    opts = page.eval_on_selector_all("#run-params option", "os => os.map(o => o.value)")
+    assert opts[0] == "" and "preset:thesis" in opts and "preset:accurate" in opts
+    assert any(o.isdigit() for o in opts)
+    page.select_option("#run-params", "")   # the default preset for the batch
+
     # run: the event × both designs
     page.check("#run-events input")
     for box in page.query_selector_all("#run-powertrains input"):
