@@ -122,3 +122,18 @@ def test_no_stiffness_no_equilibrium():
                             for k, v in PF24["mounts"].items()}}
     with pytest.raises(ModelError, match="singular|static equilibrium"):
         shake(zero_drive(0.1), load_powertrain(d))
+
+
+def test_half_shaft_torque_from_event():
+    from vmast.shaking import half_shaft_torque
+
+    pt = load_powertrain("hs.toml", text=PT + '\n[half_shaft]\nchannels = ["21", "22"]\n'
+                                              'scale_n_mm = 1000.0\n')
+    ev = ChannelSet([Channel("21", "N·m", 0.01, [1.0, 2.0]), Channel("22", "N·m", 0.01, [3.0, 4.0])],
+                    name="lap")
+    t = half_shaft_torque(ev, pt)
+    assert t.name == "21+22" and t.units == "N·mm"
+    np.testing.assert_allclose(t.data, [4000.0, 6000.0])
+    assert half_shaft_torque(ev, load_powertrain(EX / "powertrain.toml")) is None
+    with pytest.raises(InputError, match="lap: no torque channel.*'22'"):
+        half_shaft_torque(ev.select(["21"]), pt)

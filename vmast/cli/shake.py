@@ -17,14 +17,12 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from vmast.cli._common import format_table, progress_bar
 from vmast.config import load_powertrain
-from vmast.errors import ConfigError, InputError
+from vmast.errors import ConfigError
 from vmast.io import Channel, discover_events, read_event, read_timeseries, write_mat, write_rpc3
 from vmast.shaking import shake
-from vmast.shaking.simulate import INITS, METHODS
+from vmast.shaking.simulate import INITS, METHODS, half_shaft_torque
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -60,15 +58,7 @@ def _torque(event_dir: str, pt, drive_name: str, n: int) -> Channel:
         if len(events) > 1 and any(e.name == drive_name for e in events):
             name = drive_name
     ev = read_event(path, name=name) if name else read_event(path)
-    chans = []
-    for c in pt.half_shaft.channels:
-        if c not in ev:
-            raise InputError(f"{event_dir}: no torque channel {c!r} (the powertrain file's "
-                             f"half_shaft.channels); has {', '.join(ev.names)}")
-        chans.append(ev[c])
-    data = pt.half_shaft.scale_n_mm * np.sum([c.data for c in chans], axis=0)
-    return Channel(name="+".join(pt.half_shaft.channels), units="N·mm", dt=chans[0].dt,
-                   data=data, t0=chans[0].t0)
+    return half_shaft_torque(ev, pt)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -6,9 +6,9 @@ output channels: ``docs/shaking.md``.
 """
 
 from vmast.shaking.model import ShakingModel, build_model, linearise, static_equilibrium
-from vmast.shaking.simulate import ShakeResult, shake, simulate
+from vmast.shaking.simulate import ShakeResult, half_shaft_torque, shake, simulate
 
-__all__ = ["shake", "ShakeResult", "simulate", "ShakingModel", "build_model", "linearise",
+__all__ = ["shake", "ShakeResult", "simulate", "half_shaft_torque", "ShakingModel", "build_model", "linearise",
            "static_equilibrium"]
 
 from vmast.shaking.modal import ModalResult, modes  # noqa: E402

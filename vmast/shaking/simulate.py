@@ -30,7 +30,8 @@ from vmast.shaking.model import (
     static_equilibrium,
 )
 
-__all__ = ["shake", "ShakeResult", "simulate", "Simulation", "METHODS", "INITS"]
+__all__ = ["shake", "ShakeResult", "simulate", "Simulation", "METHODS", "INITS",
+           "half_shaft_torque"]
 
 METHODS = ("accurate", "heun")
 INITS = ("static", "undeflected")
@@ -54,6 +55,31 @@ class Simulation:
     states: np.ndarray
     substeps: int
     seconds: float
+
+
+def half_shaft_torque(event: ChannelSet, powertrain: PowertrainConfig) -> Channel | None:
+    """The half-shaft torque about P's y axis [N·mm] from an event's channels.
+
+    ``powertrain.half_shaft.scale_n_mm × Σ channels``; ``None`` when the powertrain file has no
+    ``[half_shaft]`` section.
+
+    Raises
+    ------
+    InputError
+        If the event lacks one of the named channels.
+    """
+    hs = powertrain.half_shaft
+    if hs is None:
+        return None
+    missing = [c for c in hs.channels if c not in event]
+    if missing:
+        raise InputError(
+            f"event {event.name or ''}: no torque channel(s) {', '.join(map(repr, missing))} "
+            f"(the powertrain file's half_shaft.channels); has {', '.join(event.names)}")
+    chans = [event[c] for c in hs.channels]
+    data = hs.scale_n_mm * np.sum([c.data for c in chans], axis=0)
+    return Channel(name="+".join(hs.channels), units="N·mm", dt=chans[0].dt, data=data,
+                   t0=chans[0].t0)
 
 
 def _torque_si(torque: Channel) -> np.ndarray:
