@@ -508,3 +508,25 @@ def test_results_of_a_job_cancelled_while_finishing_are_discarded(client, settin
     j = client.get(f"/api/jobs/{jid}").json()
     assert j["status"] == "cancelled" and j["results"] == []
     assert _result_count(settings, jid) == 0
+
+
+def test_the_same_job_delivered_twice_at_once_runs_once(client, settings, pf24, event):
+    b = _queue(client, kind="full", event_ids=[event["id"]], vehicle_id=pf24["vehicle_id"],
+               powertrain_ids=[pf24["powertrain_id"]])
+    jid = b["jobs"][0]["id"]
+    barrier = threading.Barrier(3)
+
+    def deliver(i):
+        barrier.wait()
+        run_job(settings, jid, worker_id=f"w{i}")
+
+    ts = [threading.Thread(target=deliver, args=(i,)) for i in range(3)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    j = client.get(f"/api/jobs/{jid}").json()
+    assert j["status"] == "succeeded" and j["attempts"] == 1
+    groups = [g["group"] for g in j["results"]]
+    assert len(groups) == len(set(groups)) and "loads" in groups
+    assert _result_count(settings, jid) == len(groups) + 1  # + the JSON summary
