@@ -18,9 +18,7 @@ import time
 
 import pytest
 
-from tests.service.helpers import STALE_AFTER_S, _children
-
-pytestmark = pytest.mark.services
+from tests.service.helpers import STALE_AFTER_S, _alive, _children
 
 RESULT_GROUPS = {"drive", "loads", "motion", "summary"}
 
@@ -151,6 +149,19 @@ def test_batch_of_15_events_through_two_workers(sqlite_service, event_factory):
         _check_full_result(svc, j)
 
 
+def test_workers_die_with_a_killed_server(start_service):
+    svc = start_service(workers=1)
+    pids = svc.health()["worker_pids"]
+    assert len(pids) == 1 and _alive(pids[0])
+    svc.proc.kill()  # no chance to stop its workers: they must go by themselves
+    svc.proc.wait(timeout=30)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.1)
+    assert not any(_alive(p) for p in pids), "worker orphaned by a killed server"
+
+
+@pytest.mark.services
 def test_postgres_redis_main_flow(pg_redis_env, start_service, event_factory):
     svc = start_service(env=pg_redis_env)
     h = svc.health()
