@@ -27,9 +27,9 @@ import time
 from dataclasses import dataclass, field
 from datetime import timedelta
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
-from sqlalchemy import and_, delete, func, or_, select, update
+from sqlalchemy import CursorResult, and_, delete, func, or_, select, update
 
 from backend.db import session_scope
 from backend.models import Job, WorkerHeartbeat, utcnow
@@ -61,6 +61,11 @@ class ReapReport:
         return [*self.requeued, *self.republished]
 
 
+def _changed(result: Any) -> int:
+    """Rows an UPDATE changed (its condition held for them)."""
+    return int(cast(CursorResult, result).rowcount)
+
+
 def reap_interval_s(settings: Settings) -> float:
     """How often the reaper runs: a third of ``stale_after_s``, between 0.2 s and 5 s."""
     return min(5.0, max(0.2, settings.stale_after_s / 3.0))
@@ -71,6 +76,12 @@ def _stale_cond(cutoff):
                and_(Job.heartbeat_at.is_(None), Job.started_at < cutoff))
 
 
+def _update(settings: Settings, stmt: Any) -> bool:
+    """Run one conditional UPDATE in its own transaction; True if it changed the row."""
+    with session_scope(settings) as s:
+        return _changed(s.execute(stmt.execution_options(synchronize_session=False))) == 1
+
+
 def _reap_running(settings: Settings, cutoff, now) -> tuple[list[int], list[int]]:
     requeued: list[int] = []
     failed: list[int] = []
@@ -79,32 +90,28 @@ def _reap_running(settings: Settings, cutoff, now) -> tuple[list[int], list[int]
                           .where(Job.status == "running", _stale_cond(cutoff))
                           .order_by(Job.id)).all()
     for job_id, attempts, worker_id in stale:
-        base = [Job.id == job_id, Job.status == "running", _stale_cond(cutoff)]
-        with session_scope(settings) as s:
-            if attempts >= settings.max_attempts:
-                n = s.execute(update(Job).where(*base, Job.attempts >= settings.max_attempts)
-                              .values(status="failed", finished_at=now, heartbeat_at=now,
-                                      message="failed",
-                                      error=(f"worker lost {attempts} times (last: {worker_id}); "
-                                             f"giving up after max_attempts = "
-                                             f"{settings.max_attempts}"))
-                              .execution_options(synchronize_session=False)).rowcount
-                if n == 1:
-                    failed.append(job_id)
-                    log.warning("job %s: worker %s lost, %s attempts used: failed",
-                                job_id, worker_id, attempts)
-            else:
-                n = s.execute(update(Job).where(*base, Job.attempts < settings.max_attempts)
-                              .values(status="queued", worker_id=None, heartbeat_at=now,
-                                      progress=0.0,
-                                      message=(f"re-queued: worker {worker_id} lost "
-                                               f"(attempt {attempts} of "
-                                               f"{settings.max_attempts})"))
-                              .execution_options(synchronize_session=False)).rowcount
-                if n == 1:
-                    requeued.append(job_id)
-                    log.warning("job %s: worker %s lost: re-queued (attempt %s of %s)",
-                                job_id, worker_id, attempts, settings.max_attempts)
+        base = update(Job).where(Job.id == job_id, Job.status == "running",
+                                 _stale_cond(cutoff))
+        if attempts >= settings.max_attempts:
+            error = (f"worker lost {attempts} times (last: {worker_id}); giving up after "
+                     f"max_attempts = {settings.max_attempts}")
+            stmt = (base.where(Job.attempts >= settings.max_attempts)
+                    .values(status="failed", finished_at=now, heartbeat_at=now,
+                            message="failed", error=error))
+            if _update(settings, stmt):
+                failed.append(job_id)
+                log.warning("job %s: worker %s lost, %s attempts used: failed",
+                            job_id, worker_id, attempts)
+        else:
+            message = (f"re-queued: worker {worker_id} lost (attempt {attempts} of "
+                       f"{settings.max_attempts})")
+            stmt = (base.where(Job.attempts < settings.max_attempts)
+                    .values(status="queued", worker_id=None, heartbeat_at=now, progress=0.0,
+                            message=message))
+            if _update(settings, stmt):
+                requeued.append(job_id)
+                log.warning("job %s: worker %s lost: re-queued (attempt %s of %s)",
+                            job_id, worker_id, attempts, settings.max_attempts)
     return requeued, failed
 
 
@@ -113,18 +120,13 @@ def _fail_exhausted_queued(settings: Settings, now) -> list[int]:
     with session_scope(settings) as s:
         ids = s.scalars(select(Job.id).where(Job.status == "queued",
                                              Job.attempts >= settings.max_attempts)).all()
-        failed = []
-        for job_id in ids:
-            n = s.execute(update(Job)
-                          .where(Job.id == job_id, Job.status == "queued",
-                                 Job.attempts >= settings.max_attempts)
-                          .values(status="failed", finished_at=now, message="failed",
-                                  error=(f"out of attempts: {settings.max_attempts} allowed "
-                                         "(max_attempts) and all used"))
-                          .execution_options(synchronize_session=False)).rowcount
-            if n == 1:
-                failed.append(job_id)
-    return failed
+    error = f"out of attempts: {settings.max_attempts} allowed (max_attempts) and all used"
+    return [job_id for job_id in ids
+            if _update(settings, update(Job)
+                       .where(Job.id == job_id, Job.status == "queued",
+                              Job.attempts >= settings.max_attempts)
+                       .values(status="failed", finished_at=now, message="failed",
+                               error=error))]
 
 
 def _prune_worker_rows(settings: Settings, now) -> None:
@@ -156,15 +158,11 @@ def _reap_queued(settings: Settings, cutoff, now, *, exclude: list[int]) -> list
     missing = min(len(waiting), int(total or 0) - len(exclude) - in_queue)
     if missing <= 0:
         return []
-    republished = []
-    for job_id in waiting[:missing]:
-        with session_scope(settings) as s:
-            n = s.execute(update(Job)
-                          .where(Job.id == job_id, Job.status == "queued", waited_since < cutoff)
-                          .values(heartbeat_at=now)
-                          .execution_options(synchronize_session=False)).rowcount
-        if n == 1:
-            republished.append(job_id)
+    republished = [job_id for job_id in waiting[:missing]
+                   if _update(settings, update(Job)
+                              .where(Job.id == job_id, Job.status == "queued",
+                                     waited_since < cutoff)
+                              .values(heartbeat_at=now))]
     if republished:
         log.warning("jobs %s: queued for over %.0f s without a message in the broker: "
                     "re-published", republished, settings.stale_after_s)

@@ -80,7 +80,7 @@ def run_worker(settings: Settings, *, reap: bool = True, loglevel: str = "INFO",
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings.ensure_dirs()
     app = make_celery(settings)
-    app.vmast_reap = reap  # type: ignore[attr-defined]
+    app.vmast_reap = reap
     code = 0
     try:
         app.worker_main(worker_argv(loglevel=loglevel))

@@ -115,7 +115,7 @@ def make_celery(settings: Settings) -> Celery:
         timezone="UTC",
         enable_utc=True,
     )
-    app.vmast_settings = settings  # type: ignore[attr-defined]
+    app.vmast_settings = settings
 
     from worker import tasks  # registers the task on this app
 

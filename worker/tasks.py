@@ -94,9 +94,10 @@ class Heartbeat:
 
         now = utcnow()
         with session_scope(self.settings) as s:
-            n = s.execute(update(WorkerHeartbeat)
-                          .where(WorkerHeartbeat.worker_id == self.worker_id)
-                          .values(last_seen=now)).rowcount
+            res = s.execute(update(WorkerHeartbeat)
+                            .where(WorkerHeartbeat.worker_id == self.worker_id)
+                            .values(last_seen=now))
+            n = getattr(res, "rowcount", 0)
             if not n:
                 s.add(WorkerHeartbeat(worker_id=self.worker_id, pid=os.getpid(),
                                       hostname=socket.gethostname(), started_at=now,
