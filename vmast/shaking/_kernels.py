@@ -102,6 +102,21 @@ def rotation_vector(q, th):
     th[2] = f * c
 
 
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _rotvec3(qw, qa, qb, qc):
+    """Rotation vector [rad] of the quaternion (qw, qa, qb, qc) as three scalars."""
+    nq = math.sqrt(qw * qw + qa * qa + qb * qb + qc * qc)
+    if qw < 0.0:
+        nq = -nq
+    w = qw / nq
+    a = qa / nq
+    b = qb / nq
+    c = qc / nq
+    s = math.sqrt(a * a + b * b + c * c)
+    f = 2.0 if s < 1e-12 else 2.0 * math.atan2(s, w) / s
+    return f * a, f * b, f * c
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
         mass, inertia, inv_inertia, grav, dy, F, D, T, R):
@@ -127,11 +142,7 @@ def rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, 
     th1 = 0.0
     th2 = 0.0
     if has_rot:
-        thv = np.empty(3)
-        rotation_vector(y[3:7], thv)
-        th0 = thv[0]
-        th1 = thv[1]
-        th2 = thv[2]
+        th0, th1, th2 = _rotvec3(y[3], y[4], y[5], y[6])
     for i in range(nm):
         rx = r[i, 0]
         ry = r[i, 1]
