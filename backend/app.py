@@ -49,8 +49,9 @@ SECURITY_HEADERS = {
     "Referrer-Policy": "same-origin",
     "Cross-Origin-Opener-Policy": "same-origin",
 }
-#: the interactive API docs load Swagger UI / ReDoc from a CDN: no page CSP there
-_NO_CSP_PREFIXES = ("/docs", "/redoc")
+#: Swagger UI (served from the swagger-ui-bundle package) starts itself with an inline
+#: script, so /docs gets no page CSP
+_NO_CSP_PREFIXES = ("/docs",)
 
 
 class BodyTooLarge(HTTPException):
@@ -253,13 +254,36 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
     app.mount("/static", StaticFiles(directory=frontend, check_dir=False), name="static")
 
 
+def _add_offline_docs(app: FastAPI) -> None:
+    """Swagger UI at /docs from the installed ``swagger-ui-bundle`` package (no CDN: test
+    benches are often offline)."""
+    from fastapi.openapi.docs import get_swagger_ui_html
+    from fastapi.responses import HTMLResponse
+
+    try:
+        from swagger_ui_bundle import swagger_ui_path
+    except ImportError:  # pragma: no cover - dependency missing: /openapi.json still works
+        return
+    assets = Path(str(swagger_ui_path))
+
+    @app.get("/docs", include_in_schema=False)
+    def swagger_ui() -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url="/openapi.json", title="VMAST API",
+                                   swagger_js_url="/docs/assets/swagger-ui-bundle.js",
+                                   swagger_css_url="/docs/assets/swagger-ui.css",
+                                   swagger_favicon_url="/docs/assets/favicon-32x32.png")
+
+    app.mount("/docs/assets", StaticFiles(directory=assets, check_dir=False), name="docs-assets")
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the API for ``settings`` (default: :func:`get_settings` from the environment)."""
     settings = settings or get_settings()
     settings.ensure_dirs()
     create_all(settings)
-    app = FastAPI(title="VMAST", version=_version(),
+    app = FastAPI(title="VMAST", version=_version(), docs_url=None, redoc_url=None,
                   description="Virtual multi-axis shaker table: events, setups, jobs, results.")
+    _add_offline_docs(app)
     app.state.settings = settings
     app.state.supervisor = None
     _add_handlers(app)

@@ -212,3 +212,14 @@ def test_uvicorn_factory_mode_serves_the_api(tmp_path):
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def test_api_docs_work_offline(client):
+    """/docs serves Swagger UI and its assets from the installed package, never a CDN."""
+    page = client.get("/docs")
+    assert page.status_code == 200
+    assert "/docs/assets/swagger-ui-bundle.js" in page.text
+    for asset in ("swagger-ui-bundle.js", "swagger-ui.css"):
+        r = client.get(f"/docs/assets/{asset}")
+        assert r.status_code == 200 and len(r.content) > 10_000
+    assert "cdn.jsdelivr" not in page.text and "unpkg" not in page.text
