@@ -94,3 +94,11 @@ def test_summary_contents(pf24):
     assert res.motion.names[:9] == ["roll", "pitch", "yaw", "cm_a_x", "cm_a_y", "cm_a_z",
                                     "cm_alpha_x", "cm_alpha_y", "cm_alpha_z"]
     assert res.motion["cm_alpha_x"].units == "deg/s²" and res.motion["acc_C_z"].units == "mm/s²"
+
+
+def test_progress_reports_monotonic_fractions(pf24):
+    seen: list[tuple[float, str]] = []
+    shake(random_drive(2.0), pf24, progress=lambda f, m: seen.append((f, m)))
+    fr = [f for f, _ in seen]
+    assert fr[0] == 0.0 and fr[-1] == 1.0 and fr == sorted(fr)
+    assert any("integrating" in m for _, m in seen)
