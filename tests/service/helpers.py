@@ -150,6 +150,8 @@ class Service:
                 self.proc.wait(timeout=10)
                 raise AssertionError("vmast serve did not stop within 60 s of SIGTERM:\n"
                                      + self.logs()) from None
+            assert self.proc.returncode == 0, \
+                f"vmast serve exited with {self.proc.returncode} on SIGTERM:\n" + self.logs()
         time.sleep(0.5)
         left = [p for p in {*children, *self.worker_pids_seen} if _alive(p)]
         for p in left:
