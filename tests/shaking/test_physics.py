@@ -261,3 +261,21 @@ def test_rotational_stiffness_static_torque():
     assert np.max(np.abs(res.motion["cm_alpha_y"].data)) < 1e-6
     my = sum(res.loads[f"M_{m}_y"].data[-1] for m in "ABC") * 1e-3
     assert my < 0 and abs(my) < mh
+
+
+@pytest.mark.parametrize("offset_mm", [(5.0, 0.0, 0.0), (-3.0, 7.0, 2.5)])
+def test_rigid_drive_offset_moves_the_powertrain_not_the_loads(pf24, offset_mm):
+    """Invariance: a constant translation of every frame-side point translates the static
+    equilibrium and the motion with it and leaves loads, angles and accelerations unchanged."""
+    drive = random_drive(0.5, rms_mm=1.0, seed=9)
+    off = np.tile(offset_mm, 3)
+    shifted = ChannelSet.from_array(drive.to_array() + off, NAMES, "mm", drive.dt)
+    a, b = shake(drive, pf24), shake(shifted, pf24)
+    for cs_a, cs_b in ((a.loads, b.loads), (a.motion, b.motion)):
+        for k in cs_a.names:
+            x = cs_a[k].data
+            np.testing.assert_allclose(cs_b[k].data, x, rtol=0,
+                                       atol=1e-7 * np.abs(x).max() + 1e-12, err_msg=k)
+    np.testing.assert_allclose(b.states[:, :3] - a.states[:, :3],
+                               np.broadcast_to(np.array(offset_mm) * 1e-3, (drive.n, 3)),
+                               atol=1e-12)
