@@ -63,11 +63,14 @@ def test_dead_worker_is_restarted_and_stop_leaves_nothing(settings):
 
 
 def test_worker_that_keeps_dying_is_restarted_with_back_off(settings):
+    t0 = time.monotonic()
     sup = _Stub(settings, 1, code="raise SystemExit(3)", grace_s=1).start()
     try:
-        time.sleep(4.0)
-        # without a back-off it would have been restarted ~20 times (every 0.2 s)
-        assert 2 <= sup.restarts <= 4, sup.restarts
+        assert _wait(lambda: sup.restarts >= 3, timeout=60)
+        # restarts after 1 s and 2 s of back-off (then 4 s …); without it, three restarts
+        # would take three interpreter start-ups plus 0.6 s of polling
+        assert time.monotonic() - t0 >= 3.0
+        assert sup.restarts == 3
     finally:
         sup.stop()
 
