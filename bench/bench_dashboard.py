@@ -114,6 +114,10 @@ def main() -> int:
                 time.sleep(0.2)
             job_id = prepare(base, args.duration)
             times, cold = [], None
+            api_first: list[float] = []
+            api_last: list[float] = []
+            draws: list[float] = []
+            n_api = 0
             with sync_playwright() as pw:
                 browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
                 page = browser.new_page(viewport={"width": args.width, "height": 800})
@@ -128,7 +132,10 @@ def main() -> int:
                         time.sleep(0.02)
                     r = page.evaluate("""({t: window.vmast.readyAt,
                         n: Object.keys(window.vmast.plots).length,
-                        failed: document.querySelectorAll('.plot[data-rendered="error"]').length})""")
+                        failed: document.querySelectorAll('.plot[data-rendered="error"]').length,
+                        api: performance.getEntriesByType('resource')
+                          .filter(e => e.name.includes('/api/')).map(e => [e.startTime, e.responseEnd]),
+                        draw: Object.values(window.vmast.plots).reduce((s, p) => s + (p.drawMs || 0), 0)})""")
                     if r["failed"]:
                         raise SystemExit(f"{r['failed']} figure(s) failed to draw")
                     ms = float(r["t"])
@@ -136,6 +143,10 @@ def main() -> int:
                         cold = ms
                     else:
                         times.append(ms)
+                        api_first.append(min(a[0] for a in r["api"]))
+                        api_last.append(max(a[1] for a in r["api"]))
+                        draws.append(r["draw"])
+                        n_api = len(r["api"])
                 browser.close()
             if errors:
                 print(f"console errors: {errors[:5]}")
@@ -152,6 +163,10 @@ def main() -> int:
     print(f"  median {statistics.median(times) / 1000:.2f} s over {len(times)} warm loads "
           f"(min {min(times) / 1000:.2f} s, max {max(times) / 1000:.2f} s); "
           f"first (cold) load {cold / 1000:.2f} s")
+    med = statistics.median
+    print(f"  breakdown (medians): first API call at {med(api_first) / 1000:.2f} s, last of "
+          f"{n_api} API answers at {med(api_last) / 1000:.2f} s, Plotly drawing "
+          f"{med(draws) / 1000:.2f} s in total")
     print(f"  target ≤ 2 s; load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} on "
           f"{os.cpu_count()} cores")
     return 0
