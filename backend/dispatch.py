@@ -12,9 +12,10 @@ about), either explicitly::
 
 or by :func:`enqueue_after_commit`, which hooks the session's ``after_commit`` event.
 
-A failed publish (broker down) is logged, not raised: the jobs are committed as ``queued``
-and the reaper re-publishes queued jobs the broker does not hold (see
-:mod:`backend.reaper`), so a job is never lost to a broker hiccup.
+A failed publish (broker down) raises :class:`PublishError` naming the ids not published;
+the jobs are committed as ``queued`` all the same and the reaper re-publishes queued jobs
+the broker does not hold (see :mod:`backend.reaper`), so a job is never lost to a broker
+hiccup — the caller only reports it.
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from backend.settings import Settings
 
-__all__ = ["celery_app", "enqueue", "enqueue_after_commit", "queue_size", "reset_apps"]
+__all__ = ["PublishError", "celery_app", "enqueue", "enqueue_after_commit", "queue_size",
+           "reset_apps"]
 
 log = logging.getLogger("vmast.dispatch")
 
@@ -41,6 +43,17 @@ _apps: dict[tuple[str, str, str], Celery] = {}
 
 _RETRY_POLICY = {"max_retries": 3, "interval_start": 0.0, "interval_step": 0.2,
                  "interval_max": 1.0}
+
+
+class PublishError(RuntimeError):
+    """Some job ids could not be published (they stay queued; the reaper re-publishes them)."""
+
+    def __init__(self, published: list[int], missed: list[int], cause: BaseException) -> None:
+        super().__init__(f"could not publish jobs {missed} to the broker "
+                         f"({type(cause).__name__}: {cause}); they stay queued and the reaper "
+                         "re-publishes them")
+        self.published = published
+        self.missed = missed
 
 
 def _key(settings: Settings) -> tuple[str, str, str]:
@@ -76,7 +89,12 @@ def enqueue(settings: Settings, job_ids: Iterable[int]) -> list[int]:
     """Publish one ``vmast.run_job`` message per job id; return the ids published.
 
     Call only after the transaction that created (or re-queued) the jobs has committed.
-    Ids that could not be published are logged and left to the reaper.
+
+    Raises
+    ------
+    PublishError
+        When the broker refused some (after a few quick retries); those jobs are left to
+        the reaper.
     """
     from worker.celery_app import QUEUE, TASK_RUN_JOB
 
@@ -92,9 +110,9 @@ def enqueue(settings: Settings, job_ids: Iterable[int]) -> list[int]:
                               retry=True, retry_policy=_RETRY_POLICY)
                 sent.append(jid)
     except Exception as e:
-        missed = [j for j in ids if j not in sent]
-        log.warning("could not publish jobs %s to the broker (%s): the reaper will re-publish "
-                    "them", missed, e)
+        err = PublishError(sent, [j for j in ids if j not in sent], e)
+        log.warning("%s", err)
+        raise err from e
     return sent
 
 
@@ -106,7 +124,10 @@ def enqueue_after_commit(session: Session, settings: Settings, job_ids: Iterable
     def _after_commit(_session: Session) -> None:
         if not state["done"]:
             state["done"] = True
-            enqueue(settings, ids)
+            try:
+                enqueue(settings, ids)
+            except PublishError:
+                pass  # logged; the committed jobs are the reaper's to re-publish
 
     def _after_rollback(_session: Session) -> None:
         state["done"] = True  # the rows are gone: a later commit must not publish them

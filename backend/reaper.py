@@ -194,7 +194,7 @@ def _prune_processed(settings: Settings) -> None:
 
 def reap(settings: Settings) -> ReapReport:
     """One pass of the reaper (see the module docstring); publishes what it re-queued."""
-    from backend.dispatch import enqueue
+    from backend.dispatch import PublishError, enqueue
 
     now = utcnow()
     cutoff = now - timedelta(seconds=settings.stale_after_s)
@@ -203,7 +203,10 @@ def reap(settings: Settings) -> ReapReport:
     republished = _reap_queued(settings, cutoff, now, exclude=requeued)
     report = ReapReport(requeued=requeued, failed=failed, republished=republished)
     if report.enqueued:
-        enqueue(settings, report.enqueued)
+        try:
+            enqueue(settings, report.enqueued)
+        except PublishError:
+            pass  # logged; still queued, so the next pass re-publishes them
     _prune_processed(settings)
     _prune_worker_rows(settings, now)
     return report

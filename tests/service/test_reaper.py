@@ -212,8 +212,13 @@ def test_failed_publish_is_left_to_the_reaper(settings, monkeypatch):
 
     with monkeypatch.context() as m:
         m.setattr(app, "send_task", broken)
-        assert dispatch.enqueue(settings, [job_id]) == []
-    assert dispatch.queue_size(settings) == 0
+        with pytest.raises(dispatch.PublishError, match=rf"jobs \[{job_id}\].*broker down"):
+            dispatch.enqueue(settings, [job_id])
+        assert reaper.reap(settings).republished == [job_id]  # its publish fails too …
+        assert dispatch.queue_size(settings) == 0
+    # … and is retried once the stale period has passed again
+    with session_scope(settings) as s:
+        s.get(Job, job_id).heartbeat_at = _ago(10 * STALE)
     assert reaper.reap(settings).republished == [job_id]
     assert dispatch.queue_size(settings) == 1
 
