@@ -279,3 +279,45 @@ def test_rigid_drive_offset_moves_the_powertrain_not_the_loads(pf24, offset_mm):
     np.testing.assert_allclose(b.states[:, :3] - a.states[:, :3],
                                np.broadcast_to(np.array(offset_mm) * 1e-3, (drive.n, 3)),
                                atol=1e-12)
+
+
+def _rigid_rotation_drive(pt, rotvec_t, fs):
+    """Drive channels [mm] of frame-side points moving with a chassis rotating by rotvec_t
+    (n, 3) [rad] about the origin of G."""
+    loc = np.array([pt.mounts[m].location_mm for m in "ABC"]) * 1e-3
+    R = Rotation.from_rotvec(rotvec_t)
+    disp = np.stack([R.apply(loc[i]) - loc[i] for i in range(3)], axis=1)  # (n, 3, 3)
+    return ChannelSet.from_array(disp.reshape(len(rotvec_t), 9) * 1e3, NAMES, "mm", 1 / fs)
+
+
+def test_chassis_rotation_is_recovered_from_the_drive(pf24):
+    from vmast.shaking.simulate import chassis_rotation
+
+    model = build_model(pf24)
+    t = np.arange(200) / 512
+    rv = np.column_stack([0.01 * np.sin(3 * t), -0.02 * t, 0.005 * np.cos(7 * t)])
+    drive = _rigid_rotation_drive(pf24, rv, 512.0)
+    frame = model.frame0[None] + drive.to_array().reshape(-1, 3, 3) * 1e-3
+    np.testing.assert_allclose(chassis_rotation(model, frame), rv, atol=1e-12)
+
+
+def test_rotational_bushings_against_the_chassis_or_fixed():
+    """A slowly rotating chassis (up to 1° at 0.5 Hz), no gravity: with the chassis as reference
+    the powertrain turns with it and the rotational bushings barely twist; with the thesis's
+    non-rotating frame side they carry −K_r θ."""
+    mounts = {m: {"rotational_stiffness_n_mm_per_deg": [2e6, 5e6, 1e6]} for m in "AB"}
+    fixed = variant(gravity_m_per_s2=0.0, mounts=mounts)
+    chassis = variant(gravity_m_per_s2=0.0, mounts=mounts, rotational_reference="chassis")
+    fs = 512.0
+    t = np.arange(int(2 * fs)) / fs
+    th = np.radians(0.5) * (1 - np.cos(2 * np.pi * 0.5 * t))   # starts at rest
+    drive = _rigid_rotation_drive(fixed, np.column_stack([0 * th, th, 0 * th]), fs)
+    a = shake(drive, fixed)
+    b = shake(drive, chassis)
+    assert b.summary["settings"]["rotational_reference"] == "chassis"
+    ma = np.abs(a.loads["M_A_y"].data).max()
+    mb = np.abs(b.loads["M_A_y"].data).max()
+    assert ma > 0.3 * 5e6 * 1.0            # a good part of K_r × 1° [N·mm]
+    assert mb < 0.01 * ma
+    # the powertrain follows the chassis pitch in both cases (translational bushings)
+    np.testing.assert_allclose(b.motion["pitch"].data, np.degrees(th), atol=1e-3)

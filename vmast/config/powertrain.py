@@ -11,6 +11,10 @@ Optional extensions (all additive; see ``docs/shaking.md``):
   ``stiffness_n_per_mm`` of that axis; interpolated by PCHIP, extrapolated linearly;
 * per bushing a rotational stiffness ``rotational_stiffness_n_mm_per_deg`` and damping
   ``rotational_damping_n_mm_s_per_deg`` (thesis Table 6.2), the bushing then carrying a torque;
+* ``rotational_reference``: what the rotational bushings' relative rotation is measured
+  against: ``"fixed"`` (default; the frame-side points only translate, as the thesis's
+  MotionView sliders) or ``"chassis"`` (the rigid rotation best fitting the drive's frame-side
+  points);
 * ``gravity_m_per_s2`` (default 9.80665);
 * ``[half_shaft]``: the event's half-shaft torque channel name(s) and a scale to N·mm; the
   channels are summed and act on the powertrain about its y axis.
@@ -131,6 +135,7 @@ class PowertrainConfig(StrictModel):
     mounts: dict[str, BushingConfig]
     gravity_m_per_s2: Finite = STANDARD_GRAVITY
     half_shaft: HalfShaftConfig | None = None
+    rotational_reference: Literal["fixed", "chassis"] = "fixed"
 
     @field_validator("mass_kg")
     @classmethod

@@ -123,8 +123,9 @@ def rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, 
     """Time derivative ``dy`` of the state ``y``; fills bushing forces F, deflections D and
     torques T (all (nm, 3), P frame) and the rotation matrix R.
 
-    ``xf``/``vf`` (nm, 3): frame-side positions [m] / velocities [m/s] in G; ``mh`` half-shaft
-    torque about P's y axis [N·m].
+    ``xf``/``vf`` (nm + 1, 3): rows 0..nm-1 frame-side positions [m] / velocities [m/s] in G,
+    row nm the frame side's rotation vector [rad] / its rate [rad/s] (zero: not rotating);
+    ``mh`` half-shaft torque about P's y axis [N·m].
     """
     nm = r.shape[0]
     rot_matrix(y[3:7], R)
@@ -141,8 +142,36 @@ def rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, 
     th0 = 0.0
     th1 = 0.0
     th2 = 0.0
+    rw0 = wx
+    rw1 = wy
+    rw2 = wz
     if has_rot:
-        th0, th1, th2 = _rotvec3(y[3], y[4], y[5], y[6])
+        # relative rotation of P with respect to the frame side, whose rotation vector and
+        # rate are row nm of xf / vf (zero for non-rotating frame-side points, the thesis)
+        pcx = xf[nm, 0]
+        pcy = xf[nm, 1]
+        pcz = xf[nm, 2]
+        ang = math.sqrt(pcx * pcx + pcy * pcy + pcz * pcz)
+        cw = math.cos(0.5 * ang)
+        sf = 0.5 if ang < 1e-12 else math.sin(0.5 * ang) / ang
+        cx_ = -sf * pcx
+        cy_ = -sf * pcy
+        cz_ = -sf * pcz
+        qw = y[3]
+        qa = y[4]
+        qb = y[5]
+        qc = y[6]
+        # q_rel = conj(q_c) ⊗ q
+        rqw = cw * qw - (cx_ * qa + cy_ * qb + cz_ * qc)
+        rqa = cw * qa + qw * cx_ + (cy_ * qc - cz_ * qb)
+        rqb = cw * qb + qw * cy_ + (cz_ * qa - cx_ * qc)
+        rqc = cw * qc + qw * cz_ + (cx_ * qb - cy_ * qa)
+        th0, th1, th2 = _rotvec3(rqw, rqa, rqb, rqc)
+        # relative angular velocity (small-angle: the frame side's rate is its rotation
+        # vector's derivative)
+        rw0 = wx - vf[nm, 0]
+        rw1 = wy - vf[nm, 1]
+        rw2 = wz - vf[nm, 2]
     for i in range(nm):
         rx = r[i, 0]
         ry = r[i, 1]
@@ -181,9 +210,9 @@ def rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, 
         my += rz * fx - rx * fz
         mz += rx * fy - ry * fx
         if has_rot:
-            T[i, 0] = -krot[i, 0] * th0 - crot[i, 0] * wx
-            T[i, 1] = -krot[i, 1] * th1 - crot[i, 1] * wy
-            T[i, 2] = -krot[i, 2] * th2 - crot[i, 2] * wz
+            T[i, 0] = -krot[i, 0] * th0 - crot[i, 0] * rw0
+            T[i, 1] = -krot[i, 1] * th1 - crot[i, 1] * rw1
+            T[i, 2] = -krot[i, 2] * th2 - crot[i, 2] * rw2
             mx += T[i, 0]
             my += T[i, 1]
             mz += T[i, 2]
@@ -308,7 +337,8 @@ def run_heun(y0, xf, vf, mh, h, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off
              mass, inertia, inv_inertia, grav, max_defl, max_pitch, out, states):
     """Heun's method (the thesis's ODE2) with the step h equal to the sample step.
 
-    ``xf``/``vf`` (n, nm, 3) frame-side positions/velocities at the samples, ``mh`` (n,).
+    ``xf``/``vf`` (n, nm + 1, 3) frame-side positions/velocities at the samples (and the frame
+    side's rotation vector / rate in row nm, see :func:`rhs`), ``mh`` (n,).
     Returns (status, sample index of the failure or n).
     """
     n = xf.shape[0]
@@ -342,7 +372,7 @@ def run_heun(y0, xf, vf, mh, h, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _spline_at(c, seg, tau, nm, xf, vf):
-    """Drive spline (coefficients c (4, n-1, 3 nm), local time tau in segment seg)."""
+    """Drive spline (coefficients c (4, n-1, 3 nm), local time tau in segment seg); nm rows."""
     for i in range(nm):
         for a in range(3):
             j = 3 * i + a
@@ -369,7 +399,8 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, r, klin, cdmp, krot, crot, rot_on, ct
             tab_c, mass, inertia, inv_inertia, grav, max_defl, max_pitch, out, states):
     """Classical fourth-order Runge–Kutta, ``nsub`` fixed steps per sample interval ``dt``,
     on the cubic-spline interpolants of the drive (``cdrive`` (4, n-1, 3 nm)) and of the
-    half-shaft torque (``ctorque`` (4, n-1)); steps never straddle a spline knot.
+    half-shaft torque (``ctorque`` (4, n-1)); steps never straddle a spline knot. The drive's
+    last three columns are the frame side's rotation vector (see :func:`rhs`).
     Returns (status, sample index of the failure or n).
     """
     nseg = cdrive.shape[1]
@@ -386,14 +417,14 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, r, klin, cdmp, krot, crot, rot_on, ct
     D = np.empty((nm, 3))
     T = np.empty((nm, 3))
     R = np.empty((3, 3))
-    xf = np.empty((nm, 3))
-    vf = np.empty((nm, 3))
+    xf = np.empty((nm + 1, 3))
+    vf = np.empty((nm + 1, 3))
     for k in range(n):
         if k < nseg:
-            _spline_at(cdrive, k, 0.0, nm, xf, vf)
+            _spline_at(cdrive, k, 0.0, nm + 1, xf, vf)
             mh = _torque_at(ctorque, k, 0.0)
         else:
-            _spline_at(cdrive, nseg - 1, dt, nm, xf, vf)
+            _spline_at(cdrive, nseg - 1, dt, nm + 1, xf, vf)
             mh = _torque_at(ctorque, nseg - 1, dt)
         st = _record(k, y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off,
                      tab_x, tab_c, mass, inertia, inv_inertia, grav, out, states, k1, F, D, T,
@@ -405,11 +436,11 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, r, klin, cdmp, krot, crot, rot_on, ct
         for s in range(nsub):
             tau = s * h
             if s > 0:
-                _spline_at(cdrive, k, tau, nm, xf, vf)
+                _spline_at(cdrive, k, tau, nm + 1, xf, vf)
                 mh = _torque_at(ctorque, k, tau)
                 _rhs_inline(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
                     mass, inertia, inv_inertia, grav, k1, F, D, T, R)
-            _spline_at(cdrive, k, tau + 0.5 * h, nm, xf, vf)
+            _spline_at(cdrive, k, tau + 0.5 * h, nm + 1, xf, vf)
             mh = _torque_at(ctorque, k, tau + 0.5 * h)
             for j in range(13):
                 yt[j] = y[j] + 0.5 * h * k1[j]
@@ -419,7 +450,7 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, r, klin, cdmp, krot, crot, rot_on, ct
                 yt[j] = y[j] + 0.5 * h * k2[j]
             _rhs_inline(yt, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
                 mass, inertia, inv_inertia, grav, k3, F, D, T, R)
-            _spline_at(cdrive, k, tau + h, nm, xf, vf)
+            _spline_at(cdrive, k, tau + h, nm + 1, xf, vf)
             mh = _torque_at(ctorque, k, tau + h)
             for j in range(13):
                 yt[j] = y[j] + h * k3[j]

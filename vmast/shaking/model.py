@@ -150,10 +150,22 @@ def state_from_pose(model: ShakingModel, x: np.ndarray, rotvec: np.ndarray,
     return y
 
 
+def extend_frame(model: ShakingModel, xf: np.ndarray, extra=None) -> np.ndarray:
+    """Frame-side array (nm, 3) → (nm + 1, 3) with the frame side's rotation vector (or its
+    rate) ``extra`` [rad, rad/s] as the last row (zero if not given); see the kernels."""
+    xf = np.asarray(xf, float)
+    if xf.shape[0] == model.n_mounts + 1:
+        return np.ascontiguousarray(xf)
+    row = np.zeros((1, 3)) if extra is None else np.asarray(extra, float).reshape(1, 3)
+    return np.ascontiguousarray(np.vstack([xf, row]))
+
+
 def _generalised_force(model: ShakingModel, y: np.ndarray, xf: np.ndarray, vf: np.ndarray,
                        mh: float, r_eq: np.ndarray) -> np.ndarray:
     """``[R_eqᵀ m v̇, I ω̇]`` [N, N·m] at state y (the net force and moment on the body)."""
     nm = model.n_mounts
+    xf = extend_frame(model, xf)
+    vf = extend_frame(model, vf)
     dy = np.empty(13)
     F = np.empty((nm, 3))
     D = np.empty((nm, 3))
@@ -192,8 +204,8 @@ class Equilibrium:
 
 
 def static_equilibrium(model: ShakingModel, *, frame: np.ndarray | None = None,
-                       torque: float = 0.0, tol: float = 1e-10,
-                       max_iter: int = 60) -> Equilibrium:
+                       torque: float = 0.0, chassis_rotation: np.ndarray | None = None,
+                       tol: float = 1e-10, max_iter: int = 60) -> Equilibrium:
     """Rest position under gravity (Newton iteration on the six rigid-body coordinates).
 
     Parameters
@@ -203,10 +215,12 @@ def static_equilibrium(model: ShakingModel, *, frame: np.ndarray | None = None,
         Frame-side point positions in G (default: their initial positions).
     torque : float [N·m]
         Constant half-shaft torque about P's y axis.
+    chassis_rotation : (3,) array [rad], optional
+        Rotation vector of the frame side (rotational bushings' reference; default zero).
     tol : float
         Convergence on the coordinate update [m or rad].
     """
-    xf = model.frame0 if frame is None else np.ascontiguousarray(frame, float)
+    xf = extend_frame(model, model.frame0 if frame is None else frame, chassis_rotation)
     vf = np.zeros_like(xf)
     x = model.cm0.copy()
     rot = Rotation.identity()
@@ -262,11 +276,15 @@ class LinearModel:
 
 
 def linearise(model: ShakingModel, equilibrium: Equilibrium | None = None, *,
-              frame: np.ndarray | None = None, torque: float = 0.0) -> LinearModel:
+              frame: np.ndarray | None = None, torque: float = 0.0,
+              chassis_rotation: np.ndarray | None = None) -> LinearModel:
     """Mass, stiffness, damping and input matrices about a rest position (central differences
     of the compiled right-hand side)."""
-    eq = equilibrium or static_equilibrium(model, frame=frame, torque=torque)
-    xf0 = model.frame0 if frame is None else np.ascontiguousarray(frame, float)
+    eq = equilibrium or static_equilibrium(model, frame=frame, torque=torque,
+                                           chassis_rotation=chassis_rotation)
+    xf0 = np.asarray(model.frame0 if frame is None else frame, float)[:model.n_mounts]
+    rot_row = np.zeros((1, 3)) if chassis_rotation is None else np.reshape(chassis_rotation,
+                                                                           (1, 3))
     rot = Rotation.from_rotvec(eq.rotvec)
     Req = rot.as_matrix()
     nm = model.n_mounts
@@ -275,8 +293,9 @@ def linearise(model: ShakingModel, equilibrium: Equilibrium | None = None, *,
 
     def Q(q6, qd6, dxf, dvf):
         return _generalised_force(model, _perturbed_state(model, eq.x, rot, q6, qd6),
-                                  np.ascontiguousarray(xf0 + dxf.reshape(nm, 3)),
-                                  np.ascontiguousarray(vf0 + dvf.reshape(nm, 3)), torque, Req)
+                                  np.vstack([xf0 + dxf.reshape(nm, 3), rot_row]),
+                                  np.vstack([vf0 + dvf.reshape(nm, 3), np.zeros((1, 3))]),
+                                  torque, Req)
 
     h = 1e-7
     z9 = np.zeros(3 * nm)

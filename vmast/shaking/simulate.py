@@ -25,6 +25,7 @@ from vmast.shaking.model import (
     MM,
     ShakingModel,
     build_model,
+    extend_frame,
     linearise,
     state_from_pose,
     static_equilibrium,
@@ -124,7 +125,8 @@ def auto_substeps(model: ShakingModel, dt: float, *, lin=None) -> int:
 def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, *,
              method: str = "accurate", torque: np.ndarray | None = None,
              substeps: int | None = None, progress: Callable[[float, str], None] | None = None,
-             chunk_samples: int = 1 << 14) -> Simulation:
+             chunk_samples: int = 1 << 14,
+             chassis_rotation: np.ndarray | None = None) -> Simulation:
     """Integrate the model for frame-side positions ``frame`` (n, nm, 3) [m, G] from ``y0``.
 
     Parameters
@@ -143,6 +145,9 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         RK4 steps per sample interval (``accurate``; default :func:`auto_substeps`).
     progress : callable(fraction, message), optional
         Called between compiled chunks of ``chunk_samples`` samples.
+    chassis_rotation : (n_samples, 3) array [rad], optional
+        Rotation vector of the frame side, the reference of rotational bushings (default:
+        not rotating, the thesis).
 
     Raises
     ------
@@ -157,6 +162,9 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     if n < 4:
         raise InputError(f"the drive must have at least 4 samples, got {n}")
     mh = np.zeros(n) if torque is None else np.ascontiguousarray(torque, float)
+    rot = np.zeros((n, 1, 3)) if chassis_rotation is None else np.asarray(
+        chassis_rotation, float).reshape(n, 1, 3)
+    frame = np.ascontiguousarray(np.concatenate([frame, rot], axis=1))  # (n, nm + 1, 3)
     n_out = 12 * nm + 9
     out = np.empty((n, n_out))
     states = np.empty((n, 13))
@@ -173,7 +181,7 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         nsub = 1
     elif method == "accurate":
         t = np.arange(n) * dt
-        cd = np.ascontiguousarray(CubicSpline(t, frame.reshape(n, 3 * nm), axis=0).c)
+        cd = np.ascontiguousarray(CubicSpline(t, frame.reshape(n, 3 * (nm + 1)), axis=0).c)
         ct = np.ascontiguousarray(CubicSpline(t, mh).c)
         nsub = int(substeps) if substeps is not None else auto_substeps(model, dt)
         if nsub < 1:
@@ -230,6 +238,36 @@ class ShakeResult:
     motion: ChannelSet
     summary: dict
     states: np.ndarray
+
+
+def chassis_rotation(model: ShakingModel, frame: np.ndarray) -> np.ndarray:
+    """Rotation vector [rad] of the rigid motion best fitting the frame-side points.
+
+    Per sample, the least-squares rotation (Kabsch) taking the bushing locations to the
+    frame-side positions ``frame`` (n, nm, 3) [m]; the reference of rotational bushings with
+    ``rotational_reference = "chassis"``.
+
+    Raises
+    ------
+    ModelError
+        With fewer than three non-collinear mounts (the rotation is undetermined).
+    """
+    p0 = model.frame0 - model.frame0.mean(axis=0)
+    sv = np.linalg.svd(p0, compute_uv=False)
+    if p0.shape[0] < 3 or sv[1] < 1e-6 * max(sv[0], 1e-300):
+        raise ModelError(
+            "rotational_reference = 'chassis' needs at least three non-collinear mounts to "
+            f"determine the frame-side rotation; the powertrain has {p0.shape[0]}")
+    q = frame - frame.mean(axis=1, keepdims=True)
+    H = np.einsum("ia,nib->nab", p0, q)              # Σ p0 qᵀ
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.einsum("nab,nbc->nac", U, Vt)))
+    Dm = np.zeros((frame.shape[0], 3, 3))
+    Dm[:, 0, 0] = 1.0
+    Dm[:, 1, 1] = 1.0
+    Dm[:, 2, 2] = d
+    Rc = np.einsum("nba,nbc,ndc->nad", Vt, Dm, U)   # V D Uᵀ
+    return Rotation.from_matrix(Rc).as_rotvec()
 
 
 def _drive_frame(drive: ChannelSet, model: ShakingModel) -> np.ndarray:
@@ -314,7 +352,12 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
         mh = _torque_si(torque)
     prog(0.0, "static equilibrium")
     m0 = 0.0 if mh is None else float(mh[0])
-    eq = static_equilibrium(model, frame=frame[0], torque=m0)
+    chassis = None
+    if powertrain.rotational_reference == "chassis" and (np.any(model.krot) or
+                                                         np.any(model.crot)):
+        chassis = chassis_rotation(model, frame)
+    c0 = None if chassis is None else chassis[0]
+    eq = static_equilibrium(model, frame=frame[0], torque=m0, chassis_rotation=c0)
     if init == "static":
         y0 = state_from_pose(model, eq.x, eq.rotvec)
     else:
@@ -325,17 +368,20 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
                              np.zeros(3))
     substeps_used = None
     if method == "accurate":
-        lin = linearise(model, eq, frame=frame[0], torque=m0)
+        lin = linearise(model, eq, frame=frame[0], torque=m0, chassis_rotation=c0)
         substeps_used = substeps or auto_substeps(model, dt, lin=lin)
     prog(0.05, f"integrating ({method})")
     sim = simulate(model, frame, y0, dt, method=method, torque=mh, substeps=substeps_used,
-                   progress=lambda f, msg: prog(0.05 + 0.85 * f, msg))
+                   progress=lambda f, msg: prog(0.05 + 0.85 * f, msg),
+                   chassis_rotation=chassis)
     prog(0.9, "outputs")
     return _package(drive, model, sim, eq, method=method, init=init, torque=torque,
-                    progress=prog)
+                    progress=prog, chassis0=c0,
+                    reference=powertrain.rotational_reference)
 
 
-def _package(drive, model, sim, eq, *, method, init, torque, progress) -> ShakeResult:
+def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
+             reference) -> ShakeResult:
     out = sim.outputs
     nm = model.n_mounts
     dt, t0 = drive.dt, drive.t0
@@ -392,8 +438,8 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress) -> ShakeR
     xf0 = model.frame0 + np.array([[drive[f"{m}_{a}"].data[0] for a in AXES]
                                    for m in names]) * MM
     mh0 = 0.0 if torque is None else float(_torque_si(torque)[0])
-    kern.rhs(y_eq, np.ascontiguousarray(xf0), np.zeros((nm, 3)), mh0, *model.kernel_args(),
-             dy, F, D, T, R)
+    kern.rhs(y_eq, extend_frame(model, xf0, chassis0), np.zeros((nm + 1, 3)), mh0,
+             *model.kernel_args(), dy, F, D, T, R)
     euler = Rotation.from_rotvec(eq.rotvec).as_euler("ZYX") / DEG  # yaw, pitch, roll
     static = {
         "cm_mm": (eq.x / MM).tolist(),
@@ -420,6 +466,7 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress) -> ShakeR
             "gravity_m_per_s2": model.gravity,
             "half_shaft_torque": None if torque is None else torque.name,
             "max_deflection_mm": MAX_DEFLECTION_M / MM,
+            "rotational_reference": reference,
         },
         "channels": chan_stats,
         "runtime_s": sim.seconds,
