@@ -159,7 +159,7 @@ async function correlationGrid() {
   const groups = [["accel_measured", "measured", COLORS[0]], ["accel_rigid", "rigid-regenerated", COLORS[1]],
     ["accel_reproduced", "reproduced", COLORS[2]]];
   const layout = { grid: { rows: 3, columns: 3, pattern: "independent" }, showlegend: true, annotations: [],
-    legend: { orientation: "h", x: 0, xanchor: "left", y: -0.07, yanchor: "top" } };
+    legend: { orientation: "h", x: 0, xanchor: "left", y: -0.11, yanchor: "top" } };
   ["A", "B", "C"].forEach((acc, r) => AXES.forEach((ax, c) => {
     const k = r * 3 + c + 1;
     const ch = `${acc}_${ax}`;
@@ -167,7 +167,8 @@ async function correlationGrid() {
     groups.forEach(([g, label, color], gi) => {
       if (!hasGroup(g)) return;
       specs.push({ url: chUrl(g, ch), label, channel: ch, color, xaxis: xa, yaxis: ya, group: g,
-        legendgroup: label, showlegend: k === 1, dash: gi === 1 ? "dot" : undefined });
+        legendgroup: label, showlegend: k === 1, dash: gi === 1 ? "dot" : undefined,
+        width: gi === 0 ? 2.5 : 1, opacity: gi === 0 ? 0.55 : 1 });
     });
     layout[`xaxis${k === 1 ? "" : k}`] = { title: r === 2 ? { text: "time [s]" } : undefined, matches: k === 1 ? undefined : "x" };
     layout[`yaxis${k === 1 ? "" : k}`] = { title: c === 0 ? { text: `${acc} [g]` } : undefined };
@@ -177,7 +178,7 @@ async function correlationGrid() {
       x: 0.01, y: 1.0, xanchor: "left", yanchor: "bottom", showarrow: false, font: { size: 11 } });
   }));
   try {
-    const p = await timePlot(div, specs, { layout: { ...layout, margin: { l: 60, r: 10, t: 30, b: 60 } }, height: 720,
+    const p = await timePlot(div, specs, { layout: { ...layout, margin: { l: 60, r: 10, t: 30, b: 95 } }, height: 740,
       pointsFraction: 1 / 3, id: "plot-correlation", sharedX: true });
     sec.appendChild(fitTable(p));
   } catch (e) { plotError(div, `Could not draw the correlation plot: ${e.message}`); }
@@ -456,7 +457,7 @@ async function start() {
   initTokenWidget();
   $("#print-btn").addEventListener("click", () => window.print());
   const resizeAll = () => { if (window.Plotly) document.querySelectorAll(".js-plotly-plot").forEach((d) => Plotly.Plots.resize(d)); };
-  window.addEventListener("beforeprint", resizeAll);
+  window.addEventListener("beforeprint", () => { document.querySelectorAll("details").forEach((d) => { d.open = true; }); resizeAll(); });
   window.addEventListener("afterprint", resizeAll);
   $("#job-title").textContent = `Job #${jobId}`;
   document.title = `VMAST — job ${jobId}`;

@@ -212,7 +212,8 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
     traces.push({
       type: r.y.length > GL_THRESHOLD && hasWebGL() ? "scattergl" : "scatter",
       mode: "lines", x: r.t, y: r.y, name: s.label,
-      line: { width: 1, color: s.color, dash: s.dash },
+      line: { width: s.width ?? 1, color: s.color, dash: s.dash },
+      opacity: s.opacity,
       xaxis: s.xaxis, yaxis: s.yaxis,
       legendgroup: s.legendgroup, showlegend: s.showlegend,
       hovertemplate: `${s.label}: %{y:.4g} ${r.units || s.units || ""}<extra></extra>`,
