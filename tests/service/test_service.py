@@ -32,9 +32,10 @@ def _check_full_result(svc, job: dict) -> None:
     r = svc.client.get(f"/api/jobs/{job['id']}/result")
     assert r.status_code == 200, r.text
     res = r.json()
-    text = repr(res)
-    for part in ("drive", "shak", "fatigue"):
-        assert part in text, f"result of job {job['id']} has no {part} part: {sorted(res)}"
+    assert res["job_id"] == job["id"] and res["kind"] == "full"
+    assert {"drivefile", "shaking", "fatigue"} <= set(res), sorted(res)
+    table = res["fatigue"]["table"]
+    assert table and all(row["pseudo_damage"] > 0 and row["cycles"] > 0 for row in table), table
     loads = next(x for x in job["results"] if x["group"] == "loads")
     force = next(c["name"] for c in loads["channels"] if c["name"].startswith("F_"))
     r = svc.client.get(f"/api/jobs/{job['id']}/channels/loads/{force}", params={"max_points": 200})
