@@ -174,3 +174,43 @@ def test_postgres_redis_main_flow(pg_redis_env, start_service, event_factory):
     for j in jobs:
         _check_full_result(svc, j)
         assert j["attempts"] == 1
+
+
+@pytest.mark.services
+def test_postgres_redis_scale_out_with_standalone_workers(pg_redis_env, start_service,
+                                                          event_factory, tmp_path):
+    """The cluster shape: the API alone (``--workers 0``) and two ``vmast worker`` processes."""
+    svc = start_service(workers=0, env=pg_redis_env)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
+    env.update(pg_redis_env, VMAST_DATA_DIR=str(svc.data_dir), VMAST_HEARTBEAT_S="0.5",
+               VMAST_STALE_AFTER_S=str(STALE_AFTER_S))
+    workers = []
+    try:
+        for i in range(2):
+            with open(tmp_path / f"worker{i}.log", "wb") as fh:
+                workers.append(subprocess.Popen([sys.executable, "-m", "vmast.cli", "worker"],
+                                                env=env, stdout=fh, stderr=subprocess.STDOUT))
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and svc.health()["workers"] < 2:
+            time.sleep(0.25)
+        h = svc.health()
+        assert h["workers"] == 2 and h["worker_pids"] == [], h
+        folder, name = event_factory(10.0, seed=4)
+        ids = svc.submit([svc.upload_event(folder, name), svc.upload_event(folder, name)])
+        jobs = svc.wait_jobs(ids, timeout=180)
+        for j in jobs:
+            _check_full_result(svc, j)
+            assert _worker_pid(j) in {w.pid for w in workers}
+    finally:
+        for w in workers:
+            w.send_signal(signal.SIGTERM)
+        for w in workers:
+            try:
+                w.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                w.kill()
+    assert [w.returncode for w in workers] == [0, 0]
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and svc.health()["workers"]:
+        time.sleep(0.2)
+    assert svc.health()["workers"] == 0, "stopped workers still counted as live"
