@@ -195,8 +195,9 @@ class _LivenessStep(bootsteps.StartStopStep):
 def register(app: Celery) -> None:
     """Add the ``vmast.run_job`` task and the liveness bootstep to ``app``."""
 
+    # shared=False: this app's own task (a shared one would be added to every app made later)
     @app.task(name=TASK_RUN_JOB, bind=True, acks_late=True, reject_on_worker_lost=True,
-              ignore_result=True)
+              ignore_result=True, shared=False)
     def run_job(self: Any, job_id: int) -> None:
         """Run job ``job_id`` from the job table (idempotent)."""
         _run_job(int(job_id), self.app.vmast_settings)
