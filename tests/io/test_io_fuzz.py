@@ -58,3 +58,55 @@ def test_corrupt_rpc3(cut, changes, data_type):
         assert str(e).startswith("fuzz.rsp: ")
     else:
         assert all(np.all(np.isfinite(c.data)) and c.dt > 0 for c in chans)
+
+
+# --- MAT / NPZ / CSV: a fixed set of corruptions (deterministic: scipy.io.loadmat has
+# crashed the interpreter on corrupt files, so the walk in vmast.io.matfile must stop
+# them first, and a random seed must not be able to take the test run down) -----------
+
+def _corruptions(good: bytes, count: int, seed: int):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        b = bytearray(good if rng.random() < 0.5 else good[:rng.integers(0, len(good))])
+        for _ in range(rng.integers(1, 6)):
+            if b:
+                b[rng.integers(0, len(b))] = rng.integers(0, 256)
+        yield bytes(b)
+
+
+@pytest.mark.parametrize("ext", ["mat", "npz", "csv"])
+def test_corrupt_mat_npz_csv(tmp_path, ext):
+    from vmast.io import read_timeseries, write_timeseries
+    cs = ChannelSet.from_array(np.random.default_rng(0).normal(size=(50, 2)), ["a", "b"], "N",
+                               0.01)
+    good = tmp_path / f"good.{ext}"
+    write_timeseries(good, cs)
+    p = tmp_path / f"fuzz.{ext}"
+    for buf in _corruptions(good.read_bytes(), 300, seed=1):
+        p.write_bytes(buf)
+        try:
+            back = read_timeseries(p)
+        except FileFormatError as e:
+            assert str(e).startswith(f"fuzz.{ext}: ")
+        else:
+            assert all(np.all(np.isfinite(c.data)) for c in back.channels)
+
+
+def test_mat_unknown_small_element_type_is_refused(tmp_path):
+    """Regression: scipy.io.loadmat segfaulted on this one-byte corruption."""
+    from vmast.io import write_mat
+    from vmast.io.matfile import read_mat
+    cs = ChannelSet.from_array(np.random.default_rng(0).normal(size=(50, 2)), ["a", "b"], "N",
+                               0.01)
+    p = tmp_path / "x.mat"
+    write_mat(p, cs)
+    buf = bytearray(p.read_bytes())
+    # find a small data element tag of type miUTF8 (16) holding one character and give it
+    # an unknown type
+    tag = np.array([16 | (1 << 16)], dtype="<u4").tobytes()
+    pos = buf.find(tag, 128)
+    assert pos > 0
+    buf[pos] = 0xDF
+    p.write_bytes(bytes(buf))
+    with pytest.raises(FileFormatError, match=r"x\.mat: corrupt MAT file: bad small element"):
+        read_mat(p)

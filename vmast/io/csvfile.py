@@ -75,10 +75,13 @@ def read_csv(path: str | os.PathLike) -> ChannelSet:
     """
     path = Path(path)
     name = path.name
-    with open(path, encoding="utf-8-sig", newline="") as fh:
-        text = fh.read()
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:  # spreadsheets on Windows write their code page
+        text = raw.decode("cp1252", errors="replace")
     # split on \n only (str.splitlines also breaks at U+0085, U+2028, ... inside names)
-    lines = text.replace("\r\n", "\n").split("\n")
+    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     start = 0
     while start < len(lines) and (not lines[start].strip() or lines[start].lstrip().startswith("#")):
         start += 1
@@ -90,7 +93,10 @@ def read_csv(path: str | os.PathLike) -> ChannelSet:
         if d in head_line:
             delim = d
             break
-    rows = list(csv.reader(lines[start:], delimiter=delim))
+    try:
+        rows = list(csv.reader(lines[start:], delimiter=delim))
+    except csv.Error as e:
+        raise FileFormatError(f"{name}: not a readable CSV file ({e})") from None
     header = [split_header_cell(c) for c in rows[0]]
     if len(header) < 2:
         raise FileFormatError(

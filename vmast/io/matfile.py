@@ -17,9 +17,11 @@ numeric vector of the common length becomes a channel (a 2-D ``(n, k)`` matrix b
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import re
+import zlib
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -97,6 +99,126 @@ def _scalar(value: object, key: str, name: str) -> float:
     return float(arr.ravel()[0])
 
 
+# MAT v5 data types (MATLAB "MAT-File Format", table 1-1)
+_MI_TYPES = {1, 2, 3, 4, 5, 6, 7, 9, 12, 13, 14, 15, 16, 17, 18}
+_MI_MATRIX, _MI_COMPRESSED = 14, 15
+_ITEMSIZE = {1: 1, 2: 1, 3: 2, 4: 2, 5: 4, 6: 4, 7: 4, 9: 8, 12: 8, 13: 8, 16: 1, 17: 2, 18: 4}
+_NUMERIC_CLASSES = set(range(6, 16))  # double, single, int8 … uint64
+
+
+def _check_mat5(buf: bytes, name: str) -> None:
+    """Walk the element tags of a MAT v5 file and refuse corrupt ones.
+
+    ``scipy.io.loadmat`` can crash the interpreter (segmentation fault) on some corrupt
+    files, e.g. an unknown data type in a small-element tag; this walk checks every tag's
+    type and size against the bytes present before scipy sees the file. Files that are
+    not v5 (v4, v7.3) are left to scipy.
+    """
+    if len(buf) < 128 or buf[124:126] not in (b"\x00\x01", b"\x01\x00"):
+        return
+    if buf[126:128] == b"IM":
+        end = "<"
+    elif buf[126:128] == b"MI":
+        end = ">"
+    else:
+        return
+
+    def walk(data: bytes, pos: int, stop: int, depth: int) -> None:
+        if depth > 64:
+            raise FileFormatError(f"{name}: MAT file nesting too deep (corrupt file?)")
+        while pos < stop:
+            if stop - pos < 8:
+                if data[pos:stop].strip(b"\0"):
+                    raise FileFormatError(f"{name}: corrupt MAT file: stray bytes at the end")
+                return
+            word = int(np.frombuffer(data, dtype=f"{end}u4", count=1, offset=pos)[0])
+            if word >> 16:  # small data element: type and size in one word, 4 data bytes
+                mtype, size = word & 0xFFFF, word >> 16
+                if mtype not in _MI_TYPES or mtype in (_MI_MATRIX, _MI_COMPRESSED) or size > 4:
+                    raise FileFormatError(
+                        f"{name}: corrupt MAT file: bad small element (type {mtype}, size "
+                        f"{size}) at byte {pos}")
+                pos += 8
+                continue
+            mtype = word
+            size = int(np.frombuffer(data, dtype=f"{end}u4", count=1, offset=pos + 4)[0])
+            body = pos + 8
+            if mtype not in _MI_TYPES:
+                raise FileFormatError(
+                    f"{name}: corrupt MAT file: unknown data type {mtype} at byte {pos}")
+            if size > stop - body:
+                raise FileFormatError(
+                    f"{name}: corrupt or truncated MAT file: an element at byte {pos} claims "
+                    f"{size} bytes, {stop - body} remain")
+            if mtype == _MI_COMPRESSED:
+                try:
+                    inner = zlib.decompress(data[body:body + size])
+                except zlib.error as e:
+                    raise FileFormatError(f"{name}: corrupt compressed MAT element ({e})") from None
+                walk(inner, 0, len(inner), depth + 1)
+                pos = body + size
+                continue
+            if mtype == _MI_MATRIX:
+                matrix(data, body, body + size, depth + 1)
+            pos = body + size + (-size) % 8
+
+    def elements(data: bytes, pos: int, stop: int) -> list[tuple[int, int, int]]:
+        """(type, size, data offset) of the elements in data[pos:stop] (tags checked)."""
+        out = []
+        while pos + 8 <= stop:
+            word = int(np.frombuffer(data, dtype=f"{end}u4", count=1, offset=pos)[0])
+            if word >> 16:
+                out.append((word & 0xFFFF, word >> 16, pos + 4))
+                pos += 8
+                continue
+            size = int(np.frombuffer(data, dtype=f"{end}u4", count=1, offset=pos + 4)[0])
+            out.append((word, size, pos + 8))
+            pos += 8 + size + (-size) % 8
+        return out
+
+    def matrix(data: bytes, pos: int, stop: int, depth: int) -> None:
+        """Check that a miMATRIX holds the parts its class and flags announce."""
+        walk(data, pos, stop, depth)  # tags and sizes first
+        if stop == pos:
+            return  # an empty element (e.g. an empty cell)
+        subs = elements(data, pos, stop)
+        bad = f"{name}: corrupt MAT file: malformed variable at byte {pos - 8}"
+        if len(subs) < 3 or subs[0][:2] != (6, 8) or subs[1][0] != 5 or subs[1][1] % 4:
+            raise FileFormatError(bad)
+        flags = int(np.frombuffer(data, dtype=f"{end}u4", count=1, offset=subs[0][2])[0])
+        cls, is_complex = flags & 0xFF, bool(flags & 0x0800)
+        dims = np.frombuffer(data, dtype=f"{end}i4", count=subs[1][1] // 4, offset=subs[1][2])
+        if dims.size < 2 or np.any(dims < 0):
+            raise FileFormatError(bad)
+        n = int(np.prod(dims.astype(np.float64)))
+        rest = subs[3:]
+        if cls in _NUMERIC_CLASSES or cls == 4:  # numeric, logical or char
+            if len(rest) != 1 + is_complex:
+                raise FileFormatError(bad)
+            for mtype, size, _ in rest:
+                item = _ITEMSIZE.get(mtype)
+                if item is None or (mtype not in (16, 17, 18) and size != n * item):
+                    raise FileFormatError(bad)
+        elif cls == 5:  # sparse: row indices, column starts, real [, imaginary] values
+            if len(rest) != 3 + is_complex:
+                raise FileFormatError(bad)
+        elif cls == 1:  # cell: one miMATRIX per element
+            if len(rest) != n or any(t != _MI_MATRIX for t, _, _ in rest):
+                raise FileFormatError(bad)
+        elif cls == 2:  # struct: field-name length, names, one miMATRIX per element × field
+            if len(rest) < 2 or rest[0][0] != 5 or rest[0][1] != 4 or rest[1][0] != 1:
+                raise FileFormatError(bad)
+            flen = int(np.frombuffer(data, dtype=f"{end}i4", count=1, offset=rest[0][2])[0])
+            if flen <= 0 or rest[1][1] % flen:
+                raise FileFormatError(bad)
+            nfields = rest[1][1] // flen
+            if len(rest) - 2 != n * nfields or any(t != _MI_MATRIX for t, _, _ in rest[2:]):
+                raise FileFormatError(bad)
+        # objects (3) and opaque values (17, e.g. MATLAB strings) are left to scipy
+
+    walk(buf, 128, len(buf), 0)
+
+
 def read_mat(path: str | os.PathLike) -> ChannelSet:
     """Read a ``.mat`` file (v4–v7) as a :class:`ChannelSet` named after the file stem.
 
@@ -109,20 +231,33 @@ def read_mat(path: str | os.PathLike) -> ChannelSet:
     path = Path(path)
     name = path.name
     try:
-        with open(path, "rb") as fh:
-            if not fh.read(1):
-                raise FileFormatError(f"{name}: the file is empty")
-        mat = scipy.io.loadmat(path, squeeze_me=False, struct_as_record=True)
+        buf = path.read_bytes()
+        if not buf:
+            raise FileFormatError(f"{name}: the file is empty")
+        _check_mat5(buf, name)
+        mat = scipy.io.loadmat(io.BytesIO(buf), squeeze_me=False, struct_as_record=True)
     except NotImplementedError:
         raise FileFormatError(
             f"{name}: MATLAB v7.3 (HDF5) files are not supported; save with -v7") from None
     except FileFormatError:
         raise
-    except (ValueError, TypeError, OSError, EOFError) as e:
-        if isinstance(e, FileNotFoundError):
-            raise
-        raise FileFormatError(f"{name}: not a readable MATLAB file ({e})") from None
+    except (FileNotFoundError, IsADirectoryError, PermissionError):
+        raise
+    except Exception as e:  # scipy raises many types on corrupt files (IndexError, ...)
+        raise FileFormatError(
+            f"{name}: not a readable MATLAB file ({type(e).__name__}: {e})") from None
     mat = {k: v for k, v in mat.items() if not k.startswith("__")}
+    try:
+        return _channels_from_mat(mat, path)
+    except FileFormatError:
+        raise
+    except (IndexError, KeyError, TypeError, ValueError, AttributeError) as e:
+        raise FileFormatError(
+            f"{name}: unexpected MATLAB file layout ({type(e).__name__}: {e})") from None
+
+
+def _channels_from_mat(mat: dict, path: Path) -> ChannelSet:
+    name = path.name
 
     # the sample interval
     dt = t0 = None

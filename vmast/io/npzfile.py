@@ -64,10 +64,11 @@ def read_npz(path: str | os.PathLike) -> ChannelSet:
             arrays = {k: z[k] for k in z.files}
     except FileFormatError:
         raise
-    except FileNotFoundError:
+    except (FileNotFoundError, IsADirectoryError, PermissionError):
         raise
-    except (ValueError, OSError, EOFError) as e:
-        raise FileFormatError(f"{name}: not a readable npz archive ({e})") from None
+    except Exception as e:  # zipfile.BadZipFile, zlib.error, ValueError, EOFError, ...
+        raise FileFormatError(
+            f"{name}: not a readable npz archive ({type(e).__name__}: {e})") from None
     data = np.asarray(arrays["data"])
     names = [str(s) for s in np.asarray(arrays["names"]).ravel()]
     units = [str(s) for s in np.asarray(arrays["units"]).ravel()]
