@@ -150,14 +150,20 @@ def _drivefile(inp: PipelineInputs, progress: Progress):
 
 def _shake(drive: ChannelSet, inp: PipelineInputs, progress: Progress):
     from vmast.config import load_powertrain
-    from vmast.shaking import modes, shake
+    from vmast.shaking import half_shaft_torque, modes, shake
 
     if inp.powertrain_toml is None:
         raise InputError("a shaking job needs a powertrain")
     pt = load_powertrain(inp.labels.get("powertrain", "<powertrain>"), text=inp.powertrain_toml,
                          name=inp.labels.get("powertrain"))
     opts = JobOptions.model_validate(inp.options)
-    res = shake(drive, pt, method=opts.method, init=opts.init, progress=progress)
+    # half-shaft torque history from the event's channels, when the powertrain file names them
+    torque = half_shaft_torque(inp.event, pt) if inp.event is not None else None
+    if torque is None and pt.half_shaft is not None:
+        raise InputError(f"{inp.labels.get('powertrain', 'powertrain')}: half_shaft names "
+                         "torque channels but the job has no event to take them from")
+    res = shake(drive, pt, method=opts.method, init=opts.init, torque=torque,
+                progress=progress)
     return res, modes(pt)
 
 

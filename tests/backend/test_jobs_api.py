@@ -530,3 +530,43 @@ def test_the_same_job_delivered_twice_at_once_runs_once(client, settings, pf24, 
     groups = [g["group"] for g in j["results"]]
     assert len(groups) == len(set(groups)) and "loads" in groups
     assert _result_count(settings, jid) == len(groups) + 1  # + the JSON summary
+
+
+def test_half_shaft_torque_reaches_the_shaking_model(client, settings):
+    """A powertrain naming torque channels gets the event's torque history: the job's loads
+    equal the core's run with that torque, and differ from a run without it."""
+    from vmast.config import load_powertrain
+    from vmast.io import Channel, ChannelSet
+    from vmast.shaking import half_shaft_torque, shake
+
+    vt, pt = pf24_texts()
+    pt_t = pt.replace('name = "PF 2.4 basic"', 'name = "PF 2.4 torque"') + (
+        '\n[half_shaft]\nchannels = ["21", "22"]\nscale_n_mm = 1000.0\n')
+    n = 4 * 256
+    t = np.arange(n) / 256.0
+    torque_nm = 150.0 * np.sin(2 * np.pi * 3.0 * t) * np.sin(np.pi * t / t[-1]) ** 2
+    files = synthetic_dac_files(name="tq", duration_s=4.0, extra={"21": torque_nm, "22": torque_nm})
+    ev = upload_event(client, files).json()
+    v = client.post("/api/vehicles", content=vt, headers=TOML).json()["id"]
+    p = client.post("/api/powertrains", content=pt_t, headers=TOML).json()["id"]
+    b = _queue(client, kind="full", event_ids=[ev["id"]], vehicle_id=v, powertrain_ids=[p])
+    _run_all(settings, b)
+    jid = b["jobs"][0]["id"]
+    assert client.get(f"/api/jobs/{jid}").json()["status"] == "succeeded"
+    got = np.asarray(client.get(f"/api/jobs/{jid}/channels/loads/F_A_z").json()["y"])
+
+    # the same computation in the core, from the job's own drive file
+    drive_names = [f"{m}_{a}" for m in "ABC" for a in "xyz"]
+    drive = ChannelSet([
+        Channel(
+            name=c, units="mm", dt=1 / 256.0,
+            data=client.get(f"/api/jobs/{jid}/channels/drive/{c}").json()["y"])
+        for c in drive_names])
+    ptc = load_powertrain("pt", text=pt_t)
+    event_cs = ChannelSet([
+        Channel(
+            name=k, units="N·m", dt=1 / 256.0, data=torque_nm) for k in ("21", "22")])
+    with_t = shake(drive, ptc, torque=half_shaft_torque(event_cs, ptc)).loads["F_A_z"].data
+    without = shake(drive, ptc).loads["F_A_z"].data
+    assert np.abs(with_t - without).max() > 50.0  # the torque matters [N]
+    np.testing.assert_allclose(got, with_t, rtol=0, atol=1e-3 * np.abs(with_t).max())
