@@ -77,9 +77,7 @@ def split_event_filename(filename: str | os.PathLike) -> tuple[str, str]:
         When the name has no underscore or an empty event or channel part.
     """
     base = os.path.basename(os.fspath(filename))
-    stem, ext = os.path.splitext(base)
-    if ext.lower() not in DAC_SUFFIXES:
-        stem = base if not ext else stem
+    stem = os.path.splitext(base)[0]
     event, sep, chan = stem.rpartition("_")
     if not sep or not event or not chan:
         raise InputError(
@@ -218,8 +216,11 @@ def read_event(source: EventSource | str | os.PathLike, *, name: str | None = No
                                   channel_ids=(path.stem,))
             else:
                 found = [e for e in discover_events(path.parent)
-                         if e.kind == "dac" and e.name == event]
-                src = found[0]
+                         if e.kind == "dac" and e.name == event and path.name in
+                         [p.name for p in e.files]]
+                src = found[0] if found else EventSource(
+                    name=event, files=(path,), kind="dac",
+                    channel_ids=(split_event_filename(path.name)[1],))
         elif suf in RPC3_SUFFIXES:
             src = EventSource(name=path.stem, files=(path,), kind="rpc3")
         else:
