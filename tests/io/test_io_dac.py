@@ -233,6 +233,10 @@ def test_writer_refuses_bad_data_and_leaves_nothing(tmp_path):
         write_dac(p, _channel(data=[1.0, 1e39]))
     with pytest.raises(InputError, match="no samples"):
         write_dac(p, _channel(data=[]))
+    with pytest.raises(InputError, match="float32 range of the DAC header"):
+        write_dac(p, _channel(dt=1e-50))
+    with pytest.raises(InputError, match="float32 range of the DAC header"):
+        write_dac(p, _channel(t0=1e300))
     with pytest.raises(InputError, match="byteorder"):
         write_dac(p, _channel(), byteorder="middle")
     assert list(tmp_path.iterdir()) == []

@@ -176,8 +176,13 @@ def dac_bytes(channel: Channel, *, byteorder: str = "little") -> bytes:
     if n > _MAX_N:
         raise InputError(f"{where}: {n} samples exceed the DAC limit of {_MAX_N}")
     channel.check_finite()
-    with np.errstate(over="ignore"):
+    with np.errstate(over="ignore", under="ignore"):
+        rate32, dt32, t032 = np.float32(1.0 / channel.dt), np.float32(channel.dt), \
+            np.float32(channel.t0)
         y32 = channel.data.astype(np.float32)
+    if not (np.isfinite(rate32) and np.isfinite(t032) and dt32 > 0):
+        raise InputError(f"{where}: dt = {channel.dt!r} s or t0 = {channel.t0!r} s is outside "
+                         "the float32 range of the DAC header")
     if not np.all(np.isfinite(y32)):
         k = first_nonfinite(y32)
         raise InputError(f"{where}: sample {k} = {channel.data[k]!r} overflows float32 (DAC "
