@@ -104,9 +104,11 @@ async function drawSimTest() {
   if (!st.length) return;
   $("#simtest").hidden = false;
   await plotlyReady();
-  const lab = (r) => `${r.sim ?? r.channel} vs ${r.test ?? "test"}${r.job_id ? ` (#${r.job_id})` : ""}`;
-  const keys = Array.from(new Set(st.flatMap((r) => Object.keys(r).filter((k) => typeof r[k] === "number" && k !== "job_id"))));
-  const rk = keys.filter((k) => /ratio/.test(k));
+  const nm = (x) => (x && typeof x === "object" ? (x.channel ?? x.name ?? "") : x);
+  const lab = (r) => `${nm(r.sim) ?? r.channel} vs channel ${nm(r.test) ?? "test"}${r.job_id ? ` (#${r.job_id})` : ""}`;
+  const keys = ["pseudo_damage_ratio", "rms_ratio", "max_ratio", "min_ratio", "max_range_ratio", "nrmse", "correlation"]
+    .filter((k) => st.some((r) => typeof r[k] === "number"));
+  const rk = keys.filter((k) => /ratio/.test(k) && k !== "min_ratio");
   await Plotly.react("plot-simtest", rk.map((k, i) => ({ type: "bar", name: k.replace(/_/g, " "), x: st.map(lab), y: st.map((r) => r[k]), marker: { color: COLORS[i % COLORS.length] } })),
     baseLayout({ barmode: "group", height: 340, hovermode: "closest", yaxis: { type: "log", title: { text: "simulation / test [-]" } } }), PLOT_CONFIG);
   registerPlot("plot-simtest", $("#plot-simtest"));

@@ -496,6 +496,18 @@ async function queueBatch() {
     powertrain_ids: $all("#run-powertrains input:checked").map((i) => Number(i.value)),
     options: {},
   };
+  const num = (id) => Number($(id).value);
+  body.options.fatigue = { k: num("#opt-k"), ref: num("#opt-ref"), measure: $("#opt-measure").value,
+    residue: $("#opt-residue").value, gate: num("#opt-gate") };
+  const mapping = $("#opt-measured").value.split(",").map((x) => x.trim()).filter(Boolean);
+  if (mapping.length) {
+    body.options.measured_loads = {};
+    for (const m of mapping) {
+      const [sim, test] = m.split("=").map((x) => (x || "").trim());
+      if (!sim || !test) { status($("#run-status"), `Measured loads: write simulated=channel, got ${JSON.stringify(m)}`, "error"); return; }
+      body.options.measured_loads[sim] = test;
+    }
+  }
   const pv = $("#run-params").value;
   if (pv.startsWith("preset:")) body.options.preset = pv.slice(7);
   else if (pv) body.params_id = Number(pv);
@@ -553,6 +565,9 @@ function renderJobs() {
     const id = String(j.id);
     const seen = (reg.progress[id] = reg.progress[id] || []);
     if (!seen.length || seen[seen.length - 1] !== p) seen.push(p);
+    reg.statuses = reg.statuses || {};
+    const st = (reg.statuses[id] = reg.statuses[id] || []);
+    if (st[st.length - 1] !== j.status) st.push(j.status);
     const done = j.status === "succeeded";
     const box = el("input", { type: "checkbox", value: id, disabled: !done, checked: state.selected.includes(id),
       "aria-label": `compare job ${id}`,
@@ -593,7 +608,7 @@ async function pollJobs() {
   }
   renderJobs();
   const active = Array.from(state.jobs.values()).some((j) => ACTIVE.has(j.status));
-  schedulePoll(active ? 500 : 5000);
+  schedulePoll(active ? 250 : 5000);
 }
 
 function schedulePoll(ms) {

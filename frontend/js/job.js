@@ -305,7 +305,7 @@ async function rainflowSection() {
   const { forces } = loadChannels();
   if (!forces.length) return;
   const sec = section("rainflow", "Rainflow count per load channel",
-    "Cycle ranges of the selected mount force (ASTM E1049 three-point counting, residue as half cycles).");
+    "Cycle ranges of the selected mount force (ASTM E1049 rainflow, residue and gate as in the fatigue settings).");
   const sel = el("select", { id: "rainflow-channel", "aria-label": "load channel" }, forces.map((c) => el("option", { value: c.name }, c.name)));
   const mode = el("select", { id: "rainflow-mode", "aria-label": "histogram or matrix" },
     el("option", { value: "hist" }, "range histogram"), el("option", { value: "matrix" }, "range × mean matrix"));
@@ -315,11 +315,27 @@ async function rainflowSection() {
     const ch = sel.value;
     div.dataset.rendered = "false";
     try {
-      const full = await fetchFull(chUrl("loads", ch));
-      const cycles = rainflow(full.y);
-      const units = full.units || "N";
+      // the server's count (same settings as the fatigue table), else counted here from the samples
+      const srv = fatigue().rainflow?.[ch];
+      let cycles = null, units = srv?.units || "N";
+      if (!srv) {
+        const full = await fetchFull(chUrl("loads", ch));
+        cycles = rainflow(full.y);
+        units = full.units || units;
+      }
+      const mids = (e) => e.slice(1).map((x, i) => (x + e[i]) / 2);
       let traces, layout;
-      if (mode.value === "hist") {
+      if (srv && mode.value === "hist") {
+        const c = mids(srv.range_edges);
+        traces = [{ type: "bar", x: c, y: srv.range_counts, width: (srv.range_edges[1] - srv.range_edges[0]) * 0.95,
+          name: ch, marker: { color: COLORS[0] } }];
+        layout = { xaxis: { title: { text: `range [${units}]` } }, yaxis: { title: { text: "cycles" }, type: "log" } };
+      } else if (srv) {
+        const m = srv.matrix;
+        traces = [{ type: "heatmap", x: mids(m.mean_edges), y: mids(m.range_edges),
+          z: m.counts.map((row) => row.map((v) => (v > 0 ? v : null))), colorscale: "Viridis", colorbar: { title: { text: "cycles" } } }];
+        layout = { xaxis: { title: { text: `mean [${units}]` } }, yaxis: { title: { text: `range [${units}]` } } };
+      } else if (mode.value === "hist") {
         const h = rangeHistogram(cycles);
         traces = [{ type: "bar", x: h.centers, y: h.counts, width: h.width * 0.95, name: ch, marker: { color: COLORS[0] } }];
         layout = { xaxis: { title: { text: `range [${units}]` } }, yaxis: { title: { text: "cycles" }, type: "log" } };
@@ -355,18 +371,45 @@ async function fatigueSection() {
     marker: { color: COLORS[0] }, name: "pseudo-damage", text: rows.map((r) => fmt(r.pseudo_damage, 3)), textposition: "outside" }],
   baseLayout({ height: 300, yaxis: { type: "log", title: { text: "pseudo-damage [-]" } }, hovermode: "closest" }), PLOT_CONFIG);
   registerPlot("plot-fatigue", div);
-  side.appendChild(numbersTable(rows, [{ key: "channel", label: "Channel" }, { key: "units", label: "Units" },
+  const ftable = side.appendChild(numbersTable(rows, [{ key: "channel", label: "Channel" }, { key: "units", label: "Units" },
     { key: "cycles", label: "Cycles", num: true }, { key: "max_range", label: "Max range", num: true },
     { key: "pseudo_damage", label: "Pseudo-damage [-]", num: true }, { key: "rms", label: "RMS", num: true },
     { key: "max", label: "Max", num: true }, { key: "min", label: "Min", num: true }]));
-  const corr = asList(f.correlation);
+  ftable.id = "fatigue-table";
+  const corr = asList(f.correlation).map((c) => ({ ...c, simName: chName(c.sim), testName: chName(c.test) }));
   if (corr.length) {
-    const keys = Array.from(new Set(corr.flatMap((c) => Object.keys(c).filter((k) => typeof c[k] === "number"))));
+    const keys = ["pseudo_damage_ratio", "rms_ratio", "max_ratio", "min_ratio", "max_range_ratio", "nrmse", "correlation"]
+      .filter((k) => corr.some((c) => typeof c[k] === "number"));
     sec.appendChild(el("h3", {}, "Simulation vs test"));
-    sec.appendChild(numbersTable(corr, [{ key: "sim", label: "Simulated" }, { key: "test", label: "Measured" },
-      ...keys.map((k) => ({ key: k, label: k.replace(/_/g, " "), num: true }))]));
+    sec.appendChild(numbersTable(corr, [{ key: "simName", label: "Simulated" }, { key: "testName", label: "Measured channel" },
+      ...keys.map((k) => ({ key: k, label: k.replace(/_/g, " "), num: true }))])).id = "simtest-table";
+    await plotlyReady();
+    for (const [i, c] of corr.entries()) {
+      if (!c.psd && !c.histogram) continue;
+      const div = plotBox(sec, `plot-simtest-${i}`, `simulation vs test ${c.simName}`);
+      div.querySelectorAll(".loading").forEach((n) => n.remove());
+      const traces = [];
+      if (c.psd) {
+        traces.push({ type: "scatter", mode: "lines", x: c.psd.frequency_hz, y: c.psd.sim, name: `${c.simName} simulated`, line: { color: COLORS[0], width: 1 } });
+        traces.push({ type: "scatter", mode: "lines", x: c.psd.frequency_hz, y: c.psd.test, name: `channel ${c.testName} measured`, line: { color: COLORS[1], width: 1 } });
+      }
+      if (c.histogram) {
+        const e = c.histogram.range_edges;
+        traces.push({ type: "scatter", mode: "lines", line: { shape: "hv", color: COLORS[0] }, x: e.slice(0, -1), y: c.histogram.sim_exceedance, xaxis: "x2", yaxis: "y2", showlegend: false, name: "simulated" });
+        traces.push({ type: "scatter", mode: "lines", line: { shape: "hv", color: COLORS[1] }, x: e.slice(0, -1), y: c.histogram.test_exceedance, xaxis: "x2", yaxis: "y2", showlegend: false, name: "measured" });
+      }
+      const units = c.histogram?.units || "N";
+      await Plotly.newPlot(div, traces, baseLayout({ height: 300, hovermode: "closest", grid: { rows: 1, columns: 2, pattern: "independent" },
+        xaxis: { type: "log", title: { text: "frequency [Hz]" } }, yaxis: { type: "log", title: { text: `PSD [${c.psd?.units || ""}]` } },
+        xaxis2: { title: { text: `range [${units}]` } }, yaxis2: { type: "log", title: { text: "cycles ≥ range" } },
+        title: { text: `${c.simName} vs channel ${c.testName}`, x: 0, font: { size: 13 } } }), PLOT_CONFIG);
+      registerPlot(div.id, div);
+    }
   }
 }
+
+/** A channel named by a string or by a fatigue row ({channel, …}). */
+function chName(x) { return x && typeof x === "object" ? (x.channel ?? x.name ?? "") : (x ?? ""); }
 
 function modalSection() {
   const m = modesOf();

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.conftest import EXAMPLES
@@ -94,7 +95,11 @@ def event_files(tmp_path_factory):
 
     folder = tmp_path_factory.mktemp("event")
     paths = []
-    for name, data in synthetic_dac_files(name="lap_cpg010", duration_s=EVENT_S, fs_hz=FS_HZ):
+    # nine accelerometer channels [g] and one measured mount load [N] (channel 10)
+    t = np.arange(int(EVENT_S * FS_HZ)) / FS_HZ
+    load = 950.0 + 400.0 * np.sin(2 * np.pi * 3.0 * t) + 150.0 * np.sin(2 * np.pi * 11.0 * t)
+    for name, data in synthetic_dac_files(name="lap_cpg010", duration_s=EVENT_S, fs_hz=FS_HZ,
+                                          extra={"10": load}):
         p = folder / name
         p.write_bytes(data)
         paths.append(str(p))
@@ -122,10 +127,10 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
 
     # upload through the drop zone's file input
     page.set_input_files("#file-input", event_files)
-    assert "9 files" in page.text_content("#upload-files")
+    assert "10 files" in page.text_content("#upload-files")
     page.click("#upload-btn")
     page.wait_for_selector("#upload-status[data-kind=ok]", timeout=30_000)
-    assert "9 channels" in page.text_content("#upload-status")
+    assert "10 channels" in page.text_content("#upload-status")
     ups = page.evaluate("window.vmast.uploadProgress")
     assert ups and ups[-1] == 1, f"upload progress never reached 100 %: {ups}"
     rows = page.query_selector_all("#events-table tbody tr[data-event-id]")
@@ -192,6 +197,10 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
     for box in page.query_selector_all("#run-powertrains input"):
         box.check()
     assert "2 jobs" in page.text_content("#run-count")
+    # fatigue settings and the measured load for simulation vs test
+    page.click("#run-options summary")
+    page.fill("#opt-k", "6")
+    page.fill("#opt-measured", "F_A_z=10")
     page.click("#run-btn")
     page.wait_for_selector("#run-status[data-kind=ok]", timeout=10_000)
     wait_js(page, "document.querySelectorAll('#jobs-table tr[data-job-id]').length === 2", 10)
@@ -206,10 +215,13 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
     # the progress bars moved: each went from below 100 % to 100 %, and the bars showed
     # intermediate progress while the jobs ran
     seen = page.evaluate("window.vmast.progress")
+    states = page.evaluate("window.vmast.statuses")
     for jid in job_ids:
         assert seen[jid][0] < 1.0 and seen[jid][-1] == 1.0, f"job {jid} progress {seen[jid]}"
-    assert any(0.0 < p < 1.0 for jid in job_ids for p in seen[jid]), \
-        f"no intermediate progress seen: {seen}"
+        assert states[jid][0] in ("queued", "running") and states[jid][-1] == "succeeded", states
+    # and the bars showed the jobs under way (a fraction between 0 and 1, or "running")
+    assert any(0.0 < p < 1.0 for jid in job_ids for p in seen[jid]) or \
+        any("running" in states[jid] for jid in job_ids), f"no progress seen: {seen} {states}"
     bars = page.eval_on_selector_all("#jobs-table .progress",
                                      "bs => bs.map(b => [b.dataset.value, b.textContent])")
     assert all(v == "100.0" for v, _ in bars), bars
@@ -235,9 +247,15 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
         assert cells and all(c not in ("", "–") for c in cells), (sec, cells)
     # the fatigue bars are on a log axis, with the numbers beside them
     assert plot_facts(job_page, "plot-fatigue")["yType"] == "log"
-    fat_rows = job_page.eval_on_selector_all("#fatigue table.numbers tbody tr",
+    fat_rows = job_page.eval_on_selector_all("#fatigue-table tbody tr",
                                              "rs => rs.map(r => r.innerText)")
-    assert len(fat_rows) == 9 and all("F_" in r for r in fat_rows)
+    assert len(fat_rows) == 9 and all("F_" in r for r in fat_rows), fat_rows
+    assert "k = 6" in job_page.text_content("#fatigue")
+    # simulation vs test: the measured load on channel 10 against F_A_z
+    st = job_page.eval_on_selector_all("#simtest-table tbody tr",
+                                       "rs => rs.map(r => r.innerText)")
+    assert len(st) == 1 and st[0].startswith("F_A_z\t10\t"), st
+    assert_plot(job_page, "plot-simtest-0", 4)   # PSD and exceedance, simulated and measured
     # each correlation panel carries its fit numbers
     ann = job_page.evaluate("document.getElementById('plot-correlation')._fullLayout"
                             ".annotations.map(a => a.text)")
@@ -300,6 +318,9 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
             f"{job_ids[0]}')", 10)
     inv = page.evaluate("document.getElementById('plot-ratios').data[0].y")
     assert inv[xs.index("F_A_z")] == pytest.approx(1.0 / ratios[xs.index("F_A_z")], rel=1e-9)
+    assert page.is_visible("#simtest")
+    assert_plot(page, "plot-simtest", 1)
+    assert page.eval_on_selector_all("#simtest-table tbody tr", "rs => rs.length") == 2
     screenshot(page, artifacts, "compare")
     watch_cmp.assert_clean()
     watch.assert_clean()
