@@ -586,16 +586,25 @@ function renderJobs() {
       el("td", {}, name(state.events, evId)),
       el("td", {}, ptId == null ? "–" : name(state.setups.powertrains, ptId)),
       el("td", {}, j.kind ?? ""),
-      el("td", {}, el("span", { class: `badge ${j.status}` }, j.status)),
+      el("td", {}, el("span", { class: `badge ${j.status}` }, j.status),
+        ACTIVE.has(j.status) ? el("button", { type: "button", class: "link danger", title: "cancel this job",
+          onclick: () => cancelJob(id) }, "cancel") : null),
       el("td", {}, bar),
       el("td", { class: "num" }, fmtDuration(elapsed(j)))));
-    if (j.status === "failed" || j.error) {
+    if (j.status === "failed" || (j.error && j.status !== "cancelled")) {
       tbody.appendChild(el("tr", { class: "job-error" }, el("td", {}),
         el("td", { colspan: 7 }, `Job #${id} failed: ${j.error || j.error_text || msg || "no message"}`)));
     }
   }
   $("#jobs-status").hidden = !!jobs.length;
   status($("#jobs-status"), jobs.length ? "" : "No jobs yet.");
+}
+
+async function cancelJob(id) {
+  try {
+    state.jobs.set(id, await api(`/api/jobs/${id}/cancel`, { method: "POST" }));
+    renderJobs();
+  } catch (e) { status($("#jobs-status"), `Could not cancel job #${id}: ${e.message}`, "error"); }
 }
 
 async function pollJobs() {
