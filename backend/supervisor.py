@@ -292,32 +292,64 @@ def _demo_when_up(settings: Settings, server: Any, url: str) -> None:
           f"{url}jobs/{job_id}", flush=True)
 
 
+class _Api:
+    """A minimal JSON client for the demo (standard library only: ``vmast serve`` must not
+    need the test tools)."""
+
+    def __init__(self, url: str, token: str | None) -> None:
+        self.url = url
+        self.headers = {"Authorization": f"Bearer {token}"} if token else {}
+
+    def call(self, method: str, path: str, *, body: bytes | None = None,
+             content_type: str | None = None) -> Any:
+        import urllib.error
+        import urllib.request
+
+        headers = dict(self.headers)
+        if content_type:
+            headers["Content-Type"] = content_type
+        req = urllib.request.Request(self.url + path, data=body, method=method, headers=headers)
+        try:
+            with urllib.request.urlopen(req, timeout=120) as r:
+                return json.loads(r.read() or b"null")
+        except urllib.error.HTTPError as e:
+            detail = e.read().decode("utf-8", "replace")[:500]
+            raise RuntimeError(f"{method} /{path}: HTTP {e.code}: {detail}") from None
+
+    def upload(self, path: str, fields: dict[str, str], files: list[Path]) -> Any:
+        import uuid
+
+        boundary = f"vmast-{uuid.uuid4().hex}"
+        parts: list[bytes] = []
+        for k, v in fields.items():
+            parts.append(f'--{boundary}\r\nContent-Disposition: form-data; name="{k}"\r\n\r\n'
+                         f"{v}\r\n".encode())
+        for p in files:
+            parts.append(f'--{boundary}\r\nContent-Disposition: form-data; name="files"; '
+                         f'filename="{p.name}"\r\nContent-Type: application/octet-stream'
+                         "\r\n\r\n".encode() + p.read_bytes() + b"\r\n")
+        parts.append(f"--{boundary}--\r\n".encode())
+        return self.call("POST", path, body=b"".join(parts),
+                         content_type=f"multipart/form-data; boundary={boundary}")
+
+
 def load_demo(settings: Settings, url: str, *, duration_s: float = DEMO_DURATION_S) -> int:
     """Upload a synthetic event and the PF 2.4 setups through the API; queue a ``full`` job.
 
     Goes through the public API (as a first-time user's browser would), so the demo shows
-    exactly what any upload does. Returns the job id.
+    exactly what any upload does. On a data directory that already holds the demo, returns
+    its job instead of adding another. Returns the job id.
     """
-    import httpx
-
-    logging.getLogger("httpx").setLevel(logging.WARNING)
-    headers = {"Authorization": f"Bearer {settings.api_token}"} if settings.api_token else {}
-    with httpx.Client(base_url=url, headers=headers, timeout=60.0) as client:
-        # a restart on the same data directory shows the demo already there
-        r = client.get("api/events")
-        r.raise_for_status()
-        demo_events = {e["id"] for e in r.json() if e.get("name") == DEMO_NAME}
-        if demo_events:
-            r = client.get("api/jobs")
-            r.raise_for_status()
-            jobs = [j for j in r.json() if j.get("event_id") in demo_events
-                    and j.get("kind") == "full" and j.get("status") != "failed"
-                    and j.get("status") != "cancelled"]
-            if jobs:
-                return int(max(j["id"] for j in jobs))
-
     from vmast.config import load_vehicle
     from vmast.synthetic import make_event, write_event
+
+    api = _Api(url, settings.api_token)
+    demo_events = {e["id"] for e in api.call("GET", "api/events") if e.get("name") == DEMO_NAME}
+    if demo_events:
+        jobs = [j for j in api.call("GET", "api/jobs") if j.get("event_id") in demo_events
+                and j.get("kind") == "full" and j.get("status") not in ("failed", "cancelled")]
+        if jobs:
+            return int(max(j["id"] for j in jobs))
 
     root = Path(__file__).resolve().parents[1] / "examples" / "pf24"
     folder = settings.data_dir / "demo"
@@ -325,21 +357,13 @@ def load_demo(settings: Settings, url: str, *, duration_s: float = DEMO_DURATION
     synthetic = make_event(duration_s=duration_s, seed=0,
                            vehicle=load_vehicle(root / "vehicle.toml"))
     event_dir = Path(write_event(folder, synthetic, name="demo_synthetic"))
-    files = sorted(event_dir.glob("demo_synthetic_*.dac"))
-    with httpx.Client(base_url=url, headers=headers, timeout=60.0) as client:
-        r = client.post("api/events", data={"name": DEMO_NAME},
-                        files=[("files", (p.name, p.read_bytes(), "application/octet-stream"))
-                               for p in files])
-        r.raise_for_status()
-        event_id = r.json()["id"]
-        ids = {}
-        for kind, fname in (("vehicles", "vehicle.toml"), ("powertrains", "powertrain.toml")):
-            r = client.post(f"api/{kind}", content=(root / fname).read_bytes(),
-                            headers={"Content-Type": "application/toml"})
-            r.raise_for_status()
-            ids[kind] = r.json()["id"]
-        r = client.post("api/jobs", json={"kind": "full", "event_ids": [event_id],
-                                          "vehicle_id": ids["vehicles"],
-                                          "powertrain_ids": [ids["powertrains"]]})
-        r.raise_for_status()
-        return int(r.json()["jobs"][0]["id"])
+    event = api.upload("api/events", {"name": DEMO_NAME},
+                       sorted(event_dir.glob("demo_synthetic_*.dac")))
+    ids = {}
+    for kind, fname in (("vehicles", "vehicle.toml"), ("powertrains", "powertrain.toml")):
+        ids[kind] = api.call("POST", f"api/{kind}", body=(root / fname).read_bytes(),
+                             content_type="application/toml")["id"]
+    batch = api.call("POST", "api/jobs", body=json.dumps({
+        "kind": "full", "event_ids": [event["id"]], "vehicle_id": ids["vehicles"],
+        "powertrain_ids": [ids["powertrains"]]}).encode(), content_type="application/json")
+    return int(batch["jobs"][0]["id"])
