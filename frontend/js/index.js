@@ -479,23 +479,45 @@ function renderRunLists() {
   updateRunCount();
 }
 
+/** For shaking-only batches: the drive files of succeeded drive-file/full jobs. */
+function renderDriveJobs() {
+  const box = $("#run-drivejobs");
+  const keep = new Set($all("#run-drivejobs input:checked").map((i) => i.value));
+  const jobs = Array.from(state.jobs.values()).filter((j) => j.status === "succeeded" && (j.kind === "drivefile" || j.kind === "full"));
+  const sig = jobs.map((j) => j.id).join(",");
+  if (box.dataset.sig === sig) return;
+  box.dataset.sig = sig;
+  box.innerHTML = "";
+  if (!jobs.length) box.appendChild(el("p", { class: "small" }, "No finished drive-file jobs yet."));
+  for (const j of jobs) {
+    box.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: j.id, checked: keep.has(String(j.id)) }),
+      ` job #${j.id} `, el("span", { class: "small" }, `(${name(state.events, j.event_id)}, ${j.kind})`)));
+  }
+}
+
 function updateRunCount() {
-  const ne = $all("#run-events input:checked").length;
-  const np = $all("#run-powertrains input:checked").length;
   const kind = $("#run-kind").value;
+  $("#run-drivejobs-box").hidden = kind !== "shake";
+  $("#run-vehicle").disabled = kind === "shake";
+  $("#run-params").disabled = kind === "shake";
+  const ne = $all("#run-events input:checked").length + (kind === "shake" ? $all("#run-drivejobs input:checked").length : 0);
+  const np = $all("#run-powertrains input:checked").length;
   const n = kind === "drivefile" ? ne : ne * np;
   $("#run-count").textContent = `${n} job${n === 1 ? "" : "s"} (${ne} event${ne === 1 ? "" : "s"}${kind === "drivefile" ? "" : ` × ${np} design${np === 1 ? "" : "s"}`})`;
-  $("#run-btn").disabled = n === 0 || !$("#run-vehicle").value;
+  $("#run-btn").disabled = n === 0 || (kind !== "shake" && !$("#run-vehicle").value);
 }
 
 async function queueBatch() {
+  const kind = $("#run-kind").value;
   const body = {
-    kind: $("#run-kind").value,
+    kind,
     event_ids: $all("#run-events input:checked").map((i) => Number(i.value)),
-    vehicle_id: Number($("#run-vehicle").value),
-    powertrain_ids: $all("#run-powertrains input:checked").map((i) => Number(i.value)),
     options: {},
   };
+  // a shaking-only job needs no vehicle and no drive-file parameters; a drive file no powertrain
+  if (kind !== "shake") body.vehicle_id = Number($("#run-vehicle").value);
+  if (kind !== "drivefile") body.powertrain_ids = $all("#run-powertrains input:checked").map((i) => Number(i.value));
+  if (kind === "shake") body.drive_job_ids = $all("#run-drivejobs input:checked").map((i) => Number(i.value));
   const num = (id) => Number($(id).value);
   body.options.fatigue = { k: num("#opt-k"), ref: num("#opt-ref"), measure: $("#opt-measure").value,
     residue: $("#opt-residue").value, gate: num("#opt-gate") };
@@ -508,7 +530,7 @@ async function queueBatch() {
       body.options.measured_loads[sim] = test;
     }
   }
-  const pv = $("#run-params").value;
+  const pv = kind === "shake" ? "" : $("#run-params").value;
   if (pv.startsWith("preset:")) body.options.preset = pv.slice(7);
   else if (pv) body.params_id = Number(pv);
   status($("#run-status"), "Queuing…");
@@ -616,6 +638,8 @@ async function pollJobs() {
     status($("#jobs-status"), `Could not read the jobs: ${e.message}`, "error");
   }
   renderJobs();
+  renderDriveJobs();
+  updateRunCount();
   const active = Array.from(state.jobs.values()).some((j) => ACTIVE.has(j.status));
   schedulePoll(active ? 250 : 5000);
 }

@@ -424,3 +424,66 @@ def test_api_token_entered_once(chromium, tmp_path):
         ctx.close()
     finally:
         svc.stop()
+
+
+def test_rpc3_drive_file_upload_and_shake_job(session, service, event_files, tmp_path, artifacts):
+    """One RPC III file through the drop zone (a drive file A_x … C_z [mm]), bad uploads refused
+    with the file named, and a shaking-only job whose results page draws what it has."""
+    from tests.backend.factories import drive_rpc3_file
+
+    ensure_inputs(service, event_files)
+    page = session["page"]
+    watch = PageWatch(page, service.url)
+    page.goto(service.url + "/")
+    wait_js(page, "window.vmast && window.vmast.ready", 30)
+
+    name, data = drive_rpc3_file(name="drive_cpg010", n=4096)
+    rsp = tmp_path / name
+    rsp.write_bytes(data)
+    # an RPC III file holds a whole event: mixed with DAC files it is refused before sending
+    page.set_input_files("#file-input", [str(rsp), event_files[0]])
+    assert page.is_disabled("#upload-btn")
+    assert "RPC III file alone" in page.text_content("#upload-status")
+    # a corrupt DAC file: the server refuses the upload and names the file
+    bad = tmp_path / "broken_1.dac"
+    bad.write_bytes(b"this is not a DAC file" * 10)
+    page.set_input_files("#file-input", [str(bad)])
+    page.click("#upload-btn")
+    page.wait_for_selector("#upload-status[data-kind=error]", timeout=20_000)
+    assert "broken_1.dac" in page.text_content("#upload-status")
+    # the RPC III drive file alone
+    n_events = len(service.get("/api/events"))
+    page.set_input_files("#file-input", [str(rsp)])
+    page.fill("#event-name", "drive cpg010")
+    page.click("#upload-btn")
+    page.wait_for_selector("#upload-status[data-kind=ok]", timeout=20_000)
+    assert "9 channels" in page.text_content("#upload-status")
+    events = service.get("/api/events")
+    assert len(events) == n_events + 1 and events[-1]["name"] == "drive cpg010"
+    assert [c["name"] for c in events[-1]["channels"]][:3] == ["A_x", "A_y", "A_z"]
+
+    # shaking only, on that drive file
+    ev_id = events[-1]["id"]
+    for box in page.query_selector_all("#run-events input"):
+        box.uncheck()
+    page.check(f'#run-events input[value="{ev_id}"]')
+    for box in page.query_selector_all("#run-powertrains input"):
+        box.uncheck()
+    page.query_selector_all("#run-powertrains input")[0].check()
+    page.select_option("#run-kind", "shake")
+    page.click("#run-btn")
+    page.wait_for_selector("#run-status[data-kind=ok]", timeout=10_000)
+    jid = wait_js(page, "(() => { const r = Array.from(document.querySelectorAll("
+                  "'#jobs-table tr[data-job-id]')).find(r => r.innerText.includes('drive cpg010'));"
+                  " return r && r.dataset.status === 'succeeded' && r.dataset.jobId; })()", 90,
+                  "the shaking job")
+    page.goto(f"{service.url}/jobs/{jid}")
+    wait_js(page, "window.vmast && window.vmast.ready", 60)
+    for plot_id in ("plot-drive", "plot-euler-powertrain", "plot-mount-acc", "plot-deflections",
+                    "plot-loads", "plot-rainflow", "plot-fatigue"):
+        assert_plot(page, plot_id, 1)
+    # no drive-file report, so no correlation or chassis figures
+    assert page.query_selector("#plot-correlation") is None
+    assert page.query_selector("#plot-euler-chassis") is None
+    screenshot(page, artifacts, "job-shake")
+    watch.assert_clean(allow=["status of 422"])
