@@ -93,8 +93,14 @@ async function figure(sec, id, label, specs, opts = {}) {
   try {
     const p = await timePlot(div, specs, opts);
     const rows = statsRows(p, opts.statsOpts);
-    if (!rows.some((r) => r.rms != null)) rows.forEach((r) => { r.rms = r.rms ?? null; });
-    side.appendChild(numbersTable(rows, opts.withDamage ? [...STAT_COLS, { key: "pd", label: "Pseudo-damage", num: true, digits: 3 }] : STAT_COLS));
+    // one unit for all rows: say it once in the header
+    const units = Array.from(new Set(rows.map((r) => r.units)));
+    let cols = STAT_COLS;
+    if (units.length === 1) {
+      rows.forEach((r, i) => { r.channel = p.series[i].spec.label; });
+      cols = [{ key: "channel", label: units[0] ? `Channel [${units[0]}]` : "Channel" }, ...STAT_COLS.slice(1)];
+    }
+    side.appendChild(numbersTable(rows, opts.withDamage ? [...cols, { key: "pd", label: "Pseudo-damage", num: true, digits: 3 }] : cols));
     if (p.failures?.length) side.appendChild(el("p", { class: "error" }, `Not available: ${p.failures.map((f) => f.spec.label).join(", ")}`));
     return p;
   } catch (e) {
@@ -210,7 +216,11 @@ async function eulerSection() {
   if (!hasGroup("euler") && !hasGroup("motion")) return [];
   const sec = section("euler", "Euler angles: chassis and powertrain [deg]",
     "Left: chassis (from the rigid fit of the accelerometers). Right: powertrain on its mounts. Zoom is linked.");
-  const row = el("div", { class: "side-by-side" });
+  const both = hasGroup("euler") && hasGroup("motion");
+  if (!both) sec.querySelector("h2").textContent = `Euler angles: ${hasGroup("euler") ? "chassis" : "powertrain"} [deg]`;
+  if (!both) sec.querySelector("p").textContent = hasGroup("euler") ? "Chassis, from the rigid fit of the accelerometers."
+    : "Powertrain on its mounts (this job has no drive-file report, so no chassis angles).";
+  const row = el("div", { class: both ? "side-by-side" : "" });
   sec.appendChild(row);
   const a = el("div", {}), b = el("div", {});
   row.append(a, b);
@@ -477,7 +487,8 @@ async function names(j) {
     j.params_id != null ? get(`/api/drivefile-params/${j.params_id}`) : null]);
   const n = (x, id) => (x ? `${x.name ?? ""} (#${x.id ?? id})` : (id != null ? `#${id}` : null));
   return { event: n(ev, j.event_id), vehicle: n(veh, j.vehicle_id), powertrain: n(pt, j.powertrain_id),
-    params: j.params_id != null ? n(par, j.params_id) : "default preset", eventRow: ev, ptRow: pt };
+    params: j.params_id != null ? n(par, j.params_id) : (j.kind === "shake" ? null : (j.options?.preset ? `preset ${j.options.preset}` : "default preset")),
+    eventRow: ev, ptRow: pt };
 }
 
 async function waitForJob() {
