@@ -267,6 +267,12 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
     with job_page.expect_download() as dl:
         job_page.click('#downloads a.dl[data-what="drive"][data-format="csv"]')
     assert dl.value.suggested_filename.endswith(".csv")
+    # every download link answers with a non-empty file
+    hrefs = job_page.eval_on_selector_all("#downloads a.dl", "as => as.map(a => a.href)")
+    assert len(hrefs) == 12
+    for href in hrefs:
+        r = job_page.request.get(href)
+        assert r.ok and len(r.body()) > 100, (href, r.status)
 
     # zoom: the window is re-fetched at full resolution, and the linked plot follows
     job_page.evaluate("Plotly.relayout('plot-loads', {'xaxis.range': [10.0, 11.0]})")
