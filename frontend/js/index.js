@@ -470,12 +470,17 @@ function renderRunLists() {
     else if (!emptyLabel && items.length) s.value = String(items[items.length - 1].id);
   };
   fill("#run-vehicle", state.setups.vehicles, state.setups.vehicles.length ? null : "no vehicle yet");
-  fill("#run-params", state.setups.params, "default preset");
-  // the built-in presets, without storing a parameters file (options.preset)
-  const rp = $("#run-params");
-  const keepP = rp.value;
-  for (const pr of PRESETS) rp.insertBefore(el("option", { value: `preset:${pr}` }, `preset: ${pr}`), rp.children[1] || null);
-  if (keepP.startsWith("preset:")) rp.value = keepP;
+  // drive-file parameters: the default, the built-in presets (options.preset) and stored files;
+  // several ticked = one batch per parameter set
+  const pbox = $("#run-params");
+  const keepP = new Set($all("#run-params input:checked").map((i) => i.value));
+  if (!keepP.size) keepP.add("");
+  pbox.innerHTML = "";
+  const choices = [["", "default preset"], ...PRESETS.map((pr) => [`preset:${pr}`, `preset: ${pr}`]),
+    ...state.setups.params.map((it) => [String(it.id), `#${it.id} ${setupName(it)}`])];
+  for (const [v, label] of choices) {
+    pbox.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: v, checked: keepP.has(v) }), ` ${label}`));
+  }
   updateRunCount();
 }
 
@@ -499,11 +504,14 @@ function updateRunCount() {
   const kind = $("#run-kind").value;
   $("#run-drivejobs-box").hidden = kind !== "shake";
   $("#run-vehicle").disabled = kind === "shake";
-  $("#run-params").disabled = kind === "shake";
+  $all("#run-params input").forEach((i) => { i.disabled = kind === "shake"; });
   const ne = $all("#run-events input:checked").length + (kind === "shake" ? $all("#run-drivejobs input:checked").length : 0);
   const np = $all("#run-powertrains input:checked").length;
-  const n = kind === "drivefile" ? ne : ne * np;
-  $("#run-count").textContent = `${n} job${n === 1 ? "" : "s"} (${ne} event${ne === 1 ? "" : "s"}${kind === "drivefile" ? "" : ` × ${np} design${np === 1 ? "" : "s"}`})`;
+  const npar = kind === "shake" ? 1 : $all("#run-params input:checked").length;
+  const n = (kind === "drivefile" ? ne : ne * np) * npar;
+  $("#run-count").textContent = `${n} job${n === 1 ? "" : "s"} (${ne} event${ne === 1 ? "" : "s"}`
+    + `${kind === "drivefile" ? "" : ` × ${np} design${np === 1 ? "" : "s"}`}`
+    + `${kind === "shake" ? "" : ` × ${npar} parameter set${npar === 1 ? "" : "s"}`})`;
   $("#run-btn").disabled = n === 0 || (kind !== "shake" && !$("#run-vehicle").value);
 }
 
@@ -530,20 +538,28 @@ async function queueBatch() {
       body.options.measured_loads[sim] = test;
     }
   }
-  const pv = kind === "shake" ? "" : $("#run-params").value;
-  if (pv.startsWith("preset:")) body.options.preset = pv.slice(7);
-  else if (pv) body.params_id = Number(pv);
+  const pvs = kind === "shake" ? [""] : $all("#run-params input:checked").map((i) => i.value);
   status($("#run-status"), "Queuing…");
   $("#run-btn").disabled = true;
+  const batches = [];
+  let queued = 0;
   try {
-    const res = await api("/api/jobs", { method: "POST", json: body });
-    const jobs = asList(res.jobs ?? res, "jobs");
-    for (const j of jobs) state.jobs.set(String(j.id), j);
-    status($("#run-status"), `Batch ${res.batch_id ?? ""} queued: ${jobs.length} job${jobs.length === 1 ? "" : "s"}.`, "ok");
+    for (const pv of pvs) {
+      const b = { ...body, options: { ...body.options } };
+      if (pv.startsWith("preset:")) b.options.preset = pv.slice(7);
+      else if (pv) b.params_id = Number(pv);
+      const res = await api("/api/jobs", { method: "POST", json: b });
+      const jobs = asList(res.jobs ?? res, "jobs");
+      for (const j of jobs) state.jobs.set(String(j.id), j);
+      batches.push(res.batch_id);
+      queued += jobs.length;
+    }
+    status($("#run-status"), `Batch${batches.length > 1 ? "es" : ""} ${batches.join(", ")} queued: ${queued} job${queued === 1 ? "" : "s"}.`, "ok");
     renderJobs();
     schedulePoll(200);
   } catch (e) {
-    status($("#run-status"), `Not queued: ${e.message}`, "error");
+    status($("#run-status"), `${batches.length ? `Batches ${batches.join(", ")} queued; the next was not: ` : "Not queued: "}${e.message}`, "error");
+    renderJobs();
   } finally { updateRunCount(); }
 }
 

@@ -187,15 +187,21 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
     wait_js(page, "document.querySelector('#setup-status').textContent.includes('parameters #')",
             10, "the preset to be stored")
     assert page.input_value('#setup-form input[data-key="preset"]') == "thesis"
-    opts = page.eval_on_selector_all("#run-params option", "os => os.map(o => o.value)")
+    opts = page.eval_on_selector_all("#run-params input", "os => os.map(o => o.value)")
     assert opts[0] == "" and "preset:thesis" in opts and "preset:accurate" in opts
     assert any(o.isdigit() for o in opts)
-    page.select_option("#run-params", "")   # the default preset for the batch
+    # the default preset only for the batch (ticking more makes one batch per parameter set)
+    assert page.eval_on_selector_all("#run-params input:checked", "os => os.map(o => o.value)") \
+        == [""]
 
     # run: the event × both designs
     page.check("#run-events input")
     for box in page.query_selector_all("#run-powertrains input"):
         box.check()
+    assert "2 jobs" in page.text_content("#run-count")
+    page.check('#run-params input[value="preset:thesis"]')
+    assert "4 jobs (1 event × 2 designs × 2 parameter sets)" in page.text_content("#run-count")
+    page.uncheck('#run-params input[value="preset:thesis"]')
     assert "2 jobs" in page.text_content("#run-count")
     # fatigue settings and the measured load for simulation vs test
     page.click("#run-options summary")
