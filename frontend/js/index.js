@@ -50,6 +50,11 @@ function setupName(item) {
   return item.name || cfg.name || `${item.id}`;
 }
 
+/** "#7 PF 2.4 basic v2": id, name and, for later versions, the version of its family. */
+function setupLabel(item) {
+  return `#${item.id} ${setupName(item)}${item.version > 1 ? ` v${item.version}` : ""}`;
+}
+
 // ---------------------------------------------------------------- events
 
 async function loadEvents() {
@@ -241,7 +246,7 @@ function renderSetupSelect(selectId) {
   const items = state.setups[state.kind];
   sel.innerHTML = "";
   if (!items.length) sel.appendChild(el("option", { value: "" }, `no ${SETUP_KINDS[state.kind].label} yet: load a TOML file`));
-  for (const it of items) sel.appendChild(el("option", { value: it.id }, `#${it.id} ${setupName(it)}`));
+  for (const it of items) sel.appendChild(el("option", { value: it.id }, setupLabel(it)));
   if (selectId != null) sel.value = String(selectId);
   else if (items.length) sel.value = String(items[items.length - 1].id);
   showSetup(sel.value);
@@ -458,14 +463,14 @@ function renderRunLists() {
   if (!state.setups.powertrains.length) ptBox.appendChild(el("p", { class: "small" }, "Add a powertrain under Setups."));
   for (const pt of state.setups.powertrains) {
     ptBox.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: pt.id, checked: ptKeep.has(String(pt.id)) }),
-      ` #${pt.id} ${setupName(pt)}`));
+      ` ${setupLabel(pt)}`));
   }
   const fill = (sel, items, emptyLabel) => {
     const s = $(sel);
     const keep = s.value;
     s.innerHTML = "";
     if (emptyLabel) s.appendChild(el("option", { value: "" }, emptyLabel));
-    for (const it of items) s.appendChild(el("option", { value: it.id }, `#${it.id} ${setupName(it)}`));
+    for (const it of items) s.appendChild(el("option", { value: it.id }, setupLabel(it)));
     if (keep && items.some((i) => String(i.id) === keep)) s.value = keep;
     else if (!emptyLabel && items.length) s.value = String(items[items.length - 1].id);
   };
@@ -477,7 +482,7 @@ function renderRunLists() {
   if (!keepP.size) keepP.add("");
   pbox.innerHTML = "";
   const choices = [["", "default preset"], ...PRESETS.map((pr) => [`preset:${pr}`, `preset: ${pr}`]),
-    ...state.setups.params.map((it) => [String(it.id), `#${it.id} ${setupName(it)}`])];
+    ...state.setups.params.map((it) => [String(it.id), setupLabel(it)])];
   for (const [v, label] of choices) {
     pbox.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: v, checked: keepP.has(v) }), ` ${label}`));
   }
