@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import rainflow as rf
 
-from tests.conftest import EXAMPLES, ROOT, require_or_skip
+from tests.conftest import EXAMPLES, ROOT
 
 JS = ROOT / "frontend" / "js"
 
@@ -24,7 +24,8 @@ JS = ROOT / "frontend" / "js"
 def run_node(body: str, payload: object) -> object:
     """Run an ES-module snippet with ``input`` bound to ``payload``; it prints JSON."""
     node = shutil.which("node")
-    require_or_skip(node is not None, "Node.js (for the dashboard's JS unit tests)")
+    if node is None:   # a developer tool, not a service: plain skip (the browser tests cover it)
+        pytest.skip("Node.js not found: the dashboard's JS unit tests need `node`")
     src = (f"const input = {json.dumps(payload)};\n"
            f"const util = await import({json.dumps((JS / 'util.js').as_uri())});\n"
            f"const plots = await import({json.dumps((JS / 'plots.js').as_uri())});\n"
