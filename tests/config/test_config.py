@@ -66,6 +66,10 @@ def test_round_trip_through_toml():
         (VEH.replace('acceleration_units = "g"', 'acceleration_units = "ft/s^2"'),
          ["input.acceleration_units", "ft/s^2"]),
         ("name = \n", ["veh.toml", "not valid TOML"]),
+        (VEH.replace('channels = ["4", "5", "6"]', 'channels = ["4", "5"]'),
+         ["accelerometers.B.channels = ['4', '5']", "too few values"]),
+        (VEH.replace('channels = ["4", "5", "6"]', 'channels = ["4", "5", "6", "10"]'),
+         ["accelerometers.B.channels", "'10'", "at most 3"]),
     ],
 )
 def test_vehicle_errors_name_file_key_and_value(text, expect):
@@ -100,8 +104,34 @@ def test_powertrain_errors_name_file_key_and_value(text, expect):
 def test_mount_missing_from_other_file():
     v = load_vehicle(EX / "vehicle.toml")
     p = load_powertrain("pt.toml", text=PT.replace("[mounts.C]", "[mounts.D]"))
-    with pytest.raises(ConfigError, match=r"mounts\.C .*missing"):
+    with pytest.raises(ConfigError, match=r"mounts\.C .*missing") as info:
         check_compatible(v, p, vehicle_name="veh.toml", powertrain_name="pt.toml")
+    msg = str(info.value)
+    # the file lacking the mount, the key, the other file and its value
+    assert msg.startswith("pt.toml: "), msg
+    assert "veh.toml" in msg and "[184.0, -131.0, -86.0]" in msg, msg
+
+
+def test_mount_missing_names_the_loaded_files_by_default(tmp_path):
+    (tmp_path / "pt.toml").write_text(PT.replace("[mounts.C]", "[mounts.D]"))
+    v = load_vehicle(EX / "vehicle.toml")
+    p = load_powertrain(tmp_path / "pt.toml")
+    assert v.source == str(EX / "vehicle.toml")
+    with pytest.raises(ConfigError) as info:
+        check_compatible(v, p)
+    msg = str(info.value)
+    assert msg.startswith(f"{tmp_path / 'pt.toml'}: powertrain key mounts.C is missing"), msg
+    assert str(EX / "vehicle.toml") in msg, msg
+    # and the other way round: the vehicle file lacks D
+    with pytest.raises(ConfigError, match=r"vehicle\.toml: vehicle key mounts\.D is missing"):
+        check_compatible(load_vehicle(EX / "vehicle.toml"),
+                         load_powertrain("pt.toml", text=PT.replace("[mounts.C]", "[mounts.D]")
+                                         + PT[PT.index("[mounts.C]"):]))
+
+
+def test_equal_content_is_equal_whatever_the_source():
+    text = (EX / "vehicle.toml").read_text()
+    assert load_vehicle(EX / "vehicle.toml") == load_vehicle("other.toml", text=text)
 
 
 def test_missing_file_is_named(tmp_path):

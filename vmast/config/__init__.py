@@ -67,10 +67,27 @@ def load_params(source: str | Path | dict[str, Any] | None = None, *, text: str 
 
 
 def check_compatible(vehicle: VehicleConfig, powertrain: PowertrainConfig, *,
-                     vehicle_name: str = "vehicle", powertrain_name: str = "powertrain") -> None:
-    """Raise :class:`ConfigError` if the two files do not name the same mounts."""
+                     vehicle_name: str | None = None, powertrain_name: str | None = None) -> None:
+    """Raise :class:`ConfigError` if the two files do not name the same mounts.
+
+    The message names the file lacking the mount, the key (``mounts.<name>``) and where
+    the other file puts it. ``vehicle_name``/``powertrain_name`` default to the files
+    the configurations were loaded from.
+    """
+    vname = vehicle_name or vehicle.source or "vehicle"
+    pname = powertrain_name or powertrain.source or "powertrain"
     v, p = set(vehicle.mounts), set(powertrain.mounts)
+
+    def have(names: set[str]) -> str:
+        return ", ".join(sorted(names)) or "none"
+
     for m in sorted(v - p):
-        raise ConfigError(f"{powertrain_name}: mounts.{m} is in {vehicle_name} but missing here")
+        raise ConfigError(
+            f"{pname}: powertrain key mounts.{m} is missing: {vname} names mount {m!r} "
+            f"(location_mm = {list(vehicle.mounts[m].location_mm)}); the powertrain has "
+            f"mounts {have(p)}")
     for m in sorted(p - v):
-        raise ConfigError(f"{vehicle_name}: mounts.{m} is in {powertrain_name} but missing here")
+        raise ConfigError(
+            f"{vname}: vehicle key mounts.{m} is missing: {pname} names mount {m!r} "
+            f"(location_mm = {list(powertrain.mounts[m].location_mm)}); the vehicle has "
+            f"mounts {have(v)}")

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import tomli_w
-from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, PrivateAttr, ValidationError
 
 from vmast.errors import ConfigError
 
@@ -37,6 +37,22 @@ class StrictModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=False,
                               allow_inf_nan=True, populate_by_name=True)
 
+    # what the configuration was read from (file path or label), for later messages
+    _source: str | None = PrivateAttr(default=None)
+
+    @property
+    def source(self) -> str | None:
+        """The file (or label) :func:`load_model` read this configuration from."""
+        return self._source
+
+    def __eq__(self, other: object) -> bool:
+        # equal content is equal configuration, whatever file it was read from
+        if not isinstance(other, BaseModel):
+            return NotImplemented
+        return type(self) is type(other) and self.__dict__ == other.__dict__
+
+    __hash__ = BaseModel.__hash__
+
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -57,7 +73,14 @@ def format_validation_error(exc: ValidationError, source: str, kind: str) -> str
         elif err.get("type") == "missing":
             msg = "required key is missing"
         inp = err.get("input")
-        val = "" if err.get("type") == "missing" or isinstance(inp, dict) else f" = {inp!r}"
+        parts = tuple(err.get("loc", ()))
+        if err.get("type") == "missing" and parts and isinstance(parts[-1], int) \
+                and isinstance(inp, (list, tuple)):
+            # a list one item short: name the list and its value, not the missing index
+            loc = loc[: loc.rindex("[")]
+            msg = f"too few values ({len(inp)}; item {parts[-1] + 1} is missing)"
+        val = "" if (err.get("type") == "missing" and not isinstance(inp, (list, tuple))) \
+            or isinstance(inp, dict) else f" = {inp!r}"
         if loc == "(top level)":
             lines.append(f"{source}: {kind}: {msg}")
         else:
@@ -100,6 +123,8 @@ def load_model(model: type[M], source: str | Path | dict[str, Any], *, kind: str
         obj = model.model_validate(data)
     except ValidationError as e:
         raise ConfigError(format_validation_error(e, label, kind)) from None
+    if isinstance(obj, StrictModel):
+        obj._source = label
     return obj
 
 

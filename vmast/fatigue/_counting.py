@@ -55,7 +55,7 @@ def _as_signal(x, where: str = "signal") -> tuple[np.ndarray, str]:
     if bad.any():
         i = int(np.argmax(bad))
         raise InputError(f"{name}: {int(bad.sum())} non-finite sample(s), the first at index "
-                         f"{i} (value {arr[i]!r}); rainflow counting needs finite data")
+                         f"{i} (value {float(arr[i])}); rainflow counting needs finite data")
     return np.ascontiguousarray(arr), name
 
 
