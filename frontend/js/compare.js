@@ -94,9 +94,13 @@ async function load(ids) {
     data = normalizeCompare(await api(`/api/compare?job_ids=${encodeURIComponent(ids)}`));
   } catch (e) {
     status($("#compare-status"), `Could not compare jobs ${ids}: ${e.message}`, "error");
+    $("#damage").hidden = true;
+    $("#ratios").hidden = true;
     reg.ready = true;
     return;
   }
+  $("#damage").hidden = false;
+  $("#ratios").hidden = false;
   const sel = $("#baseline");
   sel.innerHTML = "";
   data.jobs.forEach((j, i) => sel.appendChild(el("option", { value: j.id }, jobLabel(j, i))));
@@ -132,7 +136,12 @@ function start() {
   $("#baseline").addEventListener("change", draw);
   $("#metric").addEventListener("change", draw);
   if (ids) load(ids);
-  else { status($("#compare-status"), "Give the ids of finished jobs, e.g. 1,2 (tick them on the start page)."); reg.ready = true; }
+  else {
+    status($("#compare-status"), "Give the ids of finished jobs, e.g. 1,2 (tick them on the start page).");
+    $("#damage").hidden = true;
+    $("#ratios").hidden = true;
+    reg.ready = true;
+  }
 }
 
 start();

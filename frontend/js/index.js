@@ -612,7 +612,8 @@ function renderJobs() {
     const st = (reg.statuses[id] = reg.statuses[id] || []);
     if (st[st.length - 1] !== j.status) st.push(j.status);
     const done = j.status === "succeeded";
-    const box = el("input", { type: "checkbox", value: id, disabled: !done, checked: state.selected.includes(id),
+    const comparable = done && j.kind !== "drivefile";   // only jobs with mount loads compare
+    const box = el("input", { type: "checkbox", value: id, disabled: !comparable, checked: state.selected.includes(id),
       "aria-label": `compare job ${id}`,
       onchange: (e) => {
         if (e.target.checked) state.selected.push(id); else state.selected = state.selected.filter((x) => x !== id);
