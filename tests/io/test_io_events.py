@@ -57,6 +57,8 @@ def test_discover_events(tmp_path):
     assert [p.name for p in lap.files][:3] == ["lap_cpg010_1.dac", "lap_cpg010_2.dac",
                                                "lap_cpg010_3.dac"]
     assert pothole.kind == "rpc3" and pothole.files == (tmp_path / "pothole.rsp",)
+    # an RPC III file's channel ids are its channel names, known from the header
+    assert pothole.channel_ids == ("P1", "P2")
     assert isinstance(kerb, EventSource)
 
 
@@ -139,3 +141,21 @@ def test_folder_written_by_write_timeseries_reads_as_one_event(tmp_path):
 def test_not_a_folder(tmp_path):
     with pytest.raises(InputError, match="not a folder"):
         discover_events(tmp_path / "missing")
+
+
+def test_rpc3_channel_ids_from_the_header_match_the_read_event(tmp_path):
+    # a header of several blocks (many channels) and a corrupt file beside it
+    write_rpc3(tmp_path / "many.rsp", [_ch(f"ch {i}", seed=i) for i in range(40)])
+    (tmp_path / "broken.rsp").write_bytes(b"FORMAT not really")
+    events = {e.name: e for e in discover_events(tmp_path)}
+    assert events["many"].channel_ids == tuple(read_event(events["many"]).names)
+    assert len(events["many"].channel_ids) == 40
+    assert events["broken"].channel_ids == ()
+    with pytest.raises(FileFormatError, match=r"broken\.rsp"):
+        read_event(events["broken"])
+
+
+def test_rpc3_channel_ids_of_the_real_files(real_data_dir):
+    for e in discover_events(real_data_dir):
+        if e.kind == "rpc3":
+            assert e.channel_ids and e.channel_ids == tuple(read_event(e).names), e.name

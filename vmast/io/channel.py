@@ -114,7 +114,7 @@ class Channel:
             pre = f"{src}: " if src else ""
             raise InputError(
                 f"{pre}channel {self.name!r} has {int(bad.sum())} non-finite sample(s), "
-                f"the first at index {k} (value {self.data[k]!r})"
+                f"the first at index {k} (value {float(self.data[k])})"
             )
         return self
 

@@ -130,7 +130,7 @@ def parse_dac(buf: bytes, *, source: str = "<bytes>") -> Channel:
         bad = int((~np.isfinite(data)).sum())
         raise FileFormatError(
             f"{name}: {bad} NaN or infinite sample(s), the first at index {k} "
-            f"(value {data[k]!r})")
+            f"(value {float(data[k])})")
     title = decode_text(buf[356:380])
     x_title = decode_text(buf[380:404])
     units = decode_text(buf[432:448])

@@ -27,7 +27,7 @@ from pathlib import Path
 from vmast.errors import FileFormatError, InputError
 from vmast.io.channel import Channel, ChannelSet
 from vmast.io.dac import read_dac
-from vmast.io.rpc3 import read_rpc3
+from vmast.io.rpc3 import BLOCK, _records, parse_header, read_rpc3
 
 __all__ = ["EventSource", "split_event_filename", "discover_events", "read_event",
            "RPC3_SUFFIXES", "DAC_SUFFIXES"]
@@ -51,13 +51,31 @@ class EventSource:
         DAC: one file per channel, in channel-id order; RPC III: the one file.
     kind : {"dac", "rpc3"}
     channel_ids : tuple of str
-        DAC: the ids from the file names; RPC III: empty until the file is read.
+        DAC: the ids from the file names; RPC III: the channel names from the header
+        (``DESC.CHAN_n``; empty when the header cannot be read — :func:`read_event`
+        then reports the problem).
     """
 
     name: str
     files: tuple[Path, ...]
     kind: str
     channel_ids: tuple[str, ...] = ()
+
+
+def _rpc3_channel_ids(path: Path) -> tuple[str, ...]:
+    """Channel names of an RPC III file from its header alone (``()`` if unreadable)."""
+    try:
+        with open(path, "rb") as f:
+            buf = f.read(BLOCK)
+            head = dict(_records(buf, 0, 3))
+            nblocks = int(head.get("NUM_HEADER_BLOCKS", "1"))
+            if 1 < nblocks <= 4096:
+                buf += f.read((nblocks - 1) * BLOCK)
+        header, _ = parse_header(buf, source=path.name)
+        n = int(header["CHANNELS"])
+    except (OSError, FileFormatError, KeyError, ValueError):
+        return ()
+    return tuple(header.get(f"DESC.CHAN_{i}", "") or f"CHAN_{i}" for i in range(1, n + 1))
 
 
 def _natural_key(s: str) -> tuple:
@@ -120,7 +138,8 @@ def discover_events(folder: str | os.PathLike) -> list[EventSource]:
     for p in rpc:
         name = p.stem if p.stem not in taken else p.name
         taken.add(name)
-        out.append(EventSource(name=name, files=(p,), kind="rpc3"))
+        out.append(EventSource(name=name, files=(p,), kind="rpc3",
+                               channel_ids=_rpc3_channel_ids(p)))
     out.sort(key=lambda e: _natural_key(e.name))
     return out
 
