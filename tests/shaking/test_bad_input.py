@@ -18,6 +18,11 @@ CURVE = "\n[mounts.A.curve.z]\ndeflection_mm = {d}\nforce_n = {f}\n"
 @pytest.mark.parametrize(("text", "expect"), [
     (PT.replace("mass_kg = 244.0", "mass_kg = -1.0"), ["mass_kg", "-1.0", "positive"]),
     (PT.replace("yy = 9.324e6", "yy = 0.0"), ["inertia_kg_mm2", "positive definite"]),
+    (PT.replace("stiffness_n_per_mm = [2000.0, 2000.0, 2000.0]",
+                "stiffness_n_per_mm = [2000.0, -2000.0, 2000.0]", 1),
+     ["mounts.A.stiffness_n_per_mm", "-2000.0", "negative"]),
+    (PT.replace("xy = -1.510e6", "xy = -20.0e6"), ["inertia_kg_mm2", "positive definite"]),
+    (PT.replace("mass_kg = 244.0", "mass_kg = 0.0"), ["mass_kg", "0.0", "positive"]),
     (PT.replace("damping_n_s_per_mm = [15.0, 15.0, 15.0]",
                 "damping_n_s_per_mm = [15.0, 15.0, -15.0]", 1),
      ["mounts.A.damping_n_s_per_mm", "-15.0", "negative"]),

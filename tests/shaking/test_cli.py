@@ -108,3 +108,19 @@ def test_shake_event_dir_without_half_shaft_section(tmp_path, capsys):
     rc = main(["shake", str(tmp_path / "d.npz"), "--powertrain", str(PT), "--event-dir",
                str(tmp_path), "--out", str(tmp_path / "o")])
     assert rc == 2 and "half_shaft" in capsys.readouterr().err
+
+
+def test_shake_torque_at_another_rate_than_the_drive(tmp_path, capsys):
+    """The event's torque channels at 1024 Hz, the drive at 512 Hz: a clear error, no files."""
+    drive = random_drive(0.5, name="ev")
+    write_timeseries(tmp_path / "ev.npz", drive)
+    ev = ChannelSet([Channel("21", "N·m", 1 / 1024, np.zeros(512))], name="ev")
+    write_timeseries(tmp_path / "event" / "ev", ev)
+    (tmp_path / "pt.toml").write_text(PT.read_text() + '\n[half_shaft]\nchannels = ["21"]\n')
+    out = tmp_path / "out"
+    rc = main(["shake", str(tmp_path / "ev.npz"), "--powertrain", str(tmp_path / "pt.toml"),
+               "--event-dir", str(tmp_path / "event" / "ev"), "--out", str(out)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "'21'" in err and "1024 Hz" in err and "512 Hz" in err
+    assert not out.exists() or not any(out.iterdir())

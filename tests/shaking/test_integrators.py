@@ -80,6 +80,8 @@ def test_summary_contents(pf24):
     res = shake(zero_drive(0.5), pf24)
     s = res.summary
     assert s["method"] == "accurate" and s["initial_state"] == "static"
+    assert s["settings"]["rotational_reference"] == "fixed"
+    assert s["settings"]["frame_side_rotation_peak_deg"] is None   # no rotational bushings
     assert set(s["versions"]) >= {"vmast", "numpy", "scipy", "numba"}
     assert set(s["channels"]) == set(res.loads.names) | set(res.motion.names)
     assert s["channels"]["F_A_z"]["units"] == "N"

@@ -315,6 +315,10 @@ def test_rotational_bushings_against_the_chassis_or_fixed():
     a = shake(drive, fixed)
     b = shake(drive, chassis)
     assert b.summary["settings"]["rotational_reference"] == "chassis"
+    # both report how far the frame side turns (what twists the bushings under "fixed")
+    for r in (a, b):
+        assert r.summary["settings"]["frame_side_rotation_peak_deg"] == pytest.approx(
+            1.0, rel=1e-6)
     ma = np.abs(a.loads["M_A_y"].data).max()
     mb = np.abs(b.loads["M_A_y"].data).max()
     assert ma > 0.3 * 5e6 * 1.0            # a good part of K_r × 1° [N·mm]

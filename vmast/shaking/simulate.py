@@ -353,9 +353,21 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
     prog(0.0, "static equilibrium")
     m0 = 0.0 if mh is None else float(mh[0])
     chassis = None
-    if powertrain.rotational_reference == "chassis" and (np.any(model.krot) or
-                                                         np.any(model.crot)):
+    has_rot = bool(np.any(model.krot) or np.any(model.crot))
+    if powertrain.rotational_reference == "chassis" and has_rot:
         chassis = chassis_rotation(model, frame)
+    # how far the frame side turns (the rigid rotation fitted to the drive's frame-side
+    # points): with the "fixed" reference this rotation twists the rotational bushings
+    frame_rot_peak = None
+    if has_rot:
+        fitted = chassis
+        if fitted is None:
+            try:
+                fitted = chassis_rotation(model, frame)
+            except ModelError:        # fewer than three non-collinear mounts
+                fitted = None
+        if fitted is not None:
+            frame_rot_peak = float(np.max(np.linalg.norm(fitted - fitted[0], axis=1)) / DEG)
     c0 = None if chassis is None else chassis[0]
     eq = static_equilibrium(model, frame=frame[0], torque=m0, chassis_rotation=c0)
     if init == "static":
@@ -377,11 +389,11 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
     prog(0.9, "outputs")
     return _package(drive, model, sim, eq, method=method, init=init, torque=torque,
                     progress=prog, chassis0=c0,
-                    reference=powertrain.rotational_reference)
+                    reference=powertrain.rotational_reference, frame_rot_peak=frame_rot_peak)
 
 
 def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
-             reference) -> ShakeResult:
+             reference, frame_rot_peak=None) -> ShakeResult:
     out = sim.outputs
     nm = model.n_mounts
     dt, t0 = drive.dt, drive.t0
@@ -467,6 +479,7 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
             "half_shaft_torque": None if torque is None else torque.name,
             "max_deflection_mm": MAX_DEFLECTION_M / MM,
             "rotational_reference": reference,
+            "frame_side_rotation_peak_deg": frame_rot_peak,
         },
         "channels": chan_stats,
         "runtime_s": sim.seconds,
