@@ -43,6 +43,9 @@ def test_accurate_meets_targets(case) -> None:
     assert d["worst"] <= TARGETS["drive_worst"] == 0.02, (name, d)
     assert e["roll"] <= 0.01 and e["pitch"] <= 0.01 and e["yaw"] <= 0.03, (name, e)
     assert acc["distance_change_mm"]["max_result"] <= 1.0, (name, acc["distance_change_mm"])
+    # the wording: any accelerometer-to-accelerometer distance (the report's figure)
+    assert res.report["max_relative_displacement_mm"] <= 1.0, (name, res.report[
+        "relative_displacement_mm"])
     assert acc["meets_targets"]["all"]
     # the report agrees: no warnings, gravity compensation and gyro use as the event says
     assert res.report["warnings"] == []

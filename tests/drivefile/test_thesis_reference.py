@@ -63,7 +63,7 @@ def thesis_reference(raw_g: np.ndarray, vehicle, fs: float) -> np.ndarray:
     vf = _rmr(_ctr(ag, dt), 513)
     x = _ctr(vf * (_rms(ag) / _rms(np.gradient(vf, dt, axis=0))), dt)
     resid = a - q @ M.T
-    u = _rmr(_ctr(_rmr(_ctr(resid, dt), 129), dt), 129)
+    u = _ctr(_rmr(_ctr(resid, dt), 129), dt)                             # 4.4.3: once, on v
     out = []
     for m in vehicle.mounts.values():
         i = names.index(m.accelerometer)

@@ -236,8 +236,10 @@ def _translation(p: DriveFileParams, a_glob: np.ndarray, dt: float
 def _flex(p: DriveFileParams, resid: np.ndarray, dt: float, window: int) -> np.ndarray:
     """Flexible displacements [m] (chassis frame) from the rigid-fit residual [m/s²]."""
     if p.integration == "running_mean":
+        # thesis 4.4.3: "the running mean removal is applied on the intermediate integration
+        # result in order to prevent drifting in the final result" -- once, on the velocity
         v = sg.running_mean_removal(sg.cumulative_integral(resid, dt), window, mode=p.edge_mode)
-        return sg.running_mean_removal(sg.cumulative_integral(v, dt), window, mode=p.edge_mode)
+        return sg.cumulative_integral(v, dt)
     return sg.fd_integrate(resid, dt, times=2, highpass_hz=p.flex_highpass_hz,
                            order=p.highpass_order, baseline=True)
 
