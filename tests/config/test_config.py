@@ -137,3 +137,14 @@ def test_equal_content_is_equal_whatever_the_source():
 def test_missing_file_is_named(tmp_path):
     with pytest.raises(ConfigError, match="nope.toml: vehicle file not found"):
         load_vehicle(tmp_path / "nope.toml")
+
+
+def test_wrong_kind_of_file_is_one_short_line():
+    # a vehicle file given where the powertrain belongs: the file named once, the
+    # problems capped, and a hint at the mix-up
+    with pytest.raises(ConfigError) as info:
+        load_powertrain("veh.toml", text=VEH)
+    msg = str(info.value)
+    assert "\n" not in msg and msg.count("veh.toml") == 1, msg
+    assert msg.startswith("veh.toml: powertrain key mass_kg: required key is missing"), msg
+    assert "more problem(s)" in msg and msg.endswith("(is this a powertrain file?)"), msg

@@ -18,7 +18,8 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, PrivateAttr, Validat
 
 from vmast.errors import ConfigError
 
-__all__ = ["StrictModel", "Finite", "Vec3", "load_model", "dump_toml", "format_validation_error"]
+__all__ = ["StrictModel", "Finite", "Vec3", "load_model", "dump_toml", "format_validation_error",
+           "MAX_PROBLEMS"]
 
 
 def _finite(x: float) -> float:
@@ -57,21 +58,31 @@ class StrictModel(BaseModel):
 M = TypeVar("M", bound=BaseModel)
 
 
+MAX_PROBLEMS = 8  # a message lists at most this many problems
+
+
 def format_validation_error(exc: ValidationError, source: str, kind: str) -> str:
-    """One readable line per problem: ``file: key.path = value: message``."""
-    lines = []
+    """The problems as one readable line: ``file: kind key key.path = value: message; ...``.
+
+    The file is named once; past :data:`MAX_PROBLEMS` the rest are counted. When the
+    top level both lacks required keys and has unknown ones the message asks whether the
+    file is of that kind at all (e.g. a vehicle file given as the powertrain).
+    """
+    items = []
+    top_missing = top_unknown = 0
     for err in exc.errors():
         loc = ""
         for part in err.get("loc", ()):
             loc += f"[{part}]" if isinstance(part, int) else (f".{part}" if loc else str(part))
-        loc = loc or "(top level)"
         msg = err.get("msg", "invalid")
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, "):]
         if err.get("type") == "extra_forbidden":
             msg = "unknown key"
+            top_unknown += len(err.get("loc", ())) == 1
         elif err.get("type") == "missing":
             msg = "required key is missing"
+            top_missing += len(err.get("loc", ())) == 1
         inp = err.get("input")
         parts = tuple(err.get("loc", ()))
         if err.get("type") == "missing" and parts and isinstance(parts[-1], int) \
@@ -81,11 +92,13 @@ def format_validation_error(exc: ValidationError, source: str, kind: str) -> str
             msg = f"too few values ({len(inp)}; item {parts[-1] + 1} is missing)"
         val = "" if (err.get("type") == "missing" and not isinstance(inp, (list, tuple))) \
             or isinstance(inp, dict) else f" = {inp!r}"
-        if loc == "(top level)":
-            lines.append(f"{source}: {kind}: {msg}")
-        else:
-            lines.append(f"{source}: {kind} key {loc}{val}: {msg}")
-    return "; ".join(lines)
+        items.append(f"{kind}: {msg}" if not loc else f"{kind} key {loc}{val}: {msg}")
+    text = "; ".join(items[:MAX_PROBLEMS])
+    if len(items) > MAX_PROBLEMS:
+        text += f"; and {len(items) - MAX_PROBLEMS} more problem(s)"
+    if top_missing >= 2 and top_unknown >= 1:
+        text += f" (is this a {kind} file?)"
+    return f"{source}: {text}"
 
 
 def load_model(model: type[M], source: str | Path | dict[str, Any], *, kind: str,
