@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -46,6 +47,12 @@ def test_batch_writes_every_output(event_dir: Path, tmp_path: Path, capsys) -> N
         rep = json.loads((out / f"{ev}_drive.json").read_text())
         assert rep["event"] == ev and rep["preset"] == "accurate"
         assert f"{ev}_drive.rsp" in rep["outputs"]
+        # the input files' hashes (of the files as read, not of the decoded samples)
+        want = {f.name: hashlib.sha256(f.read_bytes()).hexdigest()
+                for f in event_dir.glob(f"{ev}_*.dac")}
+        assert {h["file"]: h["sha256"] for h in rep["input_files"]} == want
+        assert [i["file_sha256"] for i in rep["inputs"]] == [
+            want[f"{ev}_{k}.dac"] for k in range(1, 10)]
     assert not [f for f in _files(out) if f.startswith(".")]   # no temporary leftovers
 
 

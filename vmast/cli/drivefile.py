@@ -74,6 +74,30 @@ def _json_safe(obj: Any) -> Any:
     return obj
 
 
+def file_hashes(source: Any) -> list[dict[str, str]]:
+    """SHA-256 of every input file of one event (an ``EventSource`` or a file path)."""
+    import hashlib
+    files = getattr(source, "files", None) or [source]
+    out = []
+    for f in files:
+        h = hashlib.sha256()
+        with open(f, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+        out.append({"file": Path(f).name, "sha256": h.hexdigest()})
+    return out
+
+
+def _add_file_hashes(report: dict[str, Any], hashes: list[dict[str, str]]) -> None:
+    """The input files' hashes: a list, and per channel the hash of its source file."""
+    report["input_files"] = hashes
+    by_name = {h["file"]: h["sha256"] for h in hashes}
+    for row in report.get("inputs", []):
+        src = Path(str(row.get("source", ""))).name
+        if src in by_name:
+            row["file_sha256"] = by_name[src]
+
+
 def write_outputs(result: Any, out_dir: Path, event_name: str) -> list[str]:
     """Write one event's drive-file outputs atomically; returns the file names."""
     from vmast.io import write_dac, write_mat, write_rpc3
@@ -148,6 +172,7 @@ def run(args: argparse.Namespace) -> int:
             with progress_bar(f"{label} ({k + 1}/{len(sources)})") as progress:
                 event = read_event(s, name=args.event if not src.is_dir() else None)
                 res = make_drive_file(event, vehicle, params, progress=progress)
+            _add_file_hashes(res.report, file_hashes(s))
             name = event.name or label
             write_outputs(res, out, name)
         except (VmastError, OSError, ValueError) as e:
