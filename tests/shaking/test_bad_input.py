@@ -142,3 +142,11 @@ def test_half_shaft_torque_from_event():
     assert half_shaft_torque(ev, load_powertrain(EX / "powertrain.toml")) is None
     with pytest.raises(InputError, match="lap: no torque channel.*'22'"):
         half_shaft_torque(ev.select(["21"]), pt)
+
+
+def test_absurd_stiffness_is_refused_not_run_for_hours():
+    """Stiffness in N/m typed as N/mm (×1e3 too stiff, here 2e9 N/mm): the automatic RK4 step
+    would need tens of thousands of steps per sample; a clear ModelError instead."""
+    pt = variant(all_mounts={"stiffness_n_per_mm": [2e9, 2e9, 2e9]})
+    with pytest.raises(ModelError, match=r"RK4 steps per sample.*more than 4096.*units"):
+        shake(zero_drive(0.1), pt)

@@ -13,7 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline, PchipInterpolator
 from scipy.spatial.transform import Rotation
-from shaking_helpers import EX, random_drive
+from shaking_helpers import EX, random_drive, variant
 
 from vmast.config import load_powertrain
 from vmast.io import Channel
@@ -45,7 +45,7 @@ class Reference:
         self.Iinv = np.linalg.inv(self.I)
         cm = np.array(pt.cm_mm) * 1e-3
         self.names = list(pt.mounts)
-        self.r, self.loc, self.k, self.c, self.kr, self.fk = [], [], [], [], [], []
+        self.r, self.loc, self.k, self.c, self.kr, self.cr, self.fk = [], [], [], [], [], [], []
         for nm in self.names:
             b = pt.mounts[nm]
             loc = np.array(b.location_mm) * 1e-3
@@ -53,6 +53,7 @@ class Reference:
             self.r.append(loc - cm)
             self.c.append(np.array(b.damping_n_s_per_mm) * 1e3)
             self.kr.append(np.array(b.rotational_stiffness_n_mm_per_deg) * 1e-3 / D2R)
+            self.cr.append(np.array(b.rotational_damping_n_mm_s_per_deg) * 1e-3 / D2R)
             fk = []
             for i, ax in enumerate("xyz"):
                 if ax in b.curve:
@@ -66,7 +67,7 @@ class Reference:
         self.sp = CubicSpline(t, np.column_stack([drive[f"{nm}_{a}"].data for nm in self.names
                                                   for a in "xyz"]) * 1e-3, axis=0)
         self.dsp = self.sp.derivative()
-        self.has_rot = any(np.any(k) for k in self.kr)
+        self.has_rot = any(np.any(k) for k in self.kr + self.cr)
         self.tq = CubicSpline(t, torque_nmm * 1e-3)
 
     @staticmethod
@@ -99,7 +100,8 @@ class Reference:
             F = np.array([self.fk[i][a](dl[a]) for a in range(3)]) + self.c[i] * dv
             Fs.append(F)
             Ds.append(dl)
-            Ts.append(-self.kr[i] * th)
+            # the thesis's frame side does not rotate: relative rotation = the body's own
+            Ts.append(-self.kr[i] * th - self.cr[i] * w)
         return R, np.array(Fs), np.array(Ds), np.array(Ts)
 
     def deriv(self, t, y):
@@ -116,11 +118,19 @@ class Reference:
         return np.concatenate([edot, v, wdot, vdot])
 
 
+ROT_DAMPED = {"rotational_stiffness_n_mm_per_deg": [2.0e6, 5.0e6, 1.0e6],
+              "rotational_damping_n_mm_s_per_deg": [4.0e3, 8.0e3, 2.0e3]}
+
+
 @pytest.mark.parametrize("file", ["powertrain.toml",
                                   pytest.param("powertrain-nonlinear.toml",
-                                               marks=pytest.mark.slow)])
+                                               marks=pytest.mark.slow),
+                                  pytest.param("rotational-damped", marks=pytest.mark.slow)])
 def test_independent_reference_agrees_with_accurate(file):
-    pt = load_powertrain(EX / file)
+    if file == "rotational-damped":   # PF 2.4 basic + rotational stiffness and damping on A, B
+        pt = variant(mounts={"A": ROT_DAMPED, "B": ROT_DAMPED})
+    else:
+        pt = load_powertrain(EX / file)
     drive = random_drive(0.3, rms_mm=2.0, band_hz=40.0, seed=17)
     t = np.arange(drive.n) * drive.dt
     tq = 2e5 * np.sin(2 * np.pi * 9 * t) + 5e4           # N·mm

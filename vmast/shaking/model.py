@@ -240,7 +240,7 @@ def static_equilibrium(model: ShakingModel, *, frame: np.ndarray | None = None,
             step = np.linalg.solve(J, -q0)
         except np.linalg.LinAlgError:
             raise ModelError(
-                f"powertrain {model.name or ''}: no static equilibrium: the mount system's "
+                f"powertrain{' ' + repr(model.name) if model.name else ''}: no static equilibrium: the mount system's "
                 "stiffness matrix is singular (a rigid-body direction without stiffness)"
             ) from None
         if not np.all(np.isfinite(step)):

@@ -42,6 +42,9 @@ MAX_DEFLECTION_M = 0.1
 MAX_PITCH_RAD = 60.0 * DEG
 #: accuracy target of the automatic RK4 step: |λ|max · h ≤ this
 RK4_LAMBDA_H = 0.07
+#: more automatic RK4 steps per sample than this means stiffness or damping far beyond a
+#: powertrain mount's (PF 2.4: 16); refused rather than run for hours (``substeps=`` overrides)
+MAX_AUTO_SUBSTEPS = 4096
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,7 +122,15 @@ def auto_substeps(model: ShakingModel, dt: float, *, lin=None) -> int:
     # a nonlinear curve may stiffen: allow a factor two on the stiffest rate
     if model.nonlinear:
         lam *= 2.0
-    return max(2, int(math.ceil(lam * dt / RK4_LAMBDA_H)))
+    n = max(2, int(math.ceil(lam * dt / RK4_LAMBDA_H)))
+    if n > MAX_AUTO_SUBSTEPS:
+        raise ModelError(
+            f"powertrain{' ' + repr(model.name) if model.name else ''}: the fastest mode of the mount system "
+            f"(|λ| = {lam:.3g} 1/s, {lam / (2 * math.pi):.3g} Hz) would need {n} RK4 steps per "
+            f"sample at {1 / dt:g} Hz (more than {MAX_AUTO_SUBSTEPS}): the stiffness or damping "
+            "is far beyond a mount's for this mass and inertia; check the units "
+            "(N/mm, N·s/mm, kg, kg·mm²) or pass substeps explicitly")
+    return n
 
 
 def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, *,
