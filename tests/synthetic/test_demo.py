@@ -50,6 +50,9 @@ def test_demo_end_to_end(tmp_path, capsys):
     assert "drive mean" in out and "roll" in out
     acc = json.loads((tmp_path / "d" / "accuracy.json").read_text())["accuracy"]
     assert acc["drive"]["mean"] is not None
+    # the demo's event (read back from its DAC files) meets the issue-3 targets
+    assert acc["meets_targets"]["all"], acc
+    assert acc["drive"]["mean"] <= 0.01 and acc["euler"]["roll"] <= 0.01
     assert (tmp_path / "d" / "drive" / "synthetic_drive.rsp").is_file()
 
 
