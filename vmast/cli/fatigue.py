@@ -19,7 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from vmast.cli._common import format_table
+from vmast.cli._common import ProgressFn, format_table, progress_bar
 from vmast.errors import InputError
 from vmast.fatigue import MEASURES, RESIDUES, FatigueSettings, correlate, fatigue_table
 from vmast.io import Channel, ChannelSet, read_timeseries
@@ -144,18 +144,22 @@ def _find(sets: list[tuple[str, ChannelSet]], name: str, role: str) -> tuple[str
     return hits[0]
 
 
-def run(args: argparse.Namespace) -> int:
-    settings = FatigueSettings(k=args.k, ref=args.ref, measure=args.measure,
-                               residue=args.residue, gate=args.gate)
-    names = _split(args.channels, "--channels") if args.channels else None
-    pairs = _parse_map(args.map) if args.map else None
-    if pairs is not None and not args.vs:
-        raise InputError("--map needs --vs TEST_FILE")
+def _compute(args: argparse.Namespace, settings: FatigueSettings, names: list[str] | None,
+             pairs: list[tuple[str, str]] | None, progress: ProgressFn):
+    """Read, count and compare; returns (sims, tables, comparisons)."""
+    n_steps = 2 * len(args.files) + (1 if args.vs else 0) + (len(pairs) if pairs else 0)
+    done = 0
 
-    # compute everything first: nothing is printed or written if any file fails
+    def step(message: str) -> None:
+        nonlocal done
+        done += 1
+        progress(done / max(n_steps, done + 1), message)
+
     sims: list[tuple[str, ChannelSet]] = []
     for f in args.files:
+        progress(done / n_steps, f"reading {Path(f).name}")
         cs = read_timeseries(f)
+        step(f"read {Path(f).name}")
         if names is not None and len(args.files) > 1:
             keep = [n for n in names if n in cs]
             sims.append((str(f), cs.select(keep)))
@@ -167,22 +171,45 @@ def run(args: argparse.Namespace) -> int:
         if missing:
             raise InputError(f"--channels: no channel {', '.join(map(repr, missing))} in "
                              f"{', '.join(args.files)}")
-    tables = [(label, cs, fatigue_table(cs, settings)) for label, cs in sims]
+    tables = []
+    for label, cs in sims:
+        tables.append((label, cs, fatigue_table(cs, settings)))
+        step(f"counted {Path(label).name}")
 
     comparisons: list[dict] = []
     if args.vs:
         test = read_timeseries(args.vs)
+        step(f"read {Path(args.vs).name}")
         if pairs is None:
             common = [n for _, cs in sims for n in cs.names if n in test]
             if not common:
                 raise InputError(f"{args.vs}: no channel names in common with the simulated "
                                  f"channels; give pairs with --map SIM=TEST,...")
             pairs = [(n, n) for n in common]
+        n_steps = done + len(pairs)
         for sim_name, test_name in pairs:
             sim_file, sim_ch = _find(sims, sim_name, "simulated")
             test_ch = _select(test, [test_name], str(args.vs))[test_name]
             res = correlate(sim_ch, test_ch, settings, resample=args.resample)
             comparisons.append({"sim_file": sim_file, "test_file": str(args.vs), **res})
+            step(f"compared {sim_name}")
+    progress(1.0, "done")
+    return sims, tables, comparisons
+
+
+def run(args: argparse.Namespace) -> int:
+    settings = FatigueSettings(k=args.k, ref=args.ref, measure=args.measure,
+                               residue=args.residue, gate=args.gate)
+    names = _split(args.channels, "--channels") if args.channels else None
+    pairs = _parse_map(args.map) if args.map else None
+    if pairs is not None and not args.vs:
+        raise InputError("--map needs --vs TEST_FILE")
+
+    # compute everything first: nothing is printed or written if any file fails; a
+    # progress bar on a terminal (reading, counting and comparing: one step per file,
+    # per channel table and per pair)
+    with progress_bar("fatigue") as progress:
+        sims, tables, comparisons = _compute(args, settings, names, pairs, progress)
 
     doc = {"settings": settings.to_dict(),
            "files": [{"file": label, "name": cs.name, "fs_hz": cs.fs if len(cs) else None,
