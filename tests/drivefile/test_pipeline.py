@@ -111,10 +111,14 @@ def test_flex_window_auto_meets_limit(short) -> None:
     p = params_for_preset("thesis", relative_limit_mm=0.05, flex_window_auto=True)
     res = make_drive_file(short.event, short.vehicle, p)
     assert res.report["flex_window"] < 129
+    assert res.report["flex_window"] % 2 == 1
+    assert res.report["max_relative_displacement_mm"] <= 0.05
+    assert not any("rigidity limit" in w for w in res.report["warnings"])
     fixed = make_drive_file(short.event, short.vehicle,
                             params_for_preset("thesis", relative_limit_mm=0.05))
-    assert any("rigidity limit" in w for w in fixed.report["warnings"]) or \
-        fixed.report["max_relative_displacement_mm"] <= 0.05
+    assert fixed.report["flex_window"] == 129
+    assert fixed.report["max_relative_displacement_mm"] > 0.05
+    assert any("rigidity limit" in w for w in fixed.report["warnings"])
 
 
 def test_small_rotation_warning(short) -> None:
