@@ -124,3 +124,20 @@ def test_shake_torque_at_another_rate_than_the_drive(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "'21'" in err and "1024 Hz" in err and "512 Hz" in err
     assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize("reference", ["fixed", "chassis"])
+def test_shake_notes_a_rotating_frame_side_under_the_fixed_reference(tmp_path, capsys,
+                                                                     reference):
+    drive = random_drive(0.5, rms_mm=2.0, seed=3, name="rot")
+    write_timeseries(tmp_path / "rot.npz", drive)
+    text = (EX / "powertrain-nonlinear.toml").read_text().replace(
+        'rotational_reference = "fixed"', f'rotational_reference = "{reference}"')
+    (tmp_path / "pt.toml").write_text(text)
+    assert main(["shake", str(tmp_path / "rot.npz"), "--powertrain", str(tmp_path / "pt.toml"),
+                 "--method", "heun", "--out", str(tmp_path / "o")]) == 0
+    err = capsys.readouterr().err
+    s = json.loads((tmp_path / "o" / "rot_shake.json").read_text())["settings"]
+    assert s["rotational_reference"] == reference and s["frame_side_rotation_peak_deg"] > 0.1
+    assert ("rotational bushings twist against a non-rotating frame side" in err) == (
+        reference == "fixed")

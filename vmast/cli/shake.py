@@ -76,6 +76,13 @@ def run(args: argparse.Namespace) -> int:
         res = shake(drive, pt, method=args.method, init=args.init, torque=torque,
                     progress=prog)
     summary = dict(res.summary)
+    peak = summary["settings"].get("frame_side_rotation_peak_deg")
+    if summary["settings"].get("rotational_reference") == "fixed" and peak and peak > 0.1:
+        print(f"vmast shake: note: the drive's frame side rotates by up to {peak:.2g}° and the "
+              "rotational bushings twist against a non-rotating frame side "
+              "(rotational_reference = \"fixed\", the thesis's MotionView sliders); "
+              "\"chassis\" measures them against the chassis (docs/shaking.md)",
+              file=sys.stderr)
     summary["inputs"] = {"drive": str(src), "powertrain": str(args.powertrain),
                          "event_dir": args.event_dir}
     out = Path(args.out)
