@@ -7,12 +7,13 @@ data directory and measures, through the public API:
    shaking → fatigue) to its result — median over ``--repeats`` runs of the whole wall time,
    split into upload, queue latency (submit → a worker starts), compute (the job's own
    ``elapsed_s``) and the rest (result fetch, polling). Target: at most 3 s plus the compute.
-2. a batch of ``--batch`` (15) such events with one worker and with two: jobs per minute
-   and the ratio (target ≥ 1.7×; the machine needs at least two free cores for that).
+2. a batch of ``--batch`` (15) such events with one worker and with two, in ``--rounds``
+   alternating rounds: jobs per minute and the median ratio (target ≥ 1.7×; each job is
+   single-threaded, so the machine needs two free cores for that).
 
 Each worker runs a warm-up job first (numba compilation is not the service's cost).
 
-    .venv/bin/python bench/bench_service.py [--repeats 5] [--batch 15] [--duration 200]
+    .venv/bin/python bench/bench_service.py [--repeats 5] [--batch 15] [--rounds 2]
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from datetime import datetime
 from pathlib import Path
 
 import httpx
@@ -146,6 +148,7 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--batch", type=int, default=15)
     ap.add_argument("--duration", type=float, default=200.0, help="event length [s]")
+    ap.add_argument("--rounds", type=int, default=2, help="alternating batch rounds")
     ap.add_argument("--skip-batch", action="store_true")
     args = ap.parse_args()
     print(f"cpus: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}")
@@ -157,27 +160,26 @@ def main() -> int:
               "512 Hz)")
         events = make_events(tmp / "events", n_events, args.duration)
 
-        server = Server(tmp / "data1", workers=1)
+        one_srv = Server(tmp / "data1", workers=1)
+        two_srv: Server | None = None
         try:
-            warm_up(server, events, 1)
+            warm_up(one_srv, events, 1)
             print(f"1) upload + full job to its result, {args.duration:.0f} s event, "
                   f"{args.repeats} runs")
             total, upload, latency, compute = [], [], [], []
             for i in range(args.repeats):
                 files, name = events[i % len(events)]
                 t0 = time.perf_counter()
-                eid = server.upload(files, f"single-{i}")
+                eid = one_srv.upload(files, f"single-{i}")
                 t1 = time.perf_counter()
-                (jid,) = server.submit([eid])
-                (job,) = server.wait([jid])
-                r = server.client.get(f"/api/jobs/{jid}/result")
+                (jid,) = one_srv.submit([eid])
+                (job,) = one_srv.wait([jid])
+                r = one_srv.client.get(f"/api/jobs/{jid}/result")
                 r.raise_for_status()
                 t3 = time.perf_counter()
                 total.append(t3 - t0)
                 upload.append(t1 - t0)
                 compute.append(job["elapsed_s"])
-                from datetime import datetime
-
                 created = datetime.fromisoformat(job["created_at"])
                 started = datetime.fromisoformat(job["started_at"])
                 latency.append((started - created).total_seconds())
@@ -190,19 +192,25 @@ def main() -> int:
                   "(target <= 3 s)")
             if args.skip_batch:
                 return 0
-            print(f"2) batch of {args.batch} events, one worker")
-            one = batch(server, events[:args.batch])
+            # both servers stay up (idle workers only poll), and the batches alternate, so
+            # that other load on a shared machine hits both configurations alike
+            two_srv = Server(tmp / "data2", workers=2)
+            warm_up(two_srv, events, 2)
+            print(f"2) batch of {args.batch} events, one vs two workers, {args.rounds} "
+                  "alternating rounds")
+            rate1, rate2 = [], []
+            for r_ in range(args.rounds):
+                print(f"   round {r_ + 1}: one worker")
+                rate1.append(batch(one_srv, events[:args.batch]))
+                print(f"   round {r_ + 1}: two workers")
+                rate2.append(batch(two_srv, events[:args.batch]))
+            ratios = [b / a for a, b in zip(rate1, rate2, strict=True)]
+            print(f"    throughput ratio two/one workers: median {med(ratios):.2f}x "
+                  f"(rounds: {', '.join(f'{x:.2f}' for x in ratios)}; target >= 1.7x)")
         finally:
-            server.stop()
-
-        server = Server(tmp / "data2", workers=2)
-        try:
-            warm_up(server, events, 2)
-            print(f"   batch of {args.batch} events, two workers")
-            two = batch(server, events[:args.batch])
-        finally:
-            server.stop()
-        print(f"    throughput ratio two/one workers: {two / one:.2f}x (target >= 1.7x)")
+            one_srv.stop()
+            if two_srv is not None:
+                two_srv.stop()
     return 0
 
 
