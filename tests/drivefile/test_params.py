@@ -58,3 +58,9 @@ def test_example_files_are_the_presets(pf24_dir: Path) -> None:
 def test_missing_file() -> None:
     with pytest.raises(ConfigError, match="not found"):
         load_params("/nonexistent/params.toml")
+
+
+def test_field_defaults_are_the_accurate_preset() -> None:
+    from vmast.config.params import DriveFileParams
+    assert DriveFileParams() == params_for_preset("accurate")
+    assert DriveFileParams(highpass_hz=0.3) == params_for_preset("accurate", highpass_hz=0.3)

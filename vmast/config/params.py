@@ -36,15 +36,19 @@ def _odd_window(v: int) -> int:
 
 
 class DriveFileParams(StrictModel):
-    """Every setting of drive-file generation (see ``docs/drivefile.md``)."""
+    """Every setting of drive-file generation (see ``docs/drivefile.md``).
+
+    The field defaults are the ``accurate`` preset (``DriveFileParams()`` equals
+    ``params_for_preset("accurate")``).
+    """
 
     preset: Literal["thesis", "accurate"] = "accurate"
 
     # step 1: preprocessing
     initial_processing: InitialProcessing = "none"
-    lowpass_hz: Finite = Field(50.0, description="zero-phase Butterworth low-pass cut-off "
+    lowpass_hz: Finite = Field(80.0, description="zero-phase Butterworth low-pass cut-off "
                                "[Hz]; 0 skips the filter")
-    lowpass_order: int = Field(4, ge=1, le=12)
+    lowpass_order: int = Field(8, ge=1, le=12)
 
     # step 2: rigid fit
     centripetal_iterations: int = Field(2, ge=0, le=10, description="refits with the "
@@ -59,13 +63,13 @@ class DriveFileParams(StrictModel):
     velocity_window: int = Field(513, description="running-mean window for the reference-"
                                  "point velocities [samples, odd]")
     edge_mode: EdgeMode = "edge"
-    rms_recovery: Literal["none", "direct", "bandpass"] = "direct"
+    rms_recovery: Literal["none", "direct", "bandpass"] = "none"
     rms_band_hz: tuple[Finite, Finite] = (1.0, 20.0)
     rms_band_order: int = Field(4, ge=1, le=12)
     euler_integrator: Literal["heun", "spectral"] = "spectral"
     restore_dc_rate: bool = Field(True, description="restore the near-DC body rate "
                                   "produced by the nonlinear ZYX kinematics")
-    kinematic_iterations: int = Field(3, ge=1, le=20)
+    kinematic_iterations: int = Field(2, ge=1, le=20)
     gravity_compensation: Literal["auto", "on", "off"] = Field(
         "auto", description="auto: on when the vehicle file says dc_coupled = true")
     use_gyro: bool = Field(True, description="use angular-rate channels for ω when the "
@@ -75,7 +79,7 @@ class DriveFileParams(StrictModel):
     flexibility: bool = True
     flex_window: int = Field(129, description="running-mean window for flexibility "
                              "[samples, odd] (running_mean integration)")
-    flex_highpass_hz: Finite = Field(0.5, description="high-pass cut-off for flexibility "
+    flex_highpass_hz: Finite = Field(2.0, description="high-pass cut-off for flexibility "
                                      "(frequency_domain integration) [Hz]")
     relative_limit_mm: Finite = Field(3.0, gt=0.0, description="largest allowed change of "
                                       "any accelerometer-to-accelerometer distance [mm]")
