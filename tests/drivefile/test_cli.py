@@ -123,3 +123,21 @@ def test_location_option(event_dir: Path, tmp_path: Path, capsys) -> None:
                "--event", "ev1", "--location", "bad=1,2:Q=2", "--out", str(tmp_path / "o2")])
     assert rc == 2 and "--location" in capsys.readouterr().err
     assert _files(tmp_path / "o2") == []
+
+
+def test_batch_bad_event_skipped_others_written(event_dir: Path, tmp_path: Path,
+                                                capsys) -> None:
+    d = tmp_path / "ev"
+    d.mkdir()
+    for f in event_dir.glob("ev*_*.dac"):
+        if f.name != "ev2_6.dac":
+            (d / f.name).write_bytes(f.read_bytes())
+    out = tmp_path / "out"
+    rc = main(["drivefile", str(d), "--vehicle", str(event_dir / "vehicle.toml"),
+               "--out", str(out)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "event ev2" in err and "'6'" in err and "missing" in err
+    files = _files(out)
+    assert "ev1_drive.rsp" in files and "ev1_drive.json" in files
+    assert not [f for f in files if f.startswith("ev2") or f.startswith(".")]
