@@ -143,6 +143,28 @@ def test_csv_layout_and_foreign_files(tmp_path):
     np.testing.assert_array_equal(cs["F2"].data, [2, 4, 6])
 
 
+def test_csv_units_row_and_decimal_commas(tmp_path):
+    p = tmp_path / "c.csv"
+    # names in one row, units in the next (as some tools export)
+    p.write_text('"Time","F_A_z","acc"\n"s","N","[g]"\n0,1,5\n0.5,2,6\n1.0,3,7\n')
+    cs = read_csv(p)
+    assert cs.names == ["F_A_z", "acc"] and [c.units for c in cs.channels] == ["N", "g"]
+    assert cs.dt == 0.5
+    np.testing.assert_array_equal(cs["acc"].data, [5, 6, 7])
+    # a spreadsheet in a decimal-comma locale: ";" separators, "0,5" numbers
+    p.write_text("time [s];F [N]\n0,0;1,5\n0,01;-2,25\n0,02;3\n")
+    cs = read_csv(p)
+    assert cs.dt == pytest.approx(0.01, rel=1e-12)
+    np.testing.assert_array_equal(cs["F"].data, [1.5, -2.25, 3.0])
+    # a bad cell is still named by its line in the file
+    p.write_text("time;F\n[s];[kN]\n0;1\n0,01;2\n0,02;x\n")
+    with pytest.raises(FileFormatError, match=r"c\.csv: line 5, column 'F': 'x'"):
+        read_csv(p)
+    # a first data row is never taken for units
+    p.write_text("time,F\n0,1\n1,2\n")
+    assert read_csv(p)["F"].units == "" and read_csv(p).n == 2
+
+
 @pytest.mark.parametrize("text,msg", [
     ("", "empty"),
     ("time [s],a\n", "at least two"),

@@ -10,7 +10,8 @@ One header row of ``name [units]`` cells (units optional when reading), then one
 per sample; numbers are written with 17 significant digits so float64 values read back
 exactly. :func:`read_csv` takes the first column as time [s] (it must be equally
 spaced; ``dt`` is derived from it, so a file needs at least two rows), accepts comma,
-semicolon or tab separators and ``#`` comment lines before the header.
+semicolon or tab separators, ``#`` comment lines before the header, a second header
+row of units when the names carry none, and decimal commas in ``;``-separated files.
 """
 
 from __future__ import annotations
@@ -102,6 +103,18 @@ def read_csv(path: str | os.PathLike) -> ChannelSet:
         raise FileFormatError(
             f"{name}: expected a time column and at least one channel column, the header "
             f"has {len(header)} column(s)")
+    # a second header row of units ("s","N",...), as some tools export, when the names
+    # carry no [units]
+    if len(rows) > 1 and len(rows[1]) == len(header) and not any(u for _, u in header) \
+            and any(c.strip() for c in rows[1]) and not any(_is_number(c) for c in rows[1]):
+        header = [(nm, u.strip().strip("[]").strip()) for (nm, _), u in zip(header, rows[1],
+                                                                           strict=True)]
+        start += 1
+        rows = rows[1:]
+    # decimal commas (spreadsheets in many locales write "0,5" with ";" separators)
+    if delim == ";" and _decimal_comma(rows[1:]):
+        lines = lines[:start + 1] + [ln.replace(",", ".") for ln in lines[start + 1:]]
+        rows = [rows[0]] + [[c.replace(",", ".") for c in r] for r in rows[1:]]
     body = [r for r in rows[1:] if any(c.strip() for c in r)]
     if len(body) < 2:
         raise FileFormatError(
@@ -136,6 +149,20 @@ def read_csv(path: str | os.PathLike) -> ChannelSet:
         return ChannelSet(chans, name=path.stem, meta={"source": name, "format": "csv"})
     except ValueError as e:
         raise FileFormatError(f"{name}: {e}") from None
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell.replace(",", "."))
+    except ValueError:
+        return False
+    return True
+
+
+def _decimal_comma(rows: list[list[str]]) -> bool:
+    """Whether the first data rows write decimals with a comma (``0,5``) and never a point."""
+    cells = [c.strip() for r in rows[:20] for c in r if c.strip()]
+    return any("," in c for c in cells) and not any("." in c for c in cells)
 
 
 def _parse_cells(name: str, body: list[list[str]], header: list[tuple[str, str]],
