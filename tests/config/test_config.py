@@ -148,3 +148,80 @@ def test_wrong_kind_of_file_is_one_short_line():
     assert "\n" not in msg and msg.count("veh.toml") == 1, msg
     assert msg.startswith("veh.toml: powertrain key mass_kg: required key is missing"), msg
     assert "more problem(s)" in msg and msg.endswith("(is this a powertrain file?)"), msg
+
+
+# the forms issue 2 says other programs will write, verbatim (the examples may grow keys)
+ISSUE_VEHICLE = """\
+name = "PF 2.4 FWD"
+reference_point_mm = [-223.0, 25.0, 145.0]   # where rigid chassis motion is aggregated
+
+[input]
+acceleration_units = "g"    # "g", "mm/s^2" or "m/s^2"
+dc_coupled = false          # true when the accelerometers also read gravity
+
+[accelerometers.A]
+location_mm = [-590.0, -455.0, 280.0]
+channels = ["1", "2", "3"]  # channel ids for x, y, z
+polarity = [1, 1, 1]
+
+[accelerometers.B]
+location_mm = [-590.0, 490.0, 280.0]
+channels = ["4", "5", "6"]
+polarity = [1, 1, 1]
+
+[accelerometers.C]
+location_mm = [515.0, -225.0, -80.0]
+channels = ["7", "8", "9"]
+polarity = [1, 1, 1]
+
+[mounts.A]
+location_mm = [-182.0, -453.0, 370.0]
+accelerometer = "A"
+
+[mounts.B]
+location_mm = [-200.0, 492.0, 391.0]
+accelerometer = "B"
+
+[mounts.C]
+location_mm = [184.0, -131.0, -86.0]
+accelerometer = "C"
+"""
+
+ISSUE_POWERTRAIN = """\
+name = "PF 2.4 basic"
+mass_kg = 244.0
+cm_mm = [-223.0, 25.0, 145.0]
+
+[inertia_kg_mm2]   # about the centre of mass, products as integrals (xy = ∫ x y dm)
+xx = 19.062e6
+yy = 9.324e6
+zz = 16.234e6
+xy = -1.510e6
+yz = 0.272e6
+xz = 2.417e6
+
+[mounts.A]
+location_mm = [-182.0, -453.0, 370.0]
+stiffness_n_per_mm = [2000.0, 2000.0, 2000.0]
+damping_n_s_per_mm = [15.0, 15.0, 15.0]
+
+[mounts.B]
+location_mm = [-200.0, 492.0, 391.0]
+stiffness_n_per_mm = [2000.0, 2000.0, 2000.0]
+damping_n_s_per_mm = [15.0, 15.0, 15.0]
+
+[mounts.C]
+location_mm = [184.0, -131.0, -86.0]
+stiffness_n_per_mm = [2000.0, 2000.0, 2000.0]
+damping_n_s_per_mm = [15.0, 15.0, 15.0]
+"""
+
+
+def test_issue_forms_are_accepted_verbatim():
+    v = load_vehicle("vehicle.toml", text=ISSUE_VEHICLE)
+    p = load_powertrain("powertrain.toml", text=ISSUE_POWERTRAIN)
+    check_compatible(v, p)
+    assert v.name == "PF 2.4 FWD" and p.name == "PF 2.4 basic"
+    assert v.accelerometers["B"].channels == ("4", "5", "6")
+    assert v.accelerometers["C"].location_mm == (515.0, -225.0, -80.0)
+    assert p.inertia_kg_mm2.xz == 2.417e6 and p.mounts["C"].damping_n_s_per_mm == (15.0,) * 3
