@@ -48,6 +48,26 @@ def main() -> None:
               f"{'ok' if med <= TARGETS_S[preset] else 'MISSED'})  "
               f"drive error mean {acc['drive']['mean']:.4f} worst {acc['drive']['worst']:.4f}, "
               f"roll {e['roll']:.4f} pitch {e['pitch']:.4f} yaw {e['yaw']:.4f}")
+    # end to end as `vmast drivefile` does it: read the DAC files, compute, write all outputs
+    import tempfile
+    from pathlib import Path
+
+    from vmast.cli.drivefile import write_outputs
+    from vmast.io import discover_events, read_event
+    from vmast.synthetic import write_event
+    with tempfile.TemporaryDirectory() as tmp:
+        src, out = Path(tmp) / "event", Path(tmp) / "out"
+        write_event(src, ev, name="bench")
+        for preset in ("thesis", "accurate"):
+            times = []
+            for _ in range(a.repeat):
+                t = time.perf_counter()
+                event = read_event(discover_events(src)[0])
+                res = make_drive_file(event, ev.vehicle, preset=preset)
+                write_outputs(res, out, "bench")
+                times.append(time.perf_counter() - t)
+            print(f"{preset:9s} with file I/O (read 9 DAC, write RSP/MAT/9 DAC/JSON): median "
+                  f"{statistics.median(times):6.3f} s (min {min(times):.3f}, max {max(times):.3f})")
 
 
 if __name__ == "__main__":
