@@ -27,7 +27,8 @@ HELP = "generate drive files (mount displacements) from accelerometer events"
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
-        "drivefile", help=HELP, description=HELP + ". " + (__doc__ or "").split("\n\n")[1],
+        "drivefile", help=HELP,
+        description=HELP + ". " + (__doc__ or "").split("\n\n")[1].replace("``", ""),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("event_dir", metavar="EVENT_DIR",
                    help="folder of DAC/RPC III event files (or one event file)")
