@@ -141,3 +141,16 @@ def test_batch_bad_event_skipped_others_written(event_dir: Path, tmp_path: Path,
     files = _files(out)
     assert "ev1_drive.rsp" in files and "ev1_drive.json" in files
     assert not [f for f in files if f.startswith("ev2") or f.startswith(".")]
+
+
+def test_real_ncode_files_without_accelerometer_channels(real_data_dir: Path, pf24_dir: Path,
+                                                         tmp_path: Path, capsys) -> None:
+    """nCode-written events (wheel forces, RPC III signals) lack the PF 2.4 channel map."""
+    out = tmp_path / "out"
+    rc = main(["drivefile", str(real_data_dir), "--vehicle", str(pf24_dir / "vehicle.toml"),
+               "--out", str(out)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "event kerb" in err and "channel '1' (accelerometers.A x) is missing" in err
+    assert "lhfx" in err                   # the channels the event does have are listed
+    assert _files(out) == []
