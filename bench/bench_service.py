@@ -111,6 +111,18 @@ class Server:
             self.proc.kill()
         self.log.close()
 
+    def wait_batch(self, batch_id: int, n: int, *, poll_s: float = 0.25) -> list[dict]:
+        """Wait for a batch with one request per poll (the API must not steal the CPU the
+        workers are measured on)."""
+        while True:
+            jobs = self.client.get("/api/jobs", params={"batch_id": batch_id}).json()
+            bad = [j for j in jobs if j["status"] in ("failed", "cancelled")]
+            if bad:
+                raise SystemExit(f"job {bad[0]['id']} {bad[0]['status']}: {bad[0]['error']}")
+            if len(jobs) == n and all(j["status"] == "succeeded" for j in jobs):
+                return jobs
+            time.sleep(poll_s)
+
 
 def make_events(folder: Path, n: int, duration_s: float) -> list[tuple[list[Path], str]]:
     from vmast.config import load_vehicle
@@ -135,7 +147,11 @@ def warm_up(server: Server, events, n_workers: int) -> None:
 def batch(server: Server, events) -> float:
     ids = [server.upload(files, name) for files, name in events]
     t0 = time.perf_counter()
-    jobs = server.wait(server.submit(ids), poll_s=0.2)
+    r = server.client.post("/api/jobs", json={"kind": "full", "event_ids": ids,
+                                              "vehicle_id": server.vehicle_id,
+                                              "powertrain_ids": [server.powertrain_id]})
+    r.raise_for_status()
+    jobs = server.wait_batch(int(r.json()["batch_id"]), len(ids))
     dt = time.perf_counter() - t0
     workers = {j["worker_id"] for j in jobs}
     print(f"    {len(jobs)} jobs in {dt:.1f} s ({60 * len(jobs) / dt:.1f} jobs/min) "
