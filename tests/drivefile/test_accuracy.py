@@ -23,6 +23,7 @@ CASES = {
     "1deg": dict(rotation_deg=1.0),
     "3deg": dict(rotation_deg=3.0),
     "1deg_dc": dict(rotation_deg=1.0, dc_coupled=True),
+    "3deg_dc": dict(rotation_deg=3.0, dc_coupled=True),
     "1deg_gyro": dict(rotation_deg=1.0, gyro=True),
 }
 
