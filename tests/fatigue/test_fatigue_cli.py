@@ -182,3 +182,29 @@ def test_every_format_gives_the_same_numbers(tmp_path, capsys, target):
         # float32 formats (RPC III floats, DAC) round the data: compare to that precision
         assert got["pseudo_damage"] == pytest.approx(exp["pseudo_damage"], rel=1e-5)
         assert got["max_range"] == pytest.approx(exp["max_range"], rel=1e-6)
+
+
+def test_folder_of_several_events_gives_a_table_per_event(tmp_path, capsys):
+    from vmast.io import write_dac, write_rpc3
+
+    folder = tmp_path / "events"
+    folder.mkdir()
+    loads = _loads(3, n=1024)
+    for i, c in enumerate(loads.channels, start=1):
+        write_dac(folder / f"kerb_{i}.dac", c)
+        write_dac(folder / f"lap_{i}.dac", c.with_data(2.0 * c.data))
+    write_rpc3(folder / "pothole.rsp", loads)
+    out = tmp_path / "f.json"
+    assert main(["fatigue", str(folder), "--channels", "2", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    files = {Path(f["file"]).name: f["channels"] for f in doc["files"]}
+    assert set(files) == {"kerb", "lap"}  # the RPC file has no channel "2"
+    d_kerb, d_lap = files["kerb"][0]["pseudo_damage"], files["lap"][0]["pseudo_damage"]
+    assert d_lap == pytest.approx(2.0**5 * d_kerb, rel=1e-5)  # float32 DAC storage
+    assert main(["fatigue", str(folder)]) == 0
+    text = capsys.readouterr().out
+    assert str(folder / "kerb") in text and str(folder / "pothole.rsp") in text
+    # --vs takes one event: a folder of several is refused, naming them
+    assert main(["fatigue", str(folder / "pothole.rsp"), "--vs", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert "holds 3 events (kerb, lap, pothole)" in err and "--vs takes one event" in err

@@ -22,7 +22,14 @@ from pathlib import Path
 from vmast.cli._common import ProgressFn, format_table, progress_bar
 from vmast.errors import InputError
 from vmast.fatigue import MEASURES, RESIDUES, FatigueSettings, correlate, fatigue_table
-from vmast.io import Channel, ChannelSet, read_timeseries
+from vmast.io import (
+    Channel,
+    ChannelSet,
+    EventSource,
+    discover_events,
+    read_event,
+    read_timeseries,
+)
 
 HEADER = ["channel", "units", "cycles", "largest range", "pseudo-damage", "rms", "max", "min"]
 VS_HEADER = ["sim", "test", "D sim", "D test", "D ratio", "RMS ratio", "max ratio",
@@ -37,7 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "--vs, also the sim/test ratios (thesis 6.2.2).")
     p.add_argument("files", nargs="+", metavar="FILE",
                    help="time-history file (.dac .rsp .drv .tim .rpc .mat .csv .npz) or "
-                        "folder of DAC files")
+                        "folder (a table per event in it)")
     p.add_argument("--channels", metavar="NAMES",
                    help="comma-separated channel names to use (default: all)")
     p.add_argument("--k", type=float, default=5.0, help="S-N exponent k (default 5)")
@@ -133,6 +140,39 @@ def _write_json(out: str, doc: dict) -> None:
         raise
 
 
+def _events_of(f: str) -> list[EventSource] | None:
+    """The events of a folder that holds several (``None`` for a file or one event)."""
+    path = Path(f)
+    if not path.is_dir():
+        return None
+    events = discover_events(path)
+    return events if len(events) > 1 else None
+
+
+def _read_inputs(f: str) -> list[tuple[str, ChannelSet]]:
+    """``(label, channels)`` of a file, or of every event in a folder (as ``vmast info``)."""
+    try:
+        return [(str(f), read_timeseries(f))]
+    except InputError:
+        events = _events_of(f)
+        if events is None:
+            raise
+    return [(f"{Path(f) / e.name}" if e.kind == "dac" else str(e.files[0]), read_event(e))
+            for e in events]
+
+
+def _read_test(f: str) -> ChannelSet:
+    try:
+        return read_timeseries(f)
+    except InputError:
+        events = _events_of(f)
+        if events is None:
+            raise
+    raise InputError(f"{f}: holds {len(events)} events ({', '.join(e.name for e in events)}); "
+                     "--vs takes one event: an RPC III, MAT, CSV or NPZ file or a folder of one "
+                     "event's DAC files")
+
+
 def _find(sets: list[tuple[str, ChannelSet]], name: str, role: str) -> tuple[str, Channel]:
     hits = [(label, cs[name]) for label, cs in sets if name in cs]
     if not hits:
@@ -155,17 +195,20 @@ def _compute(args: argparse.Namespace, settings: FatigueSettings, names: list[st
         done += 1
         progress(done / max(n_steps, done + 1), message)
 
-    sims: list[tuple[str, ChannelSet]] = []
+    read: list[tuple[str, ChannelSet]] = []
     for f in args.files:
         progress(done / n_steps, f"reading {Path(f).name}")
-        cs = read_timeseries(f)
+        read += _read_inputs(f)
         step(f"read {Path(f).name}")
-        if names is not None and len(args.files) > 1:
+    sims: list[tuple[str, ChannelSet]] = []
+    for label, cs in read:
+        if names is not None and len(read) > 1:
             keep = [n for n in names if n in cs]
-            sims.append((str(f), cs.select(keep)))
+            if keep:  # files/events without any of the channels are left out
+                sims.append((label, cs.select(keep)))
         else:
-            sims.append((str(f), _select(cs, names, str(f))))
-    if names is not None and len(args.files) > 1:
+            sims.append((label, _select(cs, names, label)))
+    if names is not None and len(read) > 1:
         found = {n for _, cs in sims for n in cs.names}
         missing = [n for n in names if n not in found]
         if missing:
@@ -178,7 +221,7 @@ def _compute(args: argparse.Namespace, settings: FatigueSettings, names: list[st
 
     comparisons: list[dict] = []
     if args.vs:
-        test = read_timeseries(args.vs)
+        test = _read_test(args.vs)
         step(f"read {Path(args.vs).name}")
         if pairs is None:
             common = [n for _, cs in sims for n in cs.names if n in test]
