@@ -128,11 +128,17 @@ class Service:
     def wait_jobs(self, job_ids: list[int], *, timeout: float) -> list[dict]:
         deadline = time.monotonic() + timeout
         jobs: list[dict] = []
+        wanted = set(job_ids)
         while time.monotonic() < deadline:
-            jobs = [self.job(j) for j in job_ids]
-            if all(j["status"] in ("succeeded", "failed", "cancelled") for j in jobs):
+            # one request per poll: per-job polling would steal the workers' CPU
+            r = self.client.get("/api/jobs", params={"limit": 10_000})
+            r.raise_for_status()
+            by_id = {j["id"]: j for j in r.json() if j["id"] in wanted}
+            jobs = [by_id[j] for j in job_ids if j in by_id]
+            if len(jobs) == len(job_ids) and all(
+                    j["status"] in ("succeeded", "failed", "cancelled") for j in jobs):
                 return jobs
-            time.sleep(0.2)
+            time.sleep(0.25)
         states = {j["id"]: (j["status"], j["message"]) for j in jobs}
         raise AssertionError(f"jobs not finished after {timeout:.0f} s: {states}\n" + self.logs())
 
