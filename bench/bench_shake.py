@@ -84,6 +84,34 @@ def compare(seconds: float, powertrain: str) -> None:
                   f"{nrms:.2f} | {pa:.4g} | {ph:.4g} |")
 
 
+def compare_reference(seconds: float) -> None:
+    """Markdown table: rotational bushings against a fixed or the chassis frame side
+    (``rotational_reference``), nonlinear example, vs the basic model, on the truth drive."""
+    from vmast.synthetic import make_event
+    drv = make_event(duration_s=seconds, seed=0).truth_drive
+    nl = load_powertrain(ROOT / "examples/pf24/powertrain-nonlinear.toml")
+    runs = {"fixed": shake(drv, nl),
+            "chassis": shake(drv, nl.model_copy(update={"rotational_reference": "chassis"})),
+            "basic": shake(drv, load_powertrain(ROOT / "examples/pf24/powertrain.toml"))}
+    peak = runs["fixed"].summary["settings"]["frame_side_rotation_peak_deg"]
+    print(f"drive: vmast.synthetic truth drive, {seconds:g} s at {drv.fs:g} Hz, seed 0; "
+          f"frame-side rotation up to {peak:.2f} deg\n")
+    print("| channel | `fixed` RMS / peak | `chassis` RMS / peak | basic model (no rotational "
+          "stiffness) RMS / peak |")
+    print("|---|---:|---:|---:|")
+    for k in ("F_A_z", "F_B_z", "F_C_z", "F_C_x", "M_A_y", "pitch", "roll"):
+        cells = []
+        for r in runs.values():
+            cs = r.loads if k in r.loads else r.motion
+            if k not in cs:
+                cells.append("—")
+                continue
+            x = cs[k].data
+            cells.append(f"{np.sqrt(np.mean(x * x)):.4g} / {np.abs(x).max():.4g}")
+        units = (runs["fixed"].loads if k in runs["fixed"].loads else runs["fixed"].motion)[k].units
+        print(f"| {k} [{units}] | " + " | ".join(cells) + " |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=200.0)
@@ -94,7 +122,13 @@ def main() -> None:
                     help="print the heun-vs-accurate table (docs/shaking.md) and exit")
     ap.add_argument("--no-cold", action="store_true",
                     help="skip measuring the cold compilation (fresh numba cache, subprocess)")
+    ap.add_argument("--compare-reference", action="store_true",
+                    help="print the rotational_reference fixed-vs-chassis table "
+                         "(docs/shaking.md) and exit")
     args = ap.parse_args()
+    if args.compare_reference:
+        compare_reference(min(args.seconds, 30.0))
+        return
     if args.compare:
         compare(min(args.seconds, 60.0), (args.powertrain or
                                           [str(ROOT / "examples/pf24/powertrain.toml")])[0])
