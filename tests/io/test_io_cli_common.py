@@ -96,3 +96,21 @@ def test_format_table_aligns_columns():
                      "---------  ---  --",
                      "a            1  22",
                      "long name  333   4"]
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path):
+    import subprocess
+
+    names = [f"channel_{i}" for i in range(3000)]  # ~250 kB of table: more than a pipe holds
+    cs = ChannelSet.from_array(np.random.default_rng(0).normal(size=(8, len(names))), names,
+                               "N", 0.01)
+    write_timeseries(tmp_path / "wide.npz", cs)
+    proc = subprocess.Popen([sys.executable, "-m", "vmast.cli", "info", str(tmp_path / "wide.npz")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    first = proc.stdout.readline()
+    proc.stdout.close()  # like `| head -1`
+    err = proc.stderr.read().decode()
+    rc = proc.wait(timeout=120)
+    assert first.decode().endswith("wide.npz: npz, 3000 channels\n")
+    assert err == "" and rc in (0, 141), (rc, err)

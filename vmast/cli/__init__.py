@@ -3,14 +3,16 @@
 Each sub-command lives in its own module of this package exposing
 ``register(subparsers)``; the module calls ``parser.set_defaults(func=run)`` where
 ``run(args) -> int``. Errors derived from :class:`vmast.errors.VmastError` (and
-``OSError``) print as one readable line and exit with status 2; ``--traceback`` shows
-the full trace.
+``OSError``, ``ValueError``) print as one readable line and exit with status 2;
+``--traceback`` shows the full trace. A closed pipe (``vmast info ... | head``) ends the
+command quietly with status 141, as for other command-line tools.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -52,12 +54,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("vmast: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (`vmast info ... | head`): stop quietly, as `cat` would
+        _silence_stdout()
+        return 141
     except (VmastError, OSError, ValueError) as e:
         if args.traceback:
             raise
         print(f"vmast {args.command}: error: {e}", file=sys.stderr)
         return 2
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _silence_stdout()
+        return 141
     return int(rc or 0)
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's final flush does not fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout without a file descriptor (tests)
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover
