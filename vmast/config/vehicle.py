@@ -21,10 +21,24 @@ class InputConfig(StrictModel):
     dc_coupled: bool = False
 
 
+def _channel_ids(v: tuple[str, str, str]) -> tuple[str, str, str]:
+    for axis, ch in zip("xyz", v, strict=True):
+        if not ch.strip():
+            raise ValueError(f"channel id for {axis} is empty")
+        if ch != ch.strip():
+            raise ValueError(f"channel id {ch!r} ({axis}) has leading or trailing spaces")
+    return v
+
+
 class AccelerometerConfig(StrictModel):
     location_mm: Vec3
     channels: tuple[str, str, str] = Field(description="channel ids for x, y, z")
     polarity: tuple[int, int, int] = (1, 1, 1)
+
+    @field_validator("channels")
+    @classmethod
+    def _channels(cls, v: tuple[str, str, str]) -> tuple[str, str, str]:
+        return _channel_ids(v)
 
     @field_validator("polarity")
     @classmethod
@@ -46,6 +60,11 @@ class GyroConfig(StrictModel):
     channels: tuple[str, str, str] = Field(description="channel ids for ωx, ωy, ωz")
     units: Literal["deg/s", "rad/s"] = "deg/s"
     polarity: tuple[int, int, int] = (1, 1, 1)
+
+    @field_validator("channels")
+    @classmethod
+    def _channels(cls, v: tuple[str, str, str]) -> tuple[str, str, str]:
+        return _channel_ids(v)
 
     @field_validator("polarity")
     @classmethod
