@@ -30,6 +30,9 @@ def test_modes_json_and_table(capsys):
     assert main(["modes", str(PT)]) == 0
     out = capsys.readouterr().out
     assert "torque-roll axis" in out and "PF 2.4 basic" in out
+    assert "mode shapes" in out
+    rz1 = d["modes"][0]["shape"]["rotation_deg"][2]
+    assert f"{rz1:+.4f}" in out
     assert f"{f[0]:.2f}" in out
 
 

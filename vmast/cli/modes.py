@@ -42,6 +42,14 @@ def run(args: argparse.Namespace) -> int:
           f"(gravity {res.equilibrium['gravity_m_per_s2']:g} m/s²)")
     print(format_table(rows, ["mode", "f [Hz]", "zeta", "dominant",
                               *(f"{k} [%]" for k in DIRECTIONS), "TRA angle [deg]"]))
+    shape_rows = [[str(m["mode"]), f"{m['frequency_hz']:.2f}",
+                   *(f"{v:+.4f}" for v in m["shape"]["translation_mm"]),
+                   *(f"{v:+.4f}" for v in m["shape"]["rotation_deg"])] for m in d["modes"]]
+    print()
+    print("mode shapes at the centre of mass (unit modal mass: mm and deg per √kg)")
+    print(format_table(shape_rows, ["mode", "f [Hz]", "x [mm]", "y [mm]", "z [mm]", "rx [deg]",
+                                    "ry [deg]", "rz [deg]"]))
+    print()
     tra = d["torque_roll_axis"]
     v = ", ".join(f"{c:.4f}" for c in tra["direction"])
     print(f"torque-roll axis (P frame): ({v}); closest mode {tra['closest_mode']} "
