@@ -173,9 +173,10 @@ def run(args: argparse.Namespace) -> int:
             with progress_bar(f"{label} ({k + 1}/{len(sources)})") as progress:
                 event = read_event(s, name=args.event if not src.is_dir() else None)
                 res = make_drive_file(event, vehicle, params, progress=progress)
-            _add_file_hashes(res.report, file_hashes(s))
-            name = event.name or label
-            write_outputs(res, out, name)
+                _add_file_hashes(res.report, file_hashes(s))
+                name = event.name or label
+                progress(1.0, "writing")
+                write_outputs(res, out, name)
         except (VmastError, OSError, ValueError) as e:
             if len(sources) == 1:
                 raise
