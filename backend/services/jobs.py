@@ -75,7 +75,9 @@ def load_event_channelset(settings: Settings, s: Session, event: Event):
     """The stored event as a :class:`ChannelSet` (channel ids as names, ``meta`` restored)."""
     meta = {"channels": [{"name": c.name, "units": c.units} for c in event.channels],
             "dt": event.channels[0].dt, "t0": event.channels[0].t0}
-    cmeta = [dict(c.meta or {}, title=c.title, source=c.source) for c in event.channels]
+    # sha256 of the uploaded file: the drive-file report records the input files' hashes
+    cmeta = [dict(c.meta or {}, title=c.title, source=c.source, sha256=c.file_hash)
+             for c in event.channels]
     return read_npz_channelset(settings.data_dir, event.array_path, meta, name=event.name,
                                channel_meta=cmeta)
 

@@ -75,6 +75,13 @@ def test_full_job_end_to_end(client, settings, pf24, event):
     res = client.get(f"/api/jobs/{job['id']}/result").json()
     assert {"drivefile", "shaking", "modes", "fatigue"} <= set(res)
     assert res["fatigue"]["settings"]["k"] == 6.0
+    # the drive-file report names each input file with the SHA-256 of the uploaded bytes
+    import hashlib
+
+    uploaded = {fn: hashlib.sha256(b).hexdigest()
+                for fn, b in synthetic_dac_files(name="synth", duration_s=5.0, fs_hz=256.0)}
+    inputs = {i["source"]: i["sha256"] for i in res["drivefile"]["inputs"]}
+    assert inputs == uploaded
     table = {row["channel"]: row for row in res["fatigue"]["table"]}
     assert set(table) == set(forces)
     assert all(row["settings"]["k"] == 6.0 for row in table.values())
