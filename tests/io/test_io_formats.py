@@ -143,6 +143,19 @@ def test_csv_layout_and_foreign_files(tmp_path):
     np.testing.assert_array_equal(cs["F2"].data, [2, 4, 6])
 
 
+def test_mat_single_struct_reads_its_fields(tmp_path):
+    p = tmp_path / "s.mat"
+    t = np.arange(50) / 200.0
+    scipy.io.savemat(p, {"run": {"t": t, "F_A_z": np.sin(t), "F_B_z": np.cos(t)}})
+    cs = read_mat(p)
+    assert cs.names == ["F_A_z", "F_B_z"] and cs.fs == pytest.approx(200.0, rel=1e-12)
+    np.testing.assert_array_equal(cs["F_B_z"].data, np.cos(t))
+    # two variables beside each other are not unpacked: a struct is not a channel
+    scipy.io.savemat(p, {"run": {"t": t}, "other": {"t": t}})
+    with pytest.raises(FileFormatError, match=r"s\.mat: "):
+        read_mat(p)
+
+
 def test_csv_units_row_and_decimal_commas(tmp_path):
     p = tmp_path / "c.csv"
     # names in one row, units in the next (as some tools export)

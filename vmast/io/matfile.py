@@ -222,6 +222,8 @@ def _check_mat5(buf: bytes, name: str) -> None:
 def read_mat(path: str | os.PathLike) -> ChannelSet:
     """Read a ``.mat`` file (v4–v7) as a :class:`ChannelSet` named after the file stem.
 
+    A file holding a single 1×1 struct is read as if its fields were the variables.
+
     Raises
     ------
     FileFormatError
@@ -247,6 +249,12 @@ def read_mat(path: str | os.PathLike) -> ChannelSet:
         raise FileFormatError(
             f"{name}: not a readable MATLAB file ({type(e).__name__}: {e})") from None
     mat = {k: v for k, v in mat.items() if not k.startswith("__")}
+    if len(mat) == 1:
+        # a file holding one 1×1 struct (``save f.mat s`` with s.t, s.F, ...): its fields
+        (only,) = mat.values()
+        if isinstance(only, np.ndarray) and only.dtype.names and only.size == 1:
+            rec = only.reshape(-1)[0]
+            mat = {f: rec[f] for f in only.dtype.names}
     try:
         return _channels_from_mat(mat, path)
     except FileFormatError:
