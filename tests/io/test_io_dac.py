@@ -260,3 +260,15 @@ def test_failed_write_keeps_previous_file(tmp_path, monkeypatch):
     monkeypatch.setattr(util.os, "replace", real_replace)
     assert p.read_bytes() == before
     assert [q.name for q in tmp_path.iterdir()] == ["keep.dac"]
+
+
+def test_written_files_get_ordinary_permissions(tmp_path):
+    """Atomic writes (temporary file + rename) must not leave owner-only 0600 files."""
+    import stat
+
+    from vmast.io import _util
+
+    p = tmp_path / "perm.dac"
+    write_dac(p, Channel(name="x", units="g", dt=0.01, data=np.arange(5.0)))
+    assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~_util._UMASK
+    assert stat.S_IMODE(p.stat().st_mode) & 0o044  # group/others can read (umask 022 here)

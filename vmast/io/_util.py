@@ -29,11 +29,23 @@ def atomic_open(path: PathLike, mode: str = "wb", **kwargs) -> Iterator[IO]:
     try:
         with os.fdopen(fd, mode, **kwargs) as fh:
             yield fh
+        # mkstemp creates 0600 files: give the result the permissions a plain open() would
+        os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def _read_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+#: read once at import (os.umask is process-wide: toggling it later would race other threads)
+_UMASK = _read_umask()
 
 
 def atomic_write_bytes(path: PathLike, data: bytes) -> None:
