@@ -271,4 +271,5 @@ def test_written_files_get_ordinary_permissions(tmp_path):
     p = tmp_path / "perm.dac"
     write_dac(p, Channel(name="x", units="g", dt=0.01, data=np.arange(5.0)))
     assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~_util._UMASK
-    assert stat.S_IMODE(p.stat().st_mode) & 0o044  # group/others can read (umask 022 here)
+    if not _util._UMASK & 0o044:  # the usual umask 022: group and others can read
+        assert stat.S_IMODE(p.stat().st_mode) & 0o044 == 0o044
