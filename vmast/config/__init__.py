@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from vmast.config._base import dump_toml, load_model
+from vmast.config._base import dump_toml, load_model, read_toml, source_label
 from vmast.config.params import DriveFileParams, params_for_preset, resolve_params
 from vmast.config.powertrain import PowertrainConfig
 from vmast.config.vehicle import VehicleConfig
@@ -42,26 +42,13 @@ def load_params(source: str | Path | dict[str, Any] | None = None, *, text: str 
     The file's ``preset`` (or the ``preset`` argument, which wins; default ``accurate``)
     supplies every value the file does not set. ``source=None`` gives the bare preset.
     """
-    import tomllib
-
     kind = "drive-file parameters"
-    label = name or (str(source) if isinstance(source, (str, Path)) else f"<{kind}>")
+    label = source_label(source, kind=kind, name=name)
     if source is None and text is None:
         data: dict[str, Any] = {}
-    elif isinstance(source, dict):
-        data = dict(source)
     else:
-        if text is None:
-            try:
-                text = Path(source).read_text(encoding="utf-8")  # type: ignore[arg-type]
-            except FileNotFoundError:
-                raise ConfigError(f"{label}: {kind} file not found") from None
-            except (OSError, UnicodeDecodeError) as e:
-                raise ConfigError(f"{label}: cannot read {kind} file: {e}") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(f"{label}: not valid TOML: {e}") from None
+        data = read_toml(source if source is not None else label, kind=kind, text=text,
+                         label=label)
     return load_model(DriveFileParams, resolve_params(data, preset=preset), kind=kind,
                       name=label)
 

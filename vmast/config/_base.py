@@ -101,6 +101,30 @@ def format_validation_error(exc: ValidationError, source: str, kind: str) -> str
     return f"{source}: {text}"
 
 
+def source_label(source: object, *, kind: str, name: str | None = None) -> str:
+    """What to call a configuration source in messages: ``name``, the path or ``<kind>``."""
+    return name or (str(source) if isinstance(source, (str, Path)) else f"<{kind}>")
+
+
+def read_toml(source: str | Path | dict[str, Any], *, kind: str, text: str | None = None,
+              label: str) -> dict[str, Any]:
+    """The parsed content of a configuration: a dict as given, TOML ``text``, or the file at
+    ``source``; read and syntax errors become :class:`ConfigError` naming ``label``."""
+    if isinstance(source, dict):
+        return dict(source)
+    if text is None:
+        try:
+            text = Path(source).read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ConfigError(f"{label}: {kind} file not found") from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise ConfigError(f"{label}: cannot read {kind} file: {e}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{label}: not valid TOML: {e}") from None
+
+
 def load_model(model: type[M], source: str | Path | dict[str, Any], *, kind: str,
                text: str | None = None, name: str | None = None) -> M:
     """Validate a configuration given as a path, TOML text or an already parsed dict.
@@ -116,22 +140,8 @@ def load_model(model: type[M], source: str | Path | dict[str, Any], *, kind: str
     name : str, optional
         What to call the source in messages (default: the path, or ``<kind>``).
     """
-    label = name or (str(source) if isinstance(source, (str, Path)) else f"<{kind}>")
-    if isinstance(source, dict):
-        data = source
-    else:
-        if text is None:
-            path = Path(source)
-            try:
-                text = path.read_text(encoding="utf-8")
-            except FileNotFoundError:
-                raise ConfigError(f"{label}: {kind} file not found") from None
-            except (OSError, UnicodeDecodeError) as e:
-                raise ConfigError(f"{label}: cannot read {kind} file: {e}") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(f"{label}: not valid TOML: {e}") from None
+    label = source_label(source, kind=kind, name=name)
+    data = read_toml(source, kind=kind, text=text, label=label)
     try:
         obj = model.model_validate(data)
     except ValidationError as e:
