@@ -29,7 +29,11 @@ from typing import IO, TYPE_CHECKING, Any
 if TYPE_CHECKING:  # pragma: no cover
     from backend.settings import Settings
 
-__all__ = ["WorkerSupervisor", "serve", "settings_env"]
+__all__ = ["WorkerSupervisor", "serve", "settings_env", "WORKER_THREAD_VARS"]
+
+#: thread-pool sizes set to 1 in supervised worker processes (unless already set)
+WORKER_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                      "NUMBA_NUM_THREADS")
 
 log = logging.getLogger("vmast.serve")
 
@@ -114,6 +118,11 @@ class WorkerSupervisor:
         env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
         env.update(settings_env(self.settings))
         env.setdefault("PYTHONUNBUFFERED", "1")
+        # one job per worker process and one worker per core: each worker computes on one
+        # thread, so N workers do not oversubscribe N cores with N × N BLAS/OpenMP threads
+        # (an explicit setting in the environment wins)
+        for var in WORKER_THREAD_VARS:
+            env.setdefault(var, "1")
         return env
 
     def _spawn(self, slot: _Slot) -> None:

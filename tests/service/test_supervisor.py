@@ -155,3 +155,26 @@ def test_standalone_worker_reaps_and_reruns_a_lost_job(settings):
             raise
         dispose_engines()
     assert proc.returncode == 0
+
+
+def test_workers_compute_on_one_thread_each(settings, monkeypatch):
+    """Two workers on two cores: each worker's BLAS/OpenMP/numba pools get one thread
+    (unless the environment already says otherwise), so they do not oversubscribe."""
+    from backend.supervisor import WORKER_THREAD_VARS
+
+    for var in WORKER_THREAD_VARS:
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")  # an explicit choice wins
+    code = ("import os, json; print(json.dumps({k: os.environ.get(k) for k in "
+            f"{list(WORKER_THREAD_VARS)!r}}}), flush=True); import time; time.sleep(60)")
+    sup = _Stub(settings, 1, code=code, grace_s=1).start()
+    log = settings.data_dir / "logs" / "worker-0.log"
+    try:
+        assert _wait(lambda: log.exists() and "NUM_THREADS" in log.read_text())
+    finally:
+        sup.stop()
+    import json
+
+    seen = json.loads(log.read_text().splitlines()[0])
+    assert seen == {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                    "MKL_NUM_THREADS": "3", "NUMBA_NUM_THREADS": "1"}
