@@ -21,7 +21,13 @@ x-vmast-env: &vmast-env
 x-vmast-worker: &vmast-worker
   image: vmast:latest
   command: ["vmast", "worker"]
-  environment: *vmast-env
+  environment:
+    <<: *vmast-env
+    # one job per worker process, computed on one thread (scale with more workers, not threads)
+    OMP_NUM_THREADS: "1"
+    OPENBLAS_NUM_THREADS: "1"
+    MKL_NUM_THREADS: "1"
+    NUMBA_NUM_THREADS: "1"
   volumes:
     - vmast-data:/data
   depends_on:
