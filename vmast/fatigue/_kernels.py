@@ -110,6 +110,18 @@ def gate_kernel(idx, x, gate):  # pragma: no cover - compiled
     return out[:k]
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _record(x, ia, ib, count, rng, mean, cnt, i1, i2, c):  # pragma: no cover - compiled
+    """Store the cycle between samples ``ia`` and ``ib`` (range, mean, count, indices) at
+    slot ``c``; return the next free slot."""
+    rng[c] = abs(x[ia] - x[ib])
+    mean[c] = 0.5 * (x[ia] + x[ib])
+    cnt[c] = count
+    i1[c] = ia
+    i2[c] = ib
+    return c + 1
+
+
 @njit(cache=True, nogil=True)
 def count_half_kernel(idx, x):  # pragma: no cover - compiled
     """ASTM E1049-85 §5.4.4 over reversals ``idx`` of ``x``; the residue as half cycles.
@@ -143,33 +155,18 @@ def count_half_kernel(idx, x):  # pragma: no cover - compiled
                 # Y contains the starting point: half a cycle, drop the start
                 ia = stack[bottom]
                 ib = stack[bottom + 1]
-                rng[c] = abs(x[ia] - x[ib])
-                mean[c] = 0.5 * (x[ia] + x[ib])
-                cnt[c] = 0.5
-                i1[c] = ia
-                i2[c] = ib
-                c += 1
+                c = _record(x, ia, ib, 0.5, rng, mean, cnt, i1, i2, c)
                 bottom += 1
             else:
                 ia = stack[top - 3]
                 ib = stack[top - 2]
-                rng[c] = abs(x[ia] - x[ib])
-                mean[c] = 0.5 * (x[ia] + x[ib])
-                cnt[c] = 1.0
-                i1[c] = ia
-                i2[c] = ib
-                c += 1
+                c = _record(x, ia, ib, 1.0, rng, mean, cnt, i1, i2, c)
                 stack[top - 3] = stack[top - 1]
                 top -= 2
     for q in range(bottom, top - 1):
         ia = stack[q]
         ib = stack[q + 1]
-        rng[c] = abs(x[ia] - x[ib])
-        mean[c] = 0.5 * (x[ia] + x[ib])
-        cnt[c] = 0.5
-        i1[c] = ia
-        i2[c] = ib
-        c += 1
+        c = _record(x, ia, ib, 0.5, rng, mean, cnt, i1, i2, c)
     return rng[:c], mean[:c], cnt[:c], i1[:c], i2[:c]
 
 
@@ -200,12 +197,7 @@ def count_repeat_kernel(idx, x):  # pragma: no cover - compiled
                 break
             ia = stack[top - 3]
             ib = stack[top - 2]
-            rng[c] = abs(a - b)
-            mean[c] = 0.5 * (a + b)
-            cnt[c] = 1.0
-            i1[c] = ia
-            i2[c] = ib
-            c += 1
+            c = _record(x, ia, ib, 1.0, rng, mean, cnt, i1, i2, c)
             stack[top - 3] = stack[top - 1]
             top -= 2
     # A loop that starts and ends on its largest extreme leaves that one point; anything
@@ -214,12 +206,7 @@ def count_repeat_kernel(idx, x):  # pragma: no cover - compiled
         ia = stack[q]
         ib = stack[q + 1]
         if x[ia] != x[ib]:
-            rng[c] = abs(x[ia] - x[ib])
-            mean[c] = 0.5 * (x[ia] + x[ib])
-            cnt[c] = 1.0
-            i1[c] = ia
-            i2[c] = ib
-            c += 1
+            c = _record(x, ia, ib, 1.0, rng, mean, cnt, i1, i2, c)
     return rng[:c], mean[:c], cnt[:c], i1[:c], i2[:c]
 
 
