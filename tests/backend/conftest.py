@@ -8,9 +8,7 @@ being absent skips those cases (fails under ``VMAST_REQUIRE_SERVICES=1``).
 
 from __future__ import annotations
 
-import os
 import sys
-import uuid
 import warnings
 from pathlib import Path
 
@@ -21,7 +19,7 @@ _ROOT = str(Path(__file__).resolve().parents[2])
 if _ROOT not in sys.path:
     sys.path.insert(0, _ROOT)
 
-from tests.conftest import require_or_skip  # noqa: E402
+from tests.conftest import temporary_pg_database  # noqa: E402
 
 warnings.filterwarnings("ignore", message=".*httpx2.*")
 
@@ -30,36 +28,11 @@ def pytest_configure(config):
     # starlette's TestClient on httpx: a deprecation notice, not a problem of ours
     config.addinivalue_line("filterwarnings", "ignore:.*httpx2.*")
 
-PG_ADMIN = os.environ.get("VMAST_TEST_PG_ADMIN", "postgresql://postgres@127.0.0.1:5432/test")
-
-
-def _pg_available() -> bool:
-    try:
-        import psycopg
-
-        with psycopg.connect(PG_ADMIN, connect_timeout=2):
-            return True
-    except Exception:
-        return False
-
-
 @pytest.fixture(scope="session")
 def pg_database():
     """A fresh PostgreSQL database for the session; dropped at the end."""
-    require_or_skip(_pg_available(), f"PostgreSQL at {PG_ADMIN}")
-    import psycopg
-
-    name = f"vmast_test_{uuid.uuid4().hex[:10]}"
-    with psycopg.connect(PG_ADMIN, autocommit=True) as c:
-        c.execute(f'CREATE DATABASE "{name}"')
-    base = PG_ADMIN.rsplit("/", 1)[0]
-    url = f"{base.replace('postgresql://', 'postgresql+psycopg://')}/{name}"
-    yield url
-    from backend.db import dispose_engines
-
-    dispose_engines()
-    with psycopg.connect(PG_ADMIN, autocommit=True) as c:
-        c.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+    with temporary_pg_database("vmast_test") as url:
+        yield url
 
 
 @pytest.fixture(params=["sqlite", "postgres"])

@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from tests.conftest import require_or_skip  # noqa: E402
+from tests.conftest import PG_ADMIN, pg_available, require_or_skip, temporary_pg_database  # noqa: E402
 from tests.service.helpers import (  # noqa: E402
     HEARTBEAT_S,
     PF24,
@@ -33,7 +33,6 @@ from tests.service.helpers import (  # noqa: E402
     free_port,
 )
 
-PG_ADMIN = os.environ.get("VMAST_TEST_PG_ADMIN", "postgresql://postgres@127.0.0.1:5432/test")
 REDIS_HOST, REDIS_PORT = "127.0.0.1", 6379
 
 
@@ -117,16 +116,6 @@ def event_factory(tmp_path_factory):
 
 # -- PostgreSQL + Redis -------------------------------------------------------------------
 
-def _pg_ok() -> bool:
-    try:
-        import psycopg
-
-        with psycopg.connect(PG_ADMIN, connect_timeout=2):
-            return True
-    except Exception:
-        return False
-
-
 def _redis():
     try:
         import redis
@@ -141,10 +130,9 @@ def _redis():
 @pytest.fixture
 def pg_redis_env():
     """``VMAST_DATABASE_URL`` / ``VMAST_BROKER_URL`` of a fresh database and Redis db."""
-    require_or_skip(_pg_ok(), f"PostgreSQL at {PG_ADMIN}")
+    require_or_skip(pg_available(), f"PostgreSQL at {PG_ADMIN}")
     r0 = _redis()
     require_or_skip(r0 is not None, f"Redis at {REDIS_HOST}:{REDIS_PORT}")
-    import psycopg
     import redis
 
     # a Redis database number nobody uses: claim an empty one with a marker key
@@ -156,15 +144,9 @@ def pg_redis_env():
             db = n
             break
     require_or_skip(db is not None, "an empty Redis database number (1-15)")
-    name = f"vmast_svc_{uuid.uuid4().hex[:10]}"
-    with psycopg.connect(PG_ADMIN, autocommit=True) as c:
-        c.execute(f'CREATE DATABASE "{name}"')
-    base = PG_ADMIN.rsplit("/", 1)[0].replace("postgresql://", "postgresql+psycopg://")
-    env = {"VMAST_DATABASE_URL": f"{base}/{name}",
-           "VMAST_BROKER_URL": f"redis://{REDIS_HOST}:{REDIS_PORT}/{db}"}
     try:
-        yield env
+        with temporary_pg_database("vmast_svc") as url:
+            yield {"VMAST_DATABASE_URL": url,
+                   "VMAST_BROKER_URL": f"redis://{REDIS_HOST}:{REDIS_PORT}/{db}"}
     finally:
         redis.Redis(host=REDIS_HOST, port=REDIS_PORT, db=db).flushdb()
-        with psycopg.connect(PG_ADMIN, autocommit=True) as c:
-            c.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')

@@ -8,46 +8,23 @@ from __future__ import annotations
 
 import os
 import threading
-import uuid
 from datetime import timedelta
 
 import pytest
 from sqlalchemy import select
 
 from backend import dispatch, reaper
-from backend.db import create_all, dispose_engines, session_scope
+from backend.db import create_all, session_scope
 from backend.models import Job, utcnow
 from backend.services.jobs import claim_job
 from backend.settings import get_settings
-from tests.conftest import require_or_skip
+from tests.conftest import temporary_pg_database
 
 STALE = 2.0
-PG_ADMIN = os.environ.get("VMAST_TEST_PG_ADMIN", "postgresql://postgres@127.0.0.1:5432/test")
-
-
-def _pg_ok() -> bool:
-    try:
-        import psycopg
-
-        with psycopg.connect(PG_ADMIN, connect_timeout=2):
-            return True
-    except Exception:
-        return False
-
-
 @pytest.fixture(scope="module")
 def pg_url():
-    require_or_skip(_pg_ok(), f"PostgreSQL at {PG_ADMIN}")
-    import psycopg
-
-    name = f"vmast_reaper_{uuid.uuid4().hex[:10]}"
-    with psycopg.connect(PG_ADMIN, autocommit=True) as c:
-        c.execute(f'CREATE DATABASE "{name}"')
-    base = PG_ADMIN.rsplit("/", 1)[0].replace("postgresql://", "postgresql+psycopg://")
-    yield f"{base}/{name}"
-    dispose_engines()
-    with psycopg.connect(PG_ADMIN, autocommit=True) as c:
-        c.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+    with temporary_pg_database("vmast_reaper") as url:
+        yield url
 
 
 @pytest.fixture(params=["sqlite", "postgres"])
