@@ -22,7 +22,6 @@ message is harmless anyway, because ``run_job`` claims a job with a conditional 
 from __future__ import annotations
 
 import logging
-import threading
 import time
 from dataclasses import dataclass, field
 from datetime import timedelta
@@ -33,6 +32,7 @@ from sqlalchemy import CursorResult, and_, delete, func, or_, select, update
 
 from backend.db import session_scope
 from backend.models import Job, WorkerHeartbeat, utcnow
+from backend.periodic import PeriodicThread
 
 if TYPE_CHECKING:  # pragma: no cover
     from backend.settings import Settings
@@ -217,28 +217,11 @@ def reap_stale(settings: Settings) -> list[int]:
     return reap(settings).enqueued
 
 
-class ReaperThread:
+class ReaperThread(PeriodicThread):
     """Runs :func:`reap` every :func:`reap_interval_s` in a daemon thread until stopped."""
 
     def __init__(self, settings: Settings, *, interval_s: float | None = None) -> None:
         self.settings = settings
-        self.interval_s = reap_interval_s(settings) if interval_s is None else interval_s
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-
-    def _loop(self) -> None:
-        while not self._stop.wait(self.interval_s):
-            try:
-                reap(self.settings)
-            except Exception as e:  # the database or broker may be briefly unavailable
-                log.warning("reaper pass failed: %s", e)
-
-    def start(self) -> ReaperThread:
-        self._thread = threading.Thread(target=self._loop, name="vmast-reaper", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=10)
+        super().__init__(lambda: reap(settings),
+                         reap_interval_s(settings) if interval_s is None else interval_s,
+                         name="vmast-reaper")

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 from celery import bootsteps, signals
 
+from backend.periodic import PeriodicThread
 from worker.celery_app import TASK_RUN_JOB
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -81,8 +82,9 @@ class Heartbeat:
     def __init__(self, settings: Settings, *, worker_id: str | None = None) -> None:
         self.settings = settings
         self.worker_id = worker_id or worker_identity()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._periodic = PeriodicThread(self.beat, settings.heartbeat_s,
+                                        name=f"vmast-heartbeat {self.worker_id}",
+                                        immediately=True)
         self._wrote = False
 
     def beat(self) -> None:
@@ -104,23 +106,16 @@ class Heartbeat:
                                       last_seen=now))
         self._wrote = True
 
-    def _loop(self) -> None:
-        while not self._stop.is_set():
-            try:
-                self.beat()
-            except Exception as e:  # the database may be briefly unavailable: keep beating
-                log.warning("worker %s: heartbeat failed: %s", self.worker_id, e)
-            self._stop.wait(self.settings.heartbeat_s)
+    @property
+    def started(self) -> bool:
+        return self._periodic.started
 
     def start(self) -> Heartbeat:
-        self._thread = threading.Thread(target=self._loop, name="vmast-heartbeat", daemon=True)
-        self._thread.start()
+        self._periodic.start()
         return self
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=10)
+        self._periodic.stop()
         if not self._wrote:
             return  # never beat: no row to remove
         try:
@@ -162,7 +157,7 @@ class _LivenessStep(bootsteps.StartStopStep):
         hb = self.heartbeat
 
         def on_ready(sender: Any = None, **_: Any) -> None:
-            if getattr(sender, "app", None) is app and hb._thread is None:
+            if getattr(sender, "app", None) is app and not hb.started:
                 hb.start()
 
         self._on_ready = on_ready
