@@ -70,6 +70,22 @@ def test_shake_writes_loads_motion_and_summary(tmp_path, fmt, capsys):
     assert "F_A_z" in capsys.readouterr().out
 
 
+def test_shake_names_outputs_by_event_not_drive(tmp_path):
+    """``vmast drivefile`` writes ``<event>_drive.rsp``; shaking it gives ``<event>_loads.rsp``
+    (what ``vmast schedule`` reads by event name), not ``<event>_drive_loads.rsp``."""
+    drive = random_drive(0.5, rms_mm=0.5, seed=4, name="lap_cpg010_drive")
+    write_timeseries(tmp_path / "lap_cpg010_drive.rsp", drive)
+    out = tmp_path / "out"
+    assert main(["shake", str(tmp_path / "lap_cpg010_drive.rsp"), "--powertrain", str(PT),
+                 "--out", str(out), "--method", "heun"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "lap_cpg010_loads.mat", "lap_cpg010_loads.rsp", "lap_cpg010_motion.mat",
+        "lap_cpg010_motion.rsp", "lap_cpg010_shake.json"]
+    assert main(["shake", str(tmp_path / "lap_cpg010_drive.rsp"), "--powertrain", str(PT),
+                 "--out", str(out), "--method", "heun", "--name", "other_drive"]) == 0
+    assert (out / "other_drive_loads.rsp").is_file()  # an explicit --name is kept as given
+
+
 def test_shake_with_half_shaft_torque(tmp_path):
     n, fs = 512, 512.0
     drive = random_drive(1.0, rms_mm=0.5, seed=2, name="ev")

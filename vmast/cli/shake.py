@@ -3,7 +3,9 @@ from a drive file (dynamic shaking, thesis Chapter 5).
 
 Writes ``<name>_loads.rsp``, ``<name>_motion.rsp``, ``<name>_loads.mat``,
 ``<name>_motion.mat`` and ``<name>_shake.json`` into OUT_DIR; all files appear together or
-not at all (written to a temporary folder, then moved).
+not at all (written to a temporary folder, then moved). ``<name>`` is the event name: the
+drive's name without the ``_drive`` that ``vmast drivefile`` appends, so
+``lap_cpg010_drive.rsp`` gives ``lap_cpg010_loads.rsp`` (what ``vmast schedule`` reads).
 """
 
 from __future__ import annotations
@@ -43,7 +45,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--init", choices=INITS, default="static",
                    help="initial state (default: static equilibrium)")
     p.add_argument("--out", required=True, metavar="OUT_DIR", help="output folder")
-    p.add_argument("--name", help="output name prefix (default: the drive's name)")
+    p.add_argument("--name", help="output name prefix (default: the drive's name without a "
+                                  "trailing _drive, i.e. the event name)")
     p.set_defaults(func=run)
 
 
@@ -61,11 +64,17 @@ def _torque(event_dir: str, pt, drive_name: str, n: int) -> Channel:
     return half_shaft_torque(ev, pt)
 
 
+def event_name(drive_name: str) -> str:
+    """The event a drive file belongs to: ``"lap_cpg010_drive"`` -> ``"lap_cpg010"``."""
+    stem = drive_name.removesuffix("_drive")
+    return stem or drive_name
+
+
 def run(args: argparse.Namespace) -> int:
     pt = load_powertrain(args.powertrain)
     drive = read_timeseries(args.drive)
     src = Path(args.drive)
-    name = args.name or drive.name or src.stem
+    name = args.name or event_name(drive.name or src.stem)
     torque = None
     if args.event_dir:
         torque = _torque(args.event_dir, pt, name, drive.n)
