@@ -288,11 +288,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.supervisor = None
     _add_handlers(app)
     _add_health(app)
-    from backend.api import events, jobs, setups
+    from backend.api import events, jobs, parameter_sets, schedules, setups
 
     app.include_router(events.router)
     for r in setups.routers:
         app.include_router(r)
+    app.include_router(schedules.router)
+    app.include_router(parameter_sets.router)
     app.include_router(jobs.router)
 
     @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"],

@@ -95,11 +95,36 @@ def create_all(settings: Settings) -> None:
     for attempt in range(5):
         try:
             Base.metadata.create_all(get_engine(settings))
+            _add_missing_columns(get_engine(settings))
             return
         except DBAPIError:
             if attempt == 4:
                 raise
             time.sleep(0.2 * (attempt + 1))
+
+
+def _add_missing_columns(engine: Engine) -> None:
+    """Add nullable columns that a newer version of the models has and an existing database
+    lacks (e.g. ``setups.derived_from_id``), so a database made by an older version keeps
+    working. Only nullable columns are added; nothing is ever dropped or changed."""
+    from sqlalchemy import inspect, text
+    from sqlalchemy.exc import DBAPIError
+
+    insp = inspect(engine)
+    for table in Base.metadata.sorted_tables:
+        if not insp.has_table(table.name):
+            continue
+        have = {c["name"] for c in insp.get_columns(table.name)}
+        for col in table.columns:
+            if col.name in have or not col.nullable:
+                continue
+            ddl = col.type.compile(dialect=engine.dialect)
+            try:
+                with engine.begin() as conn:
+                    conn.execute(text(f'ALTER TABLE "{table.name}" ADD COLUMN "{col.name}" {ddl}'))
+            except DBAPIError:  # another process added it at the same moment
+                if col.name not in {c["name"] for c in inspect(engine).get_columns(table.name)}:
+                    raise
 
 
 def dispose_engines() -> None:

@@ -32,7 +32,7 @@ __all__ = [
 
 JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 FINAL_STATUSES = ("succeeded", "failed", "cancelled")
-SETUP_KINDS = ("vehicle", "powertrain", "params")
+SETUP_KINDS = ("vehicle", "powertrain", "params", "schedule")
 JOB_KINDS = ("drivefile", "shake", "full")
 
 
@@ -107,10 +107,13 @@ class EventChannel(Base):
 
 
 class Setup(Base):
-    """An immutable-once-used version of a vehicle, powertrain or drive-file parameters file.
+    """An immutable-once-used version of a vehicle, powertrain, drive-file parameters or
+    duty-cycle schedule file.
 
     Versions of one design form a family (``root_id``); ``parent_id`` is the version it was
-    derived from. Once ``used`` by a job a row is never changed again.
+    derived from. A design variant is a new family whose ``derived_from_id`` names the setup
+    it started from. Once ``used`` by a job (a schedule: by a comparison) a row is never
+    changed again.
     """
 
     __tablename__ = "setups"
@@ -123,6 +126,8 @@ class Setup(Base):
     version: Mapped[int] = mapped_column(Integer, default=1)
     root_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
     parent_id: Mapped[int | None] = mapped_column(ForeignKey("setups.id"), nullable=True)
+    #: a design variant: the setup (another family) it was derived from
+    derived_from_id: Mapped[int | None] = mapped_column(ForeignKey("setups.id"), nullable=True)
     toml: Mapped[str] = mapped_column(Text)
     content_hash: Mapped[str] = mapped_column(String(64))
     used: Mapped[bool] = mapped_column(Boolean, default=False)

@@ -102,37 +102,56 @@ def cancel(job_id: int, s: SessionDep) -> dict:
     return job_dict(job)
 
 
-def _ids(raw: list[str]) -> list[int]:
+def _ids(raw: list[str], what: str = "job_ids") -> list[int]:
     out = []
     for part in ",".join(raw).split(","):
         part = part.strip()
         if not part:
             continue
         if not part.isdigit():
-            raise InputError(f"job_ids: {part!r} is not a job id")
+            raise InputError(f"{what}: {part!r} is not a {what.removesuffix('s').replace('_', ' ')}")
         out.append(int(part))
     if not out:
-        raise InputError("job_ids: give at least one job id, e.g. ?job_ids=1,2")
+        raise InputError(f"{what}: give at least one id, e.g. ?{what}=1,2")
     return out
 
 
-@router.get("/compare", summary="Pseudo-damage, RMS, max, min per mount-force channel and "
-            "job, with ratios to the first job")
+@router.get("/compare", summary="Compare designs: per job (job_ids only), or paired by event "
+            "with a duty-cycle schedule (batch_id / schedule_id / baseline_design)")
 def compare_jobs(settings: SettingsDep, s: SessionDep,
-                 job_ids: Annotated[list[str], Query(description="comma-separated job ids")],
+                 job_ids: Annotated[list[str] | None, Query(
+                     description="comma-separated job ids")] = None,
+                 batch_id: Annotated[list[str] | None, Query(
+                     description="comma-separated batch ids (paired comparison)")] = None,
+                 schedule_id: Annotated[int | None, Query(
+                     description="duty-cycle schedule (paired comparison); default: each "
+                                 "event once")] = None,
+                 baseline_design: Annotated[int | None, Query(
+                     description="powertrain id of the baseline design (paired comparison); "
+                                 "default: the first job's")] = None,
                  k: float | None = Query(None, gt=0), ref: float | None = Query(None, gt=0),
                  measure: Literal["range", "amplitude"] | None = None,
                  residue: Literal["half", "repeat"] | None = None,
                  gate: float | None = Query(None, ge=0)) -> dict:
-    ids = _ids(job_ids)
+    from backend.services.compare import paired_compare
+
+    ids = _ids(job_ids, "job_ids") if job_ids else []
+    batches = _ids(batch_id, "batch_id") if batch_id else []
+    if not ids and not batches:
+        raise InputError("give job_ids (e.g. ?job_ids=1,2) or batch_id")
     overrides = {key: v for key, v in (("k", k), ("ref", ref), ("measure", measure),
                                         ("residue", residue), ("gate", gate)) if v is not None}
     fo = None
     if overrides:
-        first = get_or_404(s, Job, ids[0], "job")
-        base = dict((first.options or {}).get("fatigue") or {})
+        first = (get_or_404(s, Job, ids[0], "job") if ids else
+                 s.scalar(select(Job).where(Job.batch_id == batches[0]).order_by(Job.id)))
+        base = dict(((first.options if first else None) or {}).get("fatigue") or {})
         fo = FatigueOptions.model_validate({**base, **overrides})
     try:
+        if batches or schedule_id is not None or baseline_design is not None:
+            return paired_compare(settings, s, job_ids=ids, batch_ids=batches,
+                                  schedule_id=schedule_id, baseline_design=baseline_design,
+                                  fatigue=fo)
         return compare(settings, s, ids, fo)
     except LookupError as e:
         raise NotFound(str(e)) from None

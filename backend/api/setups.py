@@ -57,11 +57,15 @@ def make_router(path: str, kind: str, label: str) -> APIRouter:
     @router.post("", status_code=201, summary=f"Add a {label} (or a new version: parent_id)",
                  openapi_extra=_BODY_DOC, name=f"create_{kind}")
     async def create(request: Request, s: SessionDep,
-                     parent_id: Annotated[int | None, Query()] = None,
+                     parent_id: Annotated[int | None, Query(
+                         description="a new version of this setup's design")] = None,
+                     derived_from: Annotated[int | None, Query(
+                         description="a new design (own name) derived from this setup")] = None,
                      name: Annotated[str | None, Query(max_length=200)] = None) -> dict:
         body = await _body(request)
         parent = _get(s, parent_id) if parent_id is not None else None
-        row = create_setup(s, kind, body, name=name, parent=parent)
+        origin = _get(s, derived_from) if derived_from is not None else None
+        row = create_setup(s, kind, body, name=name, parent=parent, derived_from=origin)
         s.commit()
         return setup_dict(row)
 

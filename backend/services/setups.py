@@ -1,9 +1,11 @@
-"""Setups: versioned vehicle, powertrain and drive-file-parameters files.
+"""Setups: versioned vehicle, powertrain, drive-file-parameters and schedule files.
 
 A setup is validated by the core's loader (so the API refuses exactly what the command
 line refuses, naming the key and the value), stored as TOML text, and never changed once a
 job has used it: editing a used setup makes a new version (``parent_id`` → the old one,
-same family ``root_id``), so every result stays reproducible.
+same family ``root_id``), so every result stays reproducible. A design variant
+(``derived_from``) is a new family of its own whose ``derived_from_id`` names the setup it
+started from.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ __all__ = ["validate_setup", "create_setup", "update_setup", "KIND_LABEL", "setu
            "parsed_setup"]
 
 KIND_LABEL = {"vehicle": "vehicle", "powertrain": "powertrain",
-              "params": "drive-file parameters"}
+              "params": "drive-file parameters", "schedule": "schedule"}
 
 
 def _load(kind: str, source: str | dict[str, Any], label: str):
@@ -36,6 +38,10 @@ def _load(kind: str, source: str | dict[str, Any], label: str):
         fn = config.load_powertrain
     elif kind == "params":
         fn = config.load_params
+    elif kind == "schedule":
+        from vmast.fatigue import load_schedule
+
+        fn = load_schedule
     else:  # pragma: no cover - routes only pass the three kinds
         raise InputError(f"unknown setup kind {kind!r}")
     if isinstance(source, dict):
@@ -72,13 +78,26 @@ def _name(model: Any, kind: str, name: str | None) -> str:
 
 
 def create_setup(s: Session, kind: str, source: str | dict[str, Any], *,
-                 name: str | None = None, parent: Setup | None = None) -> Setup:
-    """Store a new setup, or a new version of ``parent``'s family."""
+                 name: str | None = None, parent: Setup | None = None,
+                 derived_from: Setup | None = None) -> Setup:
+    """Store a new setup, a new version of ``parent``'s family, or (``derived_from``) a
+    design variant: a new family of its own that remembers the setup it started from."""
     if parent is not None and parent.kind != kind:
         raise InputError(f"parent_id {parent.id} is a {parent.kind}, not a {kind}")
+    if derived_from is not None:
+        if parent is not None:
+            raise InputError("give parent_id (a new version of the same design) or "
+                             "derived_from (a new design), not both")
+        if derived_from.kind != kind:
+            raise InputError(f"derived_from {derived_from.id} is a {derived_from.kind}, "
+                             f"not a {kind}")
     model, text = validate_setup(kind, source)
     row = Setup(kind=kind, name=_name(model, kind, name or (parent.name if parent else None)),
-                toml=text, content_hash=_hash(model), used=False)
+                toml=text, content_hash=_hash(model), used=False,
+                derived_from_id=derived_from.id if derived_from is not None else None)
+    if derived_from is not None and row.name == derived_from.name:
+        raise InputError(f"a new design needs its own name: {row.name!r} is the name of "
+                         f"{kind} {derived_from.id}; give name= (or save a new version)")
     if parent is not None:
         root = parent.root_id or parent.id
         last = s.scalar(select(func.max(Setup.version)).where(Setup.root_id == root)) or 1
@@ -114,7 +133,8 @@ def parsed_setup(row: Setup) -> dict[str, Any]:
 def setup_dict(row: Setup, *, with_content: bool = True) -> dict[str, Any]:
     d: dict[str, Any] = {
         "id": row.id, "kind": row.kind, "name": row.name, "version": row.version,
-        "root_id": row.root_id, "parent_id": row.parent_id, "content_hash": row.content_hash,
+        "root_id": row.root_id, "parent_id": row.parent_id,
+        "derived_from_id": row.derived_from_id, "content_hash": row.content_hash,
         "used": row.used, "created_at": as_utc(row.created_at),
     }
     if with_content:
