@@ -167,6 +167,7 @@ def paired_compare(settings: Settings, s: Session, *, job_ids: Sequence[int] | N
     info: dict[int, dict[str, Any]] = {}
     for job in jobs:
         info[job.id] = {"job_id": job.id, "batch_id": job.batch_id, "kind": job.kind,
+                        "measured_loads": bool((job.options or {}).get("measured_loads")),
                         **_event(s, job), "design": _design(s, job),
                         "vehicle": _vehicle(s, job), "parameter_set": parameter_set_of_job(s, job)}
     designs_all = {i["design"]["powertrain_id"] for i in info.values()}

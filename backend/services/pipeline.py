@@ -33,6 +33,8 @@ __all__ = ["JobOptions", "FatigueOptions", "PipelineInputs", "PipelineOutput", "
 Progress = Callable[[float, str], None]
 
 DRIVE_CHANNELS = [f"{a}_{x}" for a in "ABC" for x in "xyz"]
+#: N_eq of the damage-equivalent load in a job's fatigue table (one pass of the event)
+EVENT_N_EQ = 1.0e6
 
 
 class FatigueOptions(BaseModel):
@@ -186,12 +188,16 @@ def _rainflow_plots(forces: ChannelSet, fo: FatigueOptions) -> dict[str, Any]:
 
 
 def _fatigue(loads: ChannelSet, event: ChannelSet | None, opts: JobOptions) -> dict[str, Any]:
-    from vmast.fatigue import correlate, fatigue_table
+    from vmast.fatigue import correlate, damage_equivalent_load, fatigue_table
 
     settings = fatigue_settings(opts.fatigue)
     forces = _force_channels(loads)
-    out: dict[str, Any] = {"settings": opts.fatigue.model_dump(),
-                           "table": fatigue_table(forces, settings),
+    table = fatigue_table(forces, settings)
+    for row in table:  # the damage-equivalent load of one pass of the event, N_eq = 1e6
+        row["del"] = damage_equivalent_load(row["pseudo_damage"], k=settings.k,
+                                            ref=settings.ref, equivalent_cycles=EVENT_N_EQ)
+    out: dict[str, Any] = {"settings": opts.fatigue.model_dump(), "table": table,
+                           "equivalent_cycles": EVENT_N_EQ,
                            "rainflow": _rainflow_plots(forces, opts.fatigue)}
     if opts.measured_loads:
         if event is None:

@@ -1,5 +1,11 @@
-// The comparison table behind the design-comparison bars, flattened from GET /api/compare.
-// (No DOM here: unit-tested in Node by tests/frontend/test_js_units.py.)
+// The numbers behind the comparison page, from GET /api/compare (no DOM here: unit-tested in
+// Node by tests/frontend/test_js_units.py).
+//
+// * normalizeCompare(raw): the per-job answer (?job_ids= only) flattened to rows.
+// * pairedModel(raw): the paired answer (?batch_id= / schedule_id= / baseline_design=) as the
+//   tables and plots of the page: a design × channel DEL table with ratios to the baseline, the
+//   per-event ratios (design vs baseline on the same event), and the per-event damage shares.
+// * damageEquivalentLoad(D, settings, nEq): DEL = ref · (D / N_eq)^(1/k).
 
 import { asList } from "./api.js";
 
@@ -32,4 +38,82 @@ export function normalizeCompare(raw) {
   });
   const simtest = asList(raw.sim_vs_test ?? raw.simtest ?? raw.correlation ?? []);
   return { jobs: jobsOut, rows, simtest, settings: raw.settings ?? rows[0]?.settings ?? null, raw };
+}
+
+/** DEL = ref · (D / N_eq)^(1/k) [units of the channel]; null without a damage. */
+export function damageEquivalentLoad(damage, settings = {}, nEq = 1e6) {
+  if (typeof damage !== "number" || !Number.isFinite(damage) || damage < 0) return null;
+  if (damage === 0) return 0;
+  const k = Number(settings.k ?? 5), ref = Number(settings.ref ?? 1);
+  return ref * (damage / nEq) ** (1 / k);
+}
+
+/** "PF 2.4 soft v1 (#3)", with " · thesis preset" (and the vehicle) when those vary. */
+function columnLabel(design, group, varies) {
+  const parts = [design.label];
+  if (varies.includes("parameter_set")) parts.push(group.parameter_set.label);
+  if (varies.includes("vehicle")) parts.push(group.vehicle.label);
+  return parts.join(" · ");
+}
+
+/**
+ * The paired answer as what the page draws.
+ *
+ * Returns {settings, schedule, channels: [{channel, units}], columns: [{key, group, design,
+ * label, baseline, baselineLabel}], delRows: [{key, label, baseline, cells: {ch: {del, ratio,
+ * damage}}}], events: [{group, event, event_id, label, baselineLabel, ratios: [{key, label,
+ * values: {ch: ratio_del}}]}], shares: [{key, label, channel, shares: {event: pct}, total}],
+ * scheduleEvents, warnings, skipped, varies}.
+ */
+export function pairedModel(raw) {
+  const groups = asList(raw.groups);
+  const multi = asList(raw.axes?.varies).filter((a) => a !== "design");
+  const channels = asList(raw.channels).map((c) => ({ channel: c.channel, units: c.units ?? "" }));
+  const columns = [];
+  const delRows = [];
+  const events = [];
+  const shares = [];
+  for (const g of groups) {
+    const base = g.designs.find((d) => d.is_baseline) || null;
+    const baseLabel = base ? columnLabel(base, g, multi) : null;
+    const sched = new Map(asList(g.schedule).map((r) => [r.powertrain_id, r]));
+    for (const d of g.designs) {
+      const key = `${g.key}:${d.powertrain_id}`;
+      const label = columnLabel(d, g, multi);
+      columns.push({ key, group: g.key, design: d, label, baseline: !!d.is_baseline, baselineLabel: baseLabel,
+        parameterSet: g.parameter_set.label, vehicle: g.vehicle.label });
+      const row = sched.get(d.powertrain_id);
+      const cells = {};
+      for (const c of channels) {
+        const v = row?.channels?.[c.channel];
+        cells[c.channel] = v ? { del: v.del, damage: v.damage, ratio: v.ratio_del, ratioDamage: v.ratio_damage, units: v.units } : null;
+        if (v) {
+          const sh = v.shares || {};
+          const vals = Object.values(sh).filter((x) => typeof x === "number");
+          shares.push({ key, label, channel: c.channel, shares: sh,
+            total: vals.length ? vals.reduce((a, b) => a + b, 0) : null });
+        }
+      }
+      delRows.push({ key, label, baseline: !!d.is_baseline, group: g.key, cells });
+    }
+    for (const ev of asList(g.events)) {
+      const ratios = [];
+      for (const d of g.designs) {
+        if (d.is_baseline) continue;
+        const pe = asList(g.per_event).find((p) => p.event_id === ev.event_id && p.powertrain_id === d.powertrain_id);
+        if (!pe) continue;
+        const values = {};
+        for (const c of channels) values[c.channel] = pe.channels?.[c.channel]?.ratio_del ?? null;
+        ratios.push({ key: `${g.key}:${d.powertrain_id}`, label: columnLabel(d, g, multi), values, jobId: pe.job_id });
+      }
+      events.push({ group: g.key, event: ev.event, event_id: ev.event_id,
+        label: [ev.event, ...(multi.includes("parameter_set") ? [g.parameter_set.label] : []), ...(multi.includes("vehicle") ? [g.vehicle.label] : [])].join(" · "), baselineLabel: baseLabel, ratios });
+    }
+  }
+  return {
+    settings: raw.settings ?? null, schedule: raw.schedule ?? null, channels, columns, delRows,
+    events, shares, scheduleEvents: asList(raw.schedule?.events).map((e) => e.event),
+    warnings: asList(raw.warnings), skipped: asList(raw.skipped), varies: raw.axes?.varies ?? [],
+    groups: groups.map((g) => ({ key: g.key, vehicle: g.vehicle.label, parameterSet: g.parameter_set.label })),
+  };
 }

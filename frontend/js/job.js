@@ -370,8 +370,11 @@ async function fatigueSection() {
   if (!rows.length) return;
   const f = fatigue();
   const settings = f.settings ?? rows[0]?.settings ?? {};
-  const sec = section("fatigue", "Fatigue: pseudo-damage per mount force channel",
-    `Settings: ${Object.entries(settings).map(([k, v]) => `${k} = ${v}`).join(", ") || "defaults"}.`);
+  const nEq = f.equivalent_cycles ?? 1e6;
+  for (const r of rows) r.del = r.del ?? damageEquivalentLoad(r.pseudo_damage, settings, nEq);
+  const sec = section("fatigue", "Fatigue: pseudo-damage and damage-equivalent load per mount force channel",
+    `Settings: ${Object.entries(settings).map(([k, v]) => `${k} = ${v}`).join(", ") || "defaults"}. `
+    + `DEL: the constant ${settings.measure === "amplitude" ? "amplitude" : "range"} doing this event's damage in N_eq = ${fmt(nEq, 3)} cycles.`);
   const div = plotBox(sec, "plot-fatigue", "fatigue bars");
   const side = el("div", {});
   sec.appendChild(side);
@@ -383,6 +386,7 @@ async function fatigueSection() {
   registerPlot("plot-fatigue", div);
   const ftable = side.appendChild(numbersTable(rows, [{ key: "channel", label: "Channel" }, { key: "units", label: "Units" },
     { key: "cycles", label: "Cycles", num: true }, { key: "max_range", label: "Max range", num: true },
+    { key: "del", label: `DEL [${rows[0]?.units || "N"}] (N_eq ${fmt(nEq, 3)})`, num: true },
     { key: "pseudo_damage", label: "Pseudo-damage [-]", num: true }, { key: "rms", label: "RMS", num: true },
     { key: "max", label: "Max", num: true }, { key: "min", label: "Min", num: true }]));
   ftable.id = "fatigue-table";

@@ -2,7 +2,8 @@
 
 The TOML reader/writer against Python's ``tomllib`` on the shipped setup files, the min/max
 envelope of the zoom re-fetch, the fallback rainflow count against the ``rainflow`` package
-(ASTM E1049 example and random histories) and the comparison table flattening.
+(ASTM E1049 example and random histories), the comparison table flattening, the paired
+comparison model, the damage-equivalent load and the comment-keeping design-variant edits.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ def run_node(body: str, payload: object) -> object:
            f"const plots = await import({json.dumps((JS / 'plots.js').as_uri())});\n"
            f"const rfl = await import({json.dumps((JS / 'rainflow.js').as_uri())});\n"
            f"const cmp = await import({json.dumps((JS / 'compare_model.js').as_uri())});\n"
+           f"const vr = await import({json.dumps((JS / 'variants.js').as_uri())});\n"
            + body)
     out = subprocess.run([node, "--input-type=module"], input=src, capture_output=True,
                          text=True, timeout=60)
@@ -137,3 +139,80 @@ def test_compare_answer_flattened():
                    " rows: d.rows.map(r => [r.channel, r.job_id, r.pseudo_damage])}));", raw)
     assert got == {"jobs": [["1", "lap / PF v1"], ["2", "lap / PF v2"]],
                    "rows": [["F_A_z", "1", 2.0], ["F_A_z", "2", 3.0]]}
+
+
+def test_damage_equivalent_load_in_the_page_equals_the_core():
+    from vmast.fatigue import damage_equivalent_load
+
+    cases = [(3.2e12, {"k": 5, "ref": 1}, 1e6), (7.7e20, {"k": 3, "ref": 100}, 2e6),
+             (0.0, {"k": 5, "ref": 1}, 1e6)]
+    got = run_node("console.log(JSON.stringify(input.map(([d, s, n]) => "
+                   "cmp.damageEquivalentLoad(d, s, n))));", cases)
+    for (d, s, n), g in zip(cases, got, strict=True):
+        assert g == pytest.approx(damage_equivalent_load(d, k=s["k"], ref=s["ref"],
+                                                         equivalent_cycles=n), rel=1e-14)
+
+
+def test_paired_model_tables():
+    raw = {"settings": {"k": 5.0}, "schedule": {"name": "s", "events": [{"event": "a"},
+                                                                         {"event": "b"}]},
+           "axes": {"varies": ["design"]},
+           "channels": [{"channel": "F_A_z", "units": "N"}],
+           "groups": [{"key": "g1", "vehicle": {"vehicle_id": 1, "label": "#1 car"},
+                       "parameter_set": {"label": "accurate preset (default)"},
+                       "designs": [{"powertrain_id": 1, "label": "basic v1 (#1)", "is_baseline": True},
+                                   {"powertrain_id": 2, "label": "soft v1 (#2)", "is_baseline": False}],
+                       "events": [{"event_id": 5, "event": "a"}, {"event_id": 6, "event": "b"}],
+                       "per_event": [
+                           {"event_id": 5, "powertrain_id": 1, "job_id": 1, "channels": {"F_A_z": {"ratio_del": 1.0}}},
+                           {"event_id": 5, "powertrain_id": 2, "job_id": 2, "channels": {"F_A_z": {"ratio_del": 0.5}}},
+                           {"event_id": 6, "powertrain_id": 1, "job_id": 3, "channels": {"F_A_z": {"ratio_del": 1.0}}},
+                           {"event_id": 6, "powertrain_id": 2, "job_id": 4, "channels": {"F_A_z": {"ratio_del": 0.8}}}],
+                       "schedule": [
+                           {"powertrain_id": 1, "channels": {"F_A_z": {"del": 10.0, "damage": 1e5, "ratio_del": 1.0, "units": "N",
+                                                                      "shares": {"a": 70.0, "b": 30.0}}}},
+                           {"powertrain_id": 2, "channels": {"F_A_z": {"del": 6.0, "damage": 7.8e3, "ratio_del": 0.6, "units": "N",
+                                                                      "shares": {"a": 40.0, "b": 60.0}}}}]}]}
+    got = run_node("const m = cmp.pairedModel(input); console.log(JSON.stringify({"
+                   "cols: m.columns.map(c => [c.label, c.baseline]),"
+                   "del: m.delRows.map(r => [r.label, r.cells.F_A_z.del, r.cells.F_A_z.ratio]),"
+                   "ev: m.events.map(e => [e.event, e.baselineLabel, e.ratios.map(r => [r.label, r.values.F_A_z])]),"
+                   "sh: m.shares.map(s => [s.label, s.total]), order: m.scheduleEvents}));", raw)
+    assert got["cols"] == [["basic v1 (#1)", True], ["soft v1 (#2)", False]]
+    assert got["del"] == [["basic v1 (#1)", 10.0, 1.0], ["soft v1 (#2)", 6.0, 0.6]]
+    # per event: only the non-baseline design, against the baseline on that event
+    assert got["ev"] == [["a", "basic v1 (#1)", [["soft v1 (#2)", 0.5]]],
+                         ["b", "basic v1 (#1)", [["soft v1 (#2)", 0.8]]]]
+    assert got["sh"] == [["basic v1 (#1)", 100.0], ["soft v1 (#2)", 100.0]]
+    assert got["order"] == ["a", "b"]
+
+
+def test_variant_scaling_keeps_comments_and_scales_only_the_chosen():
+    text = (EXAMPLES / "pf24" / "powertrain.toml").read_text()
+    got = run_node("const r = vr.scaleMountArrays(input, {what: 'stiffness', mounts: ['A', 'B'],"
+                   " axes: 'z', factor: 1.2});"
+                   "const d = vr.scaleMountArrays(r.text, {what: 'damping', mounts: ['C'],"
+                   " axes: 'xy', factor: 0.5});"
+                   "const n = vr.setTomlName(d.text, 'PF 2.4 stiff front z');"
+                   "console.log(JSON.stringify({text: n, changed: [...r.changed, ...d.changed],"
+                   " skipped: vr.scaleMountArrays(input, {mounts: ['Q']}).skipped,"
+                   " name: vr.variantName('PF 2.4 basic', {mounts: ['A', 'B'], axes: 'z', factor: 1.2})}));",
+                   text)
+    new = tomllib.loads(got["text"])
+    old = tomllib.loads(text)
+    assert new["name"] == "PF 2.4 stiff front z"
+    assert new["mounts"]["A"]["stiffness_n_per_mm"] == [2000.0, 2000.0, 2400.0]
+    assert new["mounts"]["B"]["stiffness_n_per_mm"] == [2000.0, 2000.0, 2400.0]
+    assert new["mounts"]["C"]["stiffness_n_per_mm"] == old["mounts"]["C"]["stiffness_n_per_mm"]
+    assert new["mounts"]["C"]["damping_n_s_per_mm"] == [7.5, 7.5, 15.0]
+    assert new["mounts"]["A"]["damping_n_s_per_mm"] == old["mounts"]["A"]["damping_n_s_per_mm"]
+    for key in ("mass_kg", "cm_mm", "inertia_kg_mm2"):
+        assert new[key] == old[key]
+    # every comment line and trailing comment is still there, in order
+    comments = [ln[ln.index("#"):] for ln in text.splitlines() if "#" in ln]
+    assert [ln[ln.index("#"):] for ln in got["text"].splitlines() if "#" in ln] == comments
+    assert len(got["text"].splitlines()) == len(text.splitlines())
+    assert got["changed"] == ["A.z 2000 → 2400", "B.z 2000 → 2400", "C.x 15 → 7.5",
+                              "C.y 15 → 7.5"]
+    assert got["skipped"] == ["Q"]
+    assert got["name"] == "PF 2.4 basic, mounts A B z +20 % stiffness"
