@@ -5,6 +5,7 @@ import { api, asList, uploadForm } from "./api.js";
 import { $, $all, el, fmt, fmtBytes, fmtDuration, initTokenWidget, parseTime, parseToml,
   plotRegistry, status, toToml } from "./util.js";
 import { plotError, timePlot } from "./plots.js";
+import { scaleMountArrays, setTomlName, variantName } from "./variants.js";
 
 const SETUP_KINDS = {
   vehicles: { url: "/api/vehicles", label: "vehicle" },
@@ -236,7 +237,7 @@ async function loadSetups(kind) {
 }
 
 async function loadAllSetups() {
-  await Promise.all(Object.keys(SETUP_KINDS).map(loadSetups));
+  await Promise.all([...Object.keys(SETUP_KINDS).map(loadSetups), loadParamKeys().catch(() => null)]);
   renderSetupSelect();
   renderRunLists();
 }
@@ -255,6 +256,7 @@ function renderSetupSelect(selectId) {
 async function showSetup(id) {
   const form = $("#setup-form");
   $("#variant-tools").hidden = state.kind !== "powertrains";
+  $("#setup-save-design").hidden = state.kind !== "powertrains";
   $("#preset-tools").hidden = state.kind !== "params";
   status($("#setup-status"), "");
   if (!id) { state.current = null; state.fromFile = false; buildForm({}); $("#setup-toml").value = ""; $("#setup-meta").textContent = ""; return; }
@@ -272,6 +274,7 @@ async function showSetup(id) {
   const meta = [];
   if (item.created_at) meta.push(`created ${new Date(parseTime(item.created_at)).toLocaleString()}`);
   if (item.parent_id) meta.push(`new version of #${item.parent_id}`);
+  if (item.derived_from_id) meta.push(`design derived from #${item.derived_from_id}`);
   if (item.used || item.locked) meta.push("used by jobs (immutable)");
   $("#setup-meta").textContent = meta.join(" · ");
   renderVariantMounts(cfg);
@@ -333,38 +336,33 @@ function renderVariantMounts(cfg) {
   }
 }
 
+/** Scale stiffness or damping of the ticked mounts and axes in the TOML text (comments kept). */
 function applyVariant() {
   const factor = Number($("#variant-factor").value);
-  if (!Number.isFinite(factor) || factor < 0) { status($("#setup-status"), `The factor must be a non-negative number, got ${$("#variant-factor").value}`, "error"); return; }
-  const mounts = $all("#variant-mounts input:checked").map((i) => i.value);
-  const axes = $("#variant-axes").value;
-  const cfg = readForm();
-  for (const m of mounts) {
-    const k = cfg.mounts?.[m]?.stiffness_n_per_mm;
-    if (!Array.isArray(k)) continue;
-    cfg.mounts[m].stiffness_n_per_mm = k.map((x, i) => (axes.includes("xyz"[i]) ? Number((x * factor).toPrecision(12)) : x));
-  }
-  const pct = Math.round((factor - 1) * 100);
-  const base = setupName(state.current || {}) || "powertrain";
-  const label = `${base}, mounts ${mounts.join("")} ${axes === "xyz" ? "" : axes + " "}${pct >= 0 ? "+" : ""}${pct} % stiffness`;
-  cfg.name = label;
-  buildForm(cfg);
-  $("#setup-toml").value = toToml(cfg);
+  const opts = { what: $("#variant-what").value, mounts: $all("#variant-mounts input:checked").map((i) => i.value),
+    axes: $all("#variant-axes input:checked").map((i) => i.value).join(""), factor };
+  if (!opts.mounts.length || !opts.axes) { status($("#setup-status"), "Tick at least one mount and one axis.", "error"); return; }
+  let res;
+  try { res = scaleMountArrays($("#setup-toml").value, opts); } catch (e) { status($("#setup-status"), e.message, "error"); return; }
+  const label = variantName(setupName(state.current || {}) || "powertrain", opts);
+  const text = setTomlName(res.text, label);
+  $("#setup-toml").value = text;
+  buildForm(parseToml(text));
   $("#setup-name").value = label;
-  state.lastEdited = "form";
-  status($("#setup-status"), `Stiffness of mounts ${mounts.join(", ")} (${axes}) × ${factor}: check and save as a new version.`, "info");
+  state.lastEdited = "toml";
+  const skipped = res.skipped.length ? ` Not changed (no plain ${opts.what} vector): mounts ${res.skipped.join(", ")}.` : "";
+  status($("#setup-status"), `${opts.what} × ${factor}: ${res.changed.join(", ") || "nothing"}.${skipped} Save it as a new design (or a new version).`,
+    res.changed.length ? "info" : "error");
 }
 
-async function saveSetup() {
+/** Store the edits: as the next version of the same design, or (asDesign) as a new design. */
+async function saveSetup(asDesign = false) {
   const kind = state.kind;
   const name = $("#setup-name").value.trim();
   let opts;
   if (state.lastEdited === "toml") {
     let text = $("#setup-toml").value;
-    if (name) {
-      text = /^name\s*=.*$/m.test(text) ? text.replace(/^name\s*=.*$/m, `name = ${JSON.stringify(name)}`)
-        : `name = ${JSON.stringify(name)}\n${text}`;
-    }
+    if (name) text = setTomlName(text, name);
     opts = { method: "POST", body: text, headers: { "Content-Type": "application/toml" } };
   } else {
     const cfg = readForm();
@@ -372,12 +370,13 @@ async function saveSetup() {
     opts = { method: "POST", json: cfg };
   }
   const q = new URLSearchParams();
-  if (state.current && !state.fromFile) q.set("parent_id", state.current.id);
+  if (state.current && !state.fromFile) q.set(asDesign ? "derived_from" : "parent_id", state.current.id);
   if (name) q.set("name", name);
   status($("#setup-status"), "Saving…");
   try {
     const created = await api(`${SETUP_KINDS[kind].url}${q.toString() ? "?" + q : ""}`, opts);
     await loadSetups(kind);
+    if (kind === "params") await loadParamKeys().catch(() => null);
     renderSetupSelect(created.id);
     renderRunLists();
     if (kind === "powertrains") {
@@ -385,7 +384,8 @@ async function saveSetup() {
       if (box) box.checked = true;
       updateRunCount();
     }
-    status($("#setup-status"), `Saved as ${SETUP_KINDS[kind].label} #${created.id}.`, "ok");
+    status($("#setup-status"), `Saved as ${SETUP_KINDS[kind].label} #${created.id}`
+      + `${created.derived_from_id ? `, a new design derived from #${created.derived_from_id}` : (created.version > 1 ? `, version ${created.version}` : "")}.`, "ok");
   } catch (e) {
     status($("#setup-status"), `Not saved: ${e.message}`, "error");
   }
@@ -398,6 +398,7 @@ async function fromPreset(preset) {
     const created = await api(`${SETUP_KINDS.params.url}?name=${encodeURIComponent(`${preset} preset`)}`,
       { method: "POST", json: { preset } });
     await loadSetups("params");
+    await loadParamKeys().catch(() => null);
     renderSetupSelect(created.id);
     renderRunLists();
     status($("#setup-status"), `Stored as processing parameters #${created.id}: edit and save as a new version.`, "ok");
@@ -442,7 +443,8 @@ function initSetups() {
   for (const pr of PRESETS) {
     $("#preset-tools").appendChild(el("button", { type: "button", dataset: { preset: pr }, onclick: () => fromPreset(pr) }, pr));
   }
-  $("#setup-save").addEventListener("click", saveSetup);
+  $("#setup-save").addEventListener("click", () => saveSetup(false));
+  $("#setup-save-design").addEventListener("click", () => saveSetup(true));
 }
 
 // ---------------------------------------------------------------- run
@@ -512,12 +514,41 @@ function updateRunCount() {
   $all("#run-params input").forEach((i) => { i.disabled = kind === "shake"; });
   const ne = $all("#run-events input:checked").length + (kind === "shake" ? $all("#run-drivejobs input:checked").length : 0);
   const np = $all("#run-powertrains input:checked").length;
-  const npar = kind === "shake" ? 1 : $all("#run-params input:checked").length;
+  const ticked = uniqueParamChoices($all("#run-params input:checked").map((i) => i.value));
+  const npar = kind === "shake" ? 1 : ticked.pvs.length;
   const n = (kind === "drivefile" ? ne : ne * np) * npar;
   $("#run-count").textContent = `${n} job${n === 1 ? "" : "s"} (${ne} event${ne === 1 ? "" : "s"}`
     + `${kind === "drivefile" ? "" : ` × ${np} design${np === 1 ? "" : "s"}`}`
-    + `${kind === "shake" ? "" : ` × ${npar} parameter set${npar === 1 ? "" : "s"}`})`;
+    + `${kind === "shake" ? "" : ` × ${npar} parameter set${npar === 1 ? "" : "s"}`})`
+    + `${kind !== "shake" && ticked.dropped.length ? `; ${ticked.dropped.join(", ")}: the same parameters, run once` : ""}`;
   $("#run-btn").disabled = n === 0 || (kind !== "shake" && !$("#run-vehicle").value);
+}
+
+/** choice -> key of the parameters it resolves to (GET /api/parameter-sets). */
+async function loadParamKeys() {
+  state.paramKeys = new Map(asList(await api("/api/parameter-sets")).map((c) => [c.choice, c.key]));
+}
+
+/** The ticked choices without repeats of the same parameters, and what was dropped. */
+function uniqueParamChoices(pvs) {
+  const keys = state.paramKeys || new Map();
+  const first = new Map();
+  const out = [];
+  const dropped = [];
+  for (const pv of pvs) {
+    const k = keys.get(pv) ?? `choice:${pv}`;
+    if (first.has(k)) dropped.push(`${choiceLabel(pv)} = ${choiceLabel(first.get(k))}`);
+    else { first.set(k, pv); out.push(pv); }
+  }
+  return { pvs: out, dropped };
+}
+
+/** The run form's label of a parameter choice ("" = the default preset). */
+function choiceLabel(pv) {
+  if (pv === "") return "default preset";
+  if (pv.startsWith("preset:")) return `preset: ${pv.slice(7)}`;
+  const it = state.setups.params.find((x) => String(x.id) === pv);
+  return it ? setupLabel(it) : `#${pv}`;
 }
 
 async function queueBatch() {
@@ -543,7 +574,15 @@ async function queueBatch() {
       body.options.measured_loads[sim] = test;
     }
   }
-  const pvs = kind === "shake" ? [""] : $all("#run-params input:checked").map((i) => i.value);
+  let pvs = kind === "shake" ? [""] : $all("#run-params input:checked").map((i) => i.value);
+  let dedupNote = "";
+  if (pvs.length > 1) {
+    // choices that resolve to the same parameters ("default preset" = "preset: accurate") run once
+    try { await loadParamKeys(); } catch (e) { status($("#run-status"), `Could not check the parameter sets: ${e.message}`, "error"); return; }
+    const u = uniqueParamChoices(pvs);
+    pvs = u.pvs;
+    if (u.dropped.length) dedupNote = ` The same parameters were ticked twice (${u.dropped.join("; ")}): queued once.`;
+  }
   status($("#run-status"), "Queuing…");
   $("#run-btn").disabled = true;
   const batches = [];
@@ -559,7 +598,7 @@ async function queueBatch() {
       batches.push(res.batch_id);
       queued += jobs.length;
     }
-    status($("#run-status"), `Batch${batches.length > 1 ? "es" : ""} ${batches.join(", ")} queued: ${queued} job${queued === 1 ? "" : "s"}.`, "ok");
+    status($("#run-status"), `Batch${batches.length > 1 ? "es" : ""} ${batches.join(", ")} queued: ${queued} job${queued === 1 ? "" : "s"}.${dedupNote}`, "ok");
     renderJobs();
     schedulePoll(200);
   } catch (e) {
@@ -599,6 +638,21 @@ function name(list, id) {
   return it ? (it.name || setupName(it)) : (id == null ? "–" : `#${id}`);
 }
 
+/** "#7 PF 2.4 basic v2" of a setup id (the id alone while the list is loading). */
+function setupCell(list, id) {
+  if (id == null) return "–";
+  const it = list.find((x) => String(x.id) === String(id));
+  return it ? setupLabel(it) : `#${id}`;
+}
+
+/** The drive-file parameters a job ran with, named as the run form names them. */
+function parameterSetLabel(j) {
+  if (j.kind === "shake") return j.source_job_id != null ? `as job #${j.source_job_id}` : "uploaded drive file";
+  if (j.params_id != null) return setupCell(state.setups.params, j.params_id);
+  const pr = j.options?.preset;
+  return pr ? `${pr} preset` : `${PRESETS[0]} preset (default)`;
+}
+
 function renderJobs() {
   const tbody = $("#jobs-table tbody");
   tbody.innerHTML = "";
@@ -626,9 +680,12 @@ function renderJobs() {
       el("span", { class: "label" }, `${(100 * p).toFixed(0)} %${msg ? " · " + msg : ""}`));
     tbody.appendChild(el("tr", { dataset: { jobId: id, status: j.status } },
       el("td", {}, box),
-      el("td", {}, done ? el("a", { href: `/jobs/${id}` }, `#${id}`) : el("a", { href: `/jobs/${id}` }, `#${id}`)),
+      el("td", {}, el("a", { href: `/jobs/${id}` }, `#${id}`)),
+      el("td", { class: "num" }, j.batch_id == null ? "–" : String(j.batch_id)),
       el("td", {}, name(state.events, evId)),
-      el("td", {}, ptId == null ? "–" : name(state.setups.powertrains, ptId)),
+      el("td", {}, setupCell(state.setups.vehicles, j.vehicle_id)),
+      el("td", {}, setupCell(state.setups.powertrains, ptId)),
+      el("td", {}, parameterSetLabel(j)),
       el("td", {}, j.kind ?? ""),
       el("td", {}, el("span", { class: `badge ${j.status}` }, j.status),
         ACTIVE.has(j.status) ? el("button", { type: "button", class: "link danger", title: "cancel this job",
@@ -637,7 +694,7 @@ function renderJobs() {
       el("td", { class: "num" }, fmtDuration(elapsed(j)))));
     if (j.status === "failed" || (j.error && j.status !== "cancelled")) {
       tbody.appendChild(el("tr", { class: "job-error" }, el("td", {}),
-        el("td", { colspan: 7 }, `Job #${id} failed: ${j.error || j.error_text || msg || "no message"}`)));
+        el("td", { colspan: 10 }, `Job #${id} failed: ${j.error || j.error_text || msg || "no message"}`)));
     }
   }
   $("#jobs-status").hidden = !!jobs.length;

@@ -5,6 +5,7 @@ import { $, el, fmt, fmtDuration, initTokenWidget, parseTime, plotRegistry, stat
 import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotError, plotlyReady,
   registerPlot, seriesStats, timePlot } from "./plots.js";
 import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
+import { damageEquivalentLoad } from "./compare_model.js";
 
 /* global Plotly */
 
