@@ -129,6 +129,8 @@ def compare_jobs(settings: SettingsDep, s: SessionDep,
                  baseline_design: Annotated[int | None, Query(
                      description="powertrain id of the baseline design (paired comparison); "
                                  "default: the first job's")] = None,
+                 paired: Annotated[bool, Query(
+                     description="the paired comparison also for job_ids alone")] = False,
                  k: float | None = Query(None, gt=0), ref: float | None = Query(None, gt=0),
                  measure: Literal["range", "amplitude"] | None = None,
                  residue: Literal["half", "repeat"] | None = None,
@@ -148,7 +150,7 @@ def compare_jobs(settings: SettingsDep, s: SessionDep,
         base = dict(((first.options if first else None) or {}).get("fatigue") or {})
         fo = FatigueOptions.model_validate({**base, **overrides})
     try:
-        if batches or schedule_id is not None or baseline_design is not None:
+        if paired or batches or schedule_id is not None or baseline_design is not None:
             return paired_compare(settings, s, job_ids=ids, batch_ids=batches,
                                   schedule_id=schedule_id, baseline_design=baseline_design,
                                   fatigue=fo)

@@ -86,6 +86,15 @@ function queryString() {
 
 // ---------------------------------------------------------------- drawing
 
+/**
+ * A plot's height [px], also set on its div: Plotly's responsive resize re-sizes a plot to its
+ * div, so the div must carry the height (else a window resize shrinks it to the CSS minimum).
+ */
+function sized(id, height) {
+  document.getElementById(id).style.height = `${height}px`;
+  return height;
+}
+
 const units = (m, ch) => m.channels.find((c) => c.channel === ch)?.units || "N";
 
 function columnsTable(m) {
@@ -127,7 +136,7 @@ async function delPlot(m) {
     hovertemplate: `%{x}: DEL %{y:.4g} ${units(m, chans[0])}<extra>${r.label}</extra>`,
   }));
   await Plotly.react("plot-del", traces, baseLayout({
-    barmode: "group", height: 420, hovermode: "closest", bargap: 0.25,
+    barmode: "group", height: sized("plot-del", 420), hovermode: "closest", bargap: 0.25,
     uniformtext: { minsize: 9, mode: "hide" },
     margin: { l: 70, r: 20, t: 30, b: 60 },
     yaxis: { title: { text: `DEL [${units(m, chans[0])}] (range, N_eq = ${fmt(nEq, 3)})` }, automargin: true, rangemode: "tozero" },
@@ -160,18 +169,19 @@ async function eventPlots(m) {
     }
     const traces = ev.ratios.map((r) => ({
       type: "bar", name: r.label, x: chans, y: chans.map((c) => r.values[c]),
+      // labels inside the bar top: clear of the dashed line at 1 and of the neighbours
       marker: { color: colorOf(r.key) }, text: chans.map((c) => fmt(r.values[c], 3)),
-      textposition: "outside", cliponaxis: false, textfont: { size: 10 },
+      textposition: "inside", insidetextanchor: "end", textangle: 0, textfont: { size: 10, color: "#fff" },
       hovertemplate: `${ev.event} · %{x}: %{y:.4g}<extra>${r.label}</extra>`,
     }));
     const ys = traces.flatMap((t) => t.y).filter((v) => typeof v === "number");
     const top = Math.max(1.2, ...ys) * 1.15;
     await Plotly.newPlot(id, traces, baseLayout({
-      barmode: "group", height: 300, hovermode: "closest", showlegend: ev.ratios.length > 1,
+      barmode: "group", height: sized(id, 300), hovermode: "closest", showlegend: ev.ratios.length > 1,
       uniformtext: { minsize: 8, mode: "hide" }, margin: { l: 64, r: 12, t: 16, b: 56 },
       yaxis: { title: { text: "DEL ratio to baseline [-]" }, range: [0, top], automargin: true },
       xaxis: { title: { text: "mount force channel" }, automargin: true },
-      shapes: [{ type: "line", xref: "paper", x0: 0, x1: 1, y0: 1, y1: 1, line: { color: "#333", dash: "dash", width: 1 } }],
+      shapes: [{ type: "line", xref: "paper", x0: 0, x1: 1, y0: 1, y1: 1, layer: "below", line: { color: "#333", dash: "dash", width: 1 } }],
     }), PLOT_CONFIG);
     registerPlot(id, $(`#${id}`));
   }
@@ -187,7 +197,7 @@ async function sharesPlot(m) {
     hovertemplate: `${e}: %{y:.1f} %<extra>%{x}</extra>`,
   }));
   await Plotly.react("plot-shares", traces, baseLayout({
-    barmode: "stack", height: 380, hovermode: "closest",
+    barmode: "stack", height: sized("plot-shares", 380), hovermode: "closest",
     margin: { l: 70, r: 20, t: 30, b: 90 },
     yaxis: { title: { text: "share of schedule damage [%]" }, range: [0, 100], automargin: true },
     xaxis: { title: { text: "design · mount force channel" }, automargin: true, tickangle: 0 },
@@ -214,7 +224,7 @@ async function drawSimTest(ids) {
     .filter((k) => st.some((r) => typeof r[k] === "number"));
   const rk = keys.filter((k) => /ratio/.test(k) && k !== "min_ratio");
   await Plotly.react("plot-simtest", rk.map((k, i) => ({ type: "bar", name: k.replace(/_/g, " "), x: st.map(lab), y: st.map((r) => r[k]), marker: { color: COLORS[i % COLORS.length] } })),
-    baseLayout({ barmode: "group", height: 340, hovermode: "closest", yaxis: { type: "log", title: { text: "simulation / test [-]" }, automargin: true },
+    baseLayout({ barmode: "group", height: sized("plot-simtest", 340), hovermode: "closest", yaxis: { type: "log", title: { text: "simulation / test [-]" }, automargin: true },
       xaxis: { automargin: true } }), PLOT_CONFIG);
   registerPlot("plot-simtest", $("#plot-simtest"));
   const box = $("#simtest-table");

@@ -240,6 +240,7 @@ async function loadAllSetups() {
   await Promise.all([...Object.keys(SETUP_KINDS).map(loadSetups), loadParamKeys().catch(() => null)]);
   renderSetupSelect();
   renderRunLists();
+  renderJobs();   // the jobs table names vehicles, designs and parameter sets
 }
 
 function renderSetupSelect(selectId) {

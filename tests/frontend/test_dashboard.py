@@ -1,9 +1,9 @@
 """The dashboard in real headless Chromium against the real service (``vmast serve``).
 
 One engineer's session, end to end: upload a synthetic event through the drop zone, store the
-PF 2.4 vehicle and powertrain from their TOML files, make a design variant (front mounts 20 %
-stiffer in z) with "save as new version", queue the batch of two designs, watch the progress
-bars, open the results and the comparison. Every expected plot must have rendered with traces,
+PF 2.4 vehicle and powertrain from their TOML files, make a new version of the design (front
+mounts 20 % stiffer in z) with "save as new version", queue the batch of two designs, watch the
+progress bars, open the results and the comparison (the two versions paired on the event). Every expected plot must have rendered with traces,
 axes and data; no console error may occur and no request may leave 127.0.0.1. Screenshots and a
 PDF print of each page go to ``test-artifacts/``.
 """
@@ -159,7 +159,8 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
 
     # design variant: front mounts (A, B) 20 % stiffer in z, saved as a new version
     page.uncheck('#variant-mounts input[value="C"]')
-    page.select_option("#variant-axes", "z")
+    page.uncheck('#variant-axes input[value="x"]')
+    page.uncheck('#variant-axes input[value="y"]')
     page.fill("#variant-factor", "1.2")
     page.click("#variant-apply")
     assert float(page.input_value(
@@ -168,7 +169,9 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
         '#setup-form input[data-key="mounts.A.stiffness_n_per_mm[0]"]')) == pytest.approx(2000.0)
     assert float(page.input_value(
         '#setup-form input[data-key="mounts.C.stiffness_n_per_mm[2]"]')) == pytest.approx(2000.0)
-    assert "stiffness_n_per_mm = [2000, 2000, 2400]" in page.input_value("#setup-toml")
+    # the edit is made in the TOML text: numbers changed, the file's comments kept
+    assert "stiffness_n_per_mm = [2000.0, 2000.0, 2400.0]" in page.input_value("#setup-toml")
+    assert "# about the centre of mass" in page.input_value("#setup-toml")
     page.click("#setup-save")
     wait_js(page, "document.querySelector('#setup-status').textContent !== "
             f"{base_pt!r} && document.querySelector('#setup-status').dataset.kind === 'ok'", 10,
@@ -315,20 +318,24 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
     page.click("#compare-btn")
     page.wait_for_url(lambda u: u.endswith(f"/compare?job_ids={','.join(job_ids)}"))
     watch_cmp = PageWatch(page, base)  # new document: a fresh watch of its console
-    wait_js(page, "window.vmast && window.vmast.ready", 60, "the comparison page")
-    dmg = assert_plot(page, "plot-damage", 2)
-    assert dmg["yType"] == "log" and dmg["points"] == [9, 9]
-    assert_plot(page, "plot-ratios", 1)
-    ratios = page.evaluate("document.getElementById('plot-ratios').data[0].y")
+    wait_js(page, "window.vmast && window.vmast.ready && !document.getElementById('del').hidden",
+            60, "the comparison page")
+    # the two versions of the design, paired on the one event: DEL per channel for both
+    dl = assert_plot(page, "plot-del", 2)
+    assert dl["points"] == [9, 9]
+    ev = assert_plot(page, "plot-event-0", 1)
+    assert ev["traces"] == 1   # the variant against the baseline, not the baseline itself
+    ratios = page.evaluate("document.getElementById('plot-event-0').data[0].y")
     assert len(ratios) == 9 and all(r is not None and r > 0 for r in ratios)
     # stiffer front mounts in z change the front z loads: their ratio is not 1
-    xs = page.evaluate("document.getElementById('plot-ratios').data[0].x")
+    xs = page.evaluate("document.getElementById('plot-event-0').data[0].x")
     assert abs(ratios[xs.index("F_A_z")] - 1.0) > 1e-3
     # another baseline: the variant; ratios invert
-    page.select_option("#baseline", job_ids[1])
-    wait_js(page, "document.getElementById('plot-ratios').data[0].name.startsWith('#"
-            f"{job_ids[0]}')", 10)
-    inv = page.evaluate("document.getElementById('plot-ratios').data[0].y")
+    pts_now = service.get("/api/powertrains")
+    page.select_option("#baseline", str(pts_now[1]["id"]))
+    wait_js(page, "window.vmast.ready && document.getElementById('plot-event-0').data[0].name"
+            f".includes('(#{pts_now[0]['id']})')", 20, "the other baseline")
+    inv = page.evaluate("document.getElementById('plot-event-0').data[0].y")
     assert inv[xs.index("F_A_z")] == pytest.approx(1.0 / ratios[xs.index("F_A_z")], rel=1e-9)
     assert page.is_visible("#simtest")
     assert_plot(page, "plot-simtest", 1)
