@@ -67,9 +67,9 @@ def celery_app(settings: Settings) -> Celery:
     with _lock:
         app = _apps.get(key)
         if app is None:
-            from worker.celery_app import make_celery
+            from backend.queue import make_queue_app
 
-            app = _apps[key] = make_celery(settings)
+            app = _apps[key] = make_queue_app(settings)
         return app
 
 
@@ -96,7 +96,7 @@ def enqueue(settings: Settings, job_ids: Iterable[int]) -> list[int]:
         When the broker refused some (after a few quick retries); those jobs are left to
         the reaper.
     """
-    from worker.celery_app import QUEUE, TASK_RUN_JOB
+    from backend.queue import QUEUE, TASK_RUN_JOB
 
     ids = [int(j) for j in job_ids]
     if not ids:
@@ -138,7 +138,7 @@ def enqueue_after_commit(session: Session, settings: Settings, job_ids: Iterable
 
 def queue_size(settings: Settings) -> int | None:
     """Messages waiting in the job queue (not yet taken by a worker), or None if unknown."""
-    from worker.celery_app import QUEUE
+    from backend.queue import QUEUE
 
     app = celery_app(settings)
     try:

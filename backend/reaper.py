@@ -172,7 +172,7 @@ def _reap_queued(settings: Settings, cutoff, now, *, exclude: list[int]) -> list
 def _prune_processed(settings: Settings) -> None:
     if not settings.uses_filesystem_broker:
         return
-    from worker.celery_app import broker_transport_options
+    from backend.queue import broker_transport_options
 
     global _last_prune
     if time.monotonic() - _last_prune < 60.0:

@@ -49,3 +49,24 @@ def test_importing_the_core_loads_no_service_modules():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                          check=True, timeout=300)
     assert out.stdout.strip() == "", f"service modules loaded by the core: {out.stdout}"
+
+
+def test_backend_never_imports_the_worker_package():
+    """core <- backend <- worker: the queue contract lives in backend/queue.py, which both
+    sides import, so the service floor never imports the worker floor (not even lazily)."""
+    bad = []
+    for path in sorted((ROOT / "backend").rglob("*.py")):
+        rel = path.relative_to(ROOT).as_posix()
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for lineno, mod in _imports(tree, top_level_only=False):
+            if mod == "worker":
+                bad.append(f"{rel}:{lineno} imports worker")
+    assert not bad, "backend must not import the worker package:\n" + "\n".join(bad)
+
+
+def test_worker_tasks_do_not_start_the_reaper():
+    """The task module handles messages; whoever runs a worker starts the reaper beside it."""
+    tree = ast.parse((ROOT / "worker" / "tasks.py").read_text(encoding="utf-8"))
+    mods = [m for _, m in _imports(tree, top_level_only=False)]
+    names = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    assert "backend.reaper" not in names, mods

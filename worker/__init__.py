@@ -46,7 +46,7 @@ def die_with_parent(parent_pid: int | None) -> None:
 
 def worker_argv(*, loglevel: str = "INFO") -> list[str]:
     """The Celery ``worker`` command line used for every VMAST worker process."""
-    from worker.celery_app import QUEUE
+    from backend.queue import QUEUE
 
     return ["worker", "--pool", "solo", "--concurrency", "1", "--queues", QUEUE,
             "--loglevel", loglevel, "--without-mingle", "--without-gossip",
@@ -80,12 +80,25 @@ def run_worker(settings: Settings, *, reap: bool = True, loglevel: str = "INFO",
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings.ensure_dirs()
     app = make_celery(settings)
-    app.vmast_reap = reap
+    reaper = None
+    if reap:  # started by whoever runs the worker, beside it (not by the task module)
+        from backend.db import create_all
+        from backend.reaper import ReaperThread
+
+        try:
+            create_all(settings)
+        except Exception as e:  # another process may be creating the same tables right now
+            logging.getLogger("vmast.worker").info("create_all: %s (retrying once)", e)
+            create_all(settings)
+        reaper = ReaperThread(settings).start()
     code = 0
     try:
         app.worker_main(worker_argv(loglevel=loglevel))
     except SystemExit as e:
         code = int(e.code or 0) if not isinstance(e.code, str) else 1
+    finally:
+        if reaper is not None:
+            reaper.stop()
     if exit_process:
         logging.shutdown()
         sys.stdout.flush()

@@ -15,8 +15,8 @@ from which ``/api/health`` counts live workers. The job being run has its own he
 the process is gone (SIGKILL, OOM, power cut) that heartbeat stops, the job goes stale
 after ``stale_after_s`` and the reaper (:mod:`backend.reaper`) re-queues it.
 
-Optionally (``vmast worker``, default on) the worker also runs the reaper, so that a
-cluster without a ``vmast serve`` process still recovers lost jobs.
+The reaper is not started here: whoever runs the worker process starts it beside the
+worker when wanted (:func:`worker.run_worker`, ``vmast worker``'s default).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 from celery import bootsteps, signals
 
 from backend.periodic import PeriodicThread
-from worker.celery_app import TASK_RUN_JOB
+from backend.queue import TASK_RUN_JOB
 
 if TYPE_CHECKING:  # pragma: no cover
     from celery import Celery
@@ -132,14 +132,13 @@ class Heartbeat:
 
 
 class _LivenessStep(bootsteps.StartStopStep):
-    """Starts the heartbeat (and, when enabled on the app, the reaper) with the worker."""
+    """Starts the heartbeat with the worker (and stops it with the worker)."""
 
     label = "vmast liveness"
 
     def __init__(self, parent: Any, **kwargs: Any) -> None:
         super().__init__(parent, **kwargs)
         self.heartbeat: Heartbeat | None = None
-        self.reaper: Any = None
         self._on_ready: Any = None
 
     def start(self, parent: Any) -> None:
@@ -166,10 +165,6 @@ class _LivenessStep(bootsteps.StartStopStep):
             import backend.services.jobs  # noqa: F401
         except Exception as e:  # the task reports the real error on its job
             log.warning("backend.services.jobs does not import: %s", e)
-        if getattr(app, "vmast_reap", False):
-            from backend.reaper import ReaperThread
-
-            self.reaper = ReaperThread(settings).start()
         log.info("vmast worker %s starting (broker %s)", self.heartbeat.worker_id,
                  settings.broker_url.split("@")[-1])
 
@@ -177,9 +172,6 @@ class _LivenessStep(bootsteps.StartStopStep):
         if self._on_ready is not None:
             signals.worker_ready.disconnect(self._on_ready)
             self._on_ready = None
-        if self.reaper is not None:
-            self.reaper.stop()
-            self.reaper = None
         if self.heartbeat is not None:
             self.heartbeat.stop()
             self.heartbeat = None
