@@ -23,7 +23,7 @@ import numba
 import numpy as np
 
 __all__ = [
-    "rotation_matrices", "euler_rates", "body_rates", "heun_euler", "skew",
+    "rotation_matrices", "euler_rates", "body_rates", "heun_euler", "skew", "rotate",
 ]
 
 
@@ -62,29 +62,67 @@ def rotation_matrices(euler: np.ndarray) -> np.ndarray:
     return R
 
 
+def rotate(R: np.ndarray, v: np.ndarray, *, transpose: bool = False) -> np.ndarray:
+    """``R v`` per sample (``Rᵀ v`` with ``transpose``) for R (n, 3, 3) and v (n, 3) or (3,)."""
+    R = np.ascontiguousarray(R, dtype=np.float64)
+    v = np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=np.float64), (R.shape[0], 3)))
+    out = np.empty((R.shape[0], 3))
+    _rotate(R, v, out, bool(transpose))
+    return out
+
+
+@numba.njit(cache=True)
+def _rotate(R, v, out, transpose):  # pragma: no cover - compiled
+    for k in range(R.shape[0]):
+        for i in range(3):
+            acc = 0.0
+            for j in range(3):
+                acc += (R[k, j, i] if transpose else R[k, i, j]) * v[k, j]
+            out[k, i] = acc
+
+
 def euler_rates(euler: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """Euler-angle rates [rad/s] from body angular velocity ``omega`` [rad/s] (Eq. 4.8)."""
-    f, t = euler[:, 0], euler[:, 1]
-    wx, wy, wz = omega[:, 0], omega[:, 1], omega[:, 2]
-    sf, cf = np.sin(f), np.cos(f)
-    a = wy * sf + wz * cf
-    out = np.empty_like(omega)
-    out[:, 0] = wx + a * np.tan(t)
-    out[:, 1] = wy * cf - wz * sf
-    out[:, 2] = a / np.cos(t)
+    e = np.ascontiguousarray(euler, dtype=np.float64)
+    w = np.ascontiguousarray(omega, dtype=np.float64)
+    out = np.empty_like(w)
+    _euler_rates(e, w, out)
     return out
 
 
 def body_rates(euler: np.ndarray, rates: np.ndarray) -> np.ndarray:
     """Body angular velocity [rad/s] from Euler angles [rad] and their rates [rad/s]."""
-    f, t = euler[:, 0], euler[:, 1]
-    df, dt_, dp = rates[:, 0], rates[:, 1], rates[:, 2]
-    sf, cf, st, ct = np.sin(f), np.cos(f), np.sin(t), np.cos(t)
-    out = np.empty_like(rates)
-    out[:, 0] = df - dp * st
-    out[:, 1] = dt_ * cf + dp * ct * sf
-    out[:, 2] = -dt_ * sf + dp * ct * cf
+    e = np.ascontiguousarray(euler, dtype=np.float64)
+    r = np.ascontiguousarray(rates, dtype=np.float64)
+    out = np.empty_like(r)
+    _body_rates(e, r, out)
     return out
+
+
+# one fused pass per sample instead of a dozen numpy temporaries over the record
+@numba.njit(cache=True)
+def _euler_rates(e, w, out):  # pragma: no cover - compiled
+    for k in range(e.shape[0]):
+        sf = np.sin(e[k, 0])
+        cf = np.cos(e[k, 0])
+        t = e[k, 1]
+        a = w[k, 1] * sf + w[k, 2] * cf
+        out[k, 0] = w[k, 0] + a * np.tan(t)
+        out[k, 1] = w[k, 1] * cf - w[k, 2] * sf
+        out[k, 2] = a / np.cos(t)
+
+
+@numba.njit(cache=True)
+def _body_rates(e, r, out):  # pragma: no cover - compiled
+    for k in range(e.shape[0]):
+        sf = np.sin(e[k, 0])
+        cf = np.cos(e[k, 0])
+        st = np.sin(e[k, 1])
+        ct = np.cos(e[k, 1])
+        df, dt_, dp = r[k, 0], r[k, 1], r[k, 2]
+        out[k, 0] = df - dp * st
+        out[k, 1] = dt_ * cf + dp * ct * sf
+        out[k, 2] = -dt_ * sf + dp * ct * cf
 
 
 @numba.njit(cache=True)

@@ -18,7 +18,13 @@ import numpy as np
 from vmast.config.params import DriveFileParams, params_for_preset
 from vmast.config.vehicle import VehicleConfig
 from vmast.drivefile import signal as sg
-from vmast.drivefile.kinematics import body_rates, euler_rates, heun_euler, rotation_matrices
+from vmast.drivefile.kinematics import (
+    body_rates,
+    euler_rates,
+    heun_euler,
+    rotate,
+    rotation_matrices,
+)
 from vmast.drivefile.rigid import centripetal, rigid_fit
 from vmast.errors import ConfigError, InputError, ModelError
 from vmast.io.channel import Channel, ChannelSet
@@ -199,26 +205,48 @@ class _Orientation:
         w = w_base
         start = 0
         if warm and self._state is not None:
-            E, Edot = self._state
+            E, edot = self._state
             start = 1
         else:
             E = np.zeros_like(w_base)
-            Edot = np.zeros_like(w_base)
+            edot = E.copy
         for k in range(start, max(p.kinematic_iterations, start + 1)):
             if p.restore_dc_rate and k > 0:
                 # the slow part of ω that the kinematics of the (zero-mean) angles produce:
                 # ωx ⊃ −ψ̇ sin θ, ... ; high-passing ω removed it, put it back.
-                w_kin = body_rates(E, Edot)
+                w_kin = body_rates(E, edot())
                 w = w_base + (w_kin - self._hp(w_kin))
             if p.euler_integrator == "heun":
                 E = self._hp(heun_euler(w, dt))
-                Edot = sg.derivative(E, dt)
+                edot = _Value(sg.derivative(E, dt))
             else:
-                rates = euler_rates(E, w)
-                E, Edot = sg.fd_filter(rates, dt, times=(1, 0), highpass_hz=p.highpass_hz,
-                                       order=p.highpass_order)
-        self._state = (E, Edot)
+                # at E = 0 (the cold start) the Euler rates are ω itself
+                rates = w if k == 0 else euler_rates(E, w)
+                spec = sg.FDSpectrum(rates, dt, highpass_hz=p.highpass_hz,
+                                     order=p.highpass_order)
+                E = spec.output(1)
+                # Ė only if a later iteration asks for it (the last one's never is)
+                edot = _Lazy(spec.output, 0)
+        self._state = (E, edot)
         return E, w
+
+
+class _Value:
+    def __init__(self, v: np.ndarray) -> None:
+        self.v = v
+
+    def __call__(self) -> np.ndarray:
+        return self.v
+
+
+class _Lazy:
+    def __init__(self, fn: Callable[[int], np.ndarray], arg: int) -> None:
+        self.fn, self.arg, self.v = fn, arg, None
+
+    def __call__(self) -> np.ndarray:
+        if self.v is None:
+            self.v = self.fn(self.arg)
+        return self.v
 
 
 def _translation(p: DriveFileParams, a_glob: np.ndarray, dt: float
@@ -234,7 +262,12 @@ def _translation(p: DriveFileParams, a_glob: np.ndarray, dt: float
 
 
 def _flex(p: DriveFileParams, resid: np.ndarray, dt: float, window: int) -> np.ndarray:
-    """Flexible displacements [m] (chassis frame) from the rigid-fit residual [m/s²]."""
+    """Flexible displacements [m] (chassis frame) from the rigid-fit residual [m/s²].
+
+    ``resid`` may be given in a basis of the residual subspace (:func:`_residual_basis`):
+    every step here is linear and acts on each column alike, so the result is then in that
+    basis too.
+    """
     if p.integration == "running_mean":
         # thesis 4.4.3: "the running mean removal is applied on the intermediate integration
         # result in order to prevent drifting in the final result" -- once, on the velocity
@@ -244,12 +277,20 @@ def _flex(p: DriveFileParams, resid: np.ndarray, dt: float, window: int) -> np.n
                            order=p.highpass_order, baseline=True)
 
 
+def _residual_basis(fit) -> np.ndarray:
+    """Orthonormal basis Q (3N, 3N − 6) of the rigid fit's residual subspace.
+
+    The residual ``a − M M⁺ a`` of the least-squares fit lies in the range of the projector
+    ``I − M M⁺`` (rank 3N − 6; 3 for three accelerometers), so ``resid = (resid Q) Qᵀ``
+    and the flexibility needs its integration on 3N − 6 columns instead of 3N.
+    """
+    proj = np.eye(fit.matrix.shape[0]) - fit.matrix @ fit.pinv
+    u, sv, _ = np.linalg.svd(proj)
+    return u[:, sv > 0.5]
+
+
 def _rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return np.einsum("nij,nj->ni", R, v)
-
-
-def _rotate_t(R: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return np.einsum("nji,nj->ni", R, v)
+    return rotate(R, v)
 
 
 # --------------------------------------------------------------------------- main
@@ -381,13 +422,15 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
 
     resid = a_meas - a_rigid
     if p.flexibility:
-        u = _flex(p, resid, dt, flex_window)
+        Q = _residual_basis(fit)
+        z = resid @ Q
+        u = _flex(p, z, dt, flex_window) @ Q.T
         pos = positions(u)
         rel = relative(pos)
         if p.flex_window_auto and p.integration == "running_mean":
             while np.max(np.abs(rel)) * 1e3 > p.relative_limit_mm and flex_window > 3:
                 flex_window = max(3, (flex_window // 2) | 1)
-                u = _flex(p, resid, dt, flex_window)
+                u = _flex(p, z, dt, flex_window) @ Q.T
                 pos = positions(u)
                 rel = relative(pos)
     else:
@@ -424,7 +467,8 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
 
     # step 6: quality -----------------------------------------------------------------------
     report_progress(0.85, "diagnostics")
-    a_rep = np.hstack([_rotate_t(R, sg.second_derivative(pos[:, i], dt)) for i in range(n_acc)])
+    acc_pos = sg.second_derivative(pos.reshape(n, 3 * n_acc), dt).reshape(n, n_acc, 3)
+    a_rep = np.hstack([rotate(R, acc_pos[:, i], transpose=True) for i in range(n_acc)])
     if gravity:
         a_rep += np.tile(G0 * R[:, 2, :], (1, n_acc))
     rms_m = sg.rms(a_meas)
@@ -433,17 +477,22 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     with np.errstate(divide="ignore", invalid="ignore"):
         thesis_error = float(np.sqrt(np.sum((rms_m / rms_rep - 1.0) ** 2)))
     ch_names = [f"{a}_{ax}" for a in acc_names for ax in "xyz"]
+    # per channel, all columns at once: Pearson correlation and residual RMS of the fit
+    dm = a_meas - a_meas.mean(axis=0)
+    dr = a_rigid - a_rigid.mean(axis=0)
+    sm = np.sqrt(np.einsum("ij,ij->j", dm, dm))
+    sr = np.sqrt(np.einsum("ij,ij->j", dr, dr))
+    cov = np.einsum("ij,ij->j", dm, dr)
+    res_rms = sg.rms(resid)
     fit_rows: dict[str, dict[str, float]] = {}
     for k, nm in enumerate(ch_names):
-        am, ar = a_meas[:, k], a_rigid[:, k]
-        sm = float(np.std(am))
-        sr = float(np.std(ar))
-        corr = float(np.corrcoef(am, ar)[0, 1]) if sm > 0 and sr > 0 else float("nan")
+        ok = rms_m[k] > 0
         fit_rows[nm] = {
-            "rms_ratio": float(rms_rig[k] / rms_m[k]) if rms_m[k] > 0 else float("nan"),
-            "residual_ratio": float(sg.rms(am - ar) / rms_m[k]) if rms_m[k] > 0 else float("nan"),
-            "correlation": corr,
-            "reproduced_rms_ratio": float(rms_rep[k] / rms_m[k]) if rms_m[k] > 0 else float("nan"),
+            "rms_ratio": float(rms_rig[k] / rms_m[k]) if ok else float("nan"),
+            "residual_ratio": float(res_rms[k] / rms_m[k]) if ok else float("nan"),
+            "correlation": (float(np.clip(cov[k] / (sm[k] * sr[k]), -1.0, 1.0))
+                            if sm[k] > 0 and sr[k] > 0 else float("nan")),
+            "reproduced_rms_ratio": float(rms_rep[k] / rms_m[k]) if ok else float("nan"),
         }
     euler_deg = np.rad2deg(euler)
     max_euler = {nm: float(np.max(np.abs(euler_deg[:, k])))

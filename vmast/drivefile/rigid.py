@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from vmast.drivefile.kinematics import skew
@@ -84,8 +85,21 @@ def rigid_fit(r: np.ndarray, *, names: list[str] | None = None) -> RigidFit:
 
 def centripetal(omega: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Centripetal accelerations ``ω × (ω × r_i)`` (n, 3N) [m/s²] for ω (n, 3) [rad/s]."""
-    out = []
-    for ri in np.asarray(r, dtype=np.float64):
-        rr = np.broadcast_to(ri, omega.shape)
-        out.append(np.cross(omega, np.cross(omega, rr)))
-    return np.hstack(out)
+    w = np.ascontiguousarray(omega, dtype=np.float64)
+    rr = np.ascontiguousarray(r, dtype=np.float64).reshape(-1, 3)
+    out = np.empty((w.shape[0], 3 * rr.shape[0]))
+    _centripetal(w, rr, out)
+    return out
+
+
+@numba.njit(cache=True)
+def _centripetal(w, r, out):  # pragma: no cover - compiled
+    # ω × (ω × r) = ω (ω·r) − r |ω|²
+    for k in range(w.shape[0]):
+        wx, wy, wz = w[k, 0], w[k, 1], w[k, 2]
+        ww = wx * wx + wy * wy + wz * wz
+        for i in range(r.shape[0]):
+            wr = wx * r[i, 0] + wy * r[i, 1] + wz * r[i, 2]
+            out[k, 3 * i] = wx * wr - r[i, 0] * ww
+            out[k, 3 * i + 1] = wy * wr - r[i, 1] * ww
+            out[k, 3 * i + 2] = wz * wr - r[i, 2] * ww

@@ -28,7 +28,7 @@ from vmast.errors import ConfigError
 __all__ = [
     "initial_processing", "lowpass", "running_mean", "running_mean_removal",
     "cumulative_integral", "fd_integrate", "fd_highpass", "fd_filter", "derivative",
-    "second_derivative", "bandpass", "rms",
+    "second_derivative", "bandpass", "rms", "FDSpectrum",
 ]
 
 
@@ -202,19 +202,36 @@ def _shape(v: np.ndarray, ndim: int) -> np.ndarray:
     return v.reshape((-1,) + (1,) * (ndim - 1))
 
 
+class FDSpectrum:
+    """One record's spectrum, from which :func:`fd_integrate`'s outputs are made on demand.
+
+    The mean (and with ``baseline`` the slow baseline) is removed and the record transformed
+    once; :meth:`output` then costs one inverse FFT per order asked for, so an output that
+    is never asked for costs nothing.
+    """
+
+    def __init__(self, x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4,
+                 baseline: bool = False) -> None:
+        x = np.asarray(x, dtype=np.float64)
+        x = x - x.mean(axis=0)
+        if baseline:
+            x -= _baseline(x, dt, highpass_hz)
+        self.n, self.ndim = x.shape[0], x.ndim
+        self.key = (float(dt), float(highpass_hz), int(order))
+        self.nfft = _fft_length(self.n, dt, highpass_hz)
+        self.X = sfft.rfft(x, n=self.nfft, axis=0)
+
+    def output(self, times: int) -> np.ndarray:
+        """``times`` = 0 (high-pass), 1 (integral) or 2 (double integral) of the record."""
+        g = _shape(_gain(self.nfft, *self.key, int(times)), self.ndim)
+        return sfft.irfft(self.X * g, n=self.nfft, axis=0)[:self.n]
+
+
 def fd_filter(x: np.ndarray, dt: float, *, times: tuple[int, ...], highpass_hz: float,
               order: int = 4, baseline: bool = False) -> tuple[np.ndarray, ...]:
     """Several outputs of :func:`fd_integrate` (one per entry of ``times``) from one FFT."""
-    x = np.asarray(x, dtype=np.float64)
-    x = x - x.mean(axis=0)
-    if baseline:
-        x = x - _baseline(x, dt, highpass_hz)
-    n = x.shape[0]
-    nfft = _fft_length(n, dt, highpass_hz)
-    X = sfft.rfft(x, n=nfft, axis=0)
-    return tuple(sfft.irfft(X * _shape(_gain(nfft, float(dt), float(highpass_hz), int(order),
-                                             int(k)), x.ndim), n=nfft, axis=0)[:n]
-                 for k in times)
+    spec = FDSpectrum(x, dt, highpass_hz=highpass_hz, order=order, baseline=baseline)
+    return tuple(spec.output(k) for k in times)
 
 
 def fd_integrate(x: np.ndarray, dt: float, *, times: int = 1, highpass_hz: float,
