@@ -72,6 +72,8 @@ def apt_install(binary: str, package: str, *extra: str) -> None:
 
 def cmd_serve(args: list[str]) -> int:
     ensure_venv("")
+    say("warming up the solver (vmast warmup: compiled on the first run only, then cached)")
+    subprocess.call([str(BIN / "vmast"), "warmup"], cwd=ROOT)
     argv = [str(BIN / "vmast"), "serve", *args]
     if "--demo" not in args and "--no-demo" not in args:
         argv.append("--demo")

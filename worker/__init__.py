@@ -53,6 +53,22 @@ def worker_argv(*, loglevel: str = "INFO") -> list[str]:
             "--without-heartbeat", "--hostname", f"vmast-{os.getpid()}@{socket.gethostname()}"]
 
 
+def _warm_up() -> None:
+    """Compile or load the solver kernels before taking jobs (and before the first
+    heartbeat, so a worker counts as live only when it is ready)."""
+    log = logging.getLogger("vmast.worker")
+    try:
+        from vmast.warmup import kernels_cached, warm_up
+        if not kernels_cached():
+            log.info("compiling the solver (first run only)…")
+        w = warm_up()
+    except Exception:   # a job will compile what it needs; never keep the worker down
+        log.exception("solver warm-up failed")
+        return
+    log.info("solver kernels %s in %.1f s (%s)",
+             "compiled" if w.compiled else "loaded from the cache", w.seconds, w.cache_dir)
+
+
 def run_worker(settings: Settings, *, reap: bool = True, loglevel: str = "INFO",
                parent_pid: int | None = None, exit_process: bool = False) -> int:
     """Run one worker process against the settings' broker and database until stopped.
@@ -79,6 +95,7 @@ def run_worker(settings: Settings, *, reap: bool = True, loglevel: str = "INFO",
     logging.basicConfig(level=getattr(logging, loglevel.upper(), logging.INFO),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings.ensure_dirs()
+    _warm_up()
     app = make_celery(settings)
     app.vmast_reap = reap
     code = 0

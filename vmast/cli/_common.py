@@ -37,6 +37,15 @@ def progress_bar(desc: str, *, enabled: bool | None = None) -> Iterator[Progress
         bar.close()
 
 
+def note_first_compile(command: str) -> None:
+    """Say on stderr that the solver is being compiled, when its kernels are not cached yet
+    (the first run on a machine, or after an update: :mod:`vmast.warmup`)."""
+    from vmast.warmup import kernels_cached
+    if not kernels_cached():
+        print(f"vmast {command}: compiling the solver (first run only)…", file=sys.stderr,
+              flush=True)
+
+
 def format_table(rows: list[list[str]], header: list[str]) -> str:
     """A plain fixed-width table (first column left-aligned, the rest right-aligned)."""
     cols = [header, *rows]

@@ -26,7 +26,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from vmast.cli._common import format_table, progress_bar
+from vmast.cli._common import format_table, note_first_compile, progress_bar
 from vmast.errors import InputError, VmastError
 
 EVENT_NAME = "synthetic"
@@ -229,6 +229,8 @@ def run_demo(out: str | Path, *, duration_s: float = 60.0, fs_hz: float = 512.0,
 
 
 def run(args: argparse.Namespace) -> int:
+    if not args.generate_only:
+        note_first_compile("demo")
     with progress_bar("demo") as progress:
         res = run_demo(args.out, duration_s=args.duration, fs_hz=args.fs,
                        rotation_deg=args.rotation_deg, translation_mm=args.translation_mm,

@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from vmast.cli._common import format_table, progress_bar
+from vmast.cli._common import format_table, note_first_compile, progress_bar
 from vmast.errors import InputError, VmastError
 
 HELP = "generate drive files (mount displacements) from accelerometer events"
@@ -140,6 +140,7 @@ def run(args: argparse.Namespace) -> int:
     from vmast.io import discover_events, read_event
 
     vehicle = load_vehicle(args.vehicle)
+    note_first_compile("drivefile")
     if args.location:
         data = vehicle.model_dump()
         for text in args.location:

@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from vmast.cli._common import format_table, progress_bar
+from vmast.cli._common import format_table, note_first_compile, progress_bar
 from vmast.config import load_powertrain
 from vmast.errors import ConfigError
 from vmast.io import Channel, discover_events, read_event, read_timeseries, write_mat, write_rpc3
@@ -72,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
     elif pt.half_shaft is not None:
         print(f"vmast shake: warning: {args.powertrain} names half-shaft torque channels but no "
               "--event-dir was given; simulating without half-shaft torque", file=sys.stderr)
+    note_first_compile("shake")
     with progress_bar(f"shake {name}") as prog:
         res = shake(drive, pt, method=args.method, init=args.init, torque=torque,
                     progress=prog)

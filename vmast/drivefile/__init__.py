@@ -6,6 +6,7 @@ JSON-able report and the arrays behind the thesis's plots (:class:`DriveFileResu
 Presets: ``accurate`` (default) and ``thesis`` (:mod:`vmast.config.params`).
 """
 
+import vmast._numba_cache  # noqa: F401  (before the kernels: their persistent cache)
 from vmast.drivefile.pipeline import G0, DriveFileResult, make_drive_file
 
 __all__ = ["make_drive_file", "DriveFileResult", "G0"]

@@ -8,6 +8,7 @@ correlation (thesis 6.2.2). Conventions: ``docs/fatigue.md``.
 * :func:`fatigue_table` — a row per channel; :func:`correlate` — simulation vs test.
 """
 
+import vmast._numba_cache  # noqa: F401  (before the kernels: their persistent cache)
 from vmast.fatigue._counting import (
     RainflowMatrix,
     RainflowResult,

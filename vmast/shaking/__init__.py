@@ -5,6 +5,7 @@
 output channels: ``docs/shaking.md``.
 """
 
+import vmast._numba_cache  # noqa: F401  (before the kernels: their persistent cache)
 from vmast.shaking.model import ShakingModel, build_model, linearise, static_equilibrium
 from vmast.shaking.simulate import ShakeResult, half_shaft_torque, shake, simulate
 
