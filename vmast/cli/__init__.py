@@ -21,7 +21,7 @@ from vmast.errors import VmastError
 
 # sub-command modules, in the order `vmast --help` lists them
 COMMANDS = ["info", "drivefile", "demo", "shake", "modes", "fatigue", "schedule", "serve",
-            "worker"]
+            "worker", "warmup"]
 
 
 def build_parser() -> argparse.ArgumentParser:
