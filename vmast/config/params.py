@@ -89,6 +89,11 @@ class DriveFileParams(StrictModel):
     # diagnostics
     small_rotation_limit_deg: Finite = Field(10.0, gt=0.0)
 
+    # event quality (docs/quality.md): spikes, drop-outs, clipping, offsets, drift
+    qa: Literal["warn", "refuse", "repair"] = Field(
+        "warn", description="warn: list the faults found; refuse: fail naming them; repair: "
+        "interpolate spikes and drop-outs up to 20 ms, list the changes")
+
     @field_validator("velocity_window", "flex_window")
     @classmethod
     def _windows(cls, v: int) -> int:

@@ -112,10 +112,34 @@ def _gather(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfig,
             raise InputError(
                 f"{where}: channel {ch.name!r} has {ch.n} samples but channel {ref.name!r} "
                 f"has {ref.n}; all channels need one length")
-        ch.check_finite(where=ch.meta.get("source") or where)
     if ref.n < 16:
         raise InputError(f"{where}: {ref.n} samples are too few for drive-file generation")
     return acc, gyro, ev_name
+
+
+def _event_quality(p: DriveFileParams, acc: list[Channel], gyro: list[Channel] | None,
+                   ev_name: str) -> tuple[dict[str, Any], list[Channel], list[Channel] | None]:
+    """Step 0 (``docs/quality.md``): find faults; refuse or repair them as ``p.qa`` says.
+
+    Returns the report's ``quality`` entry and the (possibly repaired) channels; then
+    every sample must be finite.
+    """
+    from vmast.quality import check_channels, repair_channels
+
+    chans = acc + (gyro or [])
+    rep = check_channels(chans)
+    where = f"event {ev_name!r}" if ev_name else "event"
+    if p.qa == "refuse" and rep.flags:
+        raise InputError(f"{where}: qa = 'refuse' and the quality check found "
+                         f"{rep.summary(limit=20)}")
+    if p.qa == "repair" and rep.flags:
+        fixed, rep = repair_channels(chans, rep)
+        chans = list(fixed.channels)
+    for ch in chans:
+        ch.check_finite(where=ch.meta.get("source") or where)
+    out = {"mode": p.qa, **rep.to_dict(), "summary": rep.unrepaired().summary(limit=5)}
+    na = len(acc)
+    return out, chans[:na], (chans[na:] if gyro is not None else None)
 
 
 def _check_params(p: DriveFileParams, fs: float, n: int) -> None:
@@ -297,6 +321,8 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     p = params
     report_progress(0.0, "checking input")
     acc_ch, gyro_ch, ev_name = _gather(event, vehicle, p.use_gyro)
+    report_progress(0.02, "checking event quality")
+    quality, acc_ch, gyro_ch = _event_quality(p, acc_ch, gyro_ch, ev_name)
     dt = acc_ch[0].dt
     fs = 1.0 / dt
     n = acc_ch[0].n
@@ -465,6 +491,14 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     if worst_fit:
         warnings.append("poor rigid fit (residual above 50 % of the measured RMS) on "
                         f"{', '.join(worst_fit)}: check channel map, polarity and units")
+    if quality["flags"]:
+        left = [f for f in quality["flags"] if not f["repaired"]]
+        fixed = len(quality["flags"]) - len(left)
+        if left:
+            warnings.append(f"event quality: {quality['summary']}")
+        if fixed:
+            warnings.append(f"event quality: {fixed} fault(s) repaired by interpolation "
+                            "(qa = repair; listed under quality.repairs)")
     if gyro_ch is None and vehicle.gyro is not None and not p.use_gyro:
         warnings.append("the vehicle file names gyro channels but use_gyro = false")
 
@@ -497,6 +531,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         "gravity_compensation": bool(gravity),
         "gyro_used": gyro is not None,
         "warnings": warnings,
+        "quality": quality,
         "params": p.model_dump(mode="json"),
         "version": __version__,
         "inputs": inputs,

@@ -1,0 +1,20 @@
+"""Event quality: measurement faults (:mod:`vmast.quality.faults`) and whether an event's
+channels can make a drive file, with a suggested channel map (:mod:`vmast.quality.readiness`).
+
+See ``docs/quality.md``.
+"""
+
+from vmast.quality.faults import (
+    FAULT_KINDS,
+    QA_MODES,
+    QualityFlag,
+    QualityReport,
+    QualitySettings,
+    Repair,
+    check_channel,
+    check_channels,
+    repair_channels,
+)
+
+__all__ = ["FAULT_KINDS", "QA_MODES", "QualityFlag", "QualityReport", "QualitySettings", "Repair",
+           "check_channel", "check_channels", "repair_channels"]

@@ -1,0 +1,554 @@
+"""Measurement faults in proving-ground channels: find them, and repair the short ones.
+
+Real test data has spikes (one bad sample from a connector or a telemetry bit error),
+drop-outs (the logger writes zeros or holds the last value), clipping (the amplifier or
+the ADC saturates), offset jumps and drift (a sensor or bridge shifts its zero) and
+non-finite samples. Fatigue damage is peak-dominated, so a single spike can decide a
+design ranking: :func:`check_channel` finds each fault, :func:`repair_channels` replaces
+spikes and drop-outs up to ``max_repair_s`` (20 ms) by interpolation and leaves longer
+faults alone (flagged, not invented). Conventions and thresholds: ``docs/quality.md``.
+
+Every detector works on one channel and returns :class:`QualityFlag` rows with the
+channel, the start and end time [s], the kind and a size in the channel's units.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from scipy.ndimage import median_filter
+
+from vmast.errors import InputError
+from vmast.io.channel import Channel, ChannelSet
+
+__all__ = ["QualityFlag", "QualitySettings", "QualityReport", "Repair", "check_channel",
+           "check_channels", "repair_channels", "FAULT_KINDS", "QA_MODES"]
+
+FAULT_KINDS = ("spike", "dropout", "clipping", "offset_jump", "drift", "non_finite")
+#: what the drive-file parameter ``qa`` may say
+QA_MODES = ("warn", "refuse", "repair")
+#: the kinds :func:`repair_channels` interpolates (when no longer than ``max_repair_s``)
+REPAIRABLE = ("spike", "dropout", "non_finite")
+
+Kind = Literal["spike", "dropout", "clipping", "offset_jump", "drift", "non_finite"]
+
+
+@dataclass(frozen=True)
+class QualitySettings:
+    """Detector thresholds (``docs/quality.md`` explains each).
+
+    Attributes
+    ----------
+    spike_threshold : float
+        A sample is a spike when its distance from the 5-sample running median exceeds
+        this many robust standard deviations of that residual **and**
+        ``spike_min_sigma`` standard deviations of the channel [-].
+    spike_min_sigma : float
+        See above [-] (keeps a noise-free channel from flagging rounding).
+    spike_max_samples : int
+        Longer runs of outlying samples are not spikes (they are events) [samples].
+    dropout_min_s : float
+        A run of one repeated value (exact zeros or a held value) at least this long is a
+        drop-out [s] (at least 3 samples).
+    quantized_dropout_min_s : float
+        The same for a quantised channel (integer-coded data repeats values naturally) [s].
+    clip_min_samples : int
+        Samples at the channel's extreme value, in runs of at least 2, that mark clipping.
+    offset_window_s : float
+        Window of the running medians compared before and after each sample [s].
+    offset_threshold : float
+        An offset jump changes the windowed median by more than this many robust standard
+        deviations of that change **and** ``offset_min_sigma`` channel standard deviations.
+    offset_min_sigma : float
+        See above [-].
+    drift_min_sigma : float
+        Drift: the straight line through 10 segment medians changes by more than this
+        many channel standard deviations over the record [-] ...
+    drift_threshold : float
+        ... and by more than this many times the scatter of the segment medians about it.
+    max_repair_s : float
+        ``repair`` interpolates spikes, drop-outs and non-finite runs up to this long [s].
+    """
+
+    spike_threshold: float = 9.0
+    spike_min_sigma: float = 2.5
+    spike_max_samples: int = 3
+    dropout_min_s: float = 0.004
+    quantized_dropout_min_s: float = 0.05
+    clip_min_samples: int = 3
+    offset_window_s: float = 2.0
+    offset_threshold: float = 7.0
+    offset_min_sigma: float = 0.3
+    drift_min_sigma: float = 0.5
+    drift_threshold: float = 6.0
+    max_repair_s: float = 0.020
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class QualityFlag:
+    """One fault on one channel.
+
+    Attributes
+    ----------
+    channel : str
+        Channel id.
+    kind : str
+        One of :data:`FAULT_KINDS`.
+    start_s, end_s : float
+        Time of the first and last affected sample [s].
+    size : float
+        Spike: peak deviation from the local median; drop-out, clipping: the held value;
+        offset jump: the change of level; drift: the change over the record; non-finite:
+        the number of samples — in ``units`` (samples for non-finite).
+    units : str
+    samples : int
+        Affected samples.
+    detail : str
+        One line for people ("spike of 12.3 σ", "drop-out: 51 samples (100 ms) at 0").
+    repaired : bool
+        True when :func:`repair_channels` replaced these samples.
+    """
+
+    channel: str
+    kind: str
+    start_s: float
+    end_s: float
+    size: float
+    units: str
+    samples: int
+    detail: str
+    repaired: bool = False
+    start_index: int = field(default=0, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["size"] = _finite(d["size"])
+        return d
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+
+@dataclass(frozen=True)
+class Repair:
+    """What :func:`repair_channels` changed: ``samples`` samples of ``channel`` from
+    ``start_s`` to ``end_s`` [s], replaced by cubic interpolation, because of ``kind``."""
+
+    channel: str
+    kind: str
+    start_s: float
+    end_s: float
+    samples: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class QualityReport:
+    """Flags of several channels, and the repairs made (``repair`` mode only)."""
+
+    flags: tuple[QualityFlag, ...]
+    channels: tuple[str, ...]
+    duration_s: float
+    settings: QualitySettings
+    repairs: tuple[Repair, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        counts: dict[str, int] = {}
+        for f in self.flags:
+            counts[f.kind] = counts.get(f.kind, 0) + 1
+        return {"flags": [f.to_dict() for f in self.flags], "counts": counts,
+                "channels": list(self.channels), "duration_s": self.duration_s,
+                "repairs": [r.to_dict() for r in self.repairs],
+                "settings": self.settings.to_dict()}
+
+    def unrepaired(self) -> QualityReport:
+        """The same report without the flags that were repaired."""
+        return QualityReport(flags=tuple(f for f in self.flags if not f.repaired),
+                             channels=self.channels, duration_s=self.duration_s,
+                             settings=self.settings, repairs=self.repairs)
+
+    def summary(self, *, limit: int = 5) -> str:
+        """``"3 flags: spike on 2 at 10.41 s (12 σ); …"`` (at most ``limit`` listed)."""
+        if not self.flags:
+            return "no faults found"
+        parts = [f"{f.kind.replace('_', ' ')} on {f.channel} at {f.start_s:.3f} s "
+                 f"({f.detail})" for f in self.flags[:limit]]
+        more = len(self.flags) - limit
+        n = len(self.flags)
+        return (f"{n} flag{'s' if n != 1 else ''}: " + "; ".join(parts)
+                + (f"; and {more} more" if more > 0 else ""))
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) index pairs of the True runs of ``mask`` (stop exclusive)."""
+    if not mask.any():
+        return []
+    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    d = np.diff(m)
+    starts = np.flatnonzero(d == 1)
+    stops = np.flatnonzero(d == -1)
+    return list(zip(starts.tolist(), stops.tolist(), strict=True))
+
+
+def _robust_std(x: np.ndarray) -> float:
+    """1.4826 × median absolute deviation: the standard deviation of a Gaussian core."""
+    if x.size == 0:
+        return 0.0
+    med = np.median(x)
+    return float(1.4826 * np.median(np.abs(x - med)))
+
+
+def _quantum(x: np.ndarray) -> float:
+    """The quantisation step of integer-coded data, or 0 for continuous data."""
+    u = np.unique(x)
+    if u.size < 2 or u.size > 0.5 * x.size:
+        return 0.0
+    return float(np.min(np.diff(u)))
+
+
+def _flag(ch: Channel, kind: str, i0: int, i1: int, size: float, detail: str) -> QualityFlag:
+    return QualityFlag(channel=ch.name, kind=kind, start_s=ch.t0 + i0 * ch.dt,
+                       end_s=ch.t0 + (i1 - 1) * ch.dt, size=float(size), units=ch.units,
+                       samples=int(i1 - i0), detail=detail, start_index=int(i0))
+
+
+def _ms(n: int, dt: float) -> str:
+    return f"{n * dt * 1e3:.0f} ms"
+
+
+# --------------------------------------------------------------------------- detectors
+
+def _non_finite(ch: Channel, x: np.ndarray) -> list[QualityFlag]:
+    bad = ~np.isfinite(x)
+    return [_flag(ch, "non_finite", a, b, float(b - a),
+                  f"{b - a} non-finite sample{'s' if b - a > 1 else ''} ({_ms(b - a, ch.dt)})")
+            for a, b in _runs(bad)]
+
+
+def _repeated_runs(x: np.ndarray) -> list[tuple[int, int]]:
+    """Runs (start, stop) of at least 2 samples holding exactly one value."""
+    same = np.zeros(x.size, dtype=bool)
+    eq = x[1:] == x[:-1]
+    same[1:] |= eq
+    same[:-1] |= eq
+    out = []
+    for a, b in _runs(same):
+        # split a run where the value changes (two held values back to back)
+        k = a
+        for j in range(a + 1, b):
+            if x[j] != x[j - 1]:
+                if j - k >= 2:
+                    out.append((k, j))
+                k = j
+        if b - k >= 2:
+            out.append((k, b))
+    return out
+
+
+def _dropouts_and_clipping(ch: Channel, x: np.ndarray, sigma: float, s: QualitySettings
+                           ) -> tuple[list[QualityFlag], np.ndarray]:
+    flags: list[QualityFlag] = []
+    covered = np.zeros(x.size, dtype=bool)
+    finite = np.isfinite(x)
+    if not finite.any():
+        return flags, covered
+    xf = x[finite]
+    hi, lo = float(xf.max()), float(xf.min())
+    span = hi - lo
+    if span <= 0.0:
+        flags.append(_flag(ch, "dropout", 0, x.size, hi,
+                           f"the whole channel holds one value ({hi:g} {ch.units})"))
+        covered[:] = True
+        return flags, covered
+    q = _quantum(xf)
+    tol = max(0.5 * q, 1e-9 * span)
+    # clipping: samples at the channel's extreme value, in runs of >= 2
+    for side, level in (("upper", hi), ("lower", lo)):
+        if level == 0.0:
+            continue   # exact zeros at an extreme: a drop-out (below), not saturation
+        at = np.abs(x - level) <= tol
+        runs = [(a, b) for a, b in _runs(at) if b - a >= 2]
+        if sum(b - a for a, b in runs) >= s.clip_min_samples:
+            for a, b in runs:
+                flags.append(_flag(ch, "clipping", a, b, level,
+                                   f"{side} clipping at {level:.4g} {ch.units}: {b - a} samples "
+                                   f"({_ms(b - a, ch.dt)})"))
+                covered[a:b] = True
+    min_s = s.quantized_dropout_min_s if q > 0 and sigma < 1000 * q else s.dropout_min_s
+    min_n = max(3, int(math.ceil(min_s / ch.dt - 1e-9)))
+    for a, b in _repeated_runs(x):
+        if b - a < min_n or covered[a:b].any():
+            continue
+        v = float(x[a])
+        what = "zeros" if v == 0.0 else f"held value {v:.4g} {ch.units}"
+        flags.append(_flag(ch, "dropout", a, b, v,
+                           f"drop-out: {b - a} samples ({_ms(b - a, ch.dt)}) of {what}"))
+        covered[a:b] = True
+    return flags, covered
+
+
+def _spikes(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: QualitySettings
+            ) -> list[QualityFlag]:
+    if x.size < 7 or sigma <= 0:
+        return []
+    med = median_filter(x, size=5, mode="nearest")
+    r = x - med
+    scale = _robust_std(r[~skip])
+    thr = max(s.spike_threshold * scale, s.spike_min_sigma * sigma)
+    out = np.abs(r) > thr
+    out &= ~skip
+    flags = []
+    for a, b in _runs(out):
+        if b - a > s.spike_max_samples:
+            continue
+        k = a + int(np.argmax(np.abs(r[a:b])))
+        dev = float(r[k])
+        flags.append(_flag(ch, "spike", a, b, dev,
+                           f"spike of {abs(dev) / sigma:.1f} σ ({dev:+.4g} {ch.units})"))
+    return flags
+
+
+def _offsets(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: QualitySettings
+             ) -> list[QualityFlag]:
+    w = max(8, int(round(s.offset_window_s / ch.dt)))
+    n = x.size
+    if n < 4 * w or sigma <= 0:
+        return []
+    y = np.where(skip, np.nan, x)
+    # medians of non-overlapping blocks of w/4 samples, then windows of 4 blocks either side
+    b = max(2, w // 4)
+    nb = n // b
+    blocks = y[:nb * b].reshape(nb, b)
+    with np.errstate(all="ignore"):
+        import warnings
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            bm = np.nanmedian(blocks, axis=1)
+    k = 4
+    if nb < 2 * k + 1:
+        return []
+    # level before/after each block boundary j: median of the k block medians either side
+    from numpy.lib.stride_tricks import sliding_window_view
+    win = sliding_window_view(bm, k)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        lev = np.nanmedian(win, axis=1)  # lev[i] = level of blocks i..i+k-1
+    before = lev[:-k]
+    after = lev[k:]
+    d = after - before   # change at boundary j = i + k (block index)
+    ok = np.isfinite(d)
+    if ok.sum() < 8:
+        return []
+    scale = _robust_std(d[ok])
+    thr = max(s.offset_threshold * scale, s.offset_min_sigma * sigma)
+    hit = np.zeros(d.size, dtype=bool)
+    hit[ok] = np.abs(d[ok]) > thr
+    flags = []
+    for a, c in _runs(hit):
+        j = a + int(np.argmax(np.abs(np.where(ok[a:c], d[a:c], 0.0))))
+        step = float(d[j])
+        i_step = _refine_step(x, (j + k) * b, b)
+        i0 = max(0, i_step - 1)
+        i1 = min(n, i_step + 1)
+        flags.append(_flag(ch, "offset_jump", i0, i1, step,
+                           f"offset jump of {step:+.4g} {ch.units} ({abs(step) / sigma:.2f} σ)"))
+    return flags
+
+
+def _refine_step(x: np.ndarray, guess: int, b: int) -> int:
+    """The sample within ``b`` of ``guess`` that best splits two means over ``2b`` samples."""
+    n = x.size
+    L = 2 * b
+    lo, hi = max(L, guess - b), min(n - L, guess + b)
+    if hi <= lo:
+        return guess
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    k = np.arange(lo, hi + 1)
+    d = (c[k + L] - c[k]) / L - (c[k] - c[k - L]) / L
+    return int(k[np.argmax(np.abs(d))])
+
+
+def _drift(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: QualitySettings,
+           jumps: list[QualityFlag]) -> list[QualityFlag]:
+    n = x.size
+    nseg = 10
+    if n < 50 * nseg or sigma <= 0 or jumps:
+        return []
+    y = np.where(skip, np.nan, x)
+    seg = y[:n // nseg * nseg].reshape(nseg, -1)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        m = np.nanmedian(seg, axis=1)
+    ok = np.isfinite(m)
+    if ok.sum() < 5:
+        return []
+    t = (np.arange(nseg) + 0.5)[ok]
+    coef = np.polyfit(t, m[ok], 1)
+    change = float(coef[0] * nseg)
+    resid = m[ok] - np.polyval(coef, t)
+    scatter = float(np.std(resid, ddof=2)) if ok.sum() > 2 else 0.0
+    if abs(change) > s.drift_min_sigma * sigma and abs(change) > s.drift_threshold * scatter:
+        return [_flag(ch, "drift", 0, n, change,
+                      f"drift of {change:+.4g} {ch.units} over the record "
+                      f"({abs(change) / sigma:.2f} σ)")]
+    return []
+
+
+def check_channel(channel: Channel, *, settings: QualitySettings | None = None
+                  ) -> list[QualityFlag]:
+    """Find spikes, drop-outs, clipping, offset jumps, drift and non-finite samples.
+
+    Parameters
+    ----------
+    channel : Channel
+        Any units; ``dt`` [s] sets the time scales.
+    settings : QualitySettings, optional
+
+    Returns
+    -------
+    list of QualityFlag
+        In time order.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from vmast.io import Channel
+    >>> rng = np.random.default_rng(0)
+    >>> x = rng.standard_normal(5120); x[1000] += 12.0
+    >>> [f.kind for f in check_channel(Channel("1", "g", 1 / 512, x))]
+    ['spike']
+    """
+    s = settings or QualitySettings()
+    x = np.asarray(channel.data, dtype=np.float64)
+    if x.size == 0:
+        return []
+    flags = _non_finite(channel, x)
+    finite = np.isfinite(x)
+    xf = np.where(finite, x, 0.0)
+    if (~finite).any() and finite.any():
+        idx = np.arange(x.size)
+        xf[~finite] = np.interp(idx[~finite], idx[finite], x[finite])
+    sigma = float(np.std(x[finite])) if finite.sum() > 1 else 0.0
+    # held values (drop-outs, clipping plateaus) and their borders are not spikes
+    held = np.zeros(x.size, dtype=bool)
+    for a, b in _repeated_runs(x):
+        if b - a >= 3:
+            held[max(0, a - 2):b + 2] = True
+    spikes = _spikes(channel, xf, sigma, held | ~finite, s)
+    flags += spikes
+    # the level of clipping is the extreme of the channel without its spikes
+    xc = x.copy()
+    for f in spikes:
+        xc[f.start_index:f.start_index + f.samples] = np.nan
+    runs, covered = _dropouts_and_clipping(channel, xc, sigma, s)
+    flags += runs
+    skip = covered | ~finite
+    for f in spikes:
+        skip[f.start_index:f.start_index + f.samples] = True
+    xs = xf.copy()
+    if skip.any() and (~skip).any():
+        # fill the known faults so that the running medians do not see them
+        idx = np.arange(x.size)
+        xs[skip] = np.interp(idx[skip], idx[~skip], xf[~skip])
+    jumps = _offsets(channel, xs, sigma, skip, s)
+    flags += jumps
+    flags += _drift(channel, xs, sigma, skip, s, jumps)
+    flags.sort(key=lambda f: (f.start_s, f.kind))
+    return flags
+
+
+def _channels(channels: ChannelSet | Iterable[Channel]) -> list[Channel]:
+    chans = list(channels.channels) if isinstance(channels, ChannelSet) else list(channels)
+    if not chans:
+        raise InputError("quality check: no channels given")
+    return chans
+
+
+def check_channels(channels: ChannelSet | Iterable[Channel], *,
+                   settings: QualitySettings | None = None) -> QualityReport:
+    """:func:`check_channel` on every channel; one :class:`QualityReport`."""
+    s = settings or QualitySettings()
+    chans = _channels(channels)
+    flags = [f for ch in chans for f in check_channel(ch, settings=s)]
+    flags.sort(key=lambda f: (f.start_s, f.channel, f.kind))
+    return QualityReport(flags=tuple(flags), channels=tuple(c.name for c in chans),
+                         duration_s=max(c.duration for c in chans), settings=s)
+
+
+def _interpolate(x: np.ndarray, good: np.ndarray, a: int, b: int, *, support: int
+                 ) -> np.ndarray | None:
+    """A cubic through ``support`` good samples either side of x[a:b] (linear with fewer
+    than two on a side); None when there are none."""
+    from scipy.interpolate import CubicSpline
+
+    gi = np.flatnonzero(good)
+    left = gi[gi < a][-support:]
+    right = gi[gi >= b][:support]
+    idx = np.concatenate([left, right])
+    if idx.size == 0:
+        return None
+    if left.size < 2 or right.size < 2:
+        return np.interp(np.arange(a, b), idx, x[idx])
+    return CubicSpline(idx, x[idx])(np.arange(a, b))
+
+
+def repair_channels(channels: ChannelSet | Iterable[Channel], report: QualityReport, *,
+                    name: str | None = None) -> tuple[ChannelSet, QualityReport]:
+    """Replace spikes, drop-outs and non-finite runs up to ``max_repair_s`` by interpolation.
+
+    Each repaired run becomes a cubic through the 8 good samples either side of it; longer
+    faults and the other kinds (clipping, offset jumps, drift) are left as they are and
+    stay flagged: a repair must not invent data it does not have.
+
+    Returns
+    -------
+    (ChannelSet, QualityReport)
+        The repaired channels (same names, units, ``dt``), and the report with
+        ``repaired=True`` on the flags that were fixed and the list of repairs.
+    """
+    s = report.settings
+    chans = _channels(channels)
+    by_name = {c.name: c.data.copy() for c in chans}
+    repaired_flags = []
+    repairs = []
+    for f in report.flags:
+        ch = next(c for c in chans if c.name == f.channel) if f.channel in by_name else None
+        n_max = int(math.floor(s.max_repair_s / ch.dt + 1e-9)) + 1 if ch is not None else 0
+        if ch is None or f.kind not in REPAIRABLE or f.samples > n_max:
+            repaired_flags.append(f)
+            continue
+        x = by_name[f.channel]
+        a = f.start_index
+        b = a + f.samples
+        good = np.isfinite(x)
+        good[a:b] = False
+        y = _interpolate(x, good, a, b, support=8)
+        if y is None:
+            repaired_flags.append(f)
+            continue
+        x[a:b] = y
+        repaired_flags.append(QualityFlag(**{**asdict(f), "repaired": True}))
+        repairs.append(Repair(channel=f.channel, kind=f.kind, start_s=f.start_s,
+                              end_s=f.end_s, samples=f.samples))
+    out = [Channel(name=c.name, units=c.units, dt=c.dt, data=by_name[c.name], t0=c.t0,
+                   meta=dict(c.meta)) for c in chans]
+    cs_name = name if name is not None else (channels.name if isinstance(channels, ChannelSet)
+                                             else "")
+    new = QualityReport(flags=tuple(repaired_flags), channels=report.channels,
+                        duration_s=report.duration_s, settings=s, repairs=tuple(repairs))
+    return ChannelSet(out, name=cs_name), new
