@@ -19,13 +19,13 @@ def test_info_table(tmp_path, capsys):
     assert main(["info", str(tmp_path / "ev.csv")]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0].endswith("ev.csv: csv, 2 channels")
-    assert out[1].split() == ["channel", "units", "samples", "rate", "[Hz]", "mean", "std", "min",
-                              "max", "rms"]
-    assert out[3].split() == ["A_x", "mm", "1000", "512", "2", "0", "2", "2", "2"]
+    assert out[1].split() == ["id", "title", "units", "samples", "rate", "[Hz]", "mean", "std",
+                              "min", "max", "rms"]
+    assert out[3].split() == ["A_x", "A_x", "mm", "1000", "512", "2", "0", "2", "2", "2"]
     row = out[4].split()
-    assert row[:4] == ["B_z", "g", "1000", "512"]
-    assert float(row[4]) == 499.5 and float(row[5]) == float(f"{np.arange(1000.0).std(ddof=1):.6g}")
-    assert float(row[6]) == 0 and float(row[7]) == 999
+    assert row[:5] == ["B_z", "B_z", "g", "1000", "512"]
+    assert float(row[5]) == 499.5 and float(row[6]) == float(f"{np.arange(1000.0).std(ddof=1):.6g}")
+    assert float(row[7]) == 0 and float(row[8]) == 999
 
 
 def test_info_real_kerb(real_data_dir, capsys):
@@ -36,6 +36,12 @@ def test_info_real_kerb(real_data_dir, capsys):
     assert main(["info", str(real_data_dir / "kerb_lhfz.dac")]) == 0
     row = capsys.readouterr().out.splitlines()[3]
     assert "4001" in row and " 800 " in row and "5895.58" in row
+    # the same channel with its id (from the file name) and its title (from the header)
+    assert row.split()[:5] == ["lhfz", "001", "LHF", "Wheel", "Vertic"]
+    assert main(["info", str(real_data_dir)]) == 0
+    folder = capsys.readouterr().out
+    assert any(line.split()[:5] == ["lhfz", "001", "LHF", "Wheel", "Vertic"]
+               for line in folder.splitlines())
 
 
 def test_info_folder_lists_every_event(real_data_dir, capsys):

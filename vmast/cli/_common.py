@@ -37,12 +37,13 @@ def progress_bar(desc: str, *, enabled: bool | None = None) -> Iterator[Progress
         bar.close()
 
 
-def format_table(rows: list[list[str]], header: list[str]) -> str:
-    """A plain fixed-width table (first column left-aligned, the rest right-aligned)."""
+def format_table(rows: list[list[str]], header: list[str], *, left: int = 1) -> str:
+    """A plain fixed-width table (the first ``left`` columns left-aligned, the rest
+    right-aligned)."""
     cols = [header, *rows]
     widths = [max(len(r[i]) for r in cols) for i in range(len(header))]
     def fmt(r: list[str]) -> str:
-        return "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
+        return "  ".join(c.ljust(w) if i < left else c.rjust(w)
                          for i, (c, w) in enumerate(zip(r, widths, strict=True)))
     out = [fmt(header), "  ".join("-" * w for w in widths)]
     out.extend(fmt(r) for r in rows)

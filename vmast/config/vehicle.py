@@ -17,7 +17,7 @@ __all__ = ["VehicleConfig", "AccelerometerConfig", "VehicleMountConfig", "InputC
 
 
 class InputConfig(StrictModel):
-    acceleration_units: Literal["g", "mm/s^2", "m/s^2"] = "g"
+    acceleration_units: Literal["g", "mm/s^2", "m/s^2"] = "g"  # of every accelerometer channel
     dc_coupled: bool = False
 
 
@@ -30,10 +30,15 @@ def _channel_ids(v: tuple[str, str, str]) -> tuple[str, str, str]:
     return v
 
 
+AccelerationUnits = Literal["g", "mm/s^2", "m/s^2"]
+
+
 class AccelerometerConfig(StrictModel):
     location_mm: Vec3
     channels: tuple[str, str, str] = Field(description="channel ids for x, y, z")
     polarity: tuple[int, int, int] = (1, 1, 1)
+    units: tuple[AccelerationUnits, AccelerationUnits, AccelerationUnits] | None = Field(
+        None, description="units of the x, y, z channels; default input.acceleration_units")
 
     @field_validator("channels")
     @classmethod

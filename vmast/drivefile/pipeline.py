@@ -340,7 +340,10 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     raw = np.column_stack([c.data for c in acc_ch])
     pol = np.array([s for a in acc_names for s in vehicle.accelerometers[a].polarity], float)
     a_meas = sg.initial_processing(raw, p.initial_processing)
-    a_meas = a_meas * (_UNIT_SCALE[vehicle.input.acceleration_units] * pol)
+    to_si = np.array([_UNIT_SCALE[u] for a in acc_names
+                      for u in (vehicle.accelerometers[a].units
+                                or (vehicle.input.acceleration_units,) * 3)])
+    a_meas = a_meas * (to_si * pol)
     if gravity and p.initial_processing != "none":
         # the chassis frame equals G at t = 0, so a DC-coupled accelerometer then read
         # +1 g on its z axis; offset/detrend removed that static gravity: put it back so

@@ -57,7 +57,8 @@ class QualitySettings:
     quantized_dropout_min_s : float
         The same for a quantised channel (integer-coded data repeats values naturally) [s].
     clip_min_samples : int
-        Samples at the channel's extreme value, in runs of at least 2, that mark clipping.
+        Quantised data: samples at the channel's extreme value, in runs of at least 2,
+        that mark clipping (continuous data: any 2 samples exactly at the extreme).
     offset_window_s : float
         Window of the running medians compared before and after each sample [s].
     offset_threshold : float
@@ -281,8 +282,14 @@ def _dropouts_and_clipping(ch: Channel, x: np.ndarray, sigma: float, s: QualityS
         if level == 0.0:
             continue   # exact zeros at an extreme: a drop-out (below), not saturation
         at = np.abs(x - level) <= tol
-        runs = [(a, b) for a, b in _runs(at) if b - a >= 2]
-        if sum(b - a for a, b in runs) >= s.clip_min_samples:
+        if q == 0.0:
+            # continuous data never repeats its extreme value exactly: two samples do it
+            runs = _runs(at)
+            hit = at.sum() >= 2
+        else:
+            runs = [(a, b) for a, b in _runs(at) if b - a >= 2]
+            hit = sum(b - a for a, b in runs) >= s.clip_min_samples
+        if hit:
             for a, b in runs:
                 flags.append(_flag(ch, "clipping", a, b, level,
                                    f"{side} clipping at {level:.4g} {ch.units}: {b - a} samples "
