@@ -294,6 +294,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for r in setups.routers:
         app.include_router(r)
     app.include_router(jobs.router)
+    from backend.api import mapping
+
+    app.include_router(mapping.router)
 
     @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"],
                    include_in_schema=False)

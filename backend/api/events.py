@@ -10,6 +10,7 @@ from sqlalchemy.orm import selectinload
 
 from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.models import Event, as_utc
+from backend.services.event_checks import event_statuses
 from backend.services.events import (
     UploadedFile,
     delete_event,
@@ -25,8 +26,9 @@ router = APIRouter(prefix="/api/events", tags=["events"])
 MAX_POINTS_LIMIT = 2_000_000
 
 
-def event_dict(ev: Event) -> dict[str, Any]:
-    return {
+def event_dict(ev: Event, status: dict[str, Any] | None = None) -> dict[str, Any]:
+    """An event as the API shows it; ``status`` from ``backend.services.event_checks``."""
+    return {**(status or {}),
         "id": ev.id, "name": ev.name, "kind": ev.kind, "duration_s": ev.duration_s,
         "rate_hz": ev.rate_hz, "samples": ev.n_samples, "created_at": as_utc(ev.created_at),
         "channels": [{"id": c.id, "name": c.name, "title": c.title, "units": c.units,
@@ -69,7 +71,7 @@ async def upload_event(request: Request, settings: SettingsDep, s: SessionDep) -
     def store() -> dict:
         ev = ingest_event(settings, s, files, name=name)
         s.commit()
-        return event_dict(ev)
+        return event_dict(ev, event_statuses(s, [ev])[ev.id])
 
     return await run_in_threadpool(store)
 
@@ -77,12 +79,15 @@ async def upload_event(request: Request, settings: SettingsDep, s: SessionDep) -
 @router.get("", summary="List events")
 def list_events(s: SessionDep) -> list[dict]:
     q = select(Event).order_by(Event.id).options(selectinload(Event.channels))
-    return [event_dict(e) for e in s.scalars(q)]
+    events = list(s.scalars(q))
+    statuses = event_statuses(s, events)
+    return [event_dict(e, statuses[e.id]) for e in events]
 
 
 @router.get("/{event_id}", summary="One event with its channels")
 def get_event(event_id: int, s: SessionDep) -> dict:
-    return event_dict(get_or_404(s, Event, event_id, "event"))
+    ev = get_or_404(s, Event, event_id, "event")
+    return event_dict(ev, event_statuses(s, [ev])[ev.id])
 
 
 @router.get("/{event_id}/channels/{channel}", summary="Samples of one channel")

@@ -111,28 +111,28 @@ def create_batch(s: Session, req: JobRequest) -> Batch:
         if bool(events) == bool(sources):
             raise InputError("a shake job needs either event_ids (events holding a drive file "
                              "A_x … C_z [mm]) or drive_job_ids, not both")
+        bad = []
         for ev in events:
             names = set(s.scalars(select(EventChannel.name)
                                   .where(EventChannel.event_id == ev.id)))
             missing = [c for c in DRIVE_CHANNELS if c not in names]
             if missing:
-                raise InputError(f"event_ids: event {ev.id} ({ev.name!r}) is not a drive file: "
-                                 f"channels {', '.join(missing)} are missing")
+                bad.append(f"event {ev.id} ({ev.name!r}) is not a drive file: channels "
+                           f"{', '.join(missing)} are missing")
+        if bad:
+            raise InputError(f"event_ids: {len(bad)} of {len(events)} event(s) cannot be "
+                             f"shaken: " + "; ".join(bad))
     if kind == "drivefile" and pts:
         raise InputError("powertrain_ids is not used by a drivefile job")
 
     vcfg = load_vehicle(f"vehicle {vehicle.id}", text=vehicle.toml) if vehicle else None
     if vcfg is not None and vehicle is not None:
-        for ev in events:
-            names = set(s.scalars(select(EventChannel.name)
-                                  .where(EventChannel.event_id == ev.id)))
-            for acc_name, acc in vcfg.accelerometers.items():
-                for ch in acc.channels:
-                    if ch not in names:
-                        raise InputError(
-                            f"event {ev.id} ({ev.name!r}) has no channel {ch!r} named by "
-                            f"vehicle {vehicle.name!r} accelerometers.{acc_name}.channels "
-                            f"(event channels: {', '.join(sorted(names))})")
+        from backend.services.event_checks import runnable_problems, vehicle_label
+
+        bad = runnable_problems(s, events, vehicle)
+        if bad:
+            raise InputError(f"{len(bad)} of {len(events)} event(s) cannot make a drive file "
+                             f"with {vehicle_label(vehicle)}: " + "; ".join(bad))
         for pt in pts:
             check_compatible(vcfg, load_powertrain(f"powertrain {pt.id}", text=pt.toml),
                              vehicle_name=f"vehicle {vehicle.id} ({vehicle.name})",

@@ -137,6 +137,9 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
     chans = [Channel(name=cid, units=c.units, dt=c0.dt, data=c.data, t0=c0.t0)
              for c, cid, _ in parsed]
     npz, _meta = channelset_npz(chans)
+    from backend.services.event_checks import channel_quality
+
+    flags = channel_quality(chans)
     # everything parsed: now store (content-hashed names, atomic renames)
     stored: dict[str, tuple[str, str]] = {}
     for f in files:
@@ -149,6 +152,7 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
         meta = {k: v for k, v in (c.meta or {}).items()
                 if k not in ("source", "title") and isinstance(v, (str, int, float, bool,
                                                                     type(None)))}
+        meta["quality"] = [q for q in flags if q["channel"] == cid]
         rel, h = stored[f.filename]
         ev.channels.append(EventChannel(
             position=i, name=cid, title=str(c.meta.get("title") or c.name)[:300],

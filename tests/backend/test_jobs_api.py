@@ -333,7 +333,21 @@ def test_setup_of_the_wrong_kind_and_incompatible_files(client, pf24, event):
     r = client.post("/api/jobs", json={"kind": "full", "event_ids": [ev["id"]],
                                        "vehicle_id": pf24["vehicle_id"],
                                        "powertrain_ids": [pf24["powertrain_id"]]})
-    assert r.status_code == 422 and "no channel '5'" in r.json()["detail"]
+    assert r.status_code == 422
+    assert ("only 4 acceleration channels; a drive file needs 9 acceleration channels"
+            in r.json()["detail"])
+    # every event that cannot run is named, each with its reason
+    renamed = [(f"other_acc{k}.dac", b) for k, (_, b) in enumerate(sine_dac_files(n=256), 1)]
+    ev2 = upload_event(client, renamed, name="renamed ids").json()
+    assert ev2["status"] == "needs mapping" and ev["status"] == "not accelerations"
+    r = client.post("/api/jobs", json={"kind": "drivefile",
+                                       "event_ids": [event["id"], ev["id"], ev2["id"]],
+                                       "vehicle_id": pf24["vehicle_id"]})
+    detail = r.json()["detail"]
+    assert r.status_code == 422 and detail.startswith("2 of 3 event(s) cannot make a drive file")
+    assert f"event {ev['id']} ('sine'): not accelerations" in detail
+    assert f"event {ev2['id']} ('renamed ids'): needs mapping: vehicle 'PF 2.4 FWD' names" in detail
+    assert f"event {event['id']} " not in detail
     # an event used by a job cannot be deleted
     b = _queue(client, kind="drivefile", event_ids=[event["id"]], vehicle_id=pf24["vehicle_id"])
     r = client.delete(f"/api/events/{event['id']}")
