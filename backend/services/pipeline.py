@@ -116,11 +116,20 @@ class PipelineOutput:
     summary: dict[str, Any]
 
 
-def _stage(progress: Progress | None, lo: float, hi: float) -> Progress:
+def _stage(progress: Progress | None, lo: float, hi: float, name: str = "",
+           then: str = "") -> Progress:
+    """Map a stage's 0–1 progress onto ``lo``–``hi`` of the job; messages name the stage
+    and what is left (``"drive file: rigid fit · then shaking, fatigue"``), and a stage's
+    own "done" reads "finished", so the job never says "done" before it is."""
     def p(fraction: float, message: str) -> None:
         if progress is not None:
             f = min(max(float(fraction), 0.0), 1.0)
-            progress(lo + (hi - lo) * f, message)
+            msg = "finished" if message.strip().lower() == "done" else message
+            if name:
+                msg = f"{name}: {msg}" if msg else name
+            if then:
+                msg = f"{msg} · then {then}"
+            progress(lo + (hi - lo) * f, msg)
     return p
 
 
@@ -228,7 +237,8 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
     drive = inp.drive
     if inp.kind in ("drivefile", "full"):
         hi = 1.0 if inp.kind == "drivefile" else 0.45
-        df = _drivefile(inp, _stage(progress, 0.0, hi))
+        df = _drivefile(inp, _stage(progress, 0.0, hi, "drive file",
+                                    "" if inp.kind == "drivefile" else "shaking, fatigue"))
         drive = df.drive
         groups["drive"] = df.drive
         for key, cs in (df.arrays or {}).items():
@@ -245,14 +255,14 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
             drive = inp.event.select(DRIVE_CHANNELS)
             groups["drive"] = drive
         lo = 0.0 if inp.kind == "shake" else 0.45
-        res, modal = _shake(drive, inp, _stage(progress, lo, 0.95))
+        res, modal = _shake(drive, inp, _stage(progress, lo, 0.95, "shaking", "fatigue"))
         groups["loads"] = res.loads
         groups["motion"] = res.motion
         summary["shaking"] = res.summary
         summary["modes"] = modal.to_dict() if hasattr(modal, "to_dict") else modal
         if progress:
-            progress(0.96, "rainflow counting")
+            progress(0.96, "fatigue: rainflow counting · then writing results")
         summary["fatigue"] = _fatigue(res.loads, inp.event, opts)
     if progress:
-        progress(1.0, "done")
+        progress(0.98, "results computed · then writing results")
     return PipelineOutput(groups=groups, summary=summary)

@@ -38,6 +38,27 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def check_port_free(host: str, port: int) -> None:
+    """Raise :class:`InputError` when something already listens on ``host:port``, before
+    any worker is started ("port 8000 is in use; pass --port N")."""
+    import errno
+    import socket
+
+    from vmast.errors import InputError
+
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, port))
+        except OSError as e:
+            if e.errno in (errno.EADDRINUSE, errno.EACCES):
+                why = "is in use" if e.errno == errno.EADDRINUSE else "needs privileges"
+                raise InputError(f"port {port} {why}; pass --port N (e.g. --port "
+                                 f"{port + 1})") from None
+            raise
+
+
 def run(args: argparse.Namespace) -> int:
     if args.workers < 0:
         raise ValueError(f"--workers {args.workers}: must be 0 or more")
@@ -47,5 +68,6 @@ def run(args: argparse.Namespace) -> int:
                                                ("data_dir", args.data_dir))
                  if value is not None}
     settings = settings_mod.get_settings(**overrides)
+    check_port_free(settings.host, settings.port)
     return supervisor.serve(settings, workers=args.workers, demo=args.demo,
                             log_level=args.log_level)
