@@ -296,6 +296,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(schedules.router)
     app.include_router(parameter_sets.router)
     app.include_router(jobs.router)
+    from backend.api import mapping
+
+    app.include_router(mapping.router)
 
     @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"],
                    include_in_schema=False)
