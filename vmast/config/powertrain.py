@@ -16,6 +16,8 @@ Optional extensions (all additive; see ``docs/shaking.md``):
   MotionView sliders) or ``"chassis"`` (the rigid rotation best fitting the drive's frame-side
   points);
 * ``gravity_m_per_s2`` (default 9.80665);
+* per bushing and axis dynamic rubber and hydromount branches (``[mounts.A.dynamic.z]``,
+  ``[mounts.A.hydro.z]``, ``docs/mounts.md``);
 * ``[half_shaft]``: the event's half-shaft torque channel name(s) and a scale to N·mm; the
   channels are summed and act on the powertrain about its y axis.
 """
@@ -28,6 +30,7 @@ import numpy as np
 from pydantic import field_validator, model_validator
 
 from vmast.config._base import Finite, StrictModel, Vec3
+from vmast.config.dynamic import DynamicAxisConfig, HydroAxisConfig
 
 __all__ = ["PowertrainConfig", "InertiaConfig", "BushingConfig", "CurveConfig",
            "HalfShaftConfig", "STANDARD_GRAVITY"]
@@ -102,6 +105,9 @@ class BushingConfig(StrictModel):
     rotational_stiffness_n_mm_per_deg: Vec3 = (0.0, 0.0, 0.0)
     rotational_damping_n_mm_s_per_deg: Vec3 = (0.0, 0.0, 0.0)
     curve: dict[Literal["x", "y", "z"], CurveConfig] = {}
+    # dynamic rubber (Maxwell, slip) and hydromount branches per mount-frame axis (docs/mounts.md)
+    dynamic: dict[Literal["x", "y", "z"], DynamicAxisConfig] = {}
+    hydro: dict[Literal["x", "y", "z"], HydroAxisConfig] = {}
 
     @field_validator("stiffness_n_per_mm", "damping_n_s_per_mm",
                      "rotational_stiffness_n_mm_per_deg", "rotational_damping_n_mm_s_per_deg")
