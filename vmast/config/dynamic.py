@@ -7,11 +7,14 @@ Units at this boundary: N/mm, N·s/mm, N, kg, mm. The axis is an axis of the mou
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import field_validator
 
 from vmast.config._base import Finite, StrictModel
 
-__all__ = ["MaxwellBranchConfig", "SlipElementConfig", "DynamicAxisConfig", "HydroAxisConfig"]
+__all__ = ["MaxwellBranchConfig", "SlipElementConfig", "DynamicAxisConfig", "HydroAxisConfig",
+           "StaticAxisConfig", "MountFragmentConfig", "MountFileConfig"]
 
 
 def _positive(v: float) -> float:
@@ -66,3 +69,32 @@ class HydroAxisConfig(StrictModel):
 
     _pos = field_validator("stiffness_n_per_mm", "mass_kg")(_positive)
     _nn = field_validator("damping_n_s_per_mm", "decoupler_gap_mm")(_non_negative)
+
+
+class StaticAxisConfig(StrictModel):
+    """The static rate and viscous damping of one axis in a mount fragment file."""
+
+    stiffness_n_per_mm: Finite = 0.0
+    damping_n_s_per_mm: Finite = 0.0
+
+    _nn = field_validator("stiffness_n_per_mm", "damping_n_s_per_mm")(_non_negative)
+
+
+class MountFragmentConfig(StrictModel):
+    """One mount of a mount file (what ``vmast mount fit`` writes): the dynamic and hydro
+    tables per axis, and the static rate / damping either per axis (``static.<axis>``) or as
+    a powertrain file's vectors."""
+
+    location_mm: tuple[Finite, Finite, Finite] | None = None
+    stiffness_n_per_mm: tuple[Finite, Finite, Finite] = (0.0, 0.0, 0.0)
+    damping_n_s_per_mm: tuple[Finite, Finite, Finite] = (0.0, 0.0, 0.0)
+    static: dict[Literal["x", "y", "z"], StaticAxisConfig] = {}
+    dynamic: dict[Literal["x", "y", "z"], DynamicAxisConfig] = {}
+    hydro: dict[Literal["x", "y", "z"], HydroAxisConfig] = {}
+
+
+class MountFileConfig(StrictModel):
+    """A mount file: ``[mounts.<m>…]`` tables without the rest of a powertrain."""
+
+    name: str = ""
+    mounts: dict[str, MountFragmentConfig]

@@ -65,6 +65,22 @@ class MountAxisModel:
             K = K + kh * (-mw2 + 1j * w * ch) / (kh - mw2 + 1j * w * ch)
         return K
 
+    def harmonic_stiffness(self, frequency_hz, amplitude_mm) -> np.ndarray:
+        """Steady-state first-harmonic ``K*`` [N/mm] of the sine test ``x = A sin ωt``.
+
+        Exact for this model without a decoupler gap: the branches are in parallel and see
+        the same prescribed x, the linear ones contribute :meth:`complex_stiffness`, each slip
+        element its describing function (elastic–perfectly plastic: ``k`` while ``kA ≤ f``,
+        else ``K′ = (k/π)(β − ½ sin 2β)``, ``K″ = (4f/πA)(1 − f/kA)``, ``cos β = 1 − 2f/kA``).
+        The virtual rig (:mod:`vmast.mounts.rig`) simulates the same test in the time domain.
+        """
+        f = np.asarray(frequency_hz, float)
+        A = np.broadcast_to(np.asarray(amplitude_mm, float), f.shape)
+        K = self.complex_stiffness(f)
+        for k, fj in self.slip:
+            K = K - k + jenkins_harmonic(k, fj, A)
+        return K
+
     def high_frequency_rate_n_per_mm(self) -> float:
         """``k + Σk_i + Σk_j + k_h`` [N/mm]: the axis's instantaneous stiffness (the rate the
         automatic sub-step rule must use)."""
@@ -126,6 +142,18 @@ class MountAxisModel:
         hy = None if hydro is None else (hydro.stiffness_n_per_mm, hydro.mass_kg,
                                          hydro.damping_n_s_per_mm, hydro.decoupler_gap_mm)
         return cls(float(static_rate_n_per_mm), float(damping_n_s_per_mm), mx, sl, hy)
+
+
+def jenkins_harmonic(k: float, f: float, amplitude_mm) -> np.ndarray:
+    """First-harmonic stiffness [N/mm] of one Jenkins element (spring ``k`` [N/mm], slider
+    ``f`` [N]) at sine amplitude ``amplitude_mm`` [mm] (see
+    :meth:`MountAxisModel.harmonic_stiffness`)."""
+    A = np.asarray(amplitude_mm, float)
+    r = np.where(k * A > f, f / np.maximum(k * A, 1e-300), 1.0)   # f/(kA), ≤ 1 when sliding
+    beta = np.arccos(np.clip(1.0 - 2.0 * r, -1.0, 1.0))
+    re = k / np.pi * (beta - 0.5 * np.sin(2.0 * beta))
+    im = 4.0 * f / (np.pi * np.maximum(A, 1e-300)) * (1.0 - r)
+    return np.where(k * A > f, re + 1j * im, k + 0j)
 
 
 def axis_model(bushing: BushingConfig, axis: str) -> MountAxisModel:
