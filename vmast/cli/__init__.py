@@ -20,7 +20,9 @@ from vmast import __version__
 from vmast.errors import VmastError
 
 # sub-command modules, in the order `vmast --help` lists them
-COMMANDS = ["info", "drivefile", "demo", "shake", "modes", "mount", "fatigue", "serve", "worker"]
+COMMANDS = ["info", "drivefile", "demo", "shake", "modes", "fatigue", "schedule", "serve",
+            "worker"]
+COMMANDS.insert(COMMANDS.index("modes") + 1, "mount")   # dynamic mount models (docs/mounts.md)
 
 
 def build_parser() -> argparse.ArgumentParser:
