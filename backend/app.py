@@ -234,6 +234,7 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
 
     app.add_api_route("/", page("index.html"), methods=["GET"], include_in_schema=False)
     app.add_api_route("/compare", page("compare.html"), methods=["GET"], include_in_schema=False)
+    app.add_api_route("/mounts", page("mounts.html"), methods=["GET"], include_in_schema=False)
 
     job_page = page("job.html")
 
@@ -294,6 +295,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for r in setups.routers:
         app.include_router(r)
     app.include_router(jobs.router)
+    from backend.api import mounts
+
+    app.include_router(mounts.router)
 
     @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"],
                    include_in_schema=False)

@@ -27,13 +27,13 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 __all__ = [
     "Base", "Event", "EventChannel", "Setup", "Batch", "Job", "Result", "WorkerHeartbeat",
-    "JOB_STATUSES", "FINAL_STATUSES", "SETUP_KINDS", "JOB_KINDS", "utcnow",
+    "JOB_STATUSES", "FINAL_STATUSES", "SETUP_KINDS", "JOB_KINDS", "utcnow", "MountTest",
 ]
 
 JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 FINAL_STATUSES = ("succeeded", "failed", "cancelled")
 SETUP_KINDS = ("vehicle", "powertrain", "params")
-JOB_KINDS = ("drivefile", "shake", "full")
+JOB_KINDS = ("drivefile", "shake", "full", "mount_fit")
 
 
 def utcnow() -> datetime:
@@ -207,3 +207,20 @@ class WorkerHeartbeat(Base):
     hostname: Mapped[str] = mapped_column(String(200))
     started_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
     last_seen: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+
+class MountTest(Base):
+    """Uploaded bushing test data of one mount axis (a test table or sine-test histories),
+    kept as the checked, normalised table; the uploaded files are stored by content hash.
+    A ``mount_fit`` job refers to it by ``options.mount_test_id``."""
+
+    __tablename__ = "mount_tests"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(200))
+    #: normalised CSV (frequency_hz, amplitude_mm, stiffness_n_per_mm, loss_angle_deg[, preload_n])
+    table_csv: Mapped[str] = mapped_column(Text)
+    content_hash: Mapped[str] = mapped_column(String(64))
+    #: uploaded files: [{"source", "path", "sha256"}], points, amplitudes, frequency range
+    meta: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)

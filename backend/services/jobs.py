@@ -21,7 +21,7 @@ from sqlalchemy import and_, delete, or_, select, update
 from sqlalchemy.orm import Session
 
 from backend.db import rows_changed, session_factory
-from backend.models import Event, Job, Result, Setup, utcnow
+from backend.models import Event, Job, MountTest, Result, Setup, utcnow
 from backend.services.pipeline import PipelineInputs, PipelineOutput, run_pipeline
 from backend.settings import Settings
 from backend.storage import channelset_npz, json_bytes, read_npz_channelset, write_file
@@ -125,10 +125,16 @@ def _inputs(settings: Settings, job_id: int) -> PipelineInputs:
             if drive_row is None:
                 raise VmastError(f"job {job_id}: job {job.source_job_id} has no drive file")
             drive = load_result_group(settings, drive_row)
+        mount_csv = None
+        if job.kind == "mount_fit":
+            mt = s.get(MountTest, (job.options or {}).get("mount_test_id"))
+            if mt is None:
+                raise VmastError(f"job {job_id}: its bushing test no longer exists")
+            mount_csv, labels["mount_test"] = mt.table_csv, f"mount test {mt.id} ({mt.name})"
         return PipelineInputs(kind=job.kind, event=event_cs, drive=drive,
                               vehicle_toml=texts["vehicle"], powertrain_toml=texts["powertrain"],
                               params_toml=texts["params"], options=dict(job.options or {}),
-                              labels=labels)
+                              labels=labels, mount_test_csv=mount_csv)
 
 
 def _store(settings: Settings, out: PipelineOutput) -> list[dict[str, Any]]:

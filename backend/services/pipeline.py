@@ -106,6 +106,8 @@ class PipelineInputs:
     params_toml: str | None = None
     options: dict[str, Any] = field(default_factory=dict)
     labels: dict[str, str] = field(default_factory=dict)  # names for messages
+    #: ``mount_fit``: the bushing test's normalised table (CSV text) and its label
+    mount_test_csv: str | None = None
 
 
 @dataclass(frozen=True)
@@ -164,6 +166,9 @@ def _shake(drive: ChannelSet, inp: PipelineInputs, progress: Progress):
                          "torque channels but the job has no event to take them from")
     res = shake(drive, pt, method=opts.method, init=opts.init, torque=torque,
                 progress=progress)
+    from vmast.mounts import describe_dynamic
+
+    res.summary.setdefault("dynamic_mounts", describe_dynamic(pt))  # for the job page
     return res, modes(pt)
 
 
@@ -219,6 +224,13 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
     progress : callable(fraction, message), optional
         Overall progress 0–1 of the job.
     """
+    if inp.kind == "mount_fit":   # its own options and service module
+        from backend.services.mount_fits import run_mount_fit
+
+        if inp.mount_test_csv is None:
+            raise InputError("a mount_fit job needs its bushing test (options.mount_test_id)")
+        return run_mount_fit(inp.mount_test_csv, inp.labels.get("mount_test", "mount test"),
+                             inp.options, progress)
     opts = JobOptions.model_validate(inp.options)
     groups: dict[str, ChannelSet] = {}
     summary: dict[str, Any] = {"kind": inp.kind, "options": opts.model_dump()}

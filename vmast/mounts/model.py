@@ -17,7 +17,8 @@ from vmast.config.powertrain import BushingConfig, PowertrainConfig
 from vmast.errors import ConfigError
 from vmast.mounts.elements import GAP_SMOOTHING
 
-__all__ = ["MountAxisModel", "AXES", "axis_model", "mount_axis", "dynamic_axes"]
+__all__ = ["MountAxisModel", "AXES", "axis_model", "mount_axis", "dynamic_axes",
+           "describe_dynamic", "jenkins_harmonic"]
 
 AXES = ("x", "y", "z")
 MM = 1e-3
@@ -192,3 +193,22 @@ def mount_axis(powertrain: PowertrainConfig, mount: str, axis: str) -> MountAxis
         raise ConfigError(f"axis must be one of x, y, z, got {axis!r}")
     return axis_model(powertrain.mounts[mount], axis)
 
+
+
+def describe_dynamic(powertrain: PowertrainConfig) -> dict[str, dict[str, str]]:
+    """Per dynamic mount and axis a short description (``"2 Maxwell, 1 slip, hydro"``)."""
+    out: dict[str, dict[str, str]] = {}
+    for name, axes in dynamic_axes(powertrain).items():
+        b = powertrain.mounts[name]
+        out[name] = {}
+        for a in axes:
+            m = axis_model(b, a)
+            parts = []
+            if m.maxwell:
+                parts.append(f"{len(m.maxwell)} Maxwell")
+            if m.slip:
+                parts.append(f"{len(m.slip)} slip")
+            if m.hydro:
+                parts.append("hydro" + (f" (gap {m.hydro[3]:g} mm)" if m.hydro[3] > 0 else ""))
+            out[name][a] = ", ".join(parts)
+    return out
