@@ -154,7 +154,8 @@ def run_mount_fit(test_csv: str, source: str, options: dict[str, Any], progress=
         progress(0.9, "plotting")
     summary = {"kind": "mount_fit", "options": dict(options), "fit": res.report,
                "figure": fit_figure(res.report, res.model),
-               "tables": res.tables(req.mount, req.axis)}
+               "tables": res.tables(req.mount, req.axis),
+               "toml": tomli_w.dumps(res.tables(req.mount, req.axis))}
     return PipelineOutput(groups={}, summary=summary)
 
 

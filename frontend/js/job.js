@@ -295,10 +295,19 @@ function loadChannels() {
   return { forces: f, defl: f.map((c) => ({ name: c.name.replace(/^F_/, "defl_"), units: "mm" })) };
 }
 
+/** Which mounts carry dynamic (Maxwell, slip, hydro) models: "A z: 2 Maxwell, hydro; …". */
+function dynamicMountsNote(dyn) {
+  const parts = Object.entries(dyn || {}).flatMap(([m, axes]) => Object.entries(axes).map(([a, d]) => `${m} ${a}: ${d}`));
+  return el("p", { class: "small", id: "dynamic-mounts" }, parts.length
+    ? `Dynamic mounts (mount-frame axes; other axes static springs and dashpots): ${parts.join("; ")}.`
+    : "All mounts static: springs (or force–deflection curves) and dashpots, no dynamic models.");
+}
+
 async function bushingSection() {
   if (!hasGroup("loads")) return;
   const { forces, defl } = loadChannels();
   const sec = section("bushings", "Bushing deflections [mm] and loads [N]", "Zoom in one and the other follows.");
+  sec.appendChild(dynamicMountsNote(summary().shaking?.dynamic_mounts));
   const plots = await Promise.all([
     figure(sec, "plot-deflections", "bushing deflections", defl.map((c, i) => ({ url: chUrl("loads", c.name),
       label: c.name.replace(/^defl_/, ""), channel: c.name, color: COLORS[i % COLORS.length], units: c.units || "mm" })),
