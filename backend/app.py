@@ -234,6 +234,7 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
 
     app.add_api_route("/", page("index.html"), methods=["GET"], include_in_schema=False)
     app.add_api_route("/compare", page("compare.html"), methods=["GET"], include_in_schema=False)
+    app.add_api_route("/mounts", page("mounts.html"), methods=["GET"], include_in_schema=False)
 
     job_page = page("job.html")
 
@@ -296,9 +297,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(schedules.router)
     app.include_router(parameter_sets.router)
     app.include_router(jobs.router)
-    from backend.api import mapping
+    from backend.api import mapping, mounts
 
     app.include_router(mapping.router)
+    app.include_router(mounts.router)
 
     @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"],
                    include_in_schema=False)
