@@ -20,7 +20,7 @@ from vmast import __version__
 from vmast.errors import VmastError
 
 # sub-command modules, in the order `vmast --help` lists them
-COMMANDS = ["info", "drivefile", "demo", "shake", "modes", "fatigue", "serve", "worker"]
+COMMANDS = ["info", "drivefile", "demo", "shake", "modes", "study", "fatigue", "serve", "worker"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -15,7 +15,7 @@ from scipy.linalg import eig
 
 from vmast.config.powertrain import PowertrainConfig
 from vmast.errors import ModelError
-from vmast.shaking.model import DEG, MM, build_model, linearise
+from vmast.shaking.model import DEG, MM, LinearModel, build_model, linearise
 
 __all__ = ["modes", "ModalResult", "DIRECTIONS", "modes_from_matrices", "torque_roll_axis"]
 
@@ -130,19 +130,22 @@ def modes_from_matrices(M: np.ndarray, K: np.ndarray, C: np.ndarray | None = Non
     return omega / (2 * math.pi), vec, zeta
 
 
-def modes(powertrain: PowertrainConfig) -> ModalResult:
+def modes(powertrain: PowertrainConfig, *, linear: LinearModel | None = None) -> ModalResult:
     """Natural frequencies and mode shapes of the mount system about its static equilibrium.
 
     Parameters
     ----------
     powertrain : PowertrainConfig
+    linear : LinearModel, optional
+        The linearisation to use (default: :func:`linearise` about the static equilibrium;
+        the design studies pass their faster one, :mod:`vmast.studies.fastmodes`).
 
     Returns
     -------
     ModalResult
     """
     model = build_model(powertrain)
-    lin = linearise(model)
+    lin = linearise(model) if linear is None else linear
     M, K, C = lin.M, lin.K, lin.C
     freq, shapes, zeta = modes_from_matrices(M, K, C)
     energy = np.empty((6, 6))
