@@ -116,7 +116,7 @@ population = 20
 
 
 def test_same_seed_same_json_different_seed_different_sample(tmp_path):
-    text = TWO_VARS.replace("seed = 1", "seed = {seed}") + f"""
+    text = TWO_VARS.replace("seed = 1", "seed = {seed}") + """
 [sampling]
 method = "lhs"
 points = 12
@@ -151,7 +151,7 @@ population = 8
 
 def test_cli_files_and_best_design_loads_in_shake(tmp_path):
     f = tmp_path / "s.toml"
-    f.write_text(TWO_VARS + f"""
+    f.write_text(TWO_VARS + """
 [[variables]]
 path = "mounts.C.stiffness_n_per_mm[0]"
 min = 500.0
@@ -184,7 +184,8 @@ max_hz = 60.0
     # Pareto set: no member dominates another
     for a in front:
         for b in front:
-            assert not (all(x <= y for x, y in zip(a, b)) and any(x < y for x, y in zip(a, b)))
+            assert not (all(x <= y for x, y in zip(a, b, strict=True))
+                        and any(x < y for x, y in zip(a, b, strict=True)))
     csv = (out / "study.csv").read_text().splitlines()
     assert len(csv) == 17 and csv[0].startswith("index,source,generation,mounts.A")
     files = sorted(out.glob("best_*.toml"))
@@ -207,7 +208,7 @@ max_hz = 60.0
 
 def test_infeasible_everywhere_is_reported(tmp_path, capsys):
     f = tmp_path / "s.toml"
-    f.write_text(TWO_VARS + f"""
+    f.write_text(TWO_VARS + """
 [sampling]
 method = "grid"
 points = 3
