@@ -77,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
 
         evaluator = local_evaluator(spec, schedule=args.schedule, vehicle=args.vehicle,
                                     events=args.events, params=args.params,
-                                    study_label=str(args.study))
+                                    study_label=str(args.study),
+                                    powertrain=problem.baseline_config)
     elif args.schedule or args.vehicle or args.events:
         print(f"vmast study: note: {args.study} has no del objective; --schedule, --vehicle "
               "and --events are not used", file=sys.stderr)
@@ -114,6 +115,10 @@ def run(args: argparse.Namespace) -> int:
                                   "f1..f6 [Hz]"]))
         if len(res.best) > 10:
             print(f"... and {len(res.best) - 10} more designs of the Pareto set")
+    if evaluator is not None:
+        print(f"stage 2: {evaluator.drive_computations} drive files (one per event), "
+              f"{sum(x.stage == 2 for x in res.designs)} designs shaken over "
+              f"{len(evaluator.drives)} events")
     print(f"{res.message}; wrote study.json, study.csv"
           + (f", best_1.toml … best_{min(len(res.best), 100)}.toml" if len(res.best) > 1
              else ", best_1.toml" if res.best else "") + f" to {out}")
