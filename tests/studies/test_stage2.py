@@ -98,6 +98,11 @@ ref = 100.0
         assert x["objectives"][0] == pytest.approx(100.0 * (D / 1e6) ** 0.2, rel=1e-9)
         assert x["del"]["F_A_z"]["units"] == "N"
     assert d["best"] and all(d["designs"][i]["feasible"] for i in d["best"])
+    # the baseline (2000 N/mm, also grid point 2) is shaken with the designs: same DEL
+    same = next(x for x in d["designs"] if x["variables"]["mounts.A.stiffness_n_per_mm[2]"]
+                == 2000.0)
+    assert d["baseline"]["objectives"][0] == same["objectives"][0]
+    assert d["baseline"]["del"]["F_A_z"]["del"] == same["del"]["F_A_z"]["del"]
 
 
 def test_del_objective_needs_schedule_vehicle_events(tmp_path, capsys):

@@ -91,7 +91,8 @@ class LocalDelEvaluator:
             loads: dict[str, ChannelSet] = {}
             try:
                 for n in names:
-                    progress(done / total, f"design {d.index}: shaking {n}")
+                    who = "baseline" if d.index < 0 else f"design {d.index}"
+                    progress(done / total, f"{who}: shaking {n}")
                     torque = half_shaft_torque(self.event_data[n], pt)
                     res = shake(self.drives[n], pt, method=sh.method, init=sh.init,
                                 torque=torque)

@@ -137,10 +137,17 @@ class StudyProblem:
                       ) -> PowertrainConfig:
         return load_powertrain(self.design_dict(values), name=name or self.label)
 
-    def stage1(self, unit: Sequence[float], *, index: int, source: str,
-               generation: int | None = None) -> tuple[Design, PowertrainConfig | None]:
-        """Modal objectives and constraints of the design at ``unit`` ∈ [0, 1]^d."""
-        values = self.values_of(unit)
+    def stage1(self, unit: Sequence[float] | None, *, index: int, source: str,
+               generation: int | None = None, values: Sequence[float] | None = None
+               ) -> tuple[Design, PowertrainConfig | None]:
+        """Modal objectives and constraints of the design at ``unit`` ∈ [0, 1]^d (or at
+        the given ``values``, e.g. the baseline's)."""
+        if values is None:
+            assert unit is not None
+            values = self.values_of(unit)
+        else:
+            values = [float(v) for v in values]
+            unit = [v.to_unit(x) for v, x in zip(self.variables, values, strict=True)]
         n_obj = len(self.spec.objectives)
         d = Design(index=index, source=source, unit=[float(u) for u in unit], values=values,
                    objectives=[None] * n_obj, violations=[], generation=generation)
@@ -203,6 +210,7 @@ class StudyResult:
     best: list[int]
     message: str
     optimiser: dict[str, Any] | None = None
+    baseline: Design | None = None
 
     @property
     def spec(self) -> StudySpec:
@@ -224,6 +232,8 @@ class StudyResult:
         return {"name": self.spec.name, "designs": [d.to_dict(self.problem.variables)
                                                    for d in self.designs],
                 "best": self.best, "settings": self.settings(),
+                "baseline": (self.baseline.to_dict(self.problem.variables)
+                             if self.baseline is not None else None),
                 "summary": {"designs": len(self.designs), "feasible": n_feasible,
                             "stage2": sum(d.stage == 2 for d in self.designs),
                             "message": self.message, "optimiser": self.optimiser}}
@@ -310,6 +320,7 @@ class _Runner:
         self.should_stop = should_stop
         self.designs: list[Design] = []
         self.cache: dict[tuple[float, ...], Design] = {}
+        self.pending_baseline: tuple[Design, PowertrainConfig] | None = None
 
     def check(self) -> None:
         if self.should_stop is not None and self.should_stop():
@@ -336,6 +347,9 @@ class _Runner:
             if i % 16 == 0 or i == n - 1:
                 self.check()
                 self.progress(lo + (mid - lo) * (i + 1) / n, f"{what}: stage 1 {i + 1}/{n}")
+        if fresh and self.del_eval is not None and self.pending_baseline is not None:
+            fresh.insert(0, self.pending_baseline)
+            self.pending_baseline = None
         if fresh and self.del_eval is not None:
             def prog(f: float, msg: str) -> None:
                 self.check()
@@ -459,6 +473,12 @@ def run_study(problem: StudyProblem, *, del_evaluator: DelEvaluator | None = Non
     ss = np.random.SeedSequence(spec.seed)
     s_sample, s_opt = ss.spawn(2)
     run = _Runner(problem, del_evaluator, prog, should_stop)
+    # the baseline (the powertrain file as it is): reported beside the designs, and shaken
+    # with the first stage-2 batch so that every DEL has its reference
+    baseline, base_cfg = problem.stage1(None, index=-1, source="baseline",
+                                        values=[v.baseline for v in problem.variables])
+    if base_cfg is not None and problem.del_idx:
+        run.pending_baseline = (baseline, base_cfg)
     units = sample_unit(spec, np.random.default_rng(s_sample))
     share = 0.3 if spec.optimise is not None else 1.0
     run.evaluate(units, source="sample", generation=None, lo=0.0, hi=share, what="sampling")
@@ -477,5 +497,8 @@ def run_study(problem: StudyProblem, *, del_evaluator: DelEvaluator | None = Non
     else:
         msg = _closest_message(problem, run.designs)
     prog(1.0, "done")
+    if run.pending_baseline is not None and del_evaluator is not None:  # nothing shaken yet
+        run.del_eval([baseline], [run.pending_baseline[1]], lambda f, m: None)
+        baseline.stage = 2
     return StudyResult(problem=problem, designs=run.designs, best=best, message=msg,
-                       optimiser=optimiser)
+                       optimiser=optimiser, baseline=baseline)
