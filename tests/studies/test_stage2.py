@@ -64,7 +64,7 @@ mode = 1
 target_hz = 18.0
 [[constraints]]
 kind = "frequency_band"
-max_hz = 49.0
+max_hz = 52.0
 [fatigue]
 k = 5.0
 ref = 100.0
