@@ -234,6 +234,11 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
 
     app.add_api_route("/", page("index.html"), methods=["GET"], include_in_schema=False)
     app.add_api_route("/compare", page("compare.html"), methods=["GET"], include_in_schema=False)
+    study_page = page("study.html")
+
+    @app.get("/studies/{study_id}", include_in_schema=False)
+    def study_html(study_id: int) -> FileResponse:
+        return study_page()
 
     job_page = page("job.html")
 
@@ -288,12 +293,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.supervisor = None
     _add_handlers(app)
     _add_health(app)
-    from backend.api import events, jobs, setups
+    from backend.api import events, jobs, setups, studies
+    from backend.services.studies import recover_studies
 
     app.include_router(events.router)
     for r in setups.routers:
         app.include_router(r)
     app.include_router(jobs.router)
+    app.include_router(studies.router)
+    recover_studies(settings)
 
     @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"],
                    include_in_schema=False)

@@ -27,7 +27,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 __all__ = [
     "Base", "Event", "EventChannel", "Setup", "Batch", "Job", "Result", "WorkerHeartbeat",
-    "JOB_STATUSES", "FINAL_STATUSES", "SETUP_KINDS", "JOB_KINDS", "utcnow",
+    "JOB_STATUSES", "FINAL_STATUSES", "SETUP_KINDS", "JOB_KINDS", "utcnow", "Study",
 ]
 
 JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
@@ -207,3 +207,31 @@ class WorkerHeartbeat(Base):
     hostname: Mapped[str] = mapped_column(String(200))
     started_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
     last_seen: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+
+class Study(Base):
+    """A design study (``backend/services/studies.py``): the study file, its inputs, state
+    and progress; the designs table is a JSON file in the data dir (``result_path``); the
+    stage-2 shaking jobs are ordinary jobs of batch ``batch_id``."""
+
+    __tablename__ = "studies"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(200), default="")
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    powertrain_id: Mapped[int] = mapped_column(ForeignKey("setups.id"))
+    vehicle_id: Mapped[int | None] = mapped_column(ForeignKey("setups.id"), nullable=True)
+    params_id: Mapped[int | None] = mapped_column(ForeignKey("setups.id"), nullable=True)
+    #: the schedule (JSON form) and its events → event ids, for del objectives
+    schedule: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    event_ids: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    batch_id: Mapped[int | None] = mapped_column(ForeignKey("batches.id"), nullable=True)
+    status: Mapped[str] = mapped_column(String(20), default="queued")
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    message: Mapped[str] = mapped_column(Text, default="queued")
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    result_path: Mapped[str | None] = mapped_column(String(300), nullable=True)
+    summary: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
