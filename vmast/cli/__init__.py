@@ -20,8 +20,8 @@ from vmast import __version__
 from vmast.errors import VmastError
 
 # sub-command modules, in the order `vmast --help` lists them
-COMMANDS = ["info", "drivefile", "demo", "shake", "modes", "fatigue", "schedule", "serve",
-            "worker"]
+COMMANDS = ["info", "map", "drivefile", "demo", "shake", "modes", "mount", "study", "fatigue",
+            "schedule", "serve", "worker", "warmup"]
 
 
 def build_parser() -> argparse.ArgumentParser:

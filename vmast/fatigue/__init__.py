@@ -11,6 +11,7 @@ correlation (thesis 6.2.2). Conventions: ``docs/fatigue.md``.
   shares per channel; :func:`schedule_ratios` — design vs baseline.
 """
 
+import vmast._numba_cache  # noqa: F401  (before the kernels: their persistent cache)
 from vmast.fatigue._counting import (
     RainflowMatrix,
     RainflowResult,
