@@ -265,3 +265,36 @@ def test_old_page_address_with_job_ids(chromium, service, inputs):
     check_layout(page, "job_ids")
     watch.assert_clean()
     ctx.close()
+
+
+def test_a_schedule_naming_an_unknown_event_is_refused_in_words(chromium, service, inputs,
+                                                                 tmp_path):
+    with httpx.Client(base_url=service.url, timeout=30) as c:
+        batches = sorted({j["batch_id"] for j in c.get("/api/jobs").json()
+                          if j["status"] == "succeeded"})
+    if not batches:
+        pytest.skip("needs the jobs of test_two_events_two_designs_paired")
+    ctx = chromium.new_context(viewport={"width": 1280, "height": 900})
+    page = ctx.new_page()
+    watch = PageWatch(page, service.url)
+    page.goto(f"{service.url}/compare?batch_id={batches[0]}")
+    wait_js(page, "window.vmast && window.vmast.ready && !document.getElementById('del').hidden",
+            60, "the comparison")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "wrong lap"\n[[events]]\nevent = "lap_nowhere"\nrepeats = 10\n',
+                   encoding="utf-8")
+    page.set_input_files("#schedule-file", str(bad))
+    page.wait_for_selector("#compare-status[data-kind=error]", timeout=30_000)
+    msg = page.text_content("#compare-status")
+    assert "events[0].event = 'lap_nowhere'" in msg and "lap_cpg010" in msg, msg
+    # a schedule that is not valid at all is refused when stored, naming the key and value
+    worse = tmp_path / "worse.toml"
+    worse.write_text('name = "x"\n[[events]]\nevent = "lap_cpg010"\nrepeats = -1\n',
+                     encoding="utf-8")
+    page.set_input_files("#schedule-file", str(worse))
+    wait_js(page, "document.querySelector('#compare-status').textContent.includes('worse.toml')",
+            30, "the refusal")
+    assert "events[0].repeats = -1" in page.text_content("#compare-status")
+    # the only console errors are the browser's notes of the refused (422) requests
+    watch.assert_clean(allow=["status of 422"])
+    ctx.close()
