@@ -466,7 +466,7 @@ function renderRunLists() {
   if (!state.setups.powertrains.length) ptBox.appendChild(el("p", { class: "small" }, "Add a powertrain under Setups."));
   for (const pt of state.setups.powertrains) {
     ptBox.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: pt.id, checked: ptKeep.has(String(pt.id)) }),
-      ` ${setupLabel(pt)}`));
+      ` ${setupLabel(pt)} `, pt.derived_from_id ? el("span", { class: "small" }, `(derived from #${pt.derived_from_id})`) : null));
   }
   const fill = (sel, items, emptyLabel) => {
     const s = $(sel);

@@ -154,6 +154,27 @@ def test_concatenate_equals_the_literally_joined_history(seed):
     assert res["F"].damage == pytest.approx(_package_damage(literal, 4.0), rel=1e-9)
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_concatenate_with_plateaus_constants_and_single_samples(seed):
+    """Integer-valued histories (plateaus, equal values across the joins), constant events
+    and one-sample events: still the count of the literally joined history."""
+    rng = np.random.default_rng(100 + seed)
+    raw = {"flat": np.full(int(rng.integers(1, 6)), float(rng.integers(-2, 3))),
+           "one": np.array([float(rng.integers(-3, 4))]),
+           "steps": rng.integers(-3, 4, size=int(rng.integers(2, 15))).astype(float),
+           "noise": np.round(rng.normal(size=int(rng.integers(2, 15))), 1)}
+    order = list(rng.permutation(list(raw)))
+    reps = {e: int(rng.integers(1, 5)) for e in order}
+    ev = {e: loads(e, F=("N", raw[e])) for e in order}
+    literal = _literal(raw, reps)
+    for residue in ("half", "repeat"):
+        for gate in (0.0, 1.0):
+            s = FatigueSettings(k=3.0, residue=residue, gate=gate)
+            res = schedule_damage(ev, schedule(reps, combine="concatenate"), s)
+            want = pseudo_damage(literal, **s.to_dict())
+            assert res["F"].damage == pytest.approx(want, rel=1e-9, abs=1e-12), (residue, gate)
+
+
 def test_concatenate_of_sines_differs_from_sum_by_the_cycle_spanning_events():
     """Two events at different means: joined, the biggest cycle spans both."""
     a, b = sine_cycles(100.0, 3, mean=0.0), sine_cycles(100.0, 3, mean=1000.0)
