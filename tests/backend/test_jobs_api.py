@@ -75,6 +75,10 @@ def test_full_job_end_to_end(client, settings, pf24, event):
     res = client.get(f"/api/jobs/{job['id']}/result").json()
     assert {"drivefile", "shaking", "modes", "fatigue"} <= set(res)
     assert res["fatigue"]["settings"]["k"] == 6.0
+    # the damage-equivalent load of one pass beside each pseudo-damage (N_eq = 1e6)
+    assert res["fatigue"]["equivalent_cycles"] == 1e6
+    for row in res["fatigue"]["table"]:
+        assert row["del"] == pytest.approx((row["pseudo_damage"] / 1e6) ** (1 / 6.0), rel=1e-12)
     # the drive-file report names each input file with the SHA-256 of the uploaded bytes
     import hashlib
 
