@@ -39,7 +39,11 @@ function fillBatches() {
     sel.appendChild(el("option", { value: b.id, disabled: ok === 0 },
       `batch ${b.id}: ${ok}/${b.jobs.length} jobs done (${evs} event${evs === 1 ? "" : "s"} × ${pts} design${pts === 1 ? "" : "s"})`));
   }
-  if (state.query.batch_id) sel.value = state.query.batch_id;
+  const want = state.query.batch_id;
+  if (want && !Array.from(sel.options).some((o) => o.value === want)) {
+    sel.appendChild(el("option", { value: want }, `batches ${want.split(",").join(", ")}`));
+  }
+  if (want) sel.value = want;
 }
 
 function fillJobList(names) {
@@ -132,13 +136,15 @@ async function delPlot(m) {
     type: "bar", name: r.label, x: chans, y: chans.map((c) => r.cells[c]?.del ?? null),
     marker: { color: COLORS[i % COLORS.length] },
     text: chans.map((c) => (r.baseline ? "" : (r.cells[c]?.ratio != null ? `×${fmt(r.cells[c].ratio, 3)}` : ""))),
-    textposition: "outside", cliponaxis: false, textfont: { size: 11 },
+    // many narrow bars: vertical labels (they fit the bar's width); none where nothing fits
+    textposition: "outside", cliponaxis: false, textfont: { size: 11 }, textangle: nBars > 24 ? -90 : 0,
+    constraintext: nBars > 24 ? "none" : "both",
     hovertemplate: `%{x}: DEL %{y:.4g} ${units(m, chans[0])}<extra>${r.label}</extra>`,
   }));
   await Plotly.react("plot-del", traces, baseLayout({
     barmode: "group", height: sized("plot-del", 420), hovermode: "closest", bargap: 0.25,
     uniformtext: { minsize: 9, mode: "hide" },
-    margin: { l: 70, r: 20, t: 30, b: 60 },
+    margin: { l: 70, r: 20, t: nBars > 24 ? 50 : 30, b: 60 },
     yaxis: { title: { text: `DEL [${units(m, chans[0])}] (range, N_eq = ${fmt(nEq, 3)})` }, automargin: true, rangemode: "tozero" },
     xaxis: { title: { text: "mount force channel" }, automargin: true },
     legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom" },
@@ -187,28 +193,40 @@ async function eventPlots(m) {
   }
 }
 
-async function sharesPlot(m) {
+async function sharesPlots(m) {
   const events = m.scheduleEvents;
-  const rows = m.shares;
-  const x = [rows.map((r) => r.label), rows.map((r) => r.channel)];
-  const traces = events.map((e, i) => ({
-    type: "bar", name: e, x, y: rows.map((r) => r.shares[e] ?? null),
-    marker: { color: COLORS[(i + 3) % COLORS.length] },
-    hovertemplate: `${e}: %{y:.1f} %<extra>%{x}</extra>`,
-  }));
-  await Plotly.react("plot-shares", traces, baseLayout({
-    barmode: "stack", height: sized("plot-shares", 380), hovermode: "closest",
-    margin: { l: 70, r: 20, t: 30, b: 90 },
-    yaxis: { title: { text: "share of schedule damage [%]" }, range: [0, 100], automargin: true },
-    xaxis: { title: { text: "design · mount force channel" }, automargin: true, tickangle: 0 },
-    legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom", title: { text: "event " } },
-  }), PLOT_CONFIG);
-  registerPlot("plot-shares", $("#plot-shares"));
+  const box = $("#share-plots");
+  for (const d of $all(".js-plotly-plot", box)) Plotly.purge(d);
+  box.innerHTML = "";
+  // one small stacked-bar plot per design column (x: channel, stacked: events)
+  const figs = m.columns.map((c, i) => {
+    const id = `plot-shares-${i}`;
+    const fig = el("figure", { class: "multiple", dataset: { column: c.key } },
+      el("figcaption", {}, el("strong", {}, c.label)), el("div", { id, class: "plot" }));
+    box.appendChild(fig);
+    return { c, id };
+  });
+  for (const { c, id } of figs) {
+    const rows = m.shares.filter((r) => r.key === c.key);
+    const traces = events.map((e, i) => ({
+      type: "bar", name: e, x: rows.map((r) => r.channel), y: rows.map((r) => r.shares[e] ?? null),
+      marker: { color: COLORS[(i + 3) % COLORS.length] }, legendgroup: e,
+      hovertemplate: `${e}: %{y:.1f} %<extra>%{x}</extra>`,
+    }));
+    await Plotly.newPlot(id, traces, baseLayout({
+      barmode: "stack", height: sized(id, 300), hovermode: "closest",
+      margin: { l: 64, r: 12, t: 30, b: 56 },
+      yaxis: { title: { text: "share of schedule damage [%]" }, range: [0, 100], automargin: true },
+      xaxis: { title: { text: "mount force channel" }, automargin: true },
+      legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom", traceorder: "normal" },
+    }), PLOT_CONFIG);
+    registerPlot(id, $(`#${id}`));
+  }
   const t = $("#shares-table");
   t.innerHTML = "";
   t.appendChild(el("thead", {}, el("tr", {}, el("th", {}, "Design"), el("th", {}, "Channel"),
     events.map((e) => el("th", { class: "num" }, `${e} [%]`)), el("th", { class: "num" }, "total [%]"))));
-  t.appendChild(el("tbody", {}, rows.map((r) => el("tr", {}, el("td", {}, r.label), el("td", {}, r.channel),
+  t.appendChild(el("tbody", {}, m.shares.map((r) => el("tr", {}, el("td", {}, r.label), el("td", {}, r.channel),
     events.map((e) => el("td", { class: "num" }, r.shares[e] == null ? "–" : r.shares[e].toFixed(1))),
     el("td", { class: "num", dataset: { total: r.total ?? "" } }, r.total == null ? "–" : r.total.toFixed(1))))));
 }
@@ -277,7 +295,7 @@ async function load() {
   delTable(m);
   await delPlot(m);
   await eventPlots(m);
-  await sharesPlot(m);
+  await sharesPlots(m);
   const measured = asList(state.raw.jobs).filter((j) => j.measured_loads).map((j) => j.job_id);
   $("#simtest").hidden = true;
   if (measured.length) {

@@ -212,9 +212,11 @@ def test_two_events_two_designs_paired(chromium, service, inputs, artifacts, tmp
     totals = page.eval_on_selector_all("#shares-table td[data-total]",
                                        "ts => ts.map(t => t.textContent)")
     assert len(totals) == 18 and set(totals) == {"100.0"}
-    stack = page.evaluate("(() => { const d = document.getElementById('plot-shares').data;"
-                          "return d[0].y.map((_, i) => d.reduce((s, t) => s + t.y[i], 0)); })()")
-    assert stack == pytest.approx([100.0] * 18, rel=1e-9)
+    stacks = page.evaluate("Array.from(document.querySelectorAll('#share-plots .js-plotly-plot'))"
+                           ".map(p => p.data[0].y.map((_, i) => p.data.reduce((s, t) => s + t.y[i], 0)))")
+    assert len(stacks) == 2   # one stacked-bar plot per design
+    for stack in stacks:
+        assert stack == pytest.approx([100.0] * 9, rel=1e-9)
     for r in g["schedule"]:
         for ch in r["channels"].values():
             assert sum(ch["shares"].values()) == pytest.approx(100.0, rel=1e-12)
