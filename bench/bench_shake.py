@@ -3,6 +3,11 @@
 Target (issue 4): a 200 s drive file at 512 Hz, linear bushings (PF 2.4 basic): at most 0.3 s with
 ``heun`` and 2 s with ``accurate`` on one core, compile time excluded and reported separately.
 
+Target (issue 10, mount geometry): a 200 s ``accurate`` shake with inclined mounts, a coupled
+mount and a torque rod takes at most 1.3× the time of the diagonal model (PF 2.4 basic) on the
+same drive; ``--geometry`` measures both in one run and prints the ratio (wall time of the time
+loop, and per RK4 step since the two mount systems may need different sub-step counts).
+
 Run: ``.venv/bin/python bench/bench_shake.py [--seconds 200] [--repeat 5]``. Prints the first-call
 time (numba compilation or cache load), then the median and spread of the time-loop wall time
 (``Simulation.seconds``) and of the whole ``shake()`` call (static equilibrium, linearisation,
@@ -112,6 +117,65 @@ def compare_reference(seconds: float) -> None:
         print(f"| {k} [{units}] | " + " | ".join(cells) + " |")
 
 
+def geometry_powertrain() -> dict:
+    """PF 2.4 with three inclined mounts (one of them with a coupled 3×3 rate matrix) and a
+    torque rod R, rates of the basic model's magnitude."""
+    import tomllib
+    d = tomllib.loads((ROOT / "examples/pf24/powertrain.toml").read_text())
+    d["name"] = "PF 2.4 inclined + coupled + rod"
+    d["mounts"]["A"].update(axes_deg=[0.0, 30.0, 0.0],
+                            stiffness_n_per_mm=[1500.0, 1800.0, 2500.0])
+    b = d["mounts"]["B"]
+    b.pop("stiffness_n_per_mm")
+    b.pop("damping_n_s_per_mm")
+    b.update(axes_deg=[15.0, -10.0, 5.0],
+             stiffness_matrix_n_per_mm=[[2000.0, 150.0, 0.0], [150.0, 1800.0, 200.0],
+                                        [0.0, 200.0, 2400.0]],
+             damping_matrix_n_s_per_mm=[[15.0, 1.0, 0.0], [1.0, 15.0, 1.0], [0.0, 1.0, 15.0]])
+    d["mounts"]["C"].update(axes_deg=[-30.0, 0.0, 20.0])
+    d["links"] = {"R": {"chassis_point": "R", "chassis_mm": [420.0, -60.0, 10.0],
+                        "powertrain_mm": [250.0, -60.0, 30.0], "stiffness_n_per_mm": 800.0,
+                        "damping_n_s_per_mm": 2.0}}
+    return d
+
+
+def geometry(seconds: float, repeat: int) -> None:
+    """Diagonal PF 2.4 vs inclined + coupled + rod, ``accurate``, the same drive."""
+    d = drive(seconds)
+    rng = np.random.default_rng(1)
+    r = sosfiltfilt(butter(4, 50.0, fs=512.0, output="sos"), rng.standard_normal((d.n, 3)),
+                    axis=0)
+    r *= 2.0 / r.std()
+    extra = ChannelSet.from_array(r, ["R_x", "R_y", "R_z"], "mm", d.dt)
+    dr = ChannelSet(list(d.channels) + list(extra.channels), name="bench")
+    pts = {"diagonal (PF 2.4 basic)": load_powertrain(ROOT / "examples/pf24/powertrain.toml"),
+           "inclined + coupled + rod": load_powertrain(geometry_powertrain())}
+    small = ChannelSet([c.__class__(name=c.name, units=c.units, dt=c.dt, data=c.data[:512])
+                        for c in dr.channels], name="small")
+    for pt in pts.values():
+        shake(small, pt)                 # compile / cache load
+    loop = {k: [] for k in pts}
+    cpu = {k: [] for k in pts}
+    sub = {}
+    for _ in range(repeat):              # interleaved, so that both see the same load
+        for label, pt in pts.items():
+            c0 = time.process_time()
+            out = shake(dr, pt)
+            cpu[label].append(time.process_time() - c0)
+            loop[label].append(out.summary["runtime_s"])
+            sub[label] = out.summary["settings"]["substeps_per_sample"]
+    med = {}
+    for label in pts:
+        w, c = statistics.median(loop[label]), statistics.median(cpu[label])
+        med[label] = (w, c, sub[label])
+        print(f"{label:28s} accurate substeps {sub[label]:3d}  time loop median {w:6.3f} s "
+              f"[{min(loop[label]):.3f}–{max(loop[label]):.3f}]  shake() CPU median {c:6.3f} s"
+              f"  per RK4 step (wall) {1e9 * w / (sub[label] * (dr.n - 1)):6.1f} ns")
+    (w0, c0, s0), (w1, c1, s1) = med.values()
+    print(f"ratio inclined+coupled+rod / diagonal: time loop {w1 / w0:.3f}, shake() CPU "
+          f"{c1 / c0:.3f}, per RK4 step {(w1 / s1) / (w0 / s0):.3f}  (target ≤ 1.3)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=200.0)
@@ -125,7 +189,12 @@ def main() -> None:
     ap.add_argument("--compare-reference", action="store_true",
                     help="print the rotational_reference fixed-vs-chassis table "
                          "(docs/shaking.md) and exit")
+    ap.add_argument("--geometry", action="store_true",
+                    help="diagonal vs inclined + coupled + torque-rod mount system (ratio)")
     args = ap.parse_args()
+    if args.geometry:
+        geometry(args.seconds, args.repeat)
+        return
     if args.compare_reference:
         compare_reference(min(args.seconds, 30.0))
         return

@@ -17,7 +17,13 @@ Optional extensions (all additive; see ``docs/shaking.md``):
   points);
 * ``gravity_m_per_s2`` (default 9.80665);
 * ``[half_shaft]``: the event's half-shaft torque channel name(s) and a scale to N·mm; the
-  channels are summed and act on the powertrain about its y axis.
+  channels are summed and act on the powertrain about its y axis;
+* per bushing the mount frame ``axes_deg`` (ZYX [yaw, pitch, roll] of the mount's axes
+  relative to P, ``R_PM = Rz·Ry·Rx``; rates, curves and loads are along the mount's axes) and
+  coupled symmetric 3×3 ``stiffness_matrix_n_per_mm`` / ``damping_matrix_n_s_per_mm`` (mount
+  frame) instead of the per-axis rates;
+* ``[links.<name>]``: torque rods (massless two-force members, axial spring and damper) between
+  a powertrain point and a driven chassis point (:mod:`vmast.config.mounts`).
 """
 
 from __future__ import annotations
@@ -28,9 +34,16 @@ import numpy as np
 from pydantic import field_validator, model_validator
 
 from vmast.config._base import Finite, StrictModel, Vec3
+from vmast.config.mounts import (
+    LinkConfig,
+    Matrix3,
+    check_links,
+    check_mount_matrices,
+    check_symmetric_matrix,
+)
 
 __all__ = ["PowertrainConfig", "InertiaConfig", "BushingConfig", "CurveConfig",
-           "HalfShaftConfig", "STANDARD_GRAVITY"]
+           "HalfShaftConfig", "LinkConfig", "STANDARD_GRAVITY"]
 
 STANDARD_GRAVITY = 9.80665  # [m/s²]
 
@@ -97,17 +110,30 @@ def _non_negative_vec(v: tuple[float, float, float]) -> tuple[float, float, floa
 
 class BushingConfig(StrictModel):
     location_mm: Vec3
-    stiffness_n_per_mm: Vec3
+    stiffness_n_per_mm: Vec3 | None = None
     damping_n_s_per_mm: Vec3 = (0.0, 0.0, 0.0)
     rotational_stiffness_n_mm_per_deg: Vec3 = (0.0, 0.0, 0.0)
     rotational_damping_n_mm_s_per_deg: Vec3 = (0.0, 0.0, 0.0)
     curve: dict[Literal["x", "y", "z"], CurveConfig] = {}
+    axes_deg: Vec3 = (0.0, 0.0, 0.0)
+    stiffness_matrix_n_per_mm: Matrix3 | None = None
+    damping_matrix_n_s_per_mm: Matrix3 | None = None
+
+    @field_validator("stiffness_matrix_n_per_mm", "damping_matrix_n_s_per_mm")
+    @classmethod
+    def _matrix(cls, v, info):
+        return None if v is None else check_symmetric_matrix(
+            v, definite=info.field_name.startswith("stiffness"))
+
+    @model_validator(mode="after")
+    def _matrices(self) -> BushingConfig:
+        return check_mount_matrices(self)
 
     @field_validator("stiffness_n_per_mm", "damping_n_s_per_mm",
                      "rotational_stiffness_n_mm_per_deg", "rotational_damping_n_mm_s_per_deg")
     @classmethod
-    def _non_negative(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
-        return _non_negative_vec(v)
+    def _non_negative(cls, v: tuple[float, float, float] | None):
+        return None if v is None else _non_negative_vec(v)
 
 
 class HalfShaftConfig(StrictModel):
@@ -136,6 +162,7 @@ class PowertrainConfig(StrictModel):
     gravity_m_per_s2: Finite = STANDARD_GRAVITY
     half_shaft: HalfShaftConfig | None = None
     rotational_reference: Literal["fixed", "chassis"] = "fixed"
+    links: dict[str, LinkConfig] = {}
 
     @field_validator("mass_kg")
     @classmethod
@@ -155,4 +182,5 @@ class PowertrainConfig(StrictModel):
     def _mounts(self) -> PowertrainConfig:
         if not self.mounts:
             raise ValueError("mounts: at least one bushing is needed")
+        check_links(self)
         return self

@@ -7,16 +7,22 @@ State vector ``y`` (13,): ``x`` (0:3) centre-of-mass position in G [m]; ``q`` (3
 quaternion, scalar first (w, x, y, z), rotating P to G (``v_G = R(q) v_P``); ``v`` (7:10)
 centre-of-mass velocity in G [m/s]; ``ω`` (10:13) angular velocity in P [rad/s].
 
-Per bushing i (powertrain-side point ``r_i`` from the CM in P, frame-side point ``x_f,i`` in G):
-``δ_i = Rᵀ(x_f,i − x − R r_i)``, ``F_i = f_K(δ_i) + C_i Rᵀ(v_f,i − v − R(ω × r_i))`` (in P),
-optional bushing torque ``T_i = −K_r,i θ − C_r,i ω`` with θ the rotation vector of R (the
-frame side carries translations only). ``m v̇ = R ΣF_i + m g``,
-``I ω̇ = Σ r_i × F_i + Σ T_i + M_H e_y − ω × I ω``.
+Per bushing i (powertrain-side point ``r_i`` from the CM in P, frame-side point ``x_f,i`` in G,
+mount frame ``R_PM,i``): ``δ_M = R_PMᵀ Rᵀ(x_f,i − x − R r_i)``,
+``u_M = R_PMᵀ Rᵀ(v_f,i − v − R(ω × r_i))``, per mount axis a ``F_M,a = f_K,a(δ_M,a) + c_a u_M,a``
+(:func:`_axis_force`, the place to add per-axis internal states) plus the off-diagonal rates
+``Σ_b≠a K_ab δ_M,b + C_ab u_M,b`` of a coupled mount; ``F_i = R_PM F_M`` in P; optional
+bushing torque ``T_M = −K_r θ_M − C_r ω_M`` about the mount axes, θ the rotation vector of P
+relative to the frame side. Link j (powertrain end ``ρ_j`` in P, chassis end ``x_c,j`` in G):
+``n = (x_c − x − R ρ)/L``, ``F = k (L − L0) + c L̇`` along n on the powertrain.
+``m v̇ = R (ΣF_i + Σ Rᵀ F_j n_j) + m g``,
+``I ω̇ = Σ r_i × F_i + Σ ρ_j × Rᵀ F_j n_j + Σ R_PM T_M + M_H e_y − ω × I ω``.
 
-Output row layout (``n_out = 12 nm + 9``): forces F (3 nm) [N], deflections
-(3 nm) [m], bushing torques (3 nm) [N·m], roll/pitch/yaw (3) [rad], CM acceleration in P
-without gravity (3) [m/s²], angular acceleration in P (3) [rad/s²], mount-point accelerations in
-P (3 nm) [m/s²].
+Output row layout (:func:`n_outputs`, ``15 nm + 9 + 2 nl``): forces F_M (3 nm) [N],
+deflections δ_M (3 nm) [m], bushing torques T_M (3 nm) [N·m], roll/pitch/yaw (3) [rad], CM
+acceleration in P without gravity (3) [m/s²], angular acceleration in P (3) [rad/s²],
+mount-point accelerations in P (3 nm) [m/s²], mount forces in P (3 nm) [N], link axial forces
+(nl) [N], link length changes L − L0 (nl) [m].
 """
 
 from __future__ import annotations
@@ -117,17 +123,46 @@ def _rotvec3(qw, qa, qb, qc):
     return f * a, f * b, f * c
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
-def rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
-        mass, inertia, inv_inertia, grav, dy, F, D, T, R):
-    """Time derivative ``dy`` of the state ``y``; fills bushing forces F, deflections D and
-    torques T (all (nm, 3), P frame) and the rotation matrix R.
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _axis_force(i, a, d, dv, klin, cdmp, ctab, tab_off, tab_x, tab_c):
+    """The force law of one mount axis in its mount frame: spring (linear or table) plus
+    viscous damper, for deflection d [m] and deflection rate dv [m/s] along that axis."""
+    k = ctab[i, a]
+    if k < 0:
+        fk = klin[i, a] * d
+    else:
+        fk = _table_eval(k, d, tab_off, tab_x, tab_c)
+    return fk + cdmp[i, a] * dv
 
-    ``xf``/``vf`` (nm + 1, 3): rows 0..nm-1 frame-side positions [m] / velocities [m/s] in G,
-    row nm the frame side's rotation vector [rad] / its rate [rad/s] (zero: not rotating);
-    ``mh`` half-shaft torque about P's y axis [N·m].
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def rhs(y, xf, vf, mh, mp, dy, wk):
+    """Time derivative ``dy`` of the state ``y``; of ``wk = (F, D, T, FG, LO, R)`` fills the
+    bushing deflections D **in P**, torques T in the mount frames and forces FG in P (all
+    (nm, 3)), the links' axial force and length change LO (nl, 2) and the rotation matrix R
+    (F is left alone: :func:`mount_frames` turns FG and D into the mount-frame outputs).
+
+    ``xf``/``vf`` (nm + nl + 1, 3): rows 0..nm-1 mount frame-side positions [m] / velocities
+    [m/s] in G, rows nm..nm+nl-1 the links' chassis ends, the last row the frame side's
+    rotation vector [rad] / its rate [rad/s] (zero: not rotating); ``mh`` half-shaft torque
+    about P's y axis [N·m].
+
+    Mount i: frame M_i with ``R_PM = rpm[i]`` (columns: mount axes in P; ``rotated[i]`` false
+    means the identity and skips the products). Two force paths:
+
+    * ``plin[i]`` (an inclined mount that is linear): ``F_P = kp[i] δ_P + cp[i] u_P`` with the
+      rates transformed to P once (``R_PM K_M R_PMᵀ``), the cheap path;
+    * otherwise the mount-frame path: ``δ_M = R_PMᵀ δ_P``, per axis :func:`_axis_force` (the
+      place for per-axis laws and internal states), plus the off-diagonal rates
+      ``kcpl[i]``/``ccpl[i]`` (zero diagonal) when ``coupled[i]``, ``F_P = R_PM F_M``. A mount
+      whose axes need their own law (curves, states) must have ``plin[i]`` false.
     """
+    (r, rpm, rotated, klin, cdmp, kcpl, ccpl, coupled, plin, kp, cp, krot, crot, rot_on, ctab,
+     tab_off, tab_x, tab_c, lr, lk, lc, l0, mass, inertia, inv_inertia, grav) = mp
+    D, T, FG, LO, R = wk[1], wk[2], wk[3], wk[4], wk[5]
     nm = r.shape[0]
+    nl = lr.shape[0]
+    ir = nm + nl
     rot_matrix(y[3:7], R)
     wx = y[10]
     wy = y[11]
@@ -147,10 +182,10 @@ def rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, 
     rw2 = wz
     if has_rot:
         # relative rotation of P with respect to the frame side, whose rotation vector and
-        # rate are row nm of xf / vf (zero for non-rotating frame-side points, the thesis)
-        pcx = xf[nm, 0]
-        pcy = xf[nm, 1]
-        pcz = xf[nm, 2]
+        # rate are the last row of xf / vf (zero for non-rotating frame-side points, the thesis)
+        pcx = xf[ir, 0]
+        pcy = xf[ir, 1]
+        pcz = xf[ir, 2]
         ang = math.sqrt(pcx * pcx + pcy * pcy + pcz * pcz)
         cw = math.cos(0.5 * ang)
         sf = 0.5 if ang < 1e-12 else math.sin(0.5 * ang) / ang
@@ -169,9 +204,9 @@ def rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, 
         th0, th1, th2 = _rotvec3(rqw, rqa, rqb, rqc)
         # relative angular velocity (small-angle: the frame side's rate is its rotation
         # vector's derivative)
-        rw0 = wx - vf[nm, 0]
-        rw1 = wy - vf[nm, 1]
-        rw2 = wz - vf[nm, 2]
+        rw0 = wx - vf[ir, 0]
+        rw1 = wy - vf[ir, 1]
+        rw2 = wz - vf[ir, 2]
     for i in range(nm):
         rx = r[i, 0]
         ry = r[i, 1]
@@ -190,19 +225,61 @@ def rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, 
         ux = vf[i, 0] - y[7] - (R[0, 0] * cx + R[0, 1] * cy + R[0, 2] * cz)
         uy = vf[i, 1] - y[8] - (R[1, 0] * cx + R[1, 1] * cy + R[1, 2] * cz)
         uz = vf[i, 2] - y[9] - (R[2, 0] * cx + R[2, 1] * cy + R[2, 2] * cz)
-        for a in range(3):
-            d = R[0, a] * gx + R[1, a] * gy + R[2, a] * gz
-            dv = R[0, a] * ux + R[1, a] * uy + R[2, a] * uz
-            D[i, a] = d
-            k = ctab[i, a]
-            if k < 0:
-                fk = klin[i, a] * d
+        # deflection and its rate in P ...
+        d0 = R[0, 0] * gx + R[1, 0] * gy + R[2, 0] * gz
+        d1 = R[0, 1] * gx + R[1, 1] * gy + R[2, 1] * gz
+        d2 = R[0, 2] * gx + R[1, 2] * gy + R[2, 2] * gz
+        v0 = R[0, 0] * ux + R[1, 0] * uy + R[2, 0] * uz
+        v1 = R[0, 1] * ux + R[1, 1] * uy + R[2, 1] * uz
+        v2 = R[0, 2] * ux + R[1, 2] * uy + R[2, 2] * uz
+        D[i, 0] = d0
+        D[i, 1] = d1
+        D[i, 2] = d2
+        rotd = rotated[i]
+        q = rpm[i]
+        if plin[i]:
+            # linear inclined mount: its rates transformed to P once (kp = R_PM K R_PMᵀ)
+            kq = kp[i]
+            cq = cp[i]
+            fx = (kq[0, 0] * d0 + kq[0, 1] * d1 + kq[0, 2] * d2
+                  + cq[0, 0] * v0 + cq[0, 1] * v1 + cq[0, 2] * v2)
+            fy = (kq[1, 0] * d0 + kq[1, 1] * d1 + kq[1, 2] * d2
+                  + cq[1, 0] * v0 + cq[1, 1] * v1 + cq[1, 2] * v2)
+            fz = (kq[2, 0] * d0 + kq[2, 1] * d1 + kq[2, 2] * d2
+                  + cq[2, 0] * v0 + cq[2, 1] * v1 + cq[2, 2] * v2)
+        else:
+            if rotd:
+                # ... the mount frame: δ_M = R_PMᵀ δ_P
+                e0 = q[0, 0] * d0 + q[1, 0] * d1 + q[2, 0] * d2
+                e1 = q[0, 1] * d0 + q[1, 1] * d1 + q[2, 1] * d2
+                e2 = q[0, 2] * d0 + q[1, 2] * d1 + q[2, 2] * d2
+                d0, d1, d2 = e0, e1, e2
+                e0 = q[0, 0] * v0 + q[1, 0] * v1 + q[2, 0] * v2
+                e1 = q[0, 1] * v0 + q[1, 1] * v1 + q[2, 1] * v2
+                e2 = q[0, 2] * v0 + q[1, 2] * v1 + q[2, 2] * v2
+                v0, v1, v2 = e0, e1, e2
+            # per mount axis in the mount frame
+            f0 = _axis_force(i, 0, d0, v0, klin, cdmp, ctab, tab_off, tab_x, tab_c)
+            f1 = _axis_force(i, 1, d1, v1, klin, cdmp, ctab, tab_off, tab_x, tab_c)
+            f2 = _axis_force(i, 2, d2, v2, klin, cdmp, ctab, tab_off, tab_x, tab_c)
+            if coupled[i]:
+                kc = kcpl[i]
+                cc = ccpl[i]
+                f0 += kc[0, 1] * d1 + kc[0, 2] * d2 + cc[0, 1] * v1 + cc[0, 2] * v2
+                f1 += kc[1, 0] * d0 + kc[1, 2] * d2 + cc[1, 0] * v0 + cc[1, 2] * v2
+                f2 += kc[2, 0] * d0 + kc[2, 1] * d1 + cc[2, 0] * v0 + cc[2, 1] * v1
+            if rotd:
+                # back to P: F_P = R_PM F_M
+                fx = q[0, 0] * f0 + q[0, 1] * f1 + q[0, 2] * f2
+                fy = q[1, 0] * f0 + q[1, 1] * f1 + q[1, 2] * f2
+                fz = q[2, 0] * f0 + q[2, 1] * f1 + q[2, 2] * f2
             else:
-                fk = _table_eval(k, d, tab_off, tab_x, tab_c)
-            F[i, a] = fk + cdmp[i, a] * dv
-        fx = F[i, 0]
-        fy = F[i, 1]
-        fz = F[i, 2]
+                fx = f0
+                fy = f1
+                fz = f2
+        FG[i, 0] = fx
+        FG[i, 1] = fy
+        FG[i, 2] = fz
         fsx += fx
         fsy += fy
         fsz += fz
@@ -210,16 +287,76 @@ def rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, 
         my += rz * fx - rx * fz
         mz += rx * fy - ry * fx
         if has_rot:
-            T[i, 0] = -krot[i, 0] * th0 - crot[i, 0] * rw0
-            T[i, 1] = -krot[i, 1] * th1 - crot[i, 1] * rw1
-            T[i, 2] = -krot[i, 2] * th2 - crot[i, 2] * rw2
-            mx += T[i, 0]
-            my += T[i, 1]
-            mz += T[i, 2]
+            if rotd:
+                # rotational rates act about the mount axes
+                a0 = q[0, 0] * th0 + q[1, 0] * th1 + q[2, 0] * th2
+                a1 = q[0, 1] * th0 + q[1, 1] * th1 + q[2, 1] * th2
+                a2 = q[0, 2] * th0 + q[1, 2] * th1 + q[2, 2] * th2
+                b0 = q[0, 0] * rw0 + q[1, 0] * rw1 + q[2, 0] * rw2
+                b1 = q[0, 1] * rw0 + q[1, 1] * rw1 + q[2, 1] * rw2
+                b2 = q[0, 2] * rw0 + q[1, 2] * rw1 + q[2, 2] * rw2
+            else:
+                a0 = th0
+                a1 = th1
+                a2 = th2
+                b0 = rw0
+                b1 = rw1
+                b2 = rw2
+            t0 = -krot[i, 0] * a0 - crot[i, 0] * b0
+            t1 = -krot[i, 1] * a1 - crot[i, 1] * b1
+            t2 = -krot[i, 2] * a2 - crot[i, 2] * b2
+            T[i, 0] = t0
+            T[i, 1] = t1
+            T[i, 2] = t2
+            if rotd:
+                mx += q[0, 0] * t0 + q[0, 1] * t1 + q[0, 2] * t2
+                my += q[1, 0] * t0 + q[1, 1] * t1 + q[1, 2] * t2
+                mz += q[2, 0] * t0 + q[2, 1] * t1 + q[2, 2] * t2
+            else:
+                mx += t0
+                my += t1
+                mz += t2
         else:
             T[i, 0] = 0.0
             T[i, 1] = 0.0
             T[i, 2] = 0.0
+    for j in range(nl):
+        # link j: axial spring-damper along the current line from its powertrain end to its
+        # chassis end (geometrically exact)
+        rx = lr[j, 0]
+        ry = lr[j, 1]
+        rz = lr[j, 2]
+        ex = y[0] + R[0, 0] * rx + R[0, 1] * ry + R[0, 2] * rz
+        ey = y[1] + R[1, 0] * rx + R[1, 1] * ry + R[1, 2] * rz
+        ez = y[2] + R[2, 0] * rx + R[2, 1] * ry + R[2, 2] * rz
+        cx = wy * rz - wz * ry
+        cy = wz * rx - wx * rz
+        cz = wx * ry - wy * rx
+        row = nm + j
+        gx = xf[row, 0] - ex
+        gy = xf[row, 1] - ey
+        gz = xf[row, 2] - ez
+        ux = vf[row, 0] - y[7] - (R[0, 0] * cx + R[0, 1] * cy + R[0, 2] * cz)
+        uy = vf[row, 1] - y[8] - (R[1, 0] * cx + R[1, 1] * cy + R[1, 2] * cz)
+        uz = vf[row, 2] - y[9] - (R[2, 0] * cx + R[2, 1] * cy + R[2, 2] * cz)
+        ln = math.sqrt(gx * gx + gy * gy + gz * gz)
+        nx = gx / ln
+        ny = gy / ln
+        nz = gz / ln
+        ldot = nx * ux + ny * uy + nz * uz
+        fa = lk[j] * (ln - l0[j]) + lc[j] * ldot
+        LO[j, 0] = fa
+        LO[j, 1] = ln - l0[j]
+        # force on the powertrain fa·n (G) in P
+        fx = fa * (R[0, 0] * nx + R[1, 0] * ny + R[2, 0] * nz)
+        fy = fa * (R[0, 1] * nx + R[1, 1] * ny + R[2, 1] * nz)
+        fz = fa * (R[0, 2] * nx + R[1, 2] * ny + R[2, 2] * nz)
+        fsx += fx
+        fsy += fy
+        fsz += fz
+        mx += ry * fz - rz * fy
+        my += rz * fx - rx * fz
+        mz += rx * fy - ry * fx
     # translational: m v̇ = R ΣF + m g
     dy[0] = y[7]
     dy[1] = y[8]
@@ -249,15 +386,46 @@ def rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, 
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
-def _record(k, y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
-            mass, inertia, inv_inertia, grav, out, states, dy, F, D, T, R, max_defl, max_pitch):
+def mount_frames(rpm, rotated, FG, D, F):
+    """Mount-frame outputs after :func:`rhs`: ``F = R_PMᵀ FG`` and D (in P) → ``R_PMᵀ D``
+    in place (copies for axis-aligned mounts)."""
+    for i in range(FG.shape[0]):
+        if rotated[i]:
+            q = rpm[i]
+            for v in (0, 1):
+                src = FG if v == 0 else D
+                x0 = src[i, 0]
+                x1 = src[i, 1]
+                x2 = src[i, 2]
+                e0 = q[0, 0] * x0 + q[1, 0] * x1 + q[2, 0] * x2
+                e1 = q[0, 1] * x0 + q[1, 1] * x1 + q[2, 1] * x2
+                e2 = q[0, 2] * x0 + q[1, 2] * x1 + q[2, 2] * x2
+                if v == 0:
+                    F[i, 0] = e0
+                    F[i, 1] = e1
+                    F[i, 2] = e2
+                else:
+                    D[i, 0] = e0
+                    D[i, 1] = e1
+                    D[i, 2] = e2
+        else:
+            F[i, 0] = FG[i, 0]
+            F[i, 1] = FG[i, 1]
+            F[i, 2] = FG[i, 2]
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def _record(k, y, xf, vf, mh, mp, out, states, dy, wk, max_defl, max_pitch):
     """Evaluate and store the outputs of sample k; return a status code."""
     for j in range(13):
         if not math.isfinite(y[j]):
             return NONFINITE
-    rhs(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
-        mass, inertia, inv_inertia, grav, dy, F, D, T, R)
+    rhs(y, xf, vf, mh, mp, dy, wk)
+    F, D, T, FG, LO, R = wk
+    mount_frames(mp[1], mp[2], FG, D, F)
+    r = mp[0]
     nm = r.shape[0]
+    nl = mp[18].shape[0]
     for j in range(13):
         states[k, j] = y[j]
     col = 0
@@ -319,10 +487,30 @@ def _record(k, y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, 
         out[k, col + 1] = ay + (al2 * rx - al0 * rz) + (wz * cx - wx * cz)
         out[k, col + 2] = az + (al0 * ry - al1 * rx) + (wx * cy - wy * cx)
         col += 3
+    for i in range(nm):
+        for a in range(3):
+            out[k, col] = FG[i, a]
+            col += 1
+    for j in range(nl):
+        out[k, col] = LO[j, 0]
+        col += 1
+    for j in range(nl):
+        dl = LO[j, 1]
+        if abs(dl) > max_defl:
+            return DEFLECTION
+        out[k, col] = dl
+        col += 1
     for j in range(out.shape[1]):
         if not math.isfinite(out[k, j]):
             return NONFINITE
     return OK
+
+
+def n_outputs(nm, nl):
+    """Columns of the output rows: F, D, T (3 nm each), roll/pitch/yaw, CM acceleration,
+    angular acceleration (3 each), mount-point accelerations (3 nm), forces in P (3 nm), link
+    forces (nl), link length changes (nl)."""
+    return 15 * nm + 9 + 2 * nl
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
@@ -333,16 +521,17 @@ def _normalise(y):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
-def run_heun(y0, xf, vf, mh, h, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
-             mass, inertia, inv_inertia, grav, max_defl, max_pitch, out, states):
+def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     """Heun's method (the thesis's ODE2) with the step h equal to the sample step.
 
-    ``xf``/``vf`` (n, nm + 1, 3) frame-side positions/velocities at the samples (and the frame
-    side's rotation vector / rate in row nm, see :func:`rhs`), ``mh`` (n,).
+    ``xf``/``vf`` (n, nm + nl + 1, 3) frame-side positions/velocities at the samples (mounts,
+    link chassis ends, and the frame side's rotation vector / rate in the last row, see
+    :func:`rhs`), ``mh`` (n,).
     Returns (status, sample index of the failure or n).
     """
     n = xf.shape[0]
-    nm = r.shape[0]
+    nm = mp[0].shape[0]
+    nl = mp[18].shape[0]
     y = y0.copy()
     yp = np.empty(13)
     k1 = np.empty(13)
@@ -350,11 +539,12 @@ def run_heun(y0, xf, vf, mh, h, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off
     F = np.empty((nm, 3))
     D = np.empty((nm, 3))
     T = np.empty((nm, 3))
+    FG = np.empty((nm, 3))
+    LO = np.empty((nl, 2))
     R = np.empty((3, 3))
+    wk = (F, D, T, FG, LO, R)
     for k in range(n):
-        st = _record(k, y, xf[k], vf[k], mh[k], r, klin, cdmp, krot, crot, rot_on, ctab, tab_off,
-                     tab_x, tab_c, mass, inertia, inv_inertia, grav, out, states, k1, F, D, T,
-                     R, max_defl, max_pitch)
+        st = _record(k, y, xf[k], vf[k], mh[k], mp, out, states, k1, wk, max_defl, max_pitch)
         if st != OK:
             return st, k
         if k == n - 1:
@@ -362,8 +552,7 @@ def run_heun(y0, xf, vf, mh, h, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off
         # k1 = f(t_k, y) was left by _record
         for j in range(13):
             yp[j] = y[j] + h * k1[j]
-        rhs(yp, xf[k + 1], vf[k + 1], mh[k + 1], r, klin, cdmp, krot, crot, rot_on, ctab, tab_off,
-            tab_x, tab_c, mass, inertia, inv_inertia, grav, k2, F, D, T, R)
+        rhs(yp, xf[k + 1], vf[k + 1], mh[k + 1], mp, k2, wk)
         for j in range(13):
             y[j] = y[j] + 0.5 * h * (k1[j] + k2[j])
         _normalise(y)
@@ -371,9 +560,9 @@ def run_heun(y0, xf, vf, mh, h, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
-def _spline_at(c, seg, tau, nm, xf, vf):
-    """Drive spline (coefficients c (4, n-1, 3 nm), local time tau in segment seg); nm rows."""
-    for i in range(nm):
+def _spline_at(c, seg, tau, nrow, xf, vf):
+    """Drive spline (coefficients c (4, n-1, 3 nrow), local time tau in segment seg)."""
+    for i in range(nrow):
         for a in range(3):
             j = 3 * i + a
             c0 = c[0, seg, j]
@@ -395,17 +584,19 @@ _rhs_inline = njit(cache=True, fastmath=_FM, error_model="numpy", inline="always
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
-def run_rk4(y0, cdrive, ctorque, dt, nsub, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x,
-            tab_c, mass, inertia, inv_inertia, grav, max_defl, max_pitch, out, states):
+def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states):
     """Classical fourth-order Runge–Kutta, ``nsub`` fixed steps per sample interval ``dt``,
-    on the cubic-spline interpolants of the drive (``cdrive`` (4, n-1, 3 nm)) and of the
-    half-shaft torque (``ctorque`` (4, n-1)); steps never straddle a spline knot. The drive's
-    last three columns are the frame side's rotation vector (see :func:`rhs`).
+    on the cubic-spline interpolants of the drive (``cdrive`` (4, n-1, 3 (nm + nl + 1))) and
+    of the half-shaft torque (``ctorque`` (4, n-1)); steps never straddle a spline knot. The
+    drive's columns are the mounts' frame-side points, the links' chassis ends and last the
+    frame side's rotation vector (see :func:`rhs`).
     Returns (status, sample index of the failure or n).
     """
     nseg = cdrive.shape[1]
     n = nseg + 1
-    nm = r.shape[0]
+    nm = mp[0].shape[0]
+    nl = mp[18].shape[0]
+    nrow = nm + nl + 1
     h = dt / nsub
     y = y0.copy()
     yt = np.empty(13)
@@ -416,19 +607,20 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, r, klin, cdmp, krot, crot, rot_on, ct
     F = np.empty((nm, 3))
     D = np.empty((nm, 3))
     T = np.empty((nm, 3))
+    FG = np.empty((nm, 3))
+    LO = np.empty((nl, 2))
     R = np.empty((3, 3))
-    xf = np.empty((nm + 1, 3))
-    vf = np.empty((nm + 1, 3))
+    wk = (F, D, T, FG, LO, R)
+    xf = np.empty((nrow, 3))
+    vf = np.empty((nrow, 3))
     for k in range(n):
         if k < nseg:
-            _spline_at(cdrive, k, 0.0, nm + 1, xf, vf)
+            _spline_at(cdrive, k, 0.0, nrow, xf, vf)
             mh = _torque_at(ctorque, k, 0.0)
         else:
-            _spline_at(cdrive, nseg - 1, dt, nm + 1, xf, vf)
+            _spline_at(cdrive, nseg - 1, dt, nrow, xf, vf)
             mh = _torque_at(ctorque, nseg - 1, dt)
-        st = _record(k, y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off,
-                     tab_x, tab_c, mass, inertia, inv_inertia, grav, out, states, k1, F, D, T,
-                     R, max_defl, max_pitch)
+        st = _record(k, y, xf, vf, mh, mp, out, states, k1, wk, max_defl, max_pitch)
         if st != OK:
             return st, k
         if k == n - 1:
@@ -436,26 +628,22 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, r, klin, cdmp, krot, crot, rot_on, ct
         for s in range(nsub):
             tau = s * h
             if s > 0:
-                _spline_at(cdrive, k, tau, nm + 1, xf, vf)
+                _spline_at(cdrive, k, tau, nrow, xf, vf)
                 mh = _torque_at(ctorque, k, tau)
-                _rhs_inline(y, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
-                    mass, inertia, inv_inertia, grav, k1, F, D, T, R)
-            _spline_at(cdrive, k, tau + 0.5 * h, nm + 1, xf, vf)
+                _rhs_inline(y, xf, vf, mh, mp, k1, wk)
+            _spline_at(cdrive, k, tau + 0.5 * h, nrow, xf, vf)
             mh = _torque_at(ctorque, k, tau + 0.5 * h)
             for j in range(13):
                 yt[j] = y[j] + 0.5 * h * k1[j]
-            _rhs_inline(yt, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
-                mass, inertia, inv_inertia, grav, k2, F, D, T, R)
+            _rhs_inline(yt, xf, vf, mh, mp, k2, wk)
             for j in range(13):
                 yt[j] = y[j] + 0.5 * h * k2[j]
-            _rhs_inline(yt, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
-                mass, inertia, inv_inertia, grav, k3, F, D, T, R)
-            _spline_at(cdrive, k, tau + h, nm + 1, xf, vf)
+            _rhs_inline(yt, xf, vf, mh, mp, k3, wk)
+            _spline_at(cdrive, k, tau + h, nrow, xf, vf)
             mh = _torque_at(ctorque, k, tau + h)
             for j in range(13):
                 yt[j] = y[j] + h * k3[j]
-            _rhs_inline(yt, xf, vf, mh, r, klin, cdmp, krot, crot, rot_on, ctab, tab_off, tab_x, tab_c,
-                mass, inertia, inv_inertia, grav, k4, F, D, T, R)
+            _rhs_inline(yt, xf, vf, mh, mp, k4, wk)
             for j in range(13):
                 y[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
             _normalise(y)

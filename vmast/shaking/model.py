@@ -18,6 +18,7 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 from scipy.spatial.transform import Rotation
 
+from vmast.config.mounts import mount_rotation
 from vmast.config.powertrain import PowertrainConfig
 from vmast.errors import ModelError
 from vmast.shaking import _kernels as kern
@@ -44,14 +45,38 @@ class ShakingModel:
         Initial positions of the frame-side points in G (the bushing locations).
     cm0 : (3,) array [m]
         Initial position of the centre of mass in G.
+    rpm : (nm, 3, 3) array
+        Mount frames ``R_PM`` (columns: the mount's x, y, z axes in P).
+    rotated : (nm,) bool array
+        False where ``R_PM`` is the identity (the kernel skips the products).
     klin, cdmp : (nm, 3) arrays [N/m], [N·s/m]
+        Per mount axis (mount frame): the diagonal of the rate matrices.
+    kcpl, ccpl : (nm, 3, 3) arrays [N/m], [N·s/m]
+        Off-diagonal rates of coupled mounts (mount frame; zero diagonal).
+    coupled : (nm,) bool array
+        True where a mount has off-diagonal rates.
+    plin : (nm,) bool array
+        True for an inclined mount whose force is linear: the kernel then uses ``kp``/``cp``.
+    kp, cp : (nm, 3, 3) arrays [N/m], [N·s/m]
+        ``R_PM K_M R_PMᵀ`` and ``R_PM C_M R_PMᵀ``: the rates of the ``plin`` mounts in P.
     krot, crot : (nm, 3) arrays [N·m/rad], [N·m·s/rad]
+        About the mount axes.
     ctab : (nm, 3) int array
         −1 for a linear axis, else the index of its force–deflection table.
     tab_off, tab_x, tab_c : table storage (breakpoints [m], PCHIP coefficients [N/m^k]).
     mass : float [kg]
     inertia, inv_inertia : (3, 3) arrays [kg·m²], [1/(kg·m²)]
     gravity : float [m/s²]
+    links : tuple of str
+        Link names, in the order of the link arrays.
+    link_points : tuple of str
+        The links' chassis points (their drive channels ``<point>_x, _y, _z``).
+    lr : (nl, 3) array [m]
+        Powertrain ends of the links from the centre of mass, in P.
+    link0 : (nl, 3) array [m]
+        Initial positions of the links' chassis ends in G.
+    lk, lc, l0 : (nl,) arrays [N/m], [N·s/m], [m]
+        Axial stiffness, damping and rest length of the links.
     """
 
     mounts: tuple[str, ...]
@@ -70,20 +95,72 @@ class ShakingModel:
     inertia: np.ndarray
     inv_inertia: np.ndarray
     gravity: float
+    rpm: np.ndarray = None
+    rotated: np.ndarray = None
+    kcpl: np.ndarray = None
+    ccpl: np.ndarray = None
+    coupled: np.ndarray = None
+    plin: np.ndarray = None
+    kp: np.ndarray = None
+    cp: np.ndarray = None
+    links: tuple[str, ...] = ()
+    link_points: tuple[str, ...] = ()
+    lr: np.ndarray = None
+    link0: np.ndarray = None
+    lk: np.ndarray = None
+    lc: np.ndarray = None
+    l0: np.ndarray = None
     name: str = ""
     nonlinear: bool = False
     meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        nm = len(self.mounts)
+        defaults = {"rpm": np.repeat(np.eye(3)[None], nm, axis=0),
+                    "rotated": np.zeros(nm, dtype=np.bool_),
+                    "kcpl": np.zeros((nm, 3, 3)), "ccpl": np.zeros((nm, 3, 3)),
+                    "coupled": np.zeros(nm, dtype=np.bool_),
+                    "plin": np.zeros(nm, dtype=np.bool_),
+                    "kp": np.zeros((nm, 3, 3)), "cp": np.zeros((nm, 3, 3)),
+                    "lr": np.zeros((0, 3)), "link0": np.zeros((0, 3)), "lk": np.zeros(0),
+                    "lc": np.zeros(0), "l0": np.zeros(0)}
+        for k, v in defaults.items():
+            if getattr(self, k) is None:
+                object.__setattr__(self, k, v)
 
     @property
     def n_mounts(self) -> int:
         return len(self.mounts)
 
+    @property
+    def n_links(self) -> int:
+        return len(self.links)
+
+    @property
+    def points0(self) -> np.ndarray:
+        """Initial driven points in G (nm + nl, 3) [m]: mount frame sides, link chassis ends."""
+        return np.ascontiguousarray(np.vstack([self.frame0, self.link0]))
+
+    @property
+    def has_rotational(self) -> bool:
+        return bool(np.any(self.krot) or np.any(self.crot))
+
     def kernel_args(self) -> tuple:
-        """The model arrays in the order the kernels take them (after the drive arguments)."""
-        return (self.r, self.klin, self.cdmp, self.krot, self.crot,
-                bool(np.any(self.krot) or np.any(self.crot)), self.ctab, self.tab_off,
-                self.tab_x, self.tab_c, self.mass, self.inertia, self.inv_inertia,
-                self.gravity)
+        """The model arrays as the one tuple ``mp`` the kernels take (after the drive
+        arguments; one argument, since a Python call with more than 30 arguments cannot be
+        inlined by numba)."""
+        return (self.r, self.rpm, self.rotated, self.klin, self.cdmp, self.kcpl, self.ccpl,
+                self.coupled, self.plin, self.kp, self.cp, self.krot, self.crot, self.has_rotational, self.ctab,
+                self.tab_off, self.tab_x, self.tab_c, self.lr, self.lk, self.lc, self.l0,
+                self.mass, self.inertia, self.inv_inertia, self.gravity)
+
+    def work_arrays(self) -> tuple:
+        """Fresh kernel outputs ``dy`` (13,) and ``wk = (F, D, T, FG, LO, R)`` (see
+        :func:`vmast.shaking._kernels.rhs`)."""
+        nm = self.n_mounts
+        return np.empty(13), (np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)),
+                              np.empty((nm, 3)), np.empty((self.n_links, 2)),
+                              np.empty((3, 3)))
 
 
 def build_model(powertrain: PowertrainConfig, *, gravity: float | None = None) -> ShakingModel:
@@ -99,8 +176,28 @@ def build_model(powertrain: PowertrainConfig, *, gravity: float | None = None) -
     nm = len(names)
     cm = np.asarray(powertrain.cm_mm, float) * MM
     loc = np.array([powertrain.mounts[m].location_mm for m in names], float) * MM
-    klin = np.array([powertrain.mounts[m].stiffness_n_per_mm for m in names], float) * 1e3
-    cdmp = np.array([powertrain.mounts[m].damping_n_s_per_mm for m in names], float) * 1e3
+    kmat = np.zeros((nm, 3, 3))
+    cmat = np.zeros((nm, 3, 3))
+    rpm = np.empty((nm, 3, 3))
+    rotated = np.zeros(nm, dtype=np.bool_)
+    for i, m in enumerate(names):
+        b = powertrain.mounts[m]
+        kmat[i] = (np.asarray(b.stiffness_matrix_n_per_mm, float)
+                   if b.stiffness_matrix_n_per_mm is not None
+                   else np.diag(np.asarray(b.stiffness_n_per_mm, float))) * 1e3
+        cmat[i] = (np.asarray(b.damping_matrix_n_s_per_mm, float)
+                   if b.damping_matrix_n_s_per_mm is not None
+                   else np.diag(np.asarray(b.damping_n_s_per_mm, float))) * 1e3
+        rpm[i] = mount_rotation(b.axes_deg)
+        rotated[i] = not np.array_equal(rpm[i], np.eye(3))
+    klin = np.array(np.diagonal(kmat, axis1=1, axis2=2), order="C")
+    cdmp = np.array(np.diagonal(cmat, axis1=1, axis2=2), order="C")
+    kcpl = kmat.copy()
+    ccpl = cmat.copy()
+    for a in range(3):
+        kcpl[:, a, a] = 0.0
+        ccpl[:, a, a] = 0.0
+    coupled = np.any(kcpl != 0.0, axis=(1, 2)) | np.any(ccpl != 0.0, axis=(1, 2))
     # N·mm/deg -> N·m/rad
     krot = np.array([powertrain.mounts[m].rotational_stiffness_n_mm_per_deg for m in names],
                     float) * MM / DEG
@@ -123,16 +220,34 @@ def build_model(powertrain: PowertrainConfig, *, gravity: float | None = None) -
             cs.append(np.ascontiguousarray(pp.c.T))  # (n-1, 4), highest power first
             offs.append(offs[-1] + d.size)
             klin[i, a] = float(pp.derivative()(0.0))  # only informative
+    # inclined linear mounts: rates transformed to P once (the kernel's cheap path)
+    plin = rotated & np.all(ctab < 0, axis=1)
+    kp = np.einsum("nij,njk,nlk->nil", rpm, kmat, rpm)
+    cp = np.einsum("nij,njk,nlk->nil", rpm, cmat, rpm)
+    kp[~plin] = 0.0
+    cp[~plin] = 0.0
     tab_x = np.concatenate(xs) if xs else np.zeros(1)
     tab_c = np.concatenate(cs, axis=0) if cs else np.zeros((1, 4))
     inertia = powertrain.inertia_kg_mm2.tensor_kg_mm2() * MM * MM
     g = powertrain.gravity_m_per_s2 if gravity is None else float(gravity)
+    lnames = tuple(powertrain.links)
+    links = [powertrain.links[k] for k in lnames]
+    lp = np.array([lk.powertrain_mm for lk in links], float).reshape(-1, 3) * MM
+    lch = np.array([lk.chassis_mm for lk in links], float).reshape(-1, 3) * MM
     return ShakingModel(
         mounts=names, r=np.ascontiguousarray(loc - cm), frame0=loc, cm0=cm,
         klin=klin, cdmp=cdmp, krot=krot, crot=crot, ctab=ctab,
         tab_off=np.asarray(offs, dtype=np.int64), tab_x=tab_x, tab_c=tab_c,
         mass=float(powertrain.mass_kg), inertia=inertia, inv_inertia=np.linalg.inv(inertia),
-        gravity=float(g), name=powertrain.name, nonlinear=bool(xs))
+        gravity=float(g), rpm=np.ascontiguousarray(rpm), rotated=rotated,
+        kcpl=np.ascontiguousarray(kcpl), ccpl=np.ascontiguousarray(ccpl), coupled=coupled,
+        plin=plin, kp=np.ascontiguousarray(kp), cp=np.ascontiguousarray(cp),
+        links=lnames, link_points=tuple(lk.chassis_point for lk in links),
+        lr=np.ascontiguousarray(lp - cm), link0=np.ascontiguousarray(lch),
+        lk=np.array([lk.stiffness_n_per_mm for lk in links], float) * 1e3,
+        lc=np.array([lk.damping_n_s_per_mm for lk in links], float) * 1e3,
+        l0=np.array([lk.rest_length_mm() for lk in links], float) * MM,
+        name=powertrain.name, nonlinear=bool(xs))
 
 
 def state_from_pose(model: ShakingModel, x: np.ndarray, rotvec: np.ndarray,
@@ -151,11 +266,16 @@ def state_from_pose(model: ShakingModel, x: np.ndarray, rotvec: np.ndarray,
 
 
 def extend_frame(model: ShakingModel, xf: np.ndarray, extra=None) -> np.ndarray:
-    """Frame-side array (nm, 3) → (nm + 1, 3) with the frame side's rotation vector (or its
-    rate) ``extra`` [rad, rad/s] as the last row (zero if not given); see the kernels."""
+    """Driven-point array (nm + nl, 3) → (nm + nl + 1, 3) with the frame side's rotation
+    vector (or its rate) ``extra`` [rad, rad/s] as the last row (zero if not given); see the
+    kernels."""
     xf = np.asarray(xf, float)
-    if xf.shape[0] == model.n_mounts + 1:
+    npts = model.n_mounts + model.n_links
+    if xf.shape[0] == npts + 1:
         return np.ascontiguousarray(xf)
+    if xf.shape[0] != npts:
+        raise ValueError(f"driven points must have {npts} rows (mounts, then links), got "
+                         f"{xf.shape[0]}")
     row = np.zeros((1, 3)) if extra is None else np.asarray(extra, float).reshape(1, 3)
     return np.ascontiguousarray(np.vstack([xf, row]))
 
@@ -163,15 +283,10 @@ def extend_frame(model: ShakingModel, xf: np.ndarray, extra=None) -> np.ndarray:
 def _generalised_force(model: ShakingModel, y: np.ndarray, xf: np.ndarray, vf: np.ndarray,
                        mh: float, r_eq: np.ndarray) -> np.ndarray:
     """``[R_eqᵀ m v̇, I ω̇]`` [N, N·m] at state y (the net force and moment on the body)."""
-    nm = model.n_mounts
     xf = extend_frame(model, xf)
     vf = extend_frame(model, vf)
-    dy = np.empty(13)
-    F = np.empty((nm, 3))
-    D = np.empty((nm, 3))
-    T = np.empty((nm, 3))
-    R = np.empty((3, 3))
-    kern.rhs(y, xf, vf, float(mh), *model.kernel_args(), dy, F, D, T, R)
+    dy, wk = model.work_arrays()
+    kern.rhs(y, xf, vf, float(mh), model.kernel_args(), dy, wk)
     out = np.empty(6)
     out[:3] = r_eq.T @ (model.mass * dy[7:10])
     out[3:] = model.inertia @ dy[10:13]
@@ -211,8 +326,9 @@ def static_equilibrium(model: ShakingModel, *, frame: np.ndarray | None = None,
     Parameters
     ----------
     model : ShakingModel
-    frame : (nm, 3) array [m], optional
-        Frame-side point positions in G (default: their initial positions).
+    frame : (nm + nl, 3) array [m], optional
+        Driven point positions in G (mount frame sides, then link chassis ends; default:
+        their initial positions).
     torque : float [N·m]
         Constant half-shaft torque about P's y axis.
     chassis_rotation : (3,) array [rad], optional
@@ -220,7 +336,7 @@ def static_equilibrium(model: ShakingModel, *, frame: np.ndarray | None = None,
     tol : float
         Convergence on the coordinate update [m or rad].
     """
-    xf = extend_frame(model, model.frame0 if frame is None else frame, chassis_rotation)
+    xf = extend_frame(model, model.points0 if frame is None else frame, chassis_rotation)
     vf = np.zeros_like(xf)
     x = model.cm0.copy()
     rot = Rotation.identity()
@@ -263,8 +379,8 @@ def static_equilibrium(model: ShakingModel, *, frame: np.ndarray | None = None,
 class LinearModel:
     """Linearisation about a rest position, in the coordinates ``q = (u, θ)`` of this module.
 
-    ``M q̈ + C q̇ + K q = B_K x_f + B_C ẋ_f`` with ``x_f`` the frame-side displacements
-    (3 nm, global, mount-major order x, y, z) [m].
+    ``M q̈ + C q̇ + K q = B_K x_f + B_C ẋ_f`` with ``x_f`` the driven points' displacements
+    (3 (nm + nl), global, point-major order x, y, z: mounts, then link chassis ends) [m].
     """
 
     M: np.ndarray
@@ -282,23 +398,23 @@ def linearise(model: ShakingModel, equilibrium: Equilibrium | None = None, *,
     of the compiled right-hand side)."""
     eq = equilibrium or static_equilibrium(model, frame=frame, torque=torque,
                                            chassis_rotation=chassis_rotation)
-    xf0 = np.asarray(model.frame0 if frame is None else frame, float)[:model.n_mounts]
+    npts = model.n_mounts + model.n_links
+    xf0 = np.asarray(model.points0 if frame is None else frame, float)[:npts]
     rot_row = np.zeros((1, 3)) if chassis_rotation is None else np.reshape(chassis_rotation,
                                                                            (1, 3))
     rot = Rotation.from_rotvec(eq.rotvec)
     Req = rot.as_matrix()
-    nm = model.n_mounts
     zero6 = np.zeros(6)
     vf0 = np.zeros_like(xf0)
 
     def Q(q6, qd6, dxf, dvf):
         return _generalised_force(model, _perturbed_state(model, eq.x, rot, q6, qd6),
-                                  np.vstack([xf0 + dxf.reshape(nm, 3), rot_row]),
-                                  np.vstack([vf0 + dvf.reshape(nm, 3), np.zeros((1, 3))]),
+                                  np.vstack([xf0 + dxf.reshape(npts, 3), rot_row]),
+                                  np.vstack([vf0 + dvf.reshape(npts, 3), np.zeros((1, 3))]),
                                   torque, Req)
 
     h = 1e-7
-    z9 = np.zeros(3 * nm)
+    z9 = np.zeros(3 * npts)
     K = np.empty((6, 6))
     C = np.empty((6, 6))
     for j in range(6):
@@ -306,10 +422,10 @@ def linearise(model: ShakingModel, equilibrium: Equilibrium | None = None, *,
         e[j] = h
         K[:, j] = -(Q(e, zero6, z9, z9) - Q(-e, zero6, z9, z9)) / (2 * h)
         C[:, j] = -(Q(zero6, e, z9, z9) - Q(zero6, -e, z9, z9)) / (2 * h)
-    BK = np.empty((6, 3 * nm))
-    BC = np.empty((6, 3 * nm))
-    for j in range(3 * nm):
-        e = np.zeros(3 * nm)
+    BK = np.empty((6, 3 * npts))
+    BC = np.empty((6, 3 * npts))
+    for j in range(3 * npts):
+        e = np.zeros(3 * npts)
         e[j] = h
         BK[:, j] = (Q(zero6, zero6, e, z9) - Q(zero6, zero6, -e, z9)) / (2 * h)
         BC[:, j] = (Q(zero6, zero6, z9, e) - Q(zero6, zero6, z9, -e)) / (2 * h)

@@ -138,13 +138,15 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
              substeps: int | None = None, progress: Callable[[float, str], None] | None = None,
              chunk_samples: int = 1 << 14,
              chassis_rotation: np.ndarray | None = None) -> Simulation:
-    """Integrate the model for frame-side positions ``frame`` (n, nm, 3) [m, G] from ``y0``.
+    """Integrate the model for driven-point positions ``frame`` (n, nm + nl, 3) [m, G] from
+    ``y0``.
 
     Parameters
     ----------
     model : ShakingModel
-    frame : (n_samples, n_mounts, 3) array [m]
-        Absolute frame-side point positions in G at the samples.
+    frame : (n_samples, n_mounts + n_links, 3) array [m]
+        Absolute positions in G at the samples of the mounts' frame-side points, then of the
+        links' chassis ends.
     y0 : (13,) array
         Initial state (see :mod:`vmast.shaking._kernels`).
     dt : float [s]
@@ -168,15 +170,16 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     """
     frame = np.ascontiguousarray(frame, float)
     n, nm = frame.shape[0], model.n_mounts
-    if frame.shape != (n, nm, 3):
-        raise InputError(f"frame positions must have shape (n, {nm}, 3), got {frame.shape}")
+    npts = nm + model.n_links
+    if frame.shape != (n, npts, 3):
+        raise InputError(f"frame positions must have shape (n, {npts}, 3), got {frame.shape}")
     if n < 4:
         raise InputError(f"the drive must have at least 4 samples, got {n}")
     mh = np.zeros(n) if torque is None else np.ascontiguousarray(torque, float)
     rot = np.zeros((n, 1, 3)) if chassis_rotation is None else np.asarray(
         chassis_rotation, float).reshape(n, 1, 3)
-    frame = np.ascontiguousarray(np.concatenate([frame, rot], axis=1))  # (n, nm + 1, 3)
-    n_out = 12 * nm + 9
+    frame = np.ascontiguousarray(np.concatenate([frame, rot], axis=1))  # (n, npts + 1, 3)
+    n_out = kern.n_outputs(nm, model.n_links)
     out = np.empty((n, n_out))
     states = np.empty((n, 13))
     y0 = np.ascontiguousarray(y0, float)
@@ -192,7 +195,7 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         nsub = 1
     elif method == "accurate":
         t = np.arange(n) * dt
-        cd = np.ascontiguousarray(CubicSpline(t, frame.reshape(n, 3 * (nm + 1)), axis=0).c)
+        cd = np.ascontiguousarray(CubicSpline(t, frame.reshape(n, 3 * (npts + 1)), axis=0).c)
         ct = np.ascontiguousarray(CubicSpline(t, mh).c)
         nsub = int(substeps) if substeps is not None else auto_substeps(model, dt)
         if nsub < 1:
@@ -207,10 +210,10 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         st = states[a:b + 1]
         if method == "heun":
             status, k = kern.run_heun(y, frame[a:b + 1], vf[a:b + 1], mh[a:b + 1], float(dt),
-                                      *args, MAX_DEFLECTION_M, MAX_PITCH_RAD, o, st)
+                                      args, MAX_DEFLECTION_M, MAX_PITCH_RAD, o, st)
         else:
             status, k = kern.run_rk4(y, np.ascontiguousarray(cd[:, a:b, :]),
-                                     np.ascontiguousarray(ct[:, a:b]), float(dt), nsub, *args,
+                                     np.ascontiguousarray(ct[:, a:b]), float(dt), nsub, args,
                                      MAX_DEFLECTION_M, MAX_PITCH_RAD, o, st)
         k += a
         if status != kern.OK:
@@ -255,7 +258,7 @@ def chassis_rotation(model: ShakingModel, frame: np.ndarray) -> np.ndarray:
     """Rotation vector [rad] of the rigid motion best fitting the frame-side points.
 
     Per sample, the least-squares rotation (Kabsch) taking the bushing locations to the
-    frame-side positions ``frame`` (n, nm, 3) [m]; the reference of rotational bushings with
+    frame-side positions ``frame[:, :nm]`` (n, nm(+ nl), 3) [m]; the reference of rotational bushings with
     ``rotational_reference = "chassis"``.
 
     Raises
@@ -269,6 +272,7 @@ def chassis_rotation(model: ShakingModel, frame: np.ndarray) -> np.ndarray:
         raise ModelError(
             "rotational_reference = 'chassis' needs at least three non-collinear mounts to "
             f"determine the frame-side rotation; the powertrain has {p0.shape[0]}")
+    frame = frame[:, :model.n_mounts]
     q = frame - frame.mean(axis=1, keepdims=True)
     H = np.einsum("ia,nib->nab", p0, q)              # Σ p0 qᵀ
     U, _, Vt = np.linalg.svd(H)
@@ -282,21 +286,32 @@ def chassis_rotation(model: ShakingModel, frame: np.ndarray) -> np.ndarray:
 
 
 def _drive_frame(drive: ChannelSet, model: ShakingModel) -> np.ndarray:
+    """Absolute driven-point positions (n, nm + nl, 3) [m] from the drive's channels: the
+    mounts' ``<m>_x, _y, _z`` and the links' chassis points ``<point>_x, _y, _z`` [mm]."""
     missing = [f"{m}_{a}" for m in model.mounts for a in AXES if f"{m}_{a}" not in drive]
     if missing:
         raise InputError(
             f"drive {drive.name or ''}: lacks channel(s) {', '.join(missing)} for the "
             f"powertrain's mounts {', '.join(model.mounts)}; has {', '.join(drive.names)}")
+    for lname, pt in zip(model.links, model.link_points, strict=True):
+        lmiss = [f"{pt}_{a}" for a in AXES if f"{pt}_{a}" not in drive]
+        if lmiss:
+            raise InputError(
+                f"drive {drive.name or ''}: link {lname!r} follows chassis point {pt!r}, but "
+                f"the drive has no channel(s) {', '.join(lmiss)} [mm]; write them with "
+                f"`vmast drivefile` from a vehicle file with [locations.{pt}]; has "
+                f"{', '.join(drive.names)}")
     n = drive.n
-    disp = np.empty((n, model.n_mounts, 3))
-    for i, m in enumerate(model.mounts):
+    points = list(model.mounts) + list(model.link_points)
+    disp = np.empty((n, len(points), 3))
+    for i, m in enumerate(points):
         for a, ax in enumerate(AXES):
             ch = drive[f"{m}_{ax}"]
             if ch.units.strip().lower() not in ("mm", ""):
                 raise InputError(f"drive channel {ch.name!r}: units {ch.units!r}, expected mm")
             ch.check_finite(drive.name or None)
             disp[:, i, a] = ch.data
-    return disp * MM + model.frame0[None, :, :]
+    return disp * MM + model.points0[None, :, :]
 
 
 def _versions() -> dict:
@@ -350,6 +365,7 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
     model = build_model(powertrain)
     frame = _drive_frame(drive, model)
     dt, n = drive.dt, drive.n
+    nm = model.n_mounts
     mh = None
     if torque is not None:
         if abs(torque.dt - dt) > 1e-6 * dt:
@@ -387,7 +403,7 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
         # undeflected (thesis): at rest, unrotated, the powertrain-side points on the
         # frame-side ones (exactly so when the drive starts at zero or with a common offset;
         # otherwise the mean offset of the first sample is used)
-        y0 = state_from_pose(model, model.cm0 + (frame[0] - model.frame0).mean(axis=0),
+        y0 = state_from_pose(model, model.cm0 + (frame[0, :nm] - model.frame0).mean(axis=0),
                              np.zeros(3))
     substeps_used = None
     if method == "accurate":
@@ -406,7 +422,6 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
 def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
              reference, frame_rot_peak=None) -> ShakeResult:
     out = sim.outputs
-    nm = model.n_mounts
     dt, t0 = drive.dt, drive.t0
     names = model.mounts
     has_rot = bool(np.any(model.krot) or np.any(model.crot))
@@ -439,6 +454,19 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
         for a in AXES:
             mot[f"acc_{m}_{a}"] = (out[:, c] / MM, "mm/s²")
             c += 1
+    # forces in P: only when a mount frame is inclined (otherwise they equal F_<m>_<axis>)
+    inclined = bool(np.any(model.rotated))
+    for m in names:
+        for a in AXES:
+            if inclined:
+                cols[f"Fg_{m}_{a}"] = (out[:, c], "N")
+            c += 1
+    for lk in model.links:
+        cols[f"F_{lk}"] = (out[:, c], "N")
+        c += 1
+    for lk in model.links:
+        cols[f"L_{lk}"] = (out[:, c] / MM, "mm")
+        c += 1
     base = drive.name or "drive"
     loads = ChannelSet([Channel(name=k, units=u, dt=dt, data=d.copy(), t0=t0)
                         for k, (d, u) in cols.items()], name=f"{base}_loads")
@@ -453,16 +481,16 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
                                    "rms": float(np.sqrt(np.mean(d * d)))}
     # static preload at the equilibrium (first sample's frame positions)
     y_eq = state_from_pose(model, eq.x, eq.rotvec)
-    dy = np.empty(13)
-    F = np.empty((nm, 3))
-    D = np.empty((nm, 3))
-    T = np.empty((nm, 3))
-    R = np.empty((3, 3))
-    xf0 = model.frame0 + np.array([[drive[f"{m}_{a}"].data[0] for a in AXES]
-                                   for m in names]) * MM
+    dy, wk = model.work_arrays()
+    F, D, T, FG, LO, R = wk
+    points = list(names) + list(model.link_points)
+    xf0 = model.points0 + np.array([[drive[f"{m}_{a}"].data[0] for a in AXES]
+                                    for m in points]).reshape(-1, 3) * MM
     mh0 = 0.0 if torque is None else float(_torque_si(torque)[0])
-    kern.rhs(y_eq, extend_frame(model, xf0, chassis0), np.zeros((nm + 1, 3)), mh0,
-             *model.kernel_args(), dy, F, D, T, R)
+    npts = len(points)
+    kern.rhs(y_eq, extend_frame(model, xf0, chassis0), np.zeros((npts + 1, 3)), mh0,
+             model.kernel_args(), dy, wk)
+    kern.mount_frames(model.rpm, model.rotated, FG, D, F)
     euler = Rotation.from_rotvec(eq.rotvec).as_euler("ZYX") / DEG  # yaw, pitch, roll
     static = {
         "cm_mm": (eq.x / MM).tolist(),
@@ -473,6 +501,12 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
         "force_n": {m: F[i].tolist() for i, m in enumerate(names)},
         "deflection_mm": {m: (D[i] / MM).tolist() for i, m in enumerate(names)},
     }
+    if inclined:
+        static["force_powertrain_frame_n"] = {m: FG[i].tolist() for i, m in enumerate(names)}
+    if model.n_links:
+        static["link_force_n"] = {lk: float(LO[j, 0]) for j, lk in enumerate(model.links)}
+        static["link_length_change_mm"] = {lk: float(LO[j, 1] / MM)
+                                           for j, lk in enumerate(model.links)}
     summary = {
         "drive": drive.name,
         "powertrain": model.name,
