@@ -18,7 +18,7 @@ from typing import Any
 
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from sqlalchemy import func, select, text
 from sqlalchemy.exc import IntegrityError
@@ -223,13 +223,32 @@ def _add_health(app: FastAPI) -> None:
 
 
 def _add_pages(app: FastAPI, frontend: Path) -> None:
+    plotly_tag: list[str] = []
+
+    def plotly_file() -> Path:
+        import plotly
+
+        p = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+        if not p.is_file():
+            raise NotFound(f"plotly.min.js is not in the installed plotly package ({p})")
+        return p
+
+    def plotly_url() -> str:
+        """plotly.min.js at a URL naming its content, so browsers may keep it for good."""
+        if not plotly_tag:
+            import hashlib
+            plotly_tag.append(hashlib.sha256(plotly_file().read_bytes()).hexdigest()[:16])
+        return f"/static/vendor/plotly-{plotly_tag[0]}.min.js"
+
     def page(name: str):
-        def serve() -> FileResponse:
+        def serve() -> Response:
             p = frontend / name
             if not p.is_file():
                 raise NotFound(f"page {name} is missing: the dashboard is not installed in "
                                f"{frontend}")
-            return FileResponse(p, media_type="text/html", headers={"Cache-Control": "no-cache"})
+            html = p.read_text(encoding="utf-8").replace('src="/static/vendor/plotly.min.js"',
+                                                         f'src="{plotly_url()}"')
+            return Response(html, media_type="text/html", headers={"Cache-Control": "no-cache"})
         return serve
 
     app.add_api_route("/", page("index.html"), methods=["GET"], include_in_schema=False)
@@ -238,18 +257,20 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
     job_page = page("job.html")
 
     @app.get("/jobs/{job_id}", include_in_schema=False)
-    def job_html(job_id: int) -> FileResponse:
+    def job_html(job_id: int) -> Response:
         return job_page()
 
     @app.get("/static/vendor/plotly.min.js", include_in_schema=False)
     def plotly_js() -> FileResponse:
-        import plotly
-
-        p = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
-        if not p.is_file():
-            raise NotFound(f"plotly.min.js is not in the installed plotly package ({p})")
-        return FileResponse(p, media_type="text/javascript",
+        return FileResponse(plotly_file(), media_type="text/javascript",
                             headers={"Cache-Control": "public, max-age=86400"})
+
+    @app.get("/static/vendor/plotly-{tag}.min.js", include_in_schema=False)
+    def plotly_js_immutable(tag: str) -> FileResponse:
+        if plotly_url() != f"/static/vendor/plotly-{tag}.min.js":
+            raise NotFound(f"no plotly.min.js with content tag {tag!r} (have {plotly_url()})")
+        return FileResponse(plotly_file(), media_type="text/javascript",
+                            headers={"Cache-Control": "public, max-age=31536000, immutable"})
 
     app.mount("/static", StaticFiles(directory=frontend, check_dir=False), name="static")
 

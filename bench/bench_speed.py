@@ -201,6 +201,8 @@ def _cold_load(pw, url: str, expr: str, width: int, route_html: str | None = Non
             time.sleep(0.01)
         if errors:
             raise SystemExit(f"{url}: console errors {errors[:3]}")
+        REQUESTS.append(page.evaluate(
+            "performance.getEntriesByType('resource').filter(e => e.name.includes('/api/')).length"))
         return float(v) / 1000.0
     finally:
         browser.close()
@@ -253,10 +255,12 @@ def bench_page(repeat: int, width: int = 1280) -> None:
                 os.killpg(proc.pid, 9)
             log.close()
     mp, mf = statistics.median(pages), statistics.median(floors)
-    PAGE[:] = [mp, mf, n_plots, spread(pages), spread(floors)]
+    api_requests = max(REQUESTS[0::2])      # the page's loads (the floor makes none)
+    PAGE[:] = [mp, mf, n_plots, spread(pages) + f"; {api_requests} API requests", spread(floors)]
 
 
 PAGE: list = []
+REQUESTS: list[int] = []
 
 
 # --------------------------------------------------------------------------- batch

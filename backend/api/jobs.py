@@ -61,23 +61,52 @@ def job_channel(job_id: int, group: str, channel: str, settings: SettingsDep, s:
                 t_end: Annotated[float | None, Query(description="window end [s]")] = None
                 ) -> dict:
     job = get_or_404(s, Job, job_id, "job")
+    row, names = _group_row(s, job, group)
+    if channel not in names:
+        raise NotFound(f"job {job_id} group {group!r} has no channel {channel!r} (have: "
+                       f"{', '.join(names)})")
+    return _channel_payload(settings, job, group, row, names.index(channel),
+                            max_points=max_points, t_start=t_start, t_end=t_end)
+
+
+@router.get("/jobs/{job_id}/channels/{group}", summary="Several channels of a result group "
+            "in one answer (a plot's traces)")
+def job_channels(job_id: int, group: str, settings: SettingsDep, s: SessionDep,
+                 names: Annotated[str | None, Query(description="comma-separated channel "
+                                                    "names (default: all)")] = None,
+                 max_points: Annotated[int | None, Query(ge=2, le=MAX_POINTS_LIMIT)] = None,
+                 t_start: Annotated[float | None, Query(description="window start [s]")] = None,
+                 t_end: Annotated[float | None, Query(description="window end [s]")] = None
+                 ) -> dict:
+    job = get_or_404(s, Job, job_id, "job")
+    row, have = _group_row(s, job, group)
+    wanted = [n for n in (names.split(",") if names else have) if n]
+    missing = [n for n in wanted if n not in have]
+    if missing:
+        raise NotFound(f"job {job_id} group {group!r} has no channel(s) "
+                       f"{', '.join(map(repr, missing))} (have: {', '.join(have)})")
+    return {"job_id": job_id, "group": group,
+            "channels": [_channel_payload(settings, job, group, row, have.index(n),
+                                          max_points=max_points, t_start=t_start, t_end=t_end)
+                         for n in wanted]}
+
+
+def _group_row(s, job: Job, group: str):
     if group == "summary":
         raise NotFound("'summary' is not a channel group: see /api/jobs/{id}/result")
     try:
         row = result_row(s, job, group)
     except LookupError as e:
         raise NotFound(str(e)) from None
-    names = [c["name"] for c in row.meta["channels"]]
-    if channel not in names:
-        raise NotFound(f"job {job_id} group {group!r} has no channel {channel!r} (have: "
-                       f"{', '.join(names)})")
-    idx = names.index(channel)
+    return row, [c["name"] for c in row.meta["channels"]]
+
+
+def _channel_payload(settings, job: Job, group: str, row, idx: int, **window) -> dict:
     data = read_npz_channel(settings.data_dir, row.path, idx)
     dt, t0 = float(row.meta["dt"]), float(row.meta.get("t0", 0.0))
-    return {"job_id": job_id, "group": group, "name": channel,
+    return {"job_id": job.id, "group": group, "name": row.meta["channels"][idx]["name"],
             "units": row.meta["channels"][idx].get("units", ""), "dt": dt, "t0": t0,
-            "samples": len(data),
-            **envelope(data, t0=t0, dt=dt, max_points=max_points, t_start=t_start, t_end=t_end)}
+            "samples": len(data), **envelope(data, t0=t0, dt=dt, **window)}
 
 
 @router.get("/jobs/{job_id}/download", summary="A result group as RPC III, MAT, CSV or "

@@ -116,6 +116,31 @@ export async function fetchEnvelope(url, maxPoints) {
   return normalizeSeries(await api(withParam(url, "max_points", maxPoints)));
 }
 
+const JOB_CHANNEL = /^(\/api\/jobs\/[^/]+\/channels\/[^/?]+)\/([^/?]+)$/;
+
+/**
+ * Envelopes of a plot's channels, one promise per spec: the channels of one job result group
+ * come in one request (`/api/jobs/{id}/channels/{group}?names=…`), anything else one by one.
+ */
+export function fetchEnvelopes(specs, maxPoints) {
+  const groups = new Map();            // group URL -> [[spec index, channel name]]
+  const out = specs.map((s, i) => {
+    const m = JOB_CHANNEL.exec(s.url);
+    const name = m ? decodeURIComponent(m[2]) : "";
+    if (!m || name.includes(",")) return fetchEnvelope(s.url, maxPoints);
+    if (!groups.has(m[1])) groups.set(m[1], []);
+    groups.get(m[1]).push([i, name]);
+    return null;
+  });
+  for (const [base, items] of groups) {
+    const names = [...new Set(items.map(([, n]) => n))].join(",");
+    const got = api(`${base}?names=${encodeURIComponent(names)}&max_points=${maxPoints}`)
+      .then((r) => new Map(r.channels.map((c) => [c.name, normalizeSeries(c)])));
+    for (const [i, n] of items) out[i] = got.then((m) => m.get(n));
+  }
+  return out;
+}
+
 /** Every sample of a channel (cached: used for rainflow counting in the page). */
 export function fetchFull(url) {
   if (!fullCache.has(url)) {
@@ -199,8 +224,8 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
   height = 320, sharedX = false } = {}) {
   div.classList.add("plot");
   const maxPts = pointsFor(div, pointsFraction);
-  const results = await Promise.all(specs.map((s) => fetchEnvelope(s.url, maxPts)
-    .then((r) => scaled(r, s.scale)).catch((e) => ({ error: e, spec: s }))));
+  const results = await Promise.all(fetchEnvelopes(specs, maxPts).map((p, i) => p
+    .then((r) => scaled(r, specs[i].scale)).catch((e) => ({ error: e, spec: specs[i] }))));
   const failures = results.filter((r) => r.error);
   if (failures.length === results.length) throw failures[0].error;
   const traces = [];

@@ -1,0 +1,63 @@
+"""What the results page loads: a plot's channels in one request per result group, and
+plotly.min.js at a URL naming its content with long cache headers."""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from pathlib import Path
+
+import numpy as np
+import plotly
+
+from backend.services.jobs import run_job
+from tests.backend.factories import synthetic_dac_files, upload_event
+
+
+def test_a_plot_group_comes_in_one_request(client, settings, pf24):
+    ev = upload_event(client, synthetic_dac_files(name="grp", duration_s=4.0, fs_hz=256.0)).json()
+    batch = client.post("/api/jobs", json={"kind": "full", "event_ids": [ev["id"]],
+                                           "vehicle_id": pf24["vehicle_id"],
+                                           "powertrain_ids": [pf24["powertrain_id"]]}).json()
+    jid = batch["jobs"][0]["id"]
+    run_job(settings, jid, worker_id="test-worker")
+    names = ["F_A_z", "F_B_x", "defl_C_y"]
+    g = client.get(f"/api/jobs/{jid}/channels/loads",
+                   params={"names": ",".join(names), "max_points": 120})
+    assert g.status_code == 200, g.text
+    got = g.json()
+    assert got["group"] == "loads" and [c["name"] for c in got["channels"]] == names
+    for c in got["channels"]:      # the same answer as the one-channel request
+        one = client.get(f"/api/jobs/{jid}/channels/loads/{c['name']}",
+                         params={"max_points": 120}).json()
+        assert c == one
+        assert c["envelope"] and len(c["y"]) <= 120
+        full = np.asarray(client.get(f"/api/jobs/{jid}/channels/loads/{c['name']}").json()["y"])
+        assert max(c["y"]) == full.max() and min(c["y"]) == full.min()
+    # a window, and the whole group when no names are given
+    w = client.get(f"/api/jobs/{jid}/channels/drive",
+                   params={"t_start": 1.0, "t_end": 2.0}).json()
+    assert [c["name"] for c in w["channels"]] == [f"{m}_{a}" for m in "ABC" for a in "xyz"]
+    assert all(not c["envelope"] and abs(c["t"][0] - 1.0) < 1 / 256 for c in w["channels"])
+    bad = client.get(f"/api/jobs/{jid}/channels/loads", params={"names": "F_A_z,nope,F_Q_x"})
+    assert bad.status_code == 404
+    assert "'nope'" in bad.json()["detail"] and "'F_Q_x'" in bad.json()["detail"]
+    assert client.get(f"/api/jobs/{jid}/channels/nope").status_code == 404
+    assert client.get(f"/api/jobs/{jid}/channels/summary").status_code == 404
+
+
+def test_plotly_at_an_immutable_content_url(client):
+    page = client.get("/jobs/1").text
+    urls = re.findall(r'src="(/static/vendor/plotly-[0-9a-f]+\.min\.js)"', page)
+    assert len(urls) == 1 and "/static/vendor/plotly.min.js" not in page
+    for path in ("/", "/compare"):
+        assert urls[0] in client.get(path).text
+    js = client.get(urls[0])
+    assert js.status_code == 200
+    assert js.headers["cache-control"] == "public, max-age=31536000, immutable"
+    data = (Path(plotly.__file__).parent / "package_data" / "plotly.min.js").read_bytes()
+    assert js.content == data and hashlib.sha256(data).hexdigest().startswith(urls[0][22:38])
+    # another content tag is not this file
+    assert client.get("/static/vendor/plotly-0123456789abcdef.min.js").status_code == 404
+    # the plain URL keeps working (bookmarks, other tools)
+    assert client.get("/static/vendor/plotly.min.js").content == data
