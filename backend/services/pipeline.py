@@ -33,6 +33,8 @@ __all__ = ["JobOptions", "FatigueOptions", "PipelineInputs", "PipelineOutput", "
 Progress = Callable[[float, str], None]
 
 DRIVE_CHANNELS = [f"{a}_{x}" for a in "ABC" for x in "xyz"]
+#: N_eq of the damage-equivalent load in a job's fatigue table (one pass of the event)
+EVENT_N_EQ = 1.0e6
 
 
 class FatigueOptions(BaseModel):
@@ -106,6 +108,8 @@ class PipelineInputs:
     params_toml: str | None = None
     options: dict[str, Any] = field(default_factory=dict)
     labels: dict[str, str] = field(default_factory=dict)  # names for messages
+    #: ``mount_fit``: the bushing test's normalised table (CSV text) and its label
+    mount_test_csv: str | None = None
 
 
 @dataclass(frozen=True)
@@ -116,11 +120,20 @@ class PipelineOutput:
     summary: dict[str, Any]
 
 
-def _stage(progress: Progress | None, lo: float, hi: float) -> Progress:
+def _stage(progress: Progress | None, lo: float, hi: float, name: str = "",
+           then: str = "") -> Progress:
+    """Map a stage's 0–1 progress onto ``lo``–``hi`` of the job; messages name the stage
+    and what is left (``"drive file: rigid fit · then shaking, fatigue"``), and a stage's
+    own "done" reads "finished", so the job never says "done" before it is."""
     def p(fraction: float, message: str) -> None:
         if progress is not None:
             f = min(max(float(fraction), 0.0), 1.0)
-            progress(lo + (hi - lo) * f, message)
+            msg = "finished" if message.strip().lower() == "done" else message
+            if name:
+                msg = f"{name}: {msg}" if msg else name
+            if then:
+                msg = f"{msg} · then {then}"
+            progress(lo + (hi - lo) * f, msg)
     return p
 
 
@@ -164,6 +177,9 @@ def _shake(drive: ChannelSet, inp: PipelineInputs, progress: Progress):
                          "torque channels but the job has no event to take them from")
     res = shake(drive, pt, method=opts.method, init=opts.init, torque=torque,
                 progress=progress)
+    from vmast.mounts import describe_dynamic
+
+    res.summary.setdefault("dynamic_mounts", describe_dynamic(pt))  # for the job page
     return res, modes(pt)
 
 
@@ -186,12 +202,16 @@ def _rainflow_plots(forces: ChannelSet, fo: FatigueOptions) -> dict[str, Any]:
 
 
 def _fatigue(loads: ChannelSet, event: ChannelSet | None, opts: JobOptions) -> dict[str, Any]:
-    from vmast.fatigue import correlate, fatigue_table
+    from vmast.fatigue import correlate, damage_equivalent_load, fatigue_table
 
     settings = fatigue_settings(opts.fatigue)
     forces = _force_channels(loads)
-    out: dict[str, Any] = {"settings": opts.fatigue.model_dump(),
-                           "table": fatigue_table(forces, settings),
+    table = fatigue_table(forces, settings)
+    for row in table:  # the damage-equivalent load of one pass of the event, N_eq = 1e6
+        row["del"] = damage_equivalent_load(row["pseudo_damage"], k=settings.k,
+                                            ref=settings.ref, equivalent_cycles=EVENT_N_EQ)
+    out: dict[str, Any] = {"settings": opts.fatigue.model_dump(), "table": table,
+                           "equivalent_cycles": EVENT_N_EQ,
                            "rainflow": _rainflow_plots(forces, opts.fatigue)}
     if opts.measured_loads:
         if event is None:
@@ -219,6 +239,13 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
     progress : callable(fraction, message), optional
         Overall progress 0–1 of the job.
     """
+    if inp.kind == "mount_fit":   # its own options and service module
+        from backend.services.mount_fits import run_mount_fit
+
+        if inp.mount_test_csv is None:
+            raise InputError("a mount_fit job needs its bushing test (options.mount_test_id)")
+        return run_mount_fit(inp.mount_test_csv, inp.labels.get("mount_test", "mount test"),
+                             inp.options, progress)
     opts = JobOptions.model_validate(inp.options)
     groups: dict[str, ChannelSet] = {}
     summary: dict[str, Any] = {"kind": inp.kind, "options": opts.model_dump()}
@@ -228,7 +255,8 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
     drive = inp.drive
     if inp.kind in ("drivefile", "full"):
         hi = 1.0 if inp.kind == "drivefile" else 0.45
-        df = _drivefile(inp, _stage(progress, 0.0, hi))
+        df = _drivefile(inp, _stage(progress, 0.0, hi, "drive file",
+                                    "" if inp.kind == "drivefile" else "shaking, fatigue"))
         drive = df.drive
         groups["drive"] = df.drive
         for key, cs in (df.arrays or {}).items():
@@ -245,14 +273,14 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
             drive = inp.event.select(DRIVE_CHANNELS)
             groups["drive"] = drive
         lo = 0.0 if inp.kind == "shake" else 0.45
-        res, modal = _shake(drive, inp, _stage(progress, lo, 0.95))
+        res, modal = _shake(drive, inp, _stage(progress, lo, 0.95, "shaking", "fatigue"))
         groups["loads"] = res.loads
         groups["motion"] = res.motion
         summary["shaking"] = res.summary
         summary["modes"] = modal.to_dict() if hasattr(modal, "to_dict") else modal
         if progress:
-            progress(0.96, "rainflow counting")
+            progress(0.96, "fatigue: rainflow counting · then writing results")
         summary["fatigue"] = _fatigue(res.loads, inp.event, opts)
     if progress:
-        progress(1.0, "done")
+        progress(0.98, "results computed · then writing results")
     return PipelineOutput(groups=groups, summary=summary)
