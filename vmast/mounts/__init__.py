@@ -1,6 +1,7 @@
 """Dynamic mount models: per-axis force elements (Maxwell, slip, hydro), their complex stiffness,
 the virtual bushing rig and the fitting of bushing-test data (``docs/mounts.md``)."""
 
+import vmast._numba_cache  # noqa: F401  (before the kernels: their persistent cache)
 from vmast.mounts.model import (
     AXES,
     MountAxisModel,
