@@ -19,11 +19,12 @@ from __future__ import annotations
 
 from functools import lru_cache
 
+import numba
 import numpy as np
 from scipy import fft as sfft
 from scipy import signal as ss
 
-from vmast.errors import ConfigError
+from vmast.errors import ConfigError, InputError
 
 __all__ = [
     "initial_processing", "lowpass", "running_mean", "running_mean_removal",
@@ -34,6 +35,9 @@ __all__ = [
 
 def rms(x: np.ndarray, axis: int = 0) -> np.ndarray:
     """Root mean square along ``axis``."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 2 and axis == 0:      # no squared copy of the record
+        return np.sqrt(np.einsum("ij,ij->j", x, x) / x.shape[0])
     return np.sqrt(np.mean(np.square(x), axis=axis))
 
 
@@ -289,10 +293,24 @@ def derivative(x: np.ndarray, dt: float) -> np.ndarray:
 def second_derivative(x: np.ndarray, dt: float) -> np.ndarray:
     """Second time derivative by the 4th-order five-point stencil [units/s²]."""
     x = np.asarray(x, dtype=np.float64)
-    d = np.empty_like(x)
-    d[2:-2] = (-x[:-4] + 16.0 * x[1:-3] - 30.0 * x[2:-2] + 16.0 * x[3:-1] - x[4:]) / (12.0 * dt * dt)
-    d[1] = (x[0] - 2.0 * x[1] + x[2]) / (dt * dt)
-    d[-2] = (x[-3] - 2.0 * x[-2] + x[-1]) / (dt * dt)
-    d[0] = d[1]
-    d[-1] = d[-2]
+    if x.shape[0] < 5:
+        raise InputError(f"second_derivative needs at least 5 samples, got {x.shape[0]}")
+    d = np.empty(x.shape)
+    _second_derivative(np.ascontiguousarray(x).reshape(x.shape[0], -1), float(dt),
+                       d.reshape(x.shape[0], -1))
     return d
+
+
+@numba.njit(cache=True)
+def _second_derivative(x, dt, d):  # pragma: no cover - compiled
+    n, m = x.shape
+    c = 1.0 / (12.0 * dt * dt)
+    e = 1.0 / (dt * dt)
+    for j in range(m):
+        for k in range(2, n - 2):
+            d[k, j] = (-x[k - 2, j] + 16.0 * x[k - 1, j] - 30.0 * x[k, j] + 16.0 * x[k + 1, j]
+                       - x[k + 2, j]) * c
+        d[1, j] = (x[0, j] - 2.0 * x[1, j] + x[2, j]) * e
+        d[n - 2, j] = (x[n - 3, j] - 2.0 * x[n - 2, j] + x[n - 1, j]) * e
+        d[0, j] = d[1, j]
+        d[n - 1, j] = d[n - 2, j]
