@@ -537,11 +537,14 @@ async function start() {
   }
   // the names of the inputs and the result are independent: fetch them together
   const resultP = job.status === "succeeded" ? api(`/api/jobs/${jobId}/result`).then((r) => ({ r }), (e) => ({ e })) : null;
-  const nm = await names(job);
-  facts(job, nm);
-  $("#job-subtitle").textContent = [nm.event, nm.powertrain].filter(Boolean).join(" · ");
+  // the facts box fills in when the names come; the figures do not wait for them
+  const namesP = names(job).then((nm) => {
+    facts(job, nm);
+    $("#job-subtitle").textContent = [nm.event, nm.powertrain].filter(Boolean).join(" · ");
+  });
   if (job.status !== "succeeded") {
     status($("#job-status"), job.status === "failed" ? `This job failed: ${job.error || job.message || "no message"}` : `This job was ${job.status}.`, "error");
+    await namesP;
     reg.ready = true;
     return;
   }
@@ -560,7 +563,7 @@ async function start() {
   const tasks = [correlationGrid(), eulerSection(), flexSection(), driveSection(), mountAccSection(),
     bushingSection(), rainflowSection(), fatigueSection()];
   modalSection();
-  await Promise.all(tasks.map((t) => t.catch((e) => console.warn(e))));
+  await Promise.all([namesP, ...tasks].map((t) => t.catch((e) => console.warn(e))));
   const failed = document.querySelectorAll('.plot[data-rendered="error"]').length;
   status($("#job-status"), failed ? `${failed} figure(s) could not be drawn; see the messages in their sections.` : "", failed ? "error" : "ok");
   reg.ready = true;
