@@ -286,6 +286,11 @@ DEMO_NAME = "demo (synthetic, PF 2.4)"
 
 
 def _demo_when_up(settings: Settings, server: Any, url: str) -> None:
+    try:   # the event's files are made while the server starts, not after
+        event_dir = _demo_files(settings)
+    except Exception as e:
+        print(f"VMAST demo: could not make the demo event: {e}", file=sys.stderr, flush=True)
+        return
     for _ in range(600):
         if getattr(server, "started", False):
             break
@@ -293,7 +298,7 @@ def _demo_when_up(settings: Settings, server: Any, url: str) -> None:
     else:
         return
     try:
-        job_id = load_demo(settings, url)
+        job_id = load_demo(settings, url, event_dir=event_dir)
     except Exception as e:  # the server keeps running without the demo
         print(f"VMAST demo: could not load the demo event: {e}", file=sys.stderr, flush=True)
         return
@@ -342,16 +347,27 @@ class _Api:
                          content_type=f"multipart/form-data; boundary={boundary}")
 
 
-def load_demo(settings: Settings, url: str, *, duration_s: float = DEMO_DURATION_S) -> int:
+def _demo_files(settings: Settings, *, duration_s: float = DEMO_DURATION_S) -> Path:
+    """Write the demo's synthetic event (DAC files) under the data directory."""
+    from vmast.config import load_vehicle
+    from vmast.synthetic import make_event, write_event
+
+    root = Path(__file__).resolve().parents[1] / "examples" / "pf24"
+    folder = settings.data_dir / "demo"
+    folder.mkdir(parents=True, exist_ok=True)
+    synthetic = make_event(duration_s=duration_s, seed=0,
+                           vehicle=load_vehicle(root / "vehicle.toml"))
+    return Path(write_event(folder, synthetic, name="demo_synthetic"))
+
+
+def load_demo(settings: Settings, url: str, *, duration_s: float = DEMO_DURATION_S,
+              event_dir: Path | None = None) -> int:
     """Upload a synthetic event and the PF 2.4 setups through the API; queue a ``full`` job.
 
     Goes through the public API (as a first-time user's browser would), so the demo shows
     exactly what any upload does. On a data directory that already holds the demo, returns
     its job instead of adding another. Returns the job id.
     """
-    from vmast.config import load_vehicle
-    from vmast.synthetic import make_event, write_event
-
     api = _Api(url, settings.api_token)
     demo_events = {e["id"] for e in api.call("GET", "api/events") if e.get("name") == DEMO_NAME}
     if demo_events:
@@ -361,11 +377,8 @@ def load_demo(settings: Settings, url: str, *, duration_s: float = DEMO_DURATION
             return int(max(j["id"] for j in jobs))
 
     root = Path(__file__).resolve().parents[1] / "examples" / "pf24"
-    folder = settings.data_dir / "demo"
-    folder.mkdir(parents=True, exist_ok=True)
-    synthetic = make_event(duration_s=duration_s, seed=0,
-                           vehicle=load_vehicle(root / "vehicle.toml"))
-    event_dir = Path(write_event(folder, synthetic, name="demo_synthetic"))
+    if event_dir is None:
+        event_dir = _demo_files(settings, duration_s=duration_s)
     event = api.upload("api/events", {"name": DEMO_NAME},
                        sorted(event_dir.glob("demo_synthetic_*.dac")))
     ids = {}
