@@ -19,7 +19,10 @@ sections) over a 102,400 × 9 float64 array, median of 7. Rows (200 s event, 512
   and a ``full`` job each: first upload to the last result fetched (≤ 35 Y).
 
 Each measurement is pinned to one thread (the targets are "one core"), warmed up once
-(except ``compile`` and the cold page, which measure exactly the cold case). Run:
+(except ``compile`` and the cold page, which measure exactly the cold case). The ratio of
+wall times is the one the targets name; the in-process rows also print the ratio of CPU
+times (``time.process_time``, against Y's CPU time), the fairer figure on a shared, loaded
+machine. Run:
 
     .venv/bin/python bench/bench_speed.py [--only drive,shake,compile,page,batch] [--repeat 7]
 """
@@ -60,15 +63,18 @@ TARGETS = {
 }
 PAGE_TARGET = 1.25
 
-ROWS: list[tuple[str, float, str]] = []   # (name, median [s], detail)
+ROWS: list[tuple[str, float, float | None, str]] = []   # (name, wall, CPU [s], detail)
+CPU: dict[str, float] = {}      # median CPU times of the last median_time call, by name
 
 
-def median_time(fn: Callable[[], object], repeat: int) -> tuple[float, list[float]]:
-    times = []
+def median_time(fn: Callable[[], object], repeat: int, name: str = "") -> tuple[float, list[float]]:
+    times, cpu = [], []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    CPU[name] = statistics.median(cpu)
     return statistics.median(times), times
 
 
@@ -81,7 +87,7 @@ def yardstick(repeat: int = 7) -> float:
     def ten() -> None:
         for _ in range(10):
             sosfiltfilt(sos, x, axis=0)
-    med, _ = median_time(ten, repeat)
+    med, _ = median_time(ten, repeat, "Y")
     return med
 
 
@@ -100,8 +106,8 @@ def bench_drive_and_shake(repeat: int, only: set[str]) -> None:
     res = make_drive_file(ev.event, ev.vehicle, preset="accurate")    # warm-up
     if "drive" in only:
         med, times = median_time(lambda: make_drive_file(ev.event, ev.vehicle,
-                                                         preset="accurate"), repeat)
-        ROWS.append(("drive file, accurate", med, spread(times)))
+                                                         preset="accurate"), repeat, "drive")
+        ROWS.append(("drive file, accurate", med, CPU["drive"], spread(times)))
     if "shake" not in only:
         return
     drive = res.drive
@@ -115,15 +121,15 @@ def bench_drive_and_shake(repeat: int, only: set[str]) -> None:
 
         def one(pt=pt, method=method, loop=loop) -> None:
             loop.append(shake(drive, pt, method=method).summary["runtime_s"])
-        med, times = median_time(one, repeat)
-        ROWS.append((label, med, f"time loop {statistics.median(loop):.3f} s, "
+        med, times = median_time(one, repeat, label)
+        ROWS.append((label, med, CPU[label], f"time loop {statistics.median(loop):.3f} s, "
                                  f"{r.summary['settings']['substeps_per_sample']} step(s) per "
                                  f"sample; {spread(times)}"))
 
 
 _COLD = r"""
 import json, sys, time
-w0 = time.perf_counter()
+w0 = time.perf_counter(); c0 = time.process_time()
 sys.path.insert(0, {root!r}); sys.path.insert(0, {bench!r})
 from vmast.config import load_powertrain
 from vmast.shaking import shake
@@ -136,7 +142,7 @@ w2 = time.perf_counter()
 shake(d, pt, method="heun")
 w3 = time.perf_counter()
 print(json.dumps({{"import": w1 - w0, "accurate": w2 - w1, "heun": w3 - w2,
-                  "total": w3 - w0}}))
+                  "total": w3 - w0, "cpu": time.process_time() - c0}}))
 """
 
 
@@ -151,7 +157,7 @@ def bench_compile() -> None:
                                  capture_output=True, text=True).stdout
             runs.append(json.loads(out.strip().splitlines()[-1]))
     cold, warm = runs
-    ROWS.append(("compile from an empty cache", cold["total"],
+    ROWS.append(("compile from an empty cache", cold["total"], cold["cpu"],
                  f"import {cold['import']:.2f} s + first accurate {cold['accurate']:.2f} s + "
                  f"first heun {cold['heun']:.2f} s; the same process on the filled cache: "
                  f"{warm['total']:.2f} s"))
@@ -286,7 +292,7 @@ def bench_batch(n_events: int = 15) -> None:
             compute = statistics.median(j["elapsed_s"] for j in jobs)
         finally:
             srv.stop()
-    ROWS.append(("batch of 15 × 200 s full jobs, 2 workers", wall,
+    ROWS.append(("batch of 15 × 200 s full jobs, 2 workers", wall, None,
                  f"{t_up} uploads + jobs, median compute per job {compute:.2f} s"))
 
 
@@ -302,7 +308,9 @@ def main() -> int:
     only = set(args.only.split(","))
     load0 = os.getloadavg()
     Y = yardstick()
+    Ycpu = CPU["Y"]
     print(f"Y = 10 × sosfiltfilt (order-4 band-pass, SOS) over 102400 × 9: {Y:.3f} s "
+          f"(CPU {Ycpu:.3f} s) "
           f"(median of 7); load average {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} on "
           f"{os.cpu_count()} cores", flush=True)
     if only & {"drive", "shake"}:
@@ -317,18 +325,19 @@ def main() -> int:
     load1 = os.getloadavg()
     print(f"\nY again at the end: {Y2:.3f} s; load average now {load1[0]:.2f} {load1[1]:.2f} "
           f"{load1[2]:.2f}\n")
-    print("| step | median | ratio | target | met | detail |")
-    print("|---|---:|---:|---:|---|---|")
-    print(f"| yardstick Y | {Y:.3f} s | 1 Y | | | end of run: {Y2:.3f} s |")
-    for name, med, detail in ROWS:
+    print("| step | median | ratio | target | met | CPU time ratio | detail |")
+    print("|---|---:|---:|---:|---|---:|---|")
+    print(f"| yardstick Y | {Y:.3f} s | 1 Y | | | CPU {Ycpu:.3f} s | end of run: {Y2:.3f} s |")
+    for name, med, cpu, detail in ROWS:
         ratio, target = med / Y, TARGETS[name]
+        cr = f"{cpu / Ycpu:.2f} Y" if cpu is not None else "—"
         print(f"| {name} | {med:.3f} s | {ratio:.2f} Y | ≤ {target:g} Y | "
-              f"{'yes' if ratio <= target else 'NO'} | {detail} |")
+              f"{'yes' if ratio <= target else 'NO'} | {cr} | {detail} |")
     if PAGE:
         mp, mf, n, sp, sf = PAGE
         ratio = mp / mf
         print(f"| results page cold, 30 s full job ({n} plots) | {mp:.3f} s | {ratio:.2f} × "
-              f"floor | ≤ {PAGE_TARGET:g} × floor | {'yes' if ratio <= PAGE_TARGET else 'NO'} | "
+              f"floor | ≤ {PAGE_TARGET:g} × floor | {'yes' if ratio <= PAGE_TARGET else 'NO'} | — | "
               f"floor (static page, same plotly.min.js, {n} plots × 600 points) {mf:.3f} s "
               f"[{sf}]; page [{sp}] |")
     return 0
