@@ -205,6 +205,12 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), stops.tolist(), strict=True))
 
 
+def _nanmedian_rows(a: np.ndarray) -> np.ndarray:
+    """``np.nanmedian(a, axis=1)``; without NaN the same numbers from ``np.median`` (numpy's
+    nanmedian loops over the rows in Python)."""
+    return np.nanmedian(a, axis=1) if np.isnan(a).any() else np.median(a, axis=1)
+
+
 def _robust_std(x: np.ndarray) -> float:
     """1.4826 × median absolute deviation: the standard deviation of a Gaussian core."""
     if x.size == 0:
@@ -344,7 +350,7 @@ def _offsets(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: Qual
         import warnings
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            bm = np.nanmedian(blocks, axis=1)
+            bm = _nanmedian_rows(blocks)
     k = 4
     if nb < 2 * k + 1:
         return []
@@ -353,7 +359,7 @@ def _offsets(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: Qual
     win = sliding_window_view(bm, k)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        lev = np.nanmedian(win, axis=1)  # lev[i] = level of blocks i..i+k-1
+        lev = _nanmedian_rows(win)  # lev[i] = level of blocks i..i+k-1
     before = lev[:-k]
     after = lev[k:]
     d = after - before   # change at boundary j = i + k (block index)
@@ -400,7 +406,7 @@ def _drift(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: Qualit
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        m = np.nanmedian(seg, axis=1)
+        m = _nanmedian_rows(seg)
     ok = np.isfinite(m)
     if ok.sum() < 5:
         return []
