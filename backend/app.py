@@ -235,6 +235,7 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
     app.add_api_route("/", page("index.html"), methods=["GET"], include_in_schema=False)
     app.add_api_route("/compare", page("compare.html"), methods=["GET"], include_in_schema=False)
     study_page = page("study.html")
+    app.add_api_route("/studies", study_page, methods=["GET"], include_in_schema=False)
 
     @app.get("/studies/{study_id}", include_in_schema=False)
     def study_html(study_id: int) -> FileResponse:
