@@ -234,6 +234,7 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
 
     app.add_api_route("/", page("index.html"), methods=["GET"], include_in_schema=False)
     app.add_api_route("/compare", page("compare.html"), methods=["GET"], include_in_schema=False)
+    app.add_api_route("/mounts", page("mounts.html"), methods=["GET"], include_in_schema=False)
     study_page = page("study.html")
     app.add_api_route("/studies", study_page, methods=["GET"], include_in_schema=False)
 
@@ -294,13 +295,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.supervisor = None
     _add_handlers(app)
     _add_health(app)
-    from backend.api import events, jobs, setups, studies
+    from backend.api import events, jobs, parameter_sets, schedules, setups, studies
     from backend.services.studies import recover_studies
 
     app.include_router(events.router)
     for r in setups.routers:
         app.include_router(r)
+    app.include_router(schedules.router)
+    app.include_router(parameter_sets.router)
     app.include_router(jobs.router)
+    from backend.api import mapping, mounts
+
+    app.include_router(mapping.router)
+    app.include_router(mounts.router)
     app.include_router(studies.router)
     recover_studies(settings)
 

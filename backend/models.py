@@ -27,13 +27,13 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 __all__ = [
     "Base", "Event", "EventChannel", "Setup", "Batch", "Job", "Result", "WorkerHeartbeat",
-    "JOB_STATUSES", "FINAL_STATUSES", "SETUP_KINDS", "JOB_KINDS", "utcnow", "Study",
+    "JOB_STATUSES", "FINAL_STATUSES", "SETUP_KINDS", "JOB_KINDS", "utcnow", "MountTest", "Study",
 ]
 
 JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 FINAL_STATUSES = ("succeeded", "failed", "cancelled")
-SETUP_KINDS = ("vehicle", "powertrain", "params")
-JOB_KINDS = ("drivefile", "shake", "full")
+SETUP_KINDS = ("vehicle", "powertrain", "params", "schedule")
+JOB_KINDS = ("drivefile", "shake", "full", "mount_fit")
 
 
 def utcnow() -> datetime:
@@ -107,10 +107,13 @@ class EventChannel(Base):
 
 
 class Setup(Base):
-    """An immutable-once-used version of a vehicle, powertrain or drive-file parameters file.
+    """An immutable-once-used version of a vehicle, powertrain, drive-file parameters or
+    duty-cycle schedule file.
 
     Versions of one design form a family (``root_id``); ``parent_id`` is the version it was
-    derived from. Once ``used`` by a job a row is never changed again.
+    derived from. A design variant is a new family whose ``derived_from_id`` names the setup
+    it started from. Once ``used`` by a job (a schedule: by a comparison) a row is never
+    changed again.
     """
 
     __tablename__ = "setups"
@@ -123,6 +126,8 @@ class Setup(Base):
     version: Mapped[int] = mapped_column(Integer, default=1)
     root_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
     parent_id: Mapped[int | None] = mapped_column(ForeignKey("setups.id"), nullable=True)
+    #: a design variant: the setup (another family) it was derived from
+    derived_from_id: Mapped[int | None] = mapped_column(ForeignKey("setups.id"), nullable=True)
     toml: Mapped[str] = mapped_column(Text)
     content_hash: Mapped[str] = mapped_column(String(64))
     used: Mapped[bool] = mapped_column(Boolean, default=False)
@@ -209,6 +214,21 @@ class WorkerHeartbeat(Base):
     last_seen: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
 
+class MountTest(Base):
+    """Uploaded bushing test data of one mount axis (a test table or sine-test histories),
+    kept as the checked, normalised table; the uploaded files are stored by content hash.
+    A ``mount_fit`` job refers to it by ``options.mount_test_id``."""
+
+    __tablename__ = "mount_tests"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(200))
+    #: normalised CSV (frequency_hz, amplitude_mm, stiffness_n_per_mm, loss_angle_deg[, preload_n])
+    table_csv: Mapped[str] = mapped_column(Text)
+    content_hash: Mapped[str] = mapped_column(String(64))
+    #: uploaded files: [{"source", "path", "sha256"}], points, amplitudes, frequency range
+    meta: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 class Study(Base):
     """A design study (``backend/services/studies.py``): the study file, its inputs, state
     and progress; the designs table is a JSON file in the data dir (``result_path``); the
