@@ -47,3 +47,15 @@ def test_fast_modes_random_designs_equal_modes():
         pt = load_powertrain(d)
         np.testing.assert_allclose(fast_modes(pt).frequencies_hz, modes(pt).frequencies_hz,
                                    rtol=1e-9)
+
+
+def test_dynamic_mounts_use_dynamic_modes():
+    """A powertrain with dynamic mounts: the study's modes are vmast.mounts' iterated
+    storage-stiffness modes (not the static rates')."""
+    from vmast.mounts.modal import dynamic_modes
+    from vmast.studies.fastmodes import study_modes
+
+    pt = load_powertrain(EX / "powertrain-hydro.toml")
+    got = study_modes(pt)
+    np.testing.assert_array_equal(got.frequencies_hz, dynamic_modes(pt).frequencies_hz)
+    assert np.max(np.abs(got.frequencies_hz - modes(pt).frequencies_hz)) > 0.01

@@ -26,7 +26,7 @@ from vmast.shaking import _kernels as kern
 from vmast.shaking.modal import ModalResult, modes
 from vmast.shaking.model import Equilibrium, LinearModel, ShakingModel, build_model
 
-__all__ = ["fast_modes", "fast_linearise"]
+__all__ = ["fast_modes", "fast_linearise", "study_modes"]
 
 _H = 1e-7  # central-difference step [m, rad], as vmast.shaking.model
 
@@ -214,3 +214,16 @@ def fast_modes(powertrain: PowertrainConfig) -> ModalResult:
         return modes(powertrain)
     model = build_model(powertrain)
     return modes(powertrain, linear=fast_linearise(model))
+
+
+def study_modes(powertrain: PowertrainConfig):
+    """The modes a study evaluates: with dynamic mounts (frequency-dependent stiffness,
+    ``docs/mounts.md``) those of :func:`vmast.mounts.modal.dynamic_modes` (storage stiffness
+    at each mode's frequency, iterated); otherwise :func:`fast_modes`."""
+    from vmast.mounts.model import dynamic_axes
+
+    if dynamic_axes(powertrain):
+        from vmast.mounts.modal import dynamic_modes
+
+        return dynamic_modes(powertrain)
+    return fast_modes(powertrain)

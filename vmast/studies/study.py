@@ -23,7 +23,7 @@ from vmast import __version__
 from vmast.config import load_powertrain
 from vmast.config.powertrain import PowertrainConfig
 from vmast.errors import ConfigError, VmastError
-from vmast.studies.fastmodes import fast_modes
+from vmast.studies.fastmodes import study_modes
 from vmast.studies.objectives import constraint_violation, modal_objective, modal_summary
 from vmast.studies.spec import StudySpec
 from vmast.studies.variables import Variable, apply_design, get_value
@@ -153,7 +153,7 @@ class StudyProblem:
                    objectives=[None] * n_obj, violations=[], generation=generation)
         try:
             cfg = self.design_config(values, name=f"design {index}")
-            res = fast_modes(cfg)
+            res = study_modes(cfg)
         except VmastError as e:
             d.error = str(e)
             d.violations = [math.inf] * len(self.spec.constraints)
