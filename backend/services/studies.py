@@ -62,6 +62,8 @@ class StudyRequest(BaseModel):
                                   "default: the study's [shaking] preset)")
     schedule: dict[str, Any] | str | None = Field(None, description="schedule (del "
                                                   "objectives): TOML text or JSON")
+    schedule_id: int | None = Field(None, description="or a stored schedule setup "
+                                    "(POST /api/schedules)")
     events: dict[str, int] = Field(default_factory=dict, description="schedule event name → "
                                    "event id (default: the event of that name, or id)")
 
@@ -137,6 +139,12 @@ def create_study(s: Session, req: StudyRequest) -> Study:
     event_ids: dict[str, int] = {}
     if problem.del_idx:
         k = problem.del_idx[0]
+        if req.schedule is not None and req.schedule_id is not None:
+            raise InputError("give schedule or schedule_id, not both")
+        if req.schedule_id is not None:
+            srow = _setup(s, req.schedule_id, "schedule", "schedule_id")
+            srow.used = True
+            req = req.model_copy(update={"schedule": srow.toml})
         need = [f for f, v in (("schedule", req.schedule), ("vehicle_id", req.vehicle_id))
                 if v is None]
         if need:
@@ -160,8 +168,9 @@ def create_study(s: Session, req: StudyRequest) -> Study:
             raise InputError(f"events: {', '.join(map(repr, unknown))} are not events of the "
                              f"schedule ({', '.join(sched.event_names)})")
         sched_json = sched.model_dump(mode="json")
-    elif req.schedule is not None or req.vehicle_id is not None:
-        raise InputError("schedule and vehicle_id are only for studies with del objectives")
+    elif req.schedule is not None or req.schedule_id is not None or req.vehicle_id is not None:
+        raise InputError("schedule, schedule_id and vehicle_id are only for studies with del "
+                         "objectives")
     row = Study(name=spec.name or f"study on {pt.name}", spec=spec.model_dump(mode="json"),
                 powertrain_id=pt.id, vehicle_id=vehicle.id if vehicle else None,
                 params_id=params.id if params else None, schedule=sched_json,

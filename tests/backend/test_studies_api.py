@@ -161,8 +161,13 @@ def test_del_study_runs_stage2_as_jobs_of_one_batch(client, pf24, settings):
                     if d["variables"]["mounts.A.stiffness_n_per_mm[2]"] == 1000.0
                     and d["variables"]["mounts.B.stiffness_n_per_mm[2]"] == 1000.0)
         assert doc["baseline"]["del"]["F_A_z"]["del"] != same["del"]["F_A_z"]["del"]
-        # a second study on the same events and vehicle reuses the drive files
-        r = client.post("/api/studies", json=_del_request(pf24, ids, points=2))
+        # a second study on the same events and vehicle reuses the drive files (and takes
+        # its schedule from a stored schedule setup)
+        req2 = _del_request(pf24, ids, points=2)
+        sch = client.post("/api/schedules", json=req2.pop("schedule"))
+        assert sch.status_code == 201, sch.text
+        req2["schedule_id"] = sch.json()["id"]
+        r = client.post("/api/studies", json=req2)
         st2 = wait_study(client, r.json()["id"], timeout=300)
         assert st2["status"] == "succeeded", st2
         jobs2 = client.get("/api/jobs", params={"batch_id": st2["batch_id"]}).json()

@@ -103,18 +103,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         with contextlib.suppress(OSError):
             shutil.rmtree(tmp)
-    rows = []
-    for idx in res.best[:10]:
-        ds = res.designs[idx]
-        rows.append([str(idx), *(f"{v:.6g}" for v in ds.values),
-                     *(f"{o:.6g}" for o in ds.objectives if o is not None),
-                     " ".join(f"{f:.2f}" for f in (ds.modal or {}).get("frequencies_hz", []))])
-    if rows:
-        print(format_table(rows, ["design", *(v.path for v in problem.variables),
-                                  *(f"{o.label} [{o.units}]" for o in spec.objectives),
-                                  "f1..f6 [Hz]"]))
-        if len(res.best) > 10:
-            print(f"... and {len(res.best) - 10} more designs of the Pareto set")
+    _print_best(res, problem, spec)
     if evaluator is not None:
         print(f"stage 2: {evaluator.drive_computations} drive files (one per event), "
               f"{sum(x.stage == 2 for x in res.designs)} designs shaken over "
@@ -126,3 +115,26 @@ def run(args: argparse.Namespace) -> int:
         print(f"vmast study: {res.message}", file=sys.stderr)
         return 1
     return 0
+
+
+def _print_best(res, problem, spec) -> None:
+    """The baseline and the best designs (up to 10): objectives and frequencies, then the
+    variables with designs as columns (readable for many variables)."""
+    shown = res.best[:10]
+    base = res.baseline
+    cols = ([("baseline", base)] if base is not None else []) + \
+        [(f"design {i}", res.designs[i]) for i in shown]
+    if not shown:
+        return
+    rows = []
+    for label, d in cols:
+        rows.append([label, *("–" if o is None else f"{o:.5g}" for o in d.objectives),
+                     " ".join(f"{f:.2f}" for f in (d.modal or {}).get("frequencies_hz", []))])
+    print(format_table(rows, ["", *(f"{o.label} [{o.units}]" for o in spec.objectives),
+                              "f1 … f6 [Hz]"]))
+    print()
+    vrows = [[v.path, *(f"{d.values[k]:.5g}" for _, d in cols)]
+             for k, v in enumerate(problem.variables)]
+    print(format_table(vrows, ["variable", *(label for label, _ in cols)]))
+    if len(res.best) > 10:
+        print(f"... and {len(res.best) - 10} more designs of the Pareto set (study.csv)")
