@@ -217,9 +217,12 @@ def _add_health(app: FastAPI) -> None:
         except Exception as e:  # noqa: BLE001
             database, workers = f"unavailable: {type(e).__name__}", 0
         broker = _broker_status(settings)
-        ok = database == "ok" and broker.startswith("ok")
+        from backend.store import disk_status
+
+        disk = disk_status(settings)
+        ok = database == "ok" and broker.startswith("ok") and disk["disk"] == "ok"
         return {"status": "ok" if ok else "degraded", "database": database, "broker": broker,
-                "workers": int(workers), "worker_pids": _supervised_pids(request.app)}
+                "workers": int(workers), "worker_pids": _supervised_pids(request.app), **disk}
 
 
 def _add_pages(app: FastAPI, frontend: Path) -> None:
@@ -294,6 +297,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for r in setups.routers:
         app.include_router(r)
     app.include_router(jobs.router)
+    from backend.api import housekeeping
+
+    housekeeping.install(app)
 
     @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"],
                    include_in_schema=False)

@@ -3,7 +3,8 @@
 Array data never lives in SQL: rows reference files under the data directory by a path
 relative to it, named by the SHA-256 of their content.
 
-Job status values: ``queued`` → ``running`` → ``succeeded`` | ``failed`` | ``cancelled``.
+Job status values: ``queued`` → ``running`` → ``succeeded`` | ``failed`` | ``cancelled``;
+a ``succeeded`` job whose stored results fail their integrity check becomes ``corrupt``.
 """
 
 from __future__ import annotations
@@ -30,8 +31,8 @@ __all__ = [
     "JOB_STATUSES", "FINAL_STATUSES", "SETUP_KINDS", "JOB_KINDS", "utcnow",
 ]
 
-JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
-FINAL_STATUSES = ("succeeded", "failed", "cancelled")
+JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled", "corrupt")
+FINAL_STATUSES = ("succeeded", "failed", "cancelled", "corrupt")
 SETUP_KINDS = ("vehicle", "powertrain", "params")
 JOB_KINDS = ("drivefile", "shake", "full")
 

@@ -209,7 +209,18 @@ def reap(settings: Settings) -> ReapReport:
             pass  # logged; still queued, so the next pass re-publishes them
     _prune_processed(settings)
     _prune_worker_rows(settings, now)
+    _housekeep(settings)
     return report
+
+
+def _housekeep(settings: Settings) -> None:
+    # retention and orphan files (throttled inside); never stops the reaper
+    from backend.services.housekeeping import housekeep
+
+    try:
+        housekeep(settings)
+    except Exception:  # noqa: BLE001
+        log.exception("housekeeping (retention, orphan files) failed; retrying next pass")
 
 
 def reap_stale(settings: Settings) -> list[int]:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import ipaddress
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import Field, ValidationError, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -60,6 +60,20 @@ class Settings(BaseSettings):
     cors_origins: list[str] = Field(default_factory=list,
                                     description="Origins allowed by CORS (closed when empty).")
     frontend_dir: Path | None = Field(None, description="Dashboard files; default <repo>/frontend.")
+    # -- storage, disk and retention (docs/operations.md) --------------------------------
+    storage_url: str = Field("", description="Where results and event arrays live: empty = the "
+                             "data directory; s3://bucket/prefix = S3-compatible object storage.")
+    s3_endpoint_url: str | None = Field(None, description="S3 endpoint (MinIO: http://minio:9000); "
+                                        "default AWS.")
+    s3_region: str | None = Field(None, description="S3 region (default us-east-1).")
+    min_free_mb: float = Field(256.0, ge=0, description="Uploads and job results are refused "
+                               "(507) when less than this would stay free [MB].")
+    retention_days: float | None = Field(None, gt=0, description="Finished jobs older than this "
+                                         "lose their arrays (or are deleted) [days]; unset = keep.")
+    retention_mode: Literal["arrays", "jobs"] = Field(
+        "arrays", description="What retention drops: 'arrays' keeps summaries, 'jobs' deletes jobs.")
+    orphan_grace_s: float = Field(3600.0, gt=0, description="Stored files no row refers to are "
+                                  "removed by the reaper after this age [s].")
 
     @model_validator(mode="after")
     def _derive_and_check(self) -> Settings:

@@ -12,12 +12,9 @@ from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.models import Event, as_utc
 from backend.services.events import (
     UploadedFile,
-    delete_event,
-    envelope,
     ingest_event,
     remove_unreferenced,
 )
-from backend.storage import read_npz_channel
 from vmast.errors import InputError
 
 router = APIRouter(prefix="/api/events", tags=["events"])
@@ -45,6 +42,9 @@ async def upload_event(request: Request, settings: SettingsDep, s: SessionDep) -
 
     Every file is parsed before anything is stored; a bad file gives 422 naming it.
     """
+    from backend.store import ensure_space
+
+    ensure_space(settings, int(request.headers.get("content-length") or 0), what="the upload")
     ctype = request.headers.get("content-type", "")
     if not ctype.startswith("multipart/form-data"):
         raise InputError(f"Content-Type {ctype or '(none)'!r}: send multipart/form-data with "
@@ -103,15 +103,21 @@ def event_channel(event_id: int, channel: str, settings: SettingsDep, s: Session
         raise NotFound(f"event {event_id} has no channel {channel!r} (have: "
                        f"{', '.join(c.name for c in ev.channels)})")
     c = ev.channels[idx]
-    data = read_npz_channel(settings.data_dir, ev.array_path, idx)
+    from backend.services.stored import event_channel_envelope
+
     return {"event_id": ev.id, "name": c.name, "title": c.title, "units": c.units, "dt": c.dt,
             "t0": c.t0, "samples": c.samples,
-            **envelope(data, t0=c.t0, dt=c.dt, max_points=max_points, t_start=t_start,
-                       t_end=t_end)}
+            **event_channel_envelope(settings, ev, idx, max_points=max_points, t_start=t_start,
+                                     t_end=t_end)}
 
 
-@router.delete("/{event_id}", status_code=204, summary="Delete an event no job uses")
-def remove_event(event_id: int, settings: SettingsDep, s: SessionDep) -> None:
-    files = delete_event(s, get_or_404(s, Event, event_id, "event"))
+@router.delete("/{event_id}", status_code=204, summary="Delete an event (with_jobs: and every "
+               "job made from it)")
+def remove_event(event_id: int, settings: SettingsDep, s: SessionDep,
+                 with_jobs: bool = False) -> None:
+    from backend.services.housekeeping import delete_event_with_jobs
+
+    out = delete_event_with_jobs(settings, s, get_or_404(s, Event, event_id, "event"),
+                                 with_jobs=with_jobs)
     s.commit()
-    remove_unreferenced(settings, s, files)
+    remove_unreferenced(settings, s, out["keys"])

@@ -12,10 +12,8 @@ from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.api.events import MAX_POINTS_LIMIT
 from backend.models import Batch, Job
 from backend.services.batches import JobRequest, cancel_job, create_batch, enqueue
-from backend.services.events import envelope
 from backend.services.pipeline import FatigueOptions
 from backend.services.results import compare, download, job_dict, job_result, result_row
-from backend.storage import read_npz_channel
 from vmast.errors import InputError
 
 router = APIRouter(prefix="/api", tags=["jobs"])
@@ -72,12 +70,14 @@ def job_channel(job_id: int, group: str, channel: str, settings: SettingsDep, s:
         raise NotFound(f"job {job_id} group {group!r} has no channel {channel!r} (have: "
                        f"{', '.join(names)})")
     idx = names.index(channel)
-    data = read_npz_channel(settings.data_dir, row.path, idx)
+    from backend.services.stored import channel_envelope
+
     dt, t0 = float(row.meta["dt"]), float(row.meta.get("t0", 0.0))
     return {"job_id": job_id, "group": group, "name": channel,
             "units": row.meta["channels"][idx].get("units", ""), "dt": dt, "t0": t0,
-            "samples": len(data),
-            **envelope(data, t0=t0, dt=dt, max_points=max_points, t_start=t_start, t_end=t_end)}
+            "samples": int(row.meta.get("n") or 0),
+            **channel_envelope(settings, s, row, idx, max_points=max_points, t_start=t_start,
+                               t_end=t_end)}
 
 
 @router.get("/jobs/{job_id}/download", summary="A result group as RPC III, MAT, CSV or "

@@ -14,16 +14,15 @@ from dataclasses import dataclass
 from pathlib import PurePosixPath
 
 import numpy as np
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend.models import Event, EventChannel, Job
+from backend.models import Event, EventChannel
 from backend.settings import Settings
-from backend.storage import channelset_npz, sha256, write_file
+from backend.storage import sha256
 from vmast.errors import FileFormatError, InputError
 from vmast.io.channel import Channel
 
-__all__ = ["UploadedFile", "safe_filename", "ingest_event", "delete_event",
+__all__ = ["UploadedFile", "safe_filename", "ingest_event",
            "remove_unreferenced", "envelope",
            "RPC3_SUFFIXES", "EventInUse"]
 
@@ -136,20 +135,26 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
     c0 = parsed[0][0]
     chans = [Channel(name=cid, units=c.units, dt=c0.dt, data=c.data, t0=c0.t0)
              for c, cid, _ in parsed]
-    npz, _meta = channelset_npz(chans)
-    # everything parsed: now store (content-hashed names, atomic renames)
-    stored: dict[str, tuple[str, str]] = {}
-    for f in files:
-        suffix = ".rsp" if kind == "rpc3" else ".dac"
-        stored[f.filename] = write_file(settings.data_dir, "events/raw", f.data, suffix)
-    arr_rel, _ = write_file(settings.data_dir, "events", npz, ".npz")
+    # everything parsed: now store the samples once, as one chunked container (the
+    # uploaded files' hashes stay in the rows for provenance; their bytes are not kept twice)
+    from backend.services.stored import STORE_META_KEY
+    from backend.store import ensure_space, write_group
+
+    ensure_space(settings, sum(c.data.nbytes for c in chans) // 2, what=f"event {ev_name!r}")
+    arr_rel, arr_hash, arr_meta = write_group(
+        settings, "events", [(c.name, c.units, c.data) for c in chans], dt=c0.dt, t0=c0.t0)
+    hashes = {f.filename: sha256(f.data) for f in files}
     ev = Event(name=ev_name, kind=kind, n_samples=c0.n, rate_hz=c0.fs, duration_s=c0.duration,
-               array_path=arr_rel, content_hash=sha256(npz))
+               array_path=arr_rel, content_hash=arr_hash)
     for i, (c, cid, f) in enumerate(parsed):
         meta = {k: v for k, v in (c.meta or {}).items()
                 if k not in ("source", "title") and isinstance(v, (str, int, float, bool,
                                                                     type(None)))}
-        rel, h = stored[f.filename]
+        if i == 0:
+            meta[STORE_META_KEY] = {"header_sha256": arr_meta["header_sha256"],
+                                    "header_len": arr_meta["header_len"],
+                                    "bytes": arr_meta["bytes"]}
+        rel, h = arr_rel, hashes[f.filename]
         ev.channels.append(EventChannel(
             position=i, name=cid, title=str(c.meta.get("title") or c.name)[:300],
             units=c.units[:50], samples=c.n, rate_hz=c.fs, dt=c.dt, t0=c.t0, source=f.filename,
@@ -159,36 +164,11 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
     return ev
 
 
-def delete_event(s: Session, event: Event) -> list[str]:
-    """Delete an event unless jobs refer to it (their results must stay reproducible).
-
-    Returns the stored files it referenced; pass them to :func:`remove_unreferenced` after
-    the transaction commits.
-    """
-    used = s.scalars(select(Job.id).where(Job.event_id == event.id).limit(20)).all()
-    if used:
-        raise EventInUse(f"event {event.id} ({event.name!r}) is used by job(s) "
-                         f"{', '.join(map(str, used))}; delete those results first")
-    files = [event.array_path, *(c.file_path for c in event.channels)]
-    s.delete(event)
-    return sorted(set(files))
-
-
 def remove_unreferenced(settings: Settings, s: Session, paths: list[str]) -> list[str]:
-    """Unlink those stored event files that no row refers to any more; return them."""
-    from backend.storage import resolve
+    """Remove those stored files that no row refers to any more (nor a lease); return them."""
+    from backend.services.housekeeping import remove_unreferenced_keys
 
-    removed = []
-    for rel in paths:
-        still = s.scalar(select(Event.id).where(Event.array_path == rel).limit(1)) or \
-            s.scalar(select(EventChannel.id).where(EventChannel.file_path == rel).limit(1))
-        if still is None:
-            try:
-                resolve(settings.data_dir, rel).unlink()
-                removed.append(rel)
-            except FileNotFoundError:
-                pass
-    return removed
+    return remove_unreferenced_keys(settings, s, paths)
 
 
 def envelope(data: np.ndarray, *, t0: float, dt: float, max_points: int | None,
@@ -196,36 +176,11 @@ def envelope(data: np.ndarray, *, t0: float, dt: float, max_points: int | None,
     """Samples for plotting: all of them, or a min/max envelope of at most ``max_points``.
 
     The envelope splits the window into ``max_points // 2`` buckets and keeps each
-    bucket's minimum and maximum in time order, so peaks survive decimation.
+    bucket's minimum and maximum in time order, so peaks survive decimation. (Stored
+    channels are read through their pyramid instead: :meth:`GroupReader.envelope`.)
     """
-    n_all = len(data)
-    i0 = 0 if t_start is None else int(np.clip(np.floor((t_start - t0) / dt), 0, n_all))
-    i1 = n_all if t_end is None else int(np.clip(np.ceil((t_end - t0) / dt) + 1, i0, n_all))
-    y = np.asarray(data[i0:i1], dtype=np.float64)
-    n = len(y)
-    # max, min and RMS of every sample in the window (an envelope keeps max/min but not RMS)
-    stats = ({"max": float(y.max()), "min": float(y.min()),
-              "rms": float(np.sqrt(np.mean(y * y)))} if n else None)
-    if max_points is None or n <= max_points or n == 0:
-        idx = np.arange(i0, i1)
-        return {"envelope": False, "n": n, "t": (t0 + idx * dt).tolist(), "y": y.tolist(),
-                "stats": stats}
-    nb = max(1, max_points // 2)
-    b = -(-n // nb)  # ceil
-    pad = nb * b - n
-    yp = np.concatenate([y, np.full(pad, y[-1])]) if pad else y
-    blocks = yp.reshape(nb, b)
-    amin = np.minimum(blocks.argmin(axis=1), b - 1)
-    amax = blocks.argmax(axis=1)
-    base = np.arange(nb) * b
-    lo, hi = base + amin, base + amax
-    first = np.minimum(lo, hi)
-    second = np.maximum(lo, hi)
-    pos = np.stack([first, second], axis=1).reshape(-1)
-    pos = np.minimum(pos, n - 1)
-    # drop duplicates when min and max coincide (flat bucket)
-    keep = np.ones(len(pos), dtype=bool)
-    keep[1:] = pos[1:] != pos[:-1]
-    pos = pos[keep]
-    return {"envelope": True, "n": n, "t": (t0 + (pos + i0) * dt).tolist(),
-            "y": y[pos].tolist(), "stats": stats}
+    from backend.store.chunked import array_envelope, window_indices
+
+    i0, i1 = window_indices(len(data), t0, dt, t_start, t_end)
+    return array_envelope(np.asarray(data[i0:i1]), t0=t0, dt=dt, max_points=max_points,
+                          offset=i0)

@@ -24,7 +24,7 @@ from backend.db import rows_changed, session_factory
 from backend.models import Event, Job, Result, Setup, utcnow
 from backend.services.pipeline import PipelineInputs, PipelineOutput, run_pipeline
 from backend.settings import Settings
-from backend.storage import channelset_npz, json_bytes, read_npz_channelset, write_file
+from backend.storage import json_bytes
 from vmast.errors import VmastError
 
 __all__ = ["run_job", "claim_job", "JobLost", "load_event_channelset", "load_result_group",
@@ -73,26 +73,26 @@ def _touch(settings: Settings, job_id: int, worker_id: str, **values: Any) -> bo
 
 def load_event_channelset(settings: Settings, s: Session, event: Event):
     """The stored event as a :class:`ChannelSet` (channel ids as names, ``meta`` restored)."""
-    meta = {"channels": [{"name": c.name, "units": c.units} for c in event.channels],
-            "dt": event.channels[0].dt, "t0": event.channels[0].t0}
-    # sha256 of the uploaded file: the drive-file report records the input files' hashes
-    cmeta = [dict(c.meta or {}, title=c.title, source=c.source, sha256=c.file_hash)
-             for c in event.channels]
-    return read_npz_channelset(settings.data_dir, event.array_path, meta, name=event.name,
-                               channel_meta=cmeta)
+    from backend.services.stored import load_event
+
+    return load_event(settings, event)
 
 
-def load_result_group(settings: Settings, row: Result):
-    """A stored NPZ result group as a :class:`ChannelSet`."""
-    return read_npz_channelset(settings.data_dir, row.path, row.meta, name=row.group)
+def load_result_group(settings: Settings, row: Result, s: Session | None = None):
+    """A stored result group as a :class:`ChannelSet` (hash-checked; derived groups are
+    recomputed, which needs the session ``s``)."""
+    from backend.services.stored import load_group
+
+    if s is None:
+        with session_factory(settings)() as s2:
+            return load_group(settings, s2, s2.merge(row, load=False))
+    return load_group(settings, s, row)
 
 
 def load_summary(settings: Settings, row: Result) -> dict[str, Any]:
-    import json
+    from backend.services.stored import load_summary as _load
 
-    from backend.storage import resolve
-
-    return json.loads(resolve(settings.data_dir, row.path).read_text())
+    return _load(settings, row)
 
 
 def _inputs(settings: Settings, job_id: int) -> PipelineInputs:
@@ -124,29 +124,44 @@ def _inputs(settings: Settings, job_id: int) -> PipelineInputs:
                                                       Result.group == "drive"))
             if drive_row is None:
                 raise VmastError(f"job {job_id}: job {job.source_job_id} has no drive file")
-            drive = load_result_group(settings, drive_row)
+            drive = load_result_group(settings, drive_row, s)
         return PipelineInputs(kind=job.kind, event=event_cs, drive=drive,
                               vehicle_toml=texts["vehicle"], powertrain_toml=texts["powertrain"],
                               params_toml=texts["params"], options=dict(job.options or {}),
                               labels=labels)
 
 
-def _store(settings: Settings, out: PipelineOutput) -> list[dict[str, Any]]:
-    rows = []
-    for group, cs in out.groups.items():
-        data, meta = channelset_npz(cs)
-        rel, h = write_file(settings.data_dir, "results", data, ".npz")
-        rows.append({"group": group, "format": "npz", "path": rel, "content_hash": h,
-                     "meta": meta})
-    rel, h = write_file(settings.data_dir, "results", json_bytes(out.summary), ".json")
-    rows.append({"group": "summary", "format": "json", "path": rel, "content_hash": h,
-                 "meta": {}})
-    return rows
+def _store(settings: Settings, out: PipelineOutput, kind: str,
+           written: list[str]) -> list[dict[str, Any]]:
+    from backend.services.stored import store_groups
+    from backend.store import ensure_space
+
+    raw = sum(c.data.nbytes for cs in out.groups.values() for c in cs.channels)
+    ensure_space(settings, raw // 3, what="the job's results")  # ≈ compressed size
+    return store_groups(settings, out.groups, json_bytes(out.summary),
+                        drive_from_event=(kind == "shake"), written=written)
+
+
+def _remove_unreferenced(settings: Settings, keys: list[str]) -> None:
+    """Remove files this attempt wrote that no row refers to (a failed or lost job)."""
+    if not keys:
+        return
+    try:
+        from backend.services.housekeeping import remove_unreferenced_keys
+
+        with session_factory(settings)() as s:
+            remove_unreferenced_keys(settings, s, keys)
+    except Exception:  # noqa: BLE001 - the orphan reaper removes them later
+        log.exception("could not remove the partial results %s", keys)
 
 
 def _error_text(exc: BaseException) -> str:
+    from backend.store import StorageFull
+
     if isinstance(exc, VmastError):
         return str(exc)
+    if isinstance(exc, StorageFull):
+        return str(exc.strerror or exc)
     return f"{type(exc).__name__}: {exc}"
 
 
@@ -175,6 +190,8 @@ def run_job(settings: Settings, job_id: int, *, worker_id: str) -> None:
     hb.start()
     last = [0.0]
     highest = [0.0]
+    written: list[str] = []
+    kept = False
 
     def progress(fraction: float, message: str) -> None:
         if lost.is_set():
@@ -197,7 +214,7 @@ def run_job(settings: Settings, job_id: int, *, worker_id: str) -> None:
             if lost.is_set():
                 raise JobLost(job_id)
             progress(0.99, "writing results")
-            rows = _store(settings, out)
+            rows = _store(settings, out, out.summary.get("kind", ""), written)
         except JobLost:
             log.info("job %s is no longer ours (%s); stopping", job_id, worker_id)
             return
@@ -219,6 +236,9 @@ def run_job(settings: Settings, job_id: int, *, worker_id: str) -> None:
             s.execute(delete(Result).where(Result.job_id == job_id))
             for r in rows:
                 s.add(Result(job_id=job_id, **r))
+        kept = True
     finally:
+        if not kept:
+            _remove_unreferenced(settings, written)
         done.set()
         hb.join(timeout=settings.heartbeat_s + 5)

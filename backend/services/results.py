@@ -53,6 +53,8 @@ def job_dict(job: Job) -> dict[str, Any]:
 
 
 def result_row(s: Session, job: Job, group: str) -> Result:
+    if job.status == "corrupt":
+        raise NotReady(f"job {job.id} is corrupt: {job.error}")
     if job.status != "succeeded":
         raise NotReady(f"job {job.id} is {job.status}: no results yet")
     row = s.scalar(select(Result).where(Result.job_id == job.id, Result.group == group))
@@ -75,7 +77,11 @@ def download(settings: Settings, s: Session, job: Job, what: str, fmt: str
         raise InputError(f"what = {what!r}: choose one of {', '.join(DOWNLOAD_WHAT)}")
     if fmt not in DOWNLOAD_FORMATS:
         raise InputError(f"format = {fmt!r}: choose one of {', '.join(DOWNLOAD_FORMATS)}")
-    cs = load_result_group(settings, result_row(s, job, what))
+    row = result_row(s, job, what)
+    from backend.store import lease
+
+    with lease(settings, [row.path]):  # deletion leaves it alone while it is read
+        cs = load_result_group(settings, row, s)
     base = f"job{job.id}_{what}"
     if fmt == "rsp":
         from vmast.io.rpc3 import rpc3_bytes
@@ -145,7 +151,7 @@ def compare(settings: Settings, s: Session, job_ids: list[int],
     channels: dict[str, dict[str, Any]] = {}
     sim_vs_test: list[dict[str, Any]] = []
     for job in jobs:
-        loads = load_result_group(settings, result_row(s, job, "loads"))
+        loads = load_result_group(settings, result_row(s, job, "loads"), s)
         forces = ChannelSet([c for c in loads.channels if c.name.startswith("F_")] or
                             loads.channels, name=loads.name)
         for row in fatigue_table(forces, fs):

@@ -79,13 +79,17 @@ def test_upload_rpc3_event(client):
 def test_delete_event(client, settings):
     files = sine_dac_files(n=64)
     ev = upload_event(client, files).json()
-    twin = upload_event(client, files[:3]).json()  # shares three stored files
+    twin = upload_event(client, files[:3]).json()
+    again = upload_event(client, files[:3]).json()  # the same samples: one shared container
+    assert len(list(settings.events_dir.rglob("*.vcg"))) == 2
     assert client.delete(f"/api/events/{ev['id']}").status_code == 204
-    stored = sorted(p for p in (settings.events_dir / "raw").rglob("*.dac"))
-    assert len(stored) == 3  # the other six are gone, the shared ones stay
-    assert client.get(f"/api/events/{twin['id']}/channels/1").status_code == 200
+    stored = sorted(settings.events_dir.rglob("*.vcg"))
+    assert len(stored) == 1  # the event's own container is gone, the shared one stays
     assert client.delete(f"/api/events/{twin['id']}").status_code == 204
-    assert not list((settings.events_dir / "raw").rglob("*.dac"))
+    assert sorted(settings.events_dir.rglob("*.vcg")) == stored  # still used by `again`
+    assert client.get(f"/api/events/{again['id']}/channels/1").status_code == 200
+    assert client.delete(f"/api/events/{again['id']}").status_code == 204
+    assert not list(settings.events_dir.rglob("*.vcg"))
     assert client.get(f"/api/events/{ev['id']}").status_code == 404
     assert client.delete(f"/api/events/{ev['id']}").status_code == 404
     assert client.get("/api/events").json() == []
@@ -93,8 +97,7 @@ def test_delete_event(client, settings):
 
 def _assert_nothing_stored(client, settings):
     assert client.get("/api/events").json() == []
-    raw = settings.events_dir / "raw"
-    assert not raw.exists() or not any(p.is_file() for p in raw.rglob("*"))
+    assert not any(p.is_file() for p in settings.events_dir.rglob("*"))
 
 
 def test_corrupt_dac_is_refused_naming_the_file(client, settings):

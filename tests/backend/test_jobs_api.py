@@ -11,6 +11,8 @@ from datetime import timedelta
 
 import numpy as np
 import pytest
+
+from backend.services.stored import DERIVED_GROUPS
 from sqlalchemy import func, select, update
 
 from backend.db import session_scope
@@ -119,6 +121,9 @@ def test_full_job_end_to_end(client, settings, pf24, event):
     with session_scope(settings) as s:
         rows = s.scalars(select(Result).where(Result.job_id == job["id"])).all()
         for r in rows:
+            if r.format == "derived":  # drive-file plot arrays: recomputed, not stored
+                assert not r.path and r.group in DERIVED_GROUPS
+                continue
             p = settings.data_dir / r.path
             assert p.is_file() and r.content_hash in p.name
 
@@ -359,7 +364,7 @@ def test_failed_job_carries_the_error_text(client, settings, pf24, event):
         p.unlink()
     run_job(settings, b["jobs"][0]["id"], worker_id="w")
     j = client.get(f"/api/jobs/{b['jobs'][0]['id']}").json()
-    assert j["status"] == "failed" and "FileNotFoundError" in j["error"]
+    assert j["status"] == "failed" and "is missing" in j["error"] and "event" in j["error"]
 
 
 def test_claims_are_exclusive_and_stale_jobs_are_reclaimed(client, settings, pf24, event):
