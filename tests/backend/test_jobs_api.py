@@ -11,13 +11,12 @@ from datetime import timedelta
 
 import numpy as np
 import pytest
-
-from backend.services.stored import DERIVED_GROUPS
 from sqlalchemy import func, select, update
 
 from backend.db import session_scope
 from backend.models import Job, Result, utcnow
 from backend.services.jobs import claim_job, run_job
+from backend.services.stored import DERIVED_GROUPS
 from tests.backend.factories import (
     drive_rpc3_file,
     pf24_texts,
@@ -360,7 +359,7 @@ def test_failed_job_carries_the_error_text(client, settings, pf24, event):
     # a lost input file: failed, with the error, never stuck running
     b = _queue(client, kind="drivefile", event_ids=[event["id"]],
                vehicle_id=pf24["vehicle_id"])
-    for p in (settings.data_dir / "events").glob("*/*.npz"):
+    for p in (settings.data_dir / "events").glob("*/*.vcg"):
         p.unlink()
     run_job(settings, b["jobs"][0]["id"], worker_id="w")
     j = client.get(f"/api/jobs/{b['jobs'][0]['id']}").json()
@@ -507,8 +506,8 @@ def test_results_of_a_job_cancelled_while_finishing_are_discarded(client, settin
 
     real_store = jobs_mod._store
 
-    def store_then_cancel(st, out):
-        rows = real_store(st, out)
+    def store_then_cancel(*args):
+        rows = real_store(*args)
         assert client.post(f"/api/jobs/{jid}/cancel").status_code == 200  # the race
         return rows
 
@@ -520,6 +519,8 @@ def test_results_of_a_job_cancelled_while_finishing_are_discarded(client, settin
     j = client.get(f"/api/jobs/{jid}").json()
     assert j["status"] == "cancelled" and j["results"] == []
     assert _result_count(settings, jid) == 0
+    # the files it wrote are removed with it (no row refers to them)
+    assert not [p for p in (settings.data_dir / "results").rglob("*") if p.is_file()]
 
 
 def test_the_same_job_delivered_twice_at_once_runs_once(client, settings, pf24, event):

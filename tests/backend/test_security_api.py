@@ -66,8 +66,9 @@ def test_no_token_on_loopback_default(client):
 
 def test_health(client):
     h = client.get("/api/health").json()
+    assert h.pop("free_mb") > 0
     assert h == {"status": "ok", "database": "ok", "broker": "ok (filesystem)", "workers": 0,
-                 "worker_pids": []}
+                 "worker_pids": [], "disk": "ok"}
 
 
 def test_health_counts_live_workers_and_supervised_pids(client, settings):
