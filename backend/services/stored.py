@@ -2,12 +2,14 @@
 
 What a job stores (``docs/operations.md``, "Storage layout"):
 
-* ``drive`` and ``loads`` — bit-exact float64; ``motion`` — float32 (plot data);
-  all as chunked, compressed containers with a min/max pyramid per channel (``.vcg``).
-* the drive-file plot arrays (``accel_measured``, ``accel_rigid``, ``accel_reproduced``,
-  ``euler``, ``flex``, ``relative``, ``locations``) are *not* stored: the event, the vehicle
-  and the parameters determine them exactly, so they are recomputed on demand (and kept in
-  a small in-process cache); a shaking job's drive taken from the event is the event's.
+* ``drive`` and ``loads`` — bit-exact float64, as chunked, compressed containers with a
+  min/max pyramid per channel (``.vcg``).
+* what those inputs determine exactly is *not* stored but recomputed on demand (bit-exact:
+  the same deterministic code on the same bit-exact inputs) and kept in a small in-process
+  cache: the drive-file plot arrays (``accel_measured``, ``accel_rigid``,
+  ``accel_reproduced``, ``euler``, ``flex``, ``relative``, ``locations``; from the event,
+  vehicle and parameters) and the powertrain ``motion`` (from the drive and the
+  powertrain); a shaking job's drive taken from the event is the event's.
 * the summary (drive-file report, shaking summary, modes, fatigue) as JSON.
 
 Every read checks the recorded SHA-256 (the whole object, or the container header and
@@ -40,10 +42,13 @@ __all__ = ["store_groups", "load_group", "load_summary", "load_event", "channel_
 log = logging.getLogger(__name__)
 
 #: drive-file plot arrays: recomputed from the event, vehicle and parameters on demand
-DERIVED_GROUPS = ("accel_measured", "accel_rigid", "accel_reproduced", "euler", "flex",
-                  "relative", "locations")
-#: stored as float32 (plot data; everything else is float64, bit-exact)
-FLOAT32_GROUPS = ("motion",)
+DRIVEFILE_GROUPS = ("accel_measured", "accel_rigid", "accel_reproduced", "euler", "flex",
+                    "relative", "locations")
+#: shaking outputs recomputed from the drive and the powertrain on demand
+SHAKE_GROUPS = ("motion",)
+DERIVED_GROUPS = DRIVEFILE_GROUPS + SHAKE_GROUPS
+#: stored as float32 (plot-only data; everything else is float64, bit-exact)
+FLOAT32_GROUPS: tuple[str, ...] = ()
 #: key in ``EventChannel.meta`` of channel 0 holding the container's header hash
 STORE_META_KEY = "_store"
 
@@ -63,7 +68,8 @@ def store_groups(settings: Settings, groups: dict[str, ChannelSet], summary: byt
                  "t0": float(chans[0].t0) if chans else 0.0,
                  "n": int(chans[0].n) if chans else 0}
         if group in DERIVED_GROUPS or (group == "drive" and drive_from_event):
-            src = "event" if group == "drive" else "drivefile"
+            src = ("event" if group == "drive" else
+                   "shake" if group in SHAKE_GROUPS else "drivefile")
             rows.append({"group": group, "format": "derived", "path": "", "content_hash": "",
                          "meta": {**meta0, "source": src}})
             continue
@@ -198,58 +204,72 @@ def channel_envelope(settings: Settings, s: Session, row: Result, idx: int,
 
 
 # -- derived groups -------------------------------------------------------------------------
-_CACHE: OrderedDict[int, dict[str, ChannelSet]] = OrderedDict()
-_CACHE_MAX = 4
+_CACHE: OrderedDict[tuple[int, str], dict[str, ChannelSet]] = OrderedDict()
+_CACHE_MAX = 6
 _CACHE_LOCK = threading.Lock()
-_JOB_LOCKS: dict[int, threading.Lock] = {}
+_KEY_LOCKS: dict[tuple[int, str], threading.Lock] = {}
 
 
 def _derived(settings: Settings, s: Session, row: Result) -> ChannelSet:
     job = s.get(Job, row.job_id)
-    if job is None or job.event_id is None:
-        raise LookupError(f"job {row.job_id}: group {row.group!r} needs the job's event")
+    if job is None:
+        raise LookupError(f"job {row.job_id} does not exist")
     src = (row.meta or {}).get("source", "drivefile")
     if src == "event":
         from backend.services.pipeline import DRIVE_CHANNELS
 
-        ev = s.get(Event, job.event_id)
+        ev = s.get(Event, job.event_id) if job.event_id is not None else None
         if ev is None:
-            raise LookupError(f"job {job.id}: event {job.event_id} no longer exists")
+            raise LookupError(f"job {job.id}: its event {job.event_id} no longer exists")
         return load_event(settings, ev).select(DRIVE_CHANNELS)
+    key = (job.id, src)
     with _CACHE_LOCK:
-        got = _CACHE.get(job.id)
+        got = _CACHE.get(key)
         if got is not None:
-            _CACHE.move_to_end(job.id)
-            return got[row.group]
-        lock = _JOB_LOCKS.setdefault(job.id, threading.Lock())
-    with lock:  # one recomputation per job at a time
-        with _CACHE_LOCK:
-            got = _CACHE.get(job.id)
-        if got is None:
-            got = _recompute(settings, job.id)
+            _CACHE.move_to_end(key)
+        lock = _KEY_LOCKS.setdefault(key, threading.Lock())
+    if got is None:
+        with lock:  # one recomputation per job and source at a time
             with _CACHE_LOCK:
-                _CACHE[job.id] = got
-                while len(_CACHE) > _CACHE_MAX:
-                    _CACHE.popitem(last=False)
-                _JOB_LOCKS.pop(job.id, None)
+                got = _CACHE.get(key)
+            if got is None:
+                got = _recompute(settings, s, job, src)
+                with _CACHE_LOCK:
+                    _CACHE[key] = got
+                    while len(_CACHE) > _CACHE_MAX:
+                        _CACHE.popitem(last=False)
     if row.group not in got:
-        raise LookupError(f"job {job.id}: the recomputed drive file has no {row.group!r}")
+        raise LookupError(f"job {job.id}: the recomputation has no group {row.group!r}")
     return got[row.group]
 
 
-def _recompute(settings: Settings, job_id: int) -> dict[str, ChannelSet]:
+def _recompute(settings: Settings, s: Session, job: Job, src: str) -> dict[str, ChannelSet]:
+    """Re-run the deterministic stage that produced ``src`` groups (bit-exact inputs)."""
     from backend.services.jobs import _inputs
-    from backend.services.pipeline import _drivefile
+    from backend.services.pipeline import DRIVE_CHANNELS, _drivefile, _shake
 
-    df = _drivefile(_inputs(settings, job_id), lambda f, m: None)
-    return dict(df.arrays or {})
+    inp = _inputs(settings, job.id)
+    log.info("job %s: recomputing its %s plot arrays", job.id, src)
+    if src == "drivefile":
+        return dict(_drivefile(inp, lambda f, m: None).arrays or {})
+    drive = inp.drive
+    if drive is None:
+        own = s.scalar(select(Result).where(Result.job_id == job.id, Result.group == "drive"))
+        if own is not None:
+            drive = load_group(settings, s, own)
+        elif inp.event is not None:
+            drive = inp.event.select(DRIVE_CHANNELS)
+        else:
+            raise LookupError(f"job {job.id}: no drive file to recompute its motion from")
+    res, _modal = _shake(drive, inp, lambda f, m: None)
+    return {"motion": res.motion}
 
 
 def forget_derived(job_ids: list[int]) -> None:
     """Drop cached recomputations of deleted jobs."""
     with _CACHE_LOCK:
-        for j in job_ids:
-            _CACHE.pop(j, None)
+        for k in [k for k in _CACHE if k[0] in set(job_ids)]:
+            _CACHE.pop(k, None)
 
 
 # -- keys ---------------------------------------------------------------------------------

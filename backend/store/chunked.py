@@ -14,7 +14,7 @@ sample positions, and the sum of squares (float64), so that a plot envelope of a
 and any length reads O(points) values, not O(samples), and still carries the window's exact
 max / min and its RMS.
 
-Segments are compressed with Blosc2 (byte shuffle + bytedelta + Zstandard; chosen by
+Segments are compressed with Blosc2 (byte shuffle + bytedelta + Zstandard level 5; chosen by
 measurement, see ``docs/operations.md``). Every segment carries the first 32 hex digits of
 its SHA-256 in the header, and the header's own SHA-256 lives in the database row: every
 read is checked, and a mismatch raises :class:`CorruptData`.
@@ -61,7 +61,7 @@ def _compress(a: np.ndarray) -> bytes:
     import blosc2
 
     a = np.ascontiguousarray(a)
-    return blosc2.compress2(a, typesize=a.itemsize, clevel=9, codec=blosc2.Codec.ZSTD,
+    return blosc2.compress2(a, typesize=a.itemsize, clevel=5, codec=blosc2.Codec.ZSTD,
                             filters=[blosc2.Filter.SHUFFLE, blosc2.Filter.BYTEDELTA],
                             filters_meta=[0, a.itemsize])
 
@@ -101,7 +101,8 @@ def _pyramid(y: np.ndarray) -> list[_Level]:
     imn = np.minimum(imn, n - 1)
     imx = np.minimum(imx, n - 1)
     y64 = y.astype(np.float64)
-    sq = np.concatenate([y64 * y64, np.zeros(pad)]).reshape(nb, BLOCK).sum(axis=1)
+    with np.errstate(over="ignore"):
+        sq = np.concatenate([y64 * y64, np.zeros(pad)]).reshape(nb, BLOCK).sum(axis=1)
     lev = _Level(BLOCK, y[imn], y[imx], imn, imx, sq)
     levels.append(lev)
     while len(lev.mn) > FANOUT:
