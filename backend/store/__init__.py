@@ -59,8 +59,10 @@ def get_store(settings: Settings) -> BlobStore:
         if st is None:
             if url.startswith("s3://"):
                 bucket, _, prefix = url[5:].partition("/")
-                st = S3Store(bucket, prefix=prefix, endpoint_url=settings.s3_endpoint_url or None,
+                s3 = S3Store(bucket, prefix=prefix, endpoint_url=settings.s3_endpoint_url or None,
                              region=settings.s3_region or None)
+                s3.ensure_bucket()
+                st = s3
             else:
                 st = LocalStore(settings.data_dir)
             _STORES[key] = st
