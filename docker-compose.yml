@@ -1,11 +1,13 @@
-# VMAST at scale on one host: PostgreSQL, Redis, the API and two workers (one process each).
+# VMAST at scale on one host: PostgreSQL, Redis, MinIO (S3-compatible object storage for
+# results and event arrays), the API and two workers (one process each).
 #
 #   VMAST_API_TOKEN=$(openssl rand -hex 24) docker-compose up -d --build
 #   curl -H "Authorization: Bearer $VMAST_API_TOKEN" http://127.0.0.1:8000/api/health
 #
 # The API binds 0.0.0.0 inside its container, so it refuses to start without VMAST_API_TOKEN.
 # More workers: `docker-compose up -d --scale worker-2=4`, or `vmast worker` on other
-# machines with the same VMAST_DATABASE_URL / VMAST_BROKER_URL and a shared data directory.
+# machines with the same VMAST_DATABASE_URL / VMAST_BROKER_URL / VMAST_STORAGE_URL (+ S3
+# credentials): results live in MinIO, so no shared file system is needed.
 # See docs/operations.md.
 version: "3.8"
 
@@ -17,6 +19,12 @@ x-vmast-env: &vmast-env
   VMAST_HEARTBEAT_S: "2"
   VMAST_STALE_AFTER_S: "30"
   VMAST_MAX_ATTEMPTS: "3"
+  VMAST_STORAGE_URL: s3://vmast/data
+  VMAST_S3_ENDPOINT_URL: http://minio:9000
+  AWS_ACCESS_KEY_ID: ${MINIO_ROOT_USER:-vmast}
+  AWS_SECRET_ACCESS_KEY: ${MINIO_ROOT_PASSWORD:-vmast-minio-secret}
+  # VMAST_RETENTION_DAYS: "90"      # finished jobs older than this lose their arrays
+  # VMAST_RETENTION_MODE: arrays    # or "jobs" to delete them altogether
 
 x-vmast-worker: &vmast-worker
   image: vmast:latest
@@ -28,12 +36,13 @@ x-vmast-worker: &vmast-worker
     OPENBLAS_NUM_THREADS: "1"
     MKL_NUM_THREADS: "1"
     NUMBA_NUM_THREADS: "1"
-  volumes:
-    - vmast-data:/data
+  # no shared volume: results and events are in MinIO, the queue in Redis, rows in PostgreSQL
   depends_on:
     postgres:
       condition: service_healthy
     redis:
+      condition: service_healthy
+    minio:
       condition: service_healthy
     api:
       condition: service_started
@@ -75,6 +84,21 @@ services:
       retries: 20
     restart: unless-stopped
 
+  minio:
+    image: minio/minio:latest
+    command: ["server", "/data", "--address", ":9000", "--console-address", ":9001"]
+    environment:
+      MINIO_ROOT_USER: ${MINIO_ROOT_USER:-vmast}
+      MINIO_ROOT_PASSWORD: ${MINIO_ROOT_PASSWORD:-vmast-minio-secret}
+    volumes:
+      - minio-data:/data
+    healthcheck:
+      test: ["CMD", "mc", "ready", "local"]
+      interval: 5s
+      timeout: 5s
+      retries: 20
+    restart: unless-stopped
+
   api:
     build: .
     image: vmast:latest
@@ -88,6 +112,8 @@ services:
       postgres:
         condition: service_healthy
       redis:
+        condition: service_healthy
+      minio:
         condition: service_healthy
     healthcheck:
       test: ["CMD-SHELL", "curl -fsS -H \"Authorization: Bearer $$VMAST_API_TOKEN\" http://127.0.0.1:8000/api/health"]
@@ -107,3 +133,4 @@ volumes:
   vmast-data:
   pg-data:
   redis-data:
+  minio-data:

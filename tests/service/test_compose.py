@@ -34,7 +34,7 @@ def test_compose_config_is_valid(token):
 
 def test_compose_services_volumes_and_health_checks():
     services = _compose("config", "--services").stdout.split()
-    assert sorted(services) == ["api", "postgres", "redis", "worker-1", "worker-2"]
+    assert sorted(services) == ["api", "minio", "postgres", "redis", "worker-1", "worker-2"]
     assert "vmast-data" in _compose("config", "--volumes").stdout.split()
     out = _compose("config")
     assert out.returncode == 0, out.stderr
@@ -51,9 +51,16 @@ def test_compose_services_volumes_and_health_checks():
         assert "VMAST_DATABASE_URL: postgresql+psycopg://" in b
         assert "VMAST_BROKER_URL: redis://" in b
         assert "VMAST_API_TOKEN: test-token" in b
-        assert "vmast-data" in b and "/data" in b, f"{name} does not mount the shared data"
+        # results and events in MinIO: the workers need no shared file system
+        assert "VMAST_STORAGE_URL: s3://vmast/" in b and "http://minio:9000" in b, name
+        assert "AWS_ACCESS_KEY_ID" in b and "AWS_SECRET_ACCESS_KEY" in b
+        assert "minio" in b.split("depends_on:")[1], f"{name} does not wait for MinIO"
+    assert "vmast-data" in blocks["api"] and "/data" in blocks["api"]
     for name in ("worker-1", "worker-2"):
         assert "- worker" in blocks[name]
+        assert "vmast-data" not in blocks[name], f"{name} still needs the shared volume"
+    assert "minio/minio" in blocks["minio"] and "minio-data" in blocks["minio"]
+    assert "mc" in blocks["minio"] and "ready" in blocks["minio"]
     assert "--workers" in blocks["api"] and "0.0.0.0" in blocks["api"]
 
 
