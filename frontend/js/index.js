@@ -5,6 +5,7 @@ import { api, asList, uploadForm } from "./api.js";
 import { $, $all, el, fmt, fmtBytes, fmtDuration, initTokenWidget, parseTime, parseToml,
   plotRegistry, status, toToml } from "./util.js";
 import { plotError, timePlot } from "./plots.js";
+import { deleteEventConfirmed, deleteJobButton, renderStorageCard } from "./housekeeping.js";
 
 const SETUP_KINDS = {
   vehicles: { url: "/api/vehicles", label: "vehicle" },
@@ -143,11 +144,19 @@ async function quickLook(eventId, channel) {
 }
 
 async function deleteEvent(ev) {
-  if (!window.confirm(`Delete event ${ev.name}? Jobs already run keep their results.`)) return;
-  try {
-    await api(`/api/events/${ev.id}`, { method: "DELETE" });
-    await loadEvents();
-  } catch (e) { status($("#events-status"), `Could not delete ${ev.name}: ${e.message}`, "error"); }
+  const done = await deleteEventConfirmed(ev, $("#events-status"));
+  if (done) await refreshAfterDelete(done, "#events-status");
+}
+
+async function refreshAfterDelete(message, where = "#global-status") {
+  state.jobs.clear();
+  await Promise.all([loadEvents(), pollJobs()]);
+  await renderStorage();
+  if (message) status($(where), message, "ok");
+}
+
+function renderStorage() {
+  return renderStorageCard({ events: state.events, jobs: Array.from(state.jobs.values()), onChange: refreshAfterDelete });
 }
 
 function isRpc(name) { return /\.(rsp|drv|tim|rpc)$/i.test(name); }
@@ -632,7 +641,7 @@ function renderJobs() {
       el("td", {}, j.kind ?? ""),
       el("td", {}, el("span", { class: `badge ${j.status}` }, j.status),
         ACTIVE.has(j.status) ? el("button", { type: "button", class: "link danger", title: "cancel this job",
-          onclick: () => cancelJob(id) }, "cancel") : null),
+          onclick: () => cancelJob(id) }, "cancel") : deleteJobButton(id, $("#global-status"), refreshAfterDelete)),
       el("td", {}, bar),
       el("td", { class: "num" }, fmtDuration(elapsed(j)))));
     if (j.status === "failed" || (j.error && j.status !== "cancelled")) {
@@ -688,6 +697,7 @@ async function start() {
   window.addEventListener("vmast-token", () => { loadEvents(); loadAllSetups(); pollJobs(); });
   status($("#global-status"), "Loading events, setups and jobs…");
   await Promise.all([loadEvents(), loadAllSetups(), pollJobs()]);
+  await renderStorage();
   status($("#global-status"), "");
   reg.ready = true;
 }

@@ -1,6 +1,7 @@
 // Results of one job (/jobs/{id}): every figure is a section of one printable page.
 
 import { api, asList, download } from "./api.js";
+import { jobStorageBox } from "./housekeeping.js";
 import { $, el, fmt, fmtDuration, initTokenWidget, parseTime, plotRegistry, status } from "./util.js";
 import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotError, plotlyReady,
   registerPlot, seriesStats, timePlot } from "./plots.js";
@@ -526,6 +527,7 @@ async function start() {
   const resultP = job.status === "succeeded" ? api(`/api/jobs/${jobId}/result`).then((r) => ({ r }), (e) => ({ e })) : null;
   const nm = await names(job);
   facts(job, nm);
+  jobStorageBox(jobId, job);
   $("#job-subtitle").textContent = [nm.event, nm.powertrain].filter(Boolean).join(" · ");
   if (job.status !== "succeeded") {
     status($("#job-status"), job.status === "failed" ? `This job failed: ${job.error || job.message || "no message"}` : `This job was ${job.status}.`, "error");
