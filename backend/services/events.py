@@ -135,6 +135,9 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
     c0 = parsed[0][0]
     chans = [Channel(name=cid, units=c.units, dt=c0.dt, data=c.data, t0=c0.t0)
              for c, cid, _ in parsed]
+    from backend.services.event_checks import channel_quality
+
+    flags = channel_quality(chans)
     # everything parsed: now store the samples once, as one chunked container (the
     # uploaded files' hashes stay in the rows for provenance; their bytes are not kept twice)
     from backend.services.stored import STORE_META_KEY
@@ -150,6 +153,7 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
         meta = {k: v for k, v in (c.meta or {}).items()
                 if k not in ("source", "title") and isinstance(v, (str, int, float, bool,
                                                                     type(None)))}
+        meta["quality"] = [q for q in flags if q["channel"] == cid]
         if i == 0:
             meta[STORE_META_KEY] = {"header_sha256": arr_meta["header_sha256"],
                                     "header_len": arr_meta["header_len"],
