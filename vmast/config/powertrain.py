@@ -19,7 +19,13 @@ Optional extensions (all additive; see ``docs/shaking.md``):
 * per bushing and axis dynamic rubber and hydromount branches (``[mounts.A.dynamic.z]``,
   ``[mounts.A.hydro.z]``, ``docs/mounts.md``);
 * ``[half_shaft]``: the event's half-shaft torque channel name(s) and a scale to N·mm; the
-  channels are summed and act on the powertrain about its y axis.
+  channels are summed and act on the powertrain about its y axis;
+* per bushing the mount frame ``axes_deg`` (ZYX [yaw, pitch, roll] of the mount's axes
+  relative to P, ``R_PM = Rz·Ry·Rx``; rates, curves and loads are along the mount's axes) and
+  coupled symmetric 3×3 ``stiffness_matrix_n_per_mm`` / ``damping_matrix_n_s_per_mm`` (mount
+  frame) instead of the per-axis rates;
+* ``[links.<name>]``: torque rods (massless two-force members, axial spring and damper) between
+  a powertrain point and a driven chassis point (:mod:`vmast.config.mounts`).
 """
 
 from __future__ import annotations
@@ -31,9 +37,16 @@ from pydantic import field_validator, model_validator
 
 from vmast.config._base import Finite, StrictModel, Vec3
 from vmast.config.dynamic import DynamicAxisConfig, HydroAxisConfig
+from vmast.config.mounts import (
+    LinkConfig,
+    Matrix3,
+    check_links,
+    check_mount_matrices,
+    check_symmetric_matrix,
+)
 
 __all__ = ["PowertrainConfig", "InertiaConfig", "BushingConfig", "CurveConfig",
-           "HalfShaftConfig", "STANDARD_GRAVITY"]
+           "HalfShaftConfig", "LinkConfig", "STANDARD_GRAVITY"]
 
 STANDARD_GRAVITY = 9.80665  # [m/s²]
 
@@ -100,7 +113,7 @@ def _non_negative_vec(v: tuple[float, float, float]) -> tuple[float, float, floa
 
 class BushingConfig(StrictModel):
     location_mm: Vec3
-    stiffness_n_per_mm: Vec3
+    stiffness_n_per_mm: Vec3 | None = None
     damping_n_s_per_mm: Vec3 = (0.0, 0.0, 0.0)
     rotational_stiffness_n_mm_per_deg: Vec3 = (0.0, 0.0, 0.0)
     rotational_damping_n_mm_s_per_deg: Vec3 = (0.0, 0.0, 0.0)
@@ -108,12 +121,25 @@ class BushingConfig(StrictModel):
     # dynamic rubber (Maxwell, slip) and hydromount branches per mount-frame axis (docs/mounts.md)
     dynamic: dict[Literal["x", "y", "z"], DynamicAxisConfig] = {}
     hydro: dict[Literal["x", "y", "z"], HydroAxisConfig] = {}
+    axes_deg: Vec3 = (0.0, 0.0, 0.0)
+    stiffness_matrix_n_per_mm: Matrix3 | None = None
+    damping_matrix_n_s_per_mm: Matrix3 | None = None
+
+    @field_validator("stiffness_matrix_n_per_mm", "damping_matrix_n_s_per_mm")
+    @classmethod
+    def _matrix(cls, v, info):
+        return None if v is None else check_symmetric_matrix(
+            v, definite=info.field_name.startswith("stiffness"))
+
+    @model_validator(mode="after")
+    def _matrices(self) -> BushingConfig:
+        return check_mount_matrices(self)
 
     @field_validator("stiffness_n_per_mm", "damping_n_s_per_mm",
                      "rotational_stiffness_n_mm_per_deg", "rotational_damping_n_mm_s_per_deg")
     @classmethod
-    def _non_negative(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
-        return _non_negative_vec(v)
+    def _non_negative(cls, v: tuple[float, float, float] | None):
+        return None if v is None else _non_negative_vec(v)
 
 
 class HalfShaftConfig(StrictModel):
@@ -142,6 +168,7 @@ class PowertrainConfig(StrictModel):
     gravity_m_per_s2: Finite = STANDARD_GRAVITY
     half_shaft: HalfShaftConfig | None = None
     rotational_reference: Literal["fixed", "chassis"] = "fixed"
+    links: dict[str, LinkConfig] = {}
 
     @field_validator("mass_kg")
     @classmethod
@@ -161,4 +188,5 @@ class PowertrainConfig(StrictModel):
     def _mounts(self) -> PowertrainConfig:
         if not self.mounts:
             raise ValueError("mounts: at least one bushing is needed")
+        check_links(self)
         return self
