@@ -12,10 +12,8 @@ from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.api.events import MAX_POINTS_LIMIT
 from backend.models import Batch, Job
 from backend.services.batches import JobRequest, cancel_job, create_batch, enqueue
-from backend.services.events import envelope
 from backend.services.pipeline import FatigueOptions
 from backend.services.results import compare, download, job_dict, job_result, result_row
-from backend.storage import read_npz_channel
 from vmast.errors import InputError
 
 router = APIRouter(prefix="/api", tags=["jobs"])
@@ -65,7 +63,7 @@ def job_channel(job_id: int, group: str, channel: str, settings: SettingsDep, s:
     if channel not in names:
         raise NotFound(f"job {job_id} group {group!r} has no channel {channel!r} (have: "
                        f"{', '.join(names)})")
-    return _channel_payload(settings, job, group, row, names.index(channel),
+    return _channel_payload(settings, s, job, group, row, names.index(channel),
                             max_points=max_points, t_start=t_start, t_end=t_end)
 
 
@@ -86,7 +84,7 @@ def job_channels(job_id: int, group: str, settings: SettingsDep, s: SessionDep,
         raise NotFound(f"job {job_id} group {group!r} has no channel(s) "
                        f"{', '.join(map(repr, missing))} (have: {', '.join(have)})")
     return {"job_id": job_id, "group": group,
-            "channels": [_channel_payload(settings, job, group, row, have.index(n),
+            "channels": [_channel_payload(settings, s, job, group, row, have.index(n),
                                           max_points=max_points, t_start=t_start, t_end=t_end)
                          for n in wanted]}
 
@@ -101,12 +99,15 @@ def _group_row(s, job: Job, group: str):
     return row, [c["name"] for c in row.meta["channels"]]
 
 
-def _channel_payload(settings, job: Job, group: str, row, idx: int, **window) -> dict:
-    data = read_npz_channel(settings.data_dir, row.path, idx)
+def _channel_payload(settings, s, job: Job, group: str, row, idx: int, **window) -> dict:
+    """One channel's plot samples, read through its pyramid (backend.services.stored)."""
+    from backend.services.stored import channel_envelope
+
     dt, t0 = float(row.meta["dt"]), float(row.meta.get("t0", 0.0))
     return {"job_id": job.id, "group": group, "name": row.meta["channels"][idx]["name"],
             "units": row.meta["channels"][idx].get("units", ""), "dt": dt, "t0": t0,
-            "samples": len(data), **envelope(data, t0=t0, dt=dt, **window)}
+            "samples": int(row.meta.get("n") or 0),
+            **channel_envelope(settings, s, row, idx, **window)}
 
 
 @router.get("/jobs/{job_id}/download", summary="A result group as RPC III, MAT, CSV or "
