@@ -195,11 +195,6 @@ class _Progress:
         self.last = 0.0
         self.highest = 0.0
 
-    def cancelled(self) -> bool:
-        with session_factory(self.settings)() as s:
-            st = s.scalar(select(Study.status).where(Study.id == self.id))
-        return st != "running"
-
     def __call__(self, fraction: float, message: str) -> None:
         self.highest = max(self.highest, min(max(float(fraction), 0.0), 1.0))
         now = time.monotonic()

@@ -229,3 +229,31 @@ max_hz = 25.0
     assert d["best"] == [] and not any(x["feasible"] for x in d["designs"])
     assert "no feasible design" in d["summary"]["message"]
     assert not list(out.glob("best_*.toml"))
+
+
+def test_designs_that_cannot_be_evaluated_are_reported(tmp_path):
+    # negative rates are refused by the powertrain validation: those designs fail, the study
+    # goes on and reports why
+    f = tmp_path / "s.toml"
+    f.write_text(TWO_VARS.replace("min = 1000.0\nmax = 4000.0\n[[variables]]",
+                                  "min = -1000.0\nmax = 3000.0\n[[variables]]", 1) + """
+[sampling]
+method = "grid"
+points = 5
+[[objectives]]
+kind = "frequency"
+mode = 1
+target_hz = 17.0
+[[constraints]]
+kind = "frequency_band"
+max_hz = 60.0
+""")
+    out = tmp_path / "out"
+    assert main(["study", str(f), "--out", str(out)]) == 0
+    d = json.loads((out / "study.json").read_text())
+    bad = [x for x in d["designs"] if x["variables"]["mounts.A.stiffness_n_per_mm[2]"] < 0]
+    assert len(bad) == 5
+    for x in bad:
+        assert not x["feasible"] and x["objectives"] == [None] and x["violations"] == [None]
+        assert "stiffness_n_per_mm" in x["error"] and "must not be negative" in x["error"]
+    assert d["best"] and d["designs"][d["best"][0]]["feasible"]

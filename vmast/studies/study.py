@@ -74,7 +74,8 @@ class Design:
         return {
             "index": self.index, "source": self.source, "generation": self.generation,
             "variables": {v.path: x for v, x in zip(variables, self.values, strict=True)},
-            "objectives": self.objectives, "violations": self.violations,
+            "objectives": self.objectives,
+            "violations": [v if math.isfinite(v) else None for v in self.violations],
             "feasible": self.feasible, "error": self.error, "modal": self.modal,
             "del": self.dels, "jobs": self.jobs,
         }
@@ -252,7 +253,8 @@ class StudyResult:
             w.writerow([d.index, d.source, "" if d.generation is None else d.generation,
                         *[repr(x) for x in d.values],
                         *["" if o is None else repr(o) for o in d.objectives],
-                        *[repr(v) for v in d.violations], int(d.feasible), int(d.index in best),
+                        *[repr(v) if math.isfinite(v) else "" for v in d.violations],
+                        int(d.feasible), int(d.index in best),
                         *[repr(f) if f != "" else "" for f in freqs],
                         " ".join(map(str, d.jobs)), d.error or ""])
         return buf.getvalue()
