@@ -79,17 +79,16 @@ class _Evaluator:
     """``[R_eqᵀ m v̇, I ω̇]`` at perturbed states, with every array allocated once."""
 
     def __init__(self, model: ShakingModel, torque: float = 0.0):
-        nm = model.n_mounts
+        from vmast.shaking.model import extend_frame
+
         self.model = model
         self.args = model.kernel_args()
-        self.xf = np.ascontiguousarray(np.vstack([model.frame0, np.zeros((1, 3))]))
+        # driven points at rest (mount frame sides, then the links' chassis ends) + the
+        # frame side's rotation row, as static_equilibrium / linearise build them
+        self.xf = extend_frame(model, model.points0)
         self.vf = np.zeros_like(self.xf)
         self.mh = float(torque)
-        self.dy = np.empty(13)
-        self.F = np.empty((nm, 3))
-        self.D = np.empty((nm, 3))
-        self.T = np.empty((nm, 3))
-        self.R = np.empty((3, 3))
+        self.dy, self.wk = model.work_arrays()
         self.y = np.zeros(13)
         self.mass = model.mass
         self.inertia = model.inertia
@@ -106,8 +105,7 @@ class _Evaluator:
         else:
             y[7:10] = Req @ dv
             y[10:13] = dw
-        kern.rhs(y, self.xf, self.vf, self.mh, *self.args, self.dy, self.F, self.D, self.T,
-                 self.R)
+        kern.rhs(y, self.xf, self.vf, self.mh, self.args, self.dy, self.wk)
         out = np.empty(6)
         out[:3] = Req.T @ (self.mass * self.dy[7:10])
         out[3:] = self.inertia @ self.dy[10:13]
@@ -195,10 +193,10 @@ def fast_linearise(model: ShakingModel) -> LinearModel:
 #: the powertrain / bushing keys this path was written for; a file setting any other key
 #: (a later model extension) is handed to :func:`vmast.shaking.modes` itself
 _KNOWN_TOP = {"name", "mass_kg", "cm_mm", "inertia_kg_mm2", "mounts", "gravity_m_per_s2",
-              "half_shaft", "rotational_reference"}
+              "half_shaft", "rotational_reference", "links"}
 _KNOWN_MOUNT = {"location_mm", "stiffness_n_per_mm", "damping_n_s_per_mm",
                 "rotational_stiffness_n_mm_per_deg", "rotational_damping_n_mm_s_per_deg",
-                "curve"}
+                "curve", "axes_deg", "stiffness_matrix_n_per_mm", "damping_matrix_n_s_per_mm"}
 
 
 def _supported(powertrain: PowertrainConfig) -> bool:
