@@ -253,8 +253,21 @@ def paired_compare(settings: Settings, s: Session, *, job_ids: Sequence[int] | N
                                   "powertrain_id": d["powertrain_id"],
                                   "job_id": cell[key].id, "channels": chans})
 
-        # the schedule, per design
-        sched, mapping = _schedule_for_group(schedule_row, events)
+        # the schedule, per design; "each event once" takes the events every design ran
+        sched_events = events
+        if schedule_row is None:
+            sched_events = [ev for ev in events
+                            if all((d["powertrain_id"], ev["event_id"]) in cell for d in designs)]
+            for ev in events:
+                if ev not in sched_events:
+                    lacking = [d["label"] for d in designs
+                               if (d["powertrain_id"], ev["event_id"]) not in cell]
+                    warnings.append(f"event {ev['event']} is left out of '{IMPLIED_SCHEDULE_NAME}': "
+                                    f"no succeeded job of {', '.join(lacking)} on it")
+            if not sched_events:
+                raise InputError("no event was run by every compared design: nothing to "
+                                 "combine over the events (compare fewer designs)")
+        sched, mapping = _schedule_for_group(schedule_row, sched_events)
         sched_rows: list[dict[str, Any]] = []
         results: dict[int | None, Any] = {}
         for d in designs:

@@ -331,3 +331,22 @@ def test_a_database_of_an_older_version_gets_the_new_column(make_settings, tmp_p
     with eng.begin() as c:
         assert c.execute(text("SELECT name, derived_from_id FROM setups")).all() == [("old", None)]
     create_all(settings)  # idempotent
+
+
+def test_each_event_once_leaves_out_events_a_design_did_not_run(client, settings, two_by_two):
+    t = two_by_two
+    ev3 = upload_event(client, sine_dac_files(name="ev3", n_channels=2), name="ev3").json()
+    bid, _ = add_succeeded_jobs(settings, [(t["events"]["ev1"]["id"], t["basic"]["id"],
+                                            sine_loads(1.0)),
+                                           (t["events"]["ev1"]["id"], t["soft"]["id"],
+                                            sine_loads(0.5)),
+                                           (ev3["id"], t["basic"]["id"], sine_loads(1.0))])
+    cmp = client.get("/api/compare", params={"batch_id": bid}).json()
+    assert [e["event"] for e in cmp["schedule"]["events"]] == ["ev1"]
+    assert any("ev3 is left out" in w and "PF 2.4 soft" in w for w in cmp["warnings"])
+    (g,) = cmp["groups"]
+    soft = next(r for r in g["schedule"] if r["powertrain_id"] == t["soft"]["id"])
+    assert soft["channels"]["F_A_z"]["ratio_del"] == pytest.approx(0.5, rel=1e-12)
+    # per event, ev3 is still shown for the design that ran it
+    assert {(p["event"], p["powertrain_id"]) for p in g["per_event"]} == {
+        ("ev1", t["basic"]["id"]), ("ev1", t["soft"]["id"]), ("ev3", t["basic"]["id"])}
