@@ -207,13 +207,11 @@ def test_constant_amplitude_through_the_service_equals_api_and_cli(client, two_b
     assert main(["schedule", str(tmp_path / "sched.toml"), "--loads", str(tmp_path), "--k", "5",
                  "--ref", "100", "--json", str(tmp_path / "cli.json")]) == 0
     cli = json.loads((tmp_path / "cli.json").read_text())["channels"]
+    # (bit for bit: the RPC III file holds float32, but the sines' reversals are exact in it)
     for ch in FORCES:
         svc = rows[t["basic"]["id"]]["channels"][ch]
-        for key in ("damage", "del"):
-            assert svc[key] == pytest.approx(api[ch][key], rel=1e-12)
-            assert svc[key] == pytest.approx(cli[ch][key], rel=1e-12)
-        assert svc["shares"] == pytest.approx(api[ch]["shares"], rel=1e-12)
-        assert svc["events"] == pytest.approx(cli[ch]["events"], rel=1e-12)
+        for key in ("damage", "del", "shares", "events"):
+            assert svc[key] == api[ch][key] == cli[ch][key], (ch, key)
 
     # per event: each design against the baseline on the same event, never across events
     per = {(p["event"], p["powertrain_id"]): p for p in g["per_event"]}
