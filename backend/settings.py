@@ -74,6 +74,8 @@ class Settings(BaseSettings):
         "arrays", description="What retention drops: 'arrays' keeps summaries, 'jobs' deletes jobs.")
     orphan_grace_s: float = Field(3600.0, gt=0, description="Stored files no row refers to are "
                                   "removed by the reaper after this age [s].")
+    db_busy_timeout_s: float = Field(5.0, gt=0, description="How long an API request waits for "
+                                     "another writer's lock (SQLite) before answering 503 [s].")
 
     @model_validator(mode="after")
     def _derive_and_check(self) -> Settings:

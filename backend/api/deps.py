@@ -25,14 +25,30 @@ def get_app_settings(request: Request) -> Settings:
 
 def get_session(request: Request) -> Iterator[Session]:
     """One session per request: committed when the handler returns, rolled back on errors."""
-    factory = session_factory(request.app.state.settings)
+    settings = request.app.state.settings
+    factory = session_factory(settings)
     with factory() as s:
+        if settings.is_sqlite:  # a stalled writer makes a request wait this long, not 30 s
+            _busy_timeout(s, settings.db_busy_timeout_s)
         try:
             yield s
             s.commit()
         except BaseException:
             s.rollback()
             raise
+        finally:
+            if settings.is_sqlite:
+                _busy_timeout(s, None)
+
+
+def _busy_timeout(s: Session, seconds: float | None) -> None:
+    from backend.db import SQLITE_BUSY_TIMEOUT_S
+
+    ms = int(1000 * (SQLITE_BUSY_TIMEOUT_S if seconds is None else seconds))
+    try:
+        s.connection().exec_driver_sql(f"PRAGMA busy_timeout={ms}")
+    except Exception:  # noqa: BLE001 - a closed connection keeps its pool default
+        pass
 
 
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]

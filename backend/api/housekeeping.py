@@ -13,6 +13,7 @@ from typing import Any
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.responses import JSONResponse
 from sqlalchemy import func, select
+from sqlalchemy.exc import OperationalError
 
 from backend.api.deps import SessionDep, SettingsDep, get_or_404
 from backend.models import Batch, Event, Job
@@ -99,6 +100,14 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(CorruptData)
     async def corrupt(request: Request, exc: CorruptData) -> JSONResponse:
         return JSONResponse({"detail": str(exc)}, status_code=409)
+
+    @app.exception_handler(OperationalError)
+    async def db_busy(request: Request, exc: OperationalError) -> JSONResponse:
+        if "locked" not in str(exc.orig or exc).lower():
+            raise exc
+        return JSONResponse({"detail": "the database is busy: another writer holds its lock; "
+                                       "retry in a moment"}, status_code=503,
+                            headers={"Retry-After": "2"})
 
     @app.exception_handler(StorageFull)
     async def full(request: Request, exc: StorageFull) -> JSONResponse:

@@ -428,3 +428,31 @@ def test_a_disk_filling_up_while_a_job_writes(make_client, tmp_path, db_url):
 
         dispose_engines()
         subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+
+
+def test_a_stalled_writer_does_not_hang_every_write(make_client, tmp_path, db_url):
+    """A process holding SQLite's write lock (a stalled writer): writes answer 503 within
+    ``db_busy_timeout_s`` instead of hanging 30 s then 500; reads go on; then all is well."""
+    import sqlite3
+
+    if not db_url.startswith("sqlite"):
+        pytest.skip("SQLite's single write lock")
+    client = make_client(db_busy_timeout_s=1.0)
+    veh, _ = pf24_texts()
+    assert client.post("/api/vehicles", content=veh, headers=TOML).status_code == 201
+    path = db_url.removeprefix("sqlite:///")
+    stalled = sqlite3.connect(path, timeout=1.0, isolation_level=None)
+    stalled.execute("BEGIN IMMEDIATE")  # takes the write lock and sits on it
+    try:
+        t = time.monotonic()
+        r = client.post("/api/vehicles", content=veh.replace("PF 2.4", "PF 2.4 b"),
+                        headers=TOML)
+        took = time.monotonic() - t
+        assert r.status_code == 503 and "busy" in r.json()["detail"], r.text
+        assert r.headers["retry-after"] == "2" and took < 10.0
+        assert client.get("/api/vehicles").status_code == 200  # readers are not blocked
+    finally:
+        stalled.execute("ROLLBACK")
+        stalled.close()
+    assert client.post("/api/vehicles", content=veh.replace("PF 2.4", "PF 2.4 c"),
+                       headers=TOML).status_code == 201
