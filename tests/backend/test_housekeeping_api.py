@@ -456,3 +456,32 @@ def test_a_stalled_writer_does_not_hang_every_write(make_client, tmp_path, db_ur
         stalled.close()
     assert client.post("/api/vehicles", content=veh.replace("PF 2.4", "PF 2.4 c"),
                        headers=TOML).status_code == 201
+
+
+def test_results_written_by_older_versions_stay_readable_and_checked(client, settings, pf24):
+    """A data directory from before the containers: NPZ result groups (float64, one member
+    per channel) are served, bit-exact, and still checked against their hash."""
+    from backend.storage import channelset_npz, write_file
+    from vmast.io.channel import Channel, ChannelSet
+
+    y = np.cumsum(np.random.default_rng(5).normal(size=3000))
+    cs = ChannelSet([Channel(name="F_A_z", units="N", dt=1 / 512, data=y)], name="loads")
+    data, meta = channelset_npz(cs)
+    rel, h = write_file(settings.data_dir, "results", data, ".npz")
+    with session_scope(settings) as s:
+        job = Job(kind="shake", status="succeeded", options={}, finished_at=utcnow())
+        s.add(job)
+        s.flush()
+        s.add(Result(job_id=job.id, group="loads", format="npz", path=rel, content_hash=h,
+                     meta=meta))
+        jid = job.id
+    got = client.get(f"/api/jobs/{jid}/channels/loads/F_A_z").json()
+    assert np.asarray(got["y"]).tobytes() == y.tobytes()
+    env = client.get(f"/api/jobs/{jid}/channels/loads/F_A_z", params={"max_points": 100}).json()
+    assert env["envelope"] and env["stats"]["max"] == y.max()
+    assert client.get(f"/api/jobs/{jid}/usage").json()["bytes"] == len(data)
+    p = settings.data_dir / rel
+    p.write_bytes(p.read_bytes()[:-10] + b"0123456789")
+    r = client.get(f"/api/jobs/{jid}/channels/loads/F_A_z")
+    assert r.status_code == 409 and "does not match" in r.json()["detail"]
+    assert client.delete(f"/api/jobs/{jid}").status_code == 200 and not p.exists()
