@@ -56,6 +56,10 @@ class JobOptions(BaseModel):
     method: str = Field("accurate", description="Shaking integration method")
     init: str = Field("static", description="Initial state of the shaking simulation")
     fatigue: FatigueOptions = Field(default_factory=lambda: FatigueOptions.model_validate({}))
+    outputs: Literal["all", "loads"] = Field(
+        "all", description="'loads': store the drive and loads groups and the fatigue table "
+                           "only (no motion group, no rainflow plot data): the design "
+                           "studies' stage-2 jobs")
     measured_loads: dict[str, str] = Field(
         default_factory=dict,
         description="Simulated load channel (e.g. 'F_A_z') → measured event channel id")
@@ -212,7 +216,8 @@ def _fatigue(loads: ChannelSet, event: ChannelSet | None, opts: JobOptions) -> d
                                             ref=settings.ref, equivalent_cycles=EVENT_N_EQ)
     out: dict[str, Any] = {"settings": opts.fatigue.model_dump(), "table": table,
                            "equivalent_cycles": EVENT_N_EQ,
-                           "rainflow": _rainflow_plots(forces, opts.fatigue)}
+                           "rainflow": (_rainflow_plots(forces, opts.fatigue)
+                                        if opts.outputs == "all" else {})}
     if opts.measured_loads:
         if event is None:
             raise InputError("options.measured_loads needs an event carrying measured loads")
@@ -275,7 +280,8 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
         lo = 0.0 if inp.kind == "shake" else 0.45
         res, modal = _shake(drive, inp, _stage(progress, lo, 0.95, "shaking", "fatigue"))
         groups["loads"] = res.loads
-        groups["motion"] = res.motion
+        if opts.outputs == "all":
+            groups["motion"] = res.motion
         summary["shaking"] = res.summary
         summary["modes"] = modal.to_dict() if hasattr(modal, "to_dict") else modal
         if progress:

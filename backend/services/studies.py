@@ -238,7 +238,7 @@ class ServiceDelEvaluator:
 
         return JobOptions.model_validate({
             "method": self.spec.shaking.method, "init": self.spec.shaking.init,
-            "fatigue": self.spec.fatigue.model_dump()}).model_dump()
+            "fatigue": self.spec.fatigue.model_dump(), "outputs": "loads"}).model_dump()
 
     def _batch(self, s: Session) -> Batch:
         if self.batch_id is not None:

@@ -150,6 +150,11 @@ def test_del_study_runs_stage2_as_jobs_of_one_batch(client, pf24, settings):
         # 2 drive files (one per event) + (4 designs + baseline) x 2 events shake jobs
         assert kinds == ["drivefile"] * 2 + ["shake"] * 10
         assert all(j["status"] == "succeeded" for j in jobs)
+        # the stage-2 shake jobs keep the loads only (options.outputs = "loads")
+        for j in jobs:
+            if j["kind"] == "shake":
+                assert {r["group"] for r in j["results"]} == {"loads"}
+                assert j["options"]["outputs"] == "loads"
         drive_ids = {j["event_id"]: j["id"] for j in jobs if j["kind"] == "drivefile"}
         for d in doc["designs"]:
             assert len(d["jobs"]) == 2 and d["feasible"]
