@@ -55,6 +55,19 @@ max = 3000.0
             "events": event_ids}
 
 
+def cpu_seconds(pids: list[int]) -> float:
+    """utime + stime of the processes [s] (Linux /proc)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for pid in pids:
+        try:
+            f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(f[11]) + int(f[12])) / tick
+        except OSError:
+            pass
+    return total
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--designs", type=int, default=20)
@@ -72,6 +85,9 @@ def main() -> int:
             warm_up(srv, events, 2)
             ids = {name: srv.upload(files, name) for files, name in events}
             req = study_request(srv.vehicle_id, srv.powertrain_id, ids, args.designs)
+            pids = [int(p) for p in srv.client.get("/api/health").json()["worker_pids"]]
+            api_pid = srv.proc.pid
+            cpu0, api0 = cpu_seconds(pids), cpu_seconds([api_pid])
             t0 = time.perf_counter()
             r = srv.client.post("/api/studies", json=req)
             r.raise_for_status()
@@ -82,6 +98,8 @@ def main() -> int:
                     break
                 time.sleep(0.5)
             wall = time.perf_counter() - t0
+            cpu = cpu_seconds(pids) - cpu0
+            api_cpu = cpu_seconds([api_pid]) - api0
             if st["status"] != "succeeded":
                 raise SystemExit(f"study {st['status']}: {st['error']}")
             jobs = srv.client.get("/api/jobs", params={"batch_id": st["batch_id"]}).json()
@@ -102,6 +120,9 @@ def main() -> int:
                   f"{shake_s[len(shake_s) // 2]:.2f} s")
             print(f"stage 2 wall time (submit to finished): {wall:.1f} s = {wall / 60:.2f} min;"
                   f" target <= 5 min: {'PASS' if wall <= 300 and once else 'FAIL'}")
+            print(f"CPU time: workers {cpu:.1f} s (both), API process (runner, stage 1, "
+                  f"DEL combination) {api_cpu:.1f} s; on two free cores the workers' share "
+                  f"is {cpu / 2:.1f} s = {cpu / 120:.2f} min of wall time")
             print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
         finally:
             srv.stop()
