@@ -51,13 +51,28 @@ def test_axis_aligned_diagonal_mounts_give_todays_outputs_bit_for_bit(file, meth
     import tomllib
     d = tomllib.loads((EX / f"{file}.toml").read_text())
     pt = load_powertrain(_explicit_defaults(d) if explicit else d)
-    res = shake(_golden_drive(gold["drive"]), pt, method=method)
+    # the golden `accurate` outputs were recorded with the automatic step of the time
+    # (|λ|h ≤ 0.07 until issue 16: 16 and 21 RK4 steps per sample); the model must reproduce them exactly
+    # with those steps, and today's automatic step must stay within 1e-4 of them
+    substeps = {"powertrain": 16, "powertrain-nonlinear": 21}[file] if method == "accurate" \
+        else None
+    res = shake(_golden_drive(gold["drive"]), pt, method=method, substeps=substeps)
     keys = [k for k in gold.files if k.startswith(f"{file}|{method}|")]
     got = {**{c.name: c.data for c in res.loads.channels},
            **{c.name: c.data for c in res.motion.channels}}
     assert sorted(k.split("|")[2] for k in keys) == sorted(got)   # no new channels either
     for k in keys:
         np.testing.assert_array_equal(got[k.split("|")[2]], gold[k], err_msg=k)
+    if method == "accurate":
+        auto = shake(_golden_drive(gold["drive"]), pt)
+        assert auto.summary["settings"]["substeps_per_sample"] < substeps
+        now = {**{c.name: c.data for c in auto.loads.channels},
+               **{c.name: c.data for c in auto.motion.channels}}
+        for k in keys:
+            g = gold[k]
+            ac = np.sqrt(np.mean((g - g.mean()) ** 2))
+            if ac > 0:
+                assert np.max(np.abs(now[k.split("|")[2]] - g)) <= 1e-4 * ac, k
 
 
 # ---------------------------------------------------------------- frames of the outputs

@@ -578,8 +578,8 @@ def _torque_at(ct, seg, tau):
     return ((ct[0, seg] * tau + ct[1, seg]) * tau + ct[2, seg]) * tau + ct[3, seg]
 
 
-#: the right-hand side inlined into the RK4 time loop (its four call sites); about 1.5× faster
-#: there than a call, at the price of a longer first compilation (cached afterwards)
+#: the right-hand side inlined into the RK4 time loop (one call site for the four stages); about
+#: 1.5× faster there than a call
 _rhs_inline = njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")(rhs.py_func)
 
 
@@ -627,23 +627,35 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
             break
         for s in range(nsub):
             tau = s * h
-            if s > 0:
-                _spline_at(cdrive, k, tau, nrow, xf, vf)
-                mh = _torque_at(ctorque, k, tau)
-                _rhs_inline(y, xf, vf, mh, mp, k1, wk)
-            _spline_at(cdrive, k, tau + 0.5 * h, nrow, xf, vf)
-            mh = _torque_at(ctorque, k, tau + 0.5 * h)
-            for j in range(13):
-                yt[j] = y[j] + 0.5 * h * k1[j]
-            _rhs_inline(yt, xf, vf, mh, mp, k2, wk)
-            for j in range(13):
-                yt[j] = y[j] + 0.5 * h * k2[j]
-            _rhs_inline(yt, xf, vf, mh, mp, k3, wk)
-            _spline_at(cdrive, k, tau + h, nrow, xf, vf)
-            mh = _torque_at(ctorque, k, tau + h)
-            for j in range(13):
-                yt[j] = y[j] + h * k3[j]
-            _rhs_inline(yt, xf, vf, mh, mp, k4, wk)
+            # the four stages through one inlined right-hand side (one copy to compile, not
+            # four); stage 0 of the first sub-step is the k1 that _record computed
+            for stage in range(4):
+                if stage == 0:
+                    if s == 0:
+                        continue
+                    ts = tau
+                    for j in range(13):
+                        yt[j] = y[j]
+                    kk = k1
+                elif stage == 1:
+                    ts = tau + 0.5 * h
+                    for j in range(13):
+                        yt[j] = y[j] + 0.5 * h * k1[j]
+                    kk = k2
+                elif stage == 2:
+                    ts = tau + 0.5 * h
+                    for j in range(13):
+                        yt[j] = y[j] + 0.5 * h * k2[j]
+                    kk = k3
+                else:
+                    ts = tau + h
+                    for j in range(13):
+                        yt[j] = y[j] + h * k3[j]
+                    kk = k4
+                if stage != 2:     # stage 2 is at the same time as stage 1
+                    _spline_at(cdrive, k, ts, nrow, xf, vf)
+                    mh = _torque_at(ctorque, k, ts)
+                _rhs_inline(yt, xf, vf, mh, mp, kk, wk)
             for j in range(13):
                 y[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
             _normalise(y)

@@ -40,10 +40,13 @@ INITS = ("static", "undeflected")
 #: sanity bounds beyond which a simulation counts as diverged
 MAX_DEFLECTION_M = 0.1
 MAX_PITCH_RAD = 60.0 * DEG
-#: accuracy target of the automatic RK4 step: |λ|max · h ≤ this
-RK4_LAMBDA_H = 0.07
+#: accuracy target of the automatic RK4 step: |λ|max · h ≤ this (PF 2.4: 13 steps per sample
+#: basic, 23 nonlinear; 0.07 until issue 16 gave 16 and 30 for the same convergence test). RK4's
+#: energy loss per unit time grows as h⁵: the undamped check (tests/shaking/test_physics.py,
+#: < 1e-6 of the swing) is what bounds it, not the 1e-4 convergence (met at twice this step)
+RK4_LAMBDA_H = 0.09
 #: more automatic RK4 steps per sample than this means stiffness or damping far beyond a
-#: powertrain mount's (PF 2.4: 16); refused rather than run for hours (``substeps=`` overrides)
+#: powertrain mount's (PF 2.4: 13); refused rather than run for hours (``substeps=`` overrides)
 MAX_AUTO_SUBSTEPS = 4096
 
 
