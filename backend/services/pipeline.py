@@ -229,8 +229,10 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
     if inp.kind in ("drivefile", "full"):
         hi = 1.0 if inp.kind == "drivefile" else 0.45
         df = _drivefile(inp, _stage(progress, 0.0, hi))
-        drive = df.drive
-        groups["drive"] = df.drive
+        from vmast.drivefile import drive_with_locations
+        # the additional locations ride along: torque rods ([links]) follow them
+        drive = drive_with_locations(df)
+        groups["drive"] = drive
         for key, cs in (df.arrays or {}).items():
             groups[key] = cs
         summary["drivefile"] = df.report
@@ -242,7 +244,11 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
             if missing:
                 raise InputError(f"event {inp.event.name!r} is not a drive file: channels "
                                  f"{', '.join(missing)} are missing (expected A_x … C_z [mm])")
-            drive = inp.event.select(DRIVE_CHANNELS)
+            # plus the chassis points' channels <point>_x … (torque rods, [links]); a shake
+            # ignores drive channels it does not use
+            extra = [c for c in inp.event.names if c not in DRIVE_CHANNELS
+                     and c[-2:] in ("_x", "_y", "_z")]
+            drive = inp.event.select(DRIVE_CHANNELS + extra)
             groups["drive"] = drive
         lo = 0.0 if inp.kind == "shake" else 0.45
         res, modal = _shake(drive, inp, _stage(progress, lo, 0.95))

@@ -1,7 +1,7 @@
 """``vmast drivefile``: drive files from measured (or synthetic) accelerations.
 
 Per event writes ``<event>_drive.rsp`` (RPC III, TIME_TYPE DRIVE, floating point, the
-mount displacements in mm), ``<event>_drive.mat``, ``<event>_drive_<channel>.dac`` and the
+mount displacements in mm, then the additional locations' ``<name>_x, _y, _z`` [mm]), ``<event>_drive.mat``, ``<event>_drive_<channel>.dac`` and the
 report ``<event>_drive.json``; with additional chassis locations in the vehicle file also
 ``<event>_locations.mat`` and ``<event>_loc_<location>_<axis>.dac``. Each event's files are
 written to a temporary folder and moved into place only when all of them are complete.
@@ -101,6 +101,7 @@ def _add_file_hashes(report: dict[str, Any], hashes: list[dict[str, str]]) -> No
 
 def write_outputs(result: Any, out_dir: Path, event_name: str) -> list[str]:
     """Write one event's drive-file outputs atomically; returns the file names."""
+    from vmast.drivefile import drive_with_locations
     from vmast.io import write_dac, write_mat, write_rpc3
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -108,14 +109,17 @@ def write_outputs(result: Any, out_dir: Path, event_name: str) -> list[str]:
     try:
         names: list[str] = []
         stem = f"{event_name}_drive"
-        write_rpc3(tmp / f"{stem}.rsp", result.drive, time_type="DRIVE", data_type="float")
+        locs = result.arrays.get("locations")
+        # the drive file proper carries the additional locations after the mount channels,
+        # so that torque rods following them can be shaken from it
+        full = drive_with_locations(result)
+        write_rpc3(tmp / f"{stem}.rsp", full, time_type="DRIVE", data_type="float")
         names.append(f"{stem}.rsp")
-        write_mat(tmp / f"{stem}.mat", result.drive)
+        write_mat(tmp / f"{stem}.mat", full)
         names.append(f"{stem}.mat")
         for ch in result.drive.channels:
             write_dac(tmp / f"{stem}_{ch.name}.dac", ch)
             names.append(f"{stem}_{ch.name}.dac")
-        locs = result.arrays.get("locations")
         if locs is not None:
             write_mat(tmp / f"{event_name}_locations.mat", locs)
             names.append(f"{event_name}_locations.mat")

@@ -55,7 +55,10 @@ def load_params(source: str | Path | dict[str, Any] | None = None, *, text: str 
 
 def check_compatible(vehicle: VehicleConfig, powertrain: PowertrainConfig, *,
                      vehicle_name: str | None = None, powertrain_name: str | None = None) -> None:
-    """Raise :class:`ConfigError` if the two files do not name the same mounts.
+    """Raise :class:`ConfigError` if the two files do not name the same mounts, or a link of
+    the powertrain follows a chassis point the vehicle file does not define (a
+    ``[locations.<point>]`` or a mount; a vehicle mount that a link follows need not be a
+    powertrain mount: a torque rod replacing a mount).
 
     The message names the file lacking the mount, the key (``mounts.<name>``) and where
     the other file puts it. ``vehicle_name``/``powertrain_name`` default to the files
@@ -68,7 +71,15 @@ def check_compatible(vehicle: VehicleConfig, powertrain: PowertrainConfig, *,
     def have(names: set[str]) -> str:
         return ", ".join(sorted(names)) or "none"
 
-    for m in sorted(v - p):
+    points = {lk.chassis_point for lk in powertrain.links.values()}
+    for l_name, lk in powertrain.links.items():
+        if lk.chassis_point not in vehicle.locations and lk.chassis_point not in v:
+            raise ConfigError(
+                f"{vname}: vehicle key locations.{lk.chassis_point} is missing: {pname} "
+                f"links.{l_name}.chassis_point = {lk.chassis_point!r} needs its drive channels "
+                f"{lk.chassis_point}_x, _y, _z (chassis_mm = {list(lk.chassis_mm)}); the "
+                f"vehicle has locations {have(set(vehicle.locations))} and mounts {have(v)}")
+    for m in sorted(v - p - points):
         raise ConfigError(
             f"{pname}: powertrain key mounts.{m} is missing: {vname} names mount {m!r} "
             f"(location_mm = {list(vehicle.mounts[m].location_mm)}); the powertrain has "

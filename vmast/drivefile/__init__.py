@@ -6,6 +6,6 @@ JSON-able report and the arrays behind the thesis's plots (:class:`DriveFileResu
 Presets: ``accurate`` (default) and ``thesis`` (:mod:`vmast.config.params`).
 """
 
-from vmast.drivefile.pipeline import G0, DriveFileResult, make_drive_file
+from vmast.drivefile.pipeline import G0, DriveFileResult, drive_with_locations, make_drive_file
 
-__all__ = ["make_drive_file", "DriveFileResult", "G0"]
+__all__ = ["make_drive_file", "DriveFileResult", "G0", "drive_with_locations"]

@@ -526,6 +526,16 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     return DriveFileResult(drive=drive, report=_json_safe(report), arrays=arrays)
 
 
+def drive_with_locations(result: DriveFileResult) -> ChannelSet:
+    """``result.drive`` (the mount channels) followed by the additional chassis locations'
+    channels ``<name>_x, _y, _z`` [mm], if the vehicle file has any: the drive of a powertrain
+    with torque rods (``[links]``) following those locations."""
+    locs = result.locations
+    if locs is None:
+        return result.drive
+    return ChannelSet(list(result.drive.channels) + list(locs.channels), name=result.drive.name)
+
+
 def _json_safe(obj: Any) -> Any:
     """NaN/inf → None, numpy scalars → Python numbers, tuples → lists (strict JSON)."""
     if isinstance(obj, dict):
