@@ -46,11 +46,27 @@ def die_with_parent(parent_pid: int | None) -> None:
 
 def worker_argv(*, loglevel: str = "INFO") -> list[str]:
     """The Celery ``worker`` command line used for every VMAST worker process."""
-    from worker.celery_app import QUEUE
+    from backend.queue import QUEUE
 
     return ["worker", "--pool", "solo", "--concurrency", "1", "--queues", QUEUE,
             "--loglevel", loglevel, "--without-mingle", "--without-gossip",
             "--without-heartbeat", "--hostname", f"vmast-{os.getpid()}@{socket.gethostname()}"]
+
+
+def _warm_up() -> None:
+    """Compile or load the solver kernels before taking jobs (and before the first
+    heartbeat, so a worker counts as live only when it is ready)."""
+    log = logging.getLogger("vmast.worker")
+    try:
+        from vmast.warmup import kernels_cached, warm_up
+        if not kernels_cached():
+            log.info("compiling the solver (first run only)…")
+        w = warm_up()
+    except Exception:   # a job will compile what it needs; never keep the worker down
+        log.exception("solver warm-up failed")
+        return
+    log.info("solver kernels %s in %.1f s (%s)",
+             "compiled" if w.compiled else "loaded from the cache", w.seconds, w.cache_dir)
 
 
 def run_worker(settings: Settings, *, reap: bool = True, loglevel: str = "INFO",
@@ -79,13 +95,27 @@ def run_worker(settings: Settings, *, reap: bool = True, loglevel: str = "INFO",
     logging.basicConfig(level=getattr(logging, loglevel.upper(), logging.INFO),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings.ensure_dirs()
+    _warm_up()
     app = make_celery(settings)
-    app.vmast_reap = reap
+    reaper = None
+    if reap:  # started by whoever runs the worker, beside it (not by the task module)
+        from backend.db import create_all
+        from backend.reaper import ReaperThread
+
+        try:
+            create_all(settings)
+        except Exception as e:  # another process may be creating the same tables right now
+            logging.getLogger("vmast.worker").info("create_all: %s (retrying once)", e)
+            create_all(settings)
+        reaper = ReaperThread(settings).start()
     code = 0
     try:
         app.worker_main(worker_argv(loglevel=loglevel))
     except SystemExit as e:
         code = int(e.code or 0) if not isinstance(e.code, str) else 1
+    finally:
+        if reaper is not None:
+            reaper.stop()
     if exit_process:
         logging.shutdown()
         sys.stdout.flush()
