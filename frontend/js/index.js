@@ -5,6 +5,7 @@ import { api, asList, uploadForm } from "./api.js";
 import { $, $all, el, fmt, fmtBytes, fmtDuration, initTokenWidget, parseTime, parseToml,
   plotRegistry, status, toToml } from "./util.js";
 import { plotError, timePlot } from "./plots.js";
+import { initMountTools, refreshMountGeometry } from "./mount_layout.js";
 
 const SETUP_KINDS = {
   vehicles: { url: "/api/vehicles", label: "vehicle" },
@@ -255,6 +256,7 @@ function renderSetupSelect(selectId) {
 async function showSetup(id) {
   const form = $("#setup-form");
   $("#variant-tools").hidden = state.kind !== "powertrains";
+  $("#mount-tools").hidden = $("#mount-layout-box").hidden = state.kind !== "powertrains";
   $("#preset-tools").hidden = state.kind !== "params";
   status($("#setup-status"), "");
   if (!id) { state.current = null; state.fromFile = false; buildForm({}); $("#setup-toml").value = ""; $("#setup-meta").textContent = ""; return; }
@@ -275,6 +277,7 @@ async function showSetup(id) {
   if (item.used || item.locked) meta.push("used by jobs (immutable)");
   $("#setup-meta").textContent = meta.join(" · ");
   renderVariantMounts(cfg);
+  if (state.kind === "powertrains") refreshMountGeometry(cfg);
 }
 
 /** A form for any nested setup object: tables as fieldsets, 3-vectors as three number fields. */
@@ -290,8 +293,11 @@ function buildForm(obj) {
         walk(v, p, fs);
         parent.appendChild(fs);
       } else if (Array.isArray(v)) {
-        const row = el("div", { class: "field" }, el("span", { class: "key" }, k));
-        v.forEach((x, i) => row.appendChild(input(x, `${key}[${i}]`, `${k} ${i + 1}`)));
+        const row = el("div", { class: "field" + (Array.isArray(v[0]) ? " matrix" : "") }, el("span", { class: "key" }, k));
+        // a 3-vector as three fields; a matrix (array of rows) as a grid of fields
+        v.forEach((x, i) => (Array.isArray(x)
+          ? row.appendChild(el("span", { class: "matrix-row" }, ...x.map((y, j) => input(y, `${key}[${i}][${j}]`, `${k} ${i + 1},${j + 1}`))))
+          : row.appendChild(input(x, `${key}[${i}]`, `${k} ${i + 1}`))));
         parent.appendChild(row);
       } else {
         parent.appendChild(el("label", { class: "field" }, el("span", { class: "key" }, k), input(v, key, k)));
@@ -319,8 +325,9 @@ function readForm() {
     let o = out;
     for (const part of parts.slice(0, -1)) { o[part] = o[part] || {}; o = o[part]; }
     const last = parts[parts.length - 1];
-    const m = /^(.*)\[(\d+)\]$/.exec(last);
-    if (m) { o[m[1]] = o[m[1]] || []; o[m[1]][Number(m[2])] = v; } else o[last] = v;
+    const m = /^(.*?)\[(\d+)\](?:\[(\d+)\])?$/.exec(last);
+    if (m && m[3] !== undefined) { o[m[1]] = o[m[1]] || []; (o[m[1]][Number(m[2])] ||= [])[Number(m[3])] = v; }
+    else if (m) { o[m[1]] = o[m[1]] || []; o[m[1]][Number(m[2])] = v; } else o[last] = v;
   }
   return out;
 }
@@ -414,13 +421,27 @@ function initSetups() {
   }
   $("#setup-select").addEventListener("change", (e) => showSetup(e.target.value));
   $("#setup-form").addEventListener("input", () => {
-    $("#setup-toml").value = toToml(readForm());
+    const cfg = readForm();
+    $("#setup-toml").value = toToml(cfg);
     state.lastEdited = "form";
+    if (state.kind === "powertrains") refreshMountGeometry(cfg);
   });
+  initMountTools($("#mount-tools"), { readForm, apply: (cfg, message) => {
+    buildForm(cfg);
+    $("#setup-toml").value = toToml(cfg);
+    state.lastEdited = "form";
+    refreshMountGeometry(cfg);
+    status($("#setup-status"), `${message} Save as a new version to keep it.`, "info");
+  } });
   $("#setup-form").addEventListener("submit", (e) => e.preventDefault());
   $("#setup-toml").addEventListener("input", () => {
     state.lastEdited = "toml";
-    try { buildForm(parseToml($("#setup-toml").value)); status($("#setup-status"), ""); } catch (e) { status($("#setup-status"), e.message, "error"); }
+    try {
+      const cfg = parseToml($("#setup-toml").value);
+      buildForm(cfg);
+      if (state.kind === "powertrains") refreshMountGeometry(cfg);
+      status($("#setup-status"), "");
+    } catch (e) { status($("#setup-status"), e.message, "error"); }
   });
   $("#setup-file").addEventListener("change", async (e) => {
     const f = e.target.files[0];
@@ -433,6 +454,7 @@ function initSetups() {
       const cfg = parseToml(text);
       buildForm(cfg);
       renderVariantMounts(cfg);
+      if (state.kind === "powertrains") refreshMountGeometry(cfg);
       $("#setup-name").value = cfg.name || f.name.replace(/\.toml$/i, "");
       status($("#setup-status"), `${f.name} loaded: save it to store it.`);
     } catch (err) { status($("#setup-status"), `${f.name}: ${err.message}`, "error"); }

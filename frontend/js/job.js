@@ -288,9 +288,14 @@ async function mountAccSection() {
 
 function loadChannels() {
   const all = groupChannels("loads", []);
-  const forces = all.filter((c) => /^F_/.test(c.name));
+  // torque rods ([links]): F_<rod> [N] and L_<rod> [mm], plotted beside the mounts
+  const rods = new Set(Object.keys(summary()?.shaking?.static_equilibrium?.link_force_n || {}));
+  const isRod = (c) => rods.has(c.name.replace(/^[FL]_/, ""));
+  const forces = all.filter((c) => /^F_/.test(c.name) && !isRod(c));
   const defl = all.filter((c) => /^defl_/.test(c.name));
-  if (all.length) return { forces, defl };
+  const rodForces = all.filter((c) => /^F_/.test(c.name) && isRod(c));
+  const rodLengths = all.filter((c) => /^L_/.test(c.name) && isRod(c));
+  if (all.length) return { forces, defl, rodForces, rodLengths };
   const f = fatigueRows().map((r) => ({ name: r.channel, units: r.units || "N" }));
   return { forces: f, defl: f.map((c) => ({ name: c.name.replace(/^F_/, "defl_"), units: "mm" })) };
 }
@@ -305,7 +310,7 @@ function dynamicMountsNote(dyn) {
 
 async function bushingSection() {
   if (!hasGroup("loads")) return;
-  const { forces, defl } = loadChannels();
+  const { forces, defl, rodForces = [], rodLengths = [] } = loadChannels();
   const sec = section("bushings", "Bushing deflections [mm] and loads [N]", "Zoom in one and the other follows.");
   sec.appendChild(dynamicMountsNote(summary().shaking?.dynamic_mounts));
   const plots = await Promise.all([
@@ -315,6 +320,14 @@ async function bushingSection() {
     figure(sec, "plot-loads", "bushing loads", forces.map((c, i) => ({ url: chUrl("loads", c.name),
       label: c.name.replace(/^F_/, ""), channel: c.name, color: COLORS[i % COLORS.length], units: c.units || "N" })),
     { ytitle: "force [N]", height: 300, withDamage: true }),
+    ...(rodForces.length ? [
+      figure(sec, "plot-rod-lengths", "torque-rod length changes", rodLengths.map((c, i) => ({ url: chUrl("loads", c.name),
+        label: `rod ${c.name.replace(/^L_/, "")}`, channel: c.name, color: COLORS[(i + 4) % COLORS.length], units: c.units || "mm" })),
+      { ytitle: "length change L − L0 [mm]", height: 260 }),
+      figure(sec, "plot-rod-loads", "torque-rod loads", rodForces.map((c, i) => ({ url: chUrl("loads", c.name),
+        label: `rod ${c.name.replace(/^F_/, "")}`, channel: c.name, color: COLORS[(i + 4) % COLORS.length], units: c.units || "N" })),
+      { ytitle: "axial force, tension + [N]", height: 260, withDamage: true }),
+    ] : []),
   ]);
   linkZoom(plots.filter(Boolean));
 }

@@ -46,14 +46,14 @@ def test_shake_cli_with_a_torque_rod_from_the_drive_file(rod_drive, tmp_path, ca
     out = tmp_path / "shake"
     assert main(["shake", str(rod_drive / "ev_drive.rsp"), "--powertrain", str(ROD_PT),
                  "--out", str(out)]) == 0
-    loads = read_timeseries(out / "ev_drive_loads.rsp")
+    loads = read_timeseries(out / "ev_loads.rsp")
     assert {"F_R", "L_R", "F_A_x", "Fg_A_z", "F_B_z"} <= set(loads.names)
     assert "F_C_x" not in loads.names
     # the rod carries load, and the result is the API's
     ref = shake(read_timeseries(rod_drive / "ev_drive.rsp"), load_powertrain(ROD_PT))
     np.testing.assert_allclose(loads["F_R"].data, ref.loads["F_R"].data, rtol=1e-5, atol=1e-3)
     assert np.std(ref.loads["F_R"].data) > 10.0
-    summary = json.loads((out / "ev_drive_shake.json").read_text())
+    summary = json.loads((out / "ev_shake.json").read_text())
     assert "R" in summary["static_equilibrium"]["link_force_n"]
 
 

@@ -131,6 +131,19 @@ class BushingConfig(StrictModel):
     @model_validator(mode="after")
     def _matrices(self) -> BushingConfig:
         return check_mount_matrices(self)
+
+    def stiffness_diagonal(self) -> tuple[float, float, float]:
+        """Per mount axis the direct rate [N/mm]: ``stiffness_n_per_mm`` or the diagonal of
+        ``stiffness_matrix_n_per_mm``."""
+        if self.stiffness_matrix_n_per_mm is not None:
+            return tuple(self.stiffness_matrix_n_per_mm[i][i] for i in range(3))
+        return self.stiffness_n_per_mm
+
+    def damping_diagonal(self) -> tuple[float, float, float]:
+        """Per mount axis the direct damping [N·s/mm] (vector or matrix diagonal)."""
+        if self.damping_matrix_n_s_per_mm is not None:
+            return tuple(self.damping_matrix_n_s_per_mm[i][i] for i in range(3))
+        return self.damping_n_s_per_mm
     # dynamic rubber (Maxwell, slip) and hydromount branches per mount-frame axis (docs/mounts.md)
     dynamic: dict[Literal["x", "y", "z"], DynamicAxisConfig] = {}
     hydro: dict[Literal["x", "y", "z"], HydroAxisConfig] = {}

@@ -160,7 +160,7 @@ def jenkins_harmonic(k: float, f: float, amplitude_mm) -> np.ndarray:
 def axis_model(bushing: BushingConfig, axis: str) -> MountAxisModel:
     """The model of ``axis`` ("x", "y" or "z" of the mount frame) of a bushing."""
     i = AXES.index(axis)
-    k = bushing.stiffness_n_per_mm[i]
+    k = bushing.stiffness_diagonal()[i]
     if axis in bushing.curve:
         from scipy.interpolate import PchipInterpolator
 
@@ -169,7 +169,7 @@ def axis_model(bushing: BushingConfig, axis: str) -> MountAxisModel:
         k = float(PchipInterpolator(c.deflection_mm, c.force_n).derivative()(
             min(max(0.0, d0), d1)))
     return MountAxisModel.from_tables(static_rate_n_per_mm=k,
-                                      damping_n_s_per_mm=bushing.damping_n_s_per_mm[i],
+                                      damping_n_s_per_mm=bushing.damping_diagonal()[i],
                                       dynamic=bushing.dynamic.get(axis),
                                       hydro=bushing.hydro.get(axis))
 
