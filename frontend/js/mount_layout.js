@@ -8,6 +8,7 @@ import { PLOT_CONFIG, baseLayout, plotError, plotlyReady } from "./plots.js";
 
 const AXIS_COLORS = ["#c0392b", "#2a9d5c", "#1f5fa8"];   // mount x, y, z
 const DEG = Math.PI / 180;
+export const AXIS_MM = 120;   // drawn length of a mount axis [mm]
 
 /** R_PM = Rz(yaw)·Ry(pitch)·Rx(roll) for axes_deg = [yaw, pitch, roll] [deg] (rows of 3). */
 export function mountRotation(axesDeg = [0, 0, 0]) {
@@ -21,7 +22,7 @@ export function mountRotation(axesDeg = [0, 0, 0]) {
 }
 
 /** Plotly traces of the layout: mounts (points, labels, their x/y/z axes), rods, CM. */
-export function layoutTraces(cfg, { axisLength = 80 } = {}) {
+export function layoutTraces(cfg, { axisLength = AXIS_MM } = {}) {
   const traces = [];
   const mounts = Object.entries(cfg.mounts || {}).filter(([, m]) => Array.isArray(m?.location_mm));
   traces.push({ type: "scatter3d", mode: "markers+text", name: "mounts",
@@ -56,7 +57,7 @@ export function layoutTraces(cfg, { axisLength = 80 } = {}) {
   }
   if (Array.isArray(cfg.cm_mm)) {
     traces.push({ type: "scatter3d", mode: "markers+text", name: "centre of mass", x: [cfg.cm_mm[0]], y: [cfg.cm_mm[1]],
-      z: [cfg.cm_mm[2]], text: ["CM"], textposition: "bottom center", marker: { size: 6, color: "#d9822b", symbol: "x" },
+      z: [cfg.cm_mm[2]], text: ["CM"], textposition: "bottom center", marker: { size: 6, color: "#d9822b", symbol: "cross" },
       hovertemplate: "centre of mass<br>%{x}, %{y}, %{z} mm<extra></extra>" });
   }
   return traces;
@@ -69,10 +70,10 @@ export async function drawMountLayout(div, cfg) {
     await plotlyReady();
     const traces = layoutTraces(cfg);
     const ax = (t) => ({ title: { text: t }, zeroline: false });
-    const layout = baseLayout({ height: 420, margin: { l: 0, r: 0, t: 30, b: 0 },
-      title: { text: "Mount layout: mount axes x/y/z (red/green/blue), torque rods (purple)", font: { size: 13 } },
-      scene: { aspectmode: "data", xaxis: ax("x [mm] (rearward)"), yaxis: ax("y [mm] (right)"), zaxis: ax("z [mm] (up)"),
-        camera: { eye: { x: -1.4, y: -1.4, z: 0.9 } } },
+    const layout = baseLayout({ height: 520, margin: { l: 0, r: 0, t: 34, b: 0 },
+      title: { text: `Mount layout [mm], global frame (x rearward, y right, z up): mount axes x/y/z red/green/blue (${AXIS_MM} mm), torque rods purple`, font: { size: 13 } },
+      scene: { aspectmode: "data", xaxis: ax("x [mm]"), yaxis: ax("y [mm]"), zaxis: ax("z [mm]"),
+        domain: { x: [0, 1], y: [0.06, 1] }, camera: { eye: { x: -1.5, y: -1.5, z: 0.95 } } },
       legend: { orientation: "h", y: -0.02 }, hovermode: "closest" });
     await window.Plotly.react(div, traces, layout, PLOT_CONFIG);
     div.dataset.rendered = "ok";

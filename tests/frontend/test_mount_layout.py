@@ -59,10 +59,10 @@ def test_powertrain_form_edits_angles_matrices_and_rods(chromium, service, artif
                             "torque rods", "centre of mass"]
     assert set(lay["types"]) == {"scatter3d"}
     assert lay["rods"] == [250.0, 420.0]
-    # mount A's z axis is inclined 30° about y: its end is 80 mm · (sin 30°, 0, cos 30°) away
+    # mount A's z axis is inclined 30° about y: its end is 120 mm · (sin 30°, 0, cos 30°) away
     z = lay["zaxis"]
-    assert z["x"][1] - z["x"][0] == pytest.approx(80 * np.sin(np.pi / 6), abs=1e-9)
-    assert z["z"][1] - z["z"][0] == pytest.approx(80 * np.cos(np.pi / 6), abs=1e-9)
+    assert z["x"][1] - z["x"][0] == pytest.approx(120 * np.sin(np.pi / 6), abs=1e-9)
+    assert z["z"][1] - z["z"][0] == pytest.approx(120 * np.cos(np.pi / 6), abs=1e-9)
 
     # edit: the coupling term (both halves, symmetric), mount B inclined by 10° of yaw
     page.fill(key("mounts.B.stiffness_matrix_n_per_mm[0][1]"), "60")
@@ -75,12 +75,14 @@ def test_powertrain_form_edits_angles_matrices_and_rods(chromium, service, artif
     assert "axes_deg = [10, 0, 0]" in toml
     # the layout follows the form: B's x axis now turned by 10° about z
     wait_js(page, "(() => { const d = document.getElementById('mount-layout').data[1]; "
-            "return Math.abs((d.y[4] - d.y[3]) - 80 * Math.sin(Math.PI / 18)) < 1e-9; })()", 10,
+            "return Math.abs((d.y[4] - d.y[3]) - 120 * Math.sin(Math.PI / 18)) < 1e-9; })()", 10,
             "the layout to follow the form")
     screenshot(page, artifacts, "mount-layout-1280")
+    page.locator("#setups").screenshot(path=str(artifacts / "mount-layout-setups-1280.png"))
     page.set_viewport_size({"width": 1920, "height": 1000})
     page.wait_for_timeout(400)
     screenshot(page, artifacts, "mount-layout-1920")
+    page.locator("#setups").screenshot(path=str(artifacts / "mount-layout-setups-1920.png"))
     page.set_viewport_size({"width": 1280, "height": 900})
     page.fill("#setup-name", "PF 2.4 torque rod, B coupled 60")
     page.click("#setup-save")
@@ -173,8 +175,10 @@ def test_job_page_plots_rod_loads_beside_mount_loads(chromium, service, artifact
     page.wait_for_timeout(500)
     page.evaluate("document.getElementById('bushings').scrollIntoView()")
     screenshot(page, artifacts, "job-rod-1280")
+    page.locator("#bushings").screenshot(path=str(artifacts / "job-rod-bushings-1280.png"))
     page.set_viewport_size({"width": 1920, "height": 1000})
     page.wait_for_timeout(500)
     screenshot(page, artifacts, "job-rod-1920")
+    page.locator("#bushings").screenshot(path=str(artifacts / "job-rod-bushings-1920.png"))
     watch.assert_clean()
     ctx.close()
