@@ -18,7 +18,7 @@ from typing import Any
 
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from sqlalchemy import func, select, text
 from sqlalchemy.exc import IntegrityError
@@ -217,25 +217,48 @@ def _add_health(app: FastAPI) -> None:
         except Exception as e:  # noqa: BLE001
             database, workers = f"unavailable: {type(e).__name__}", 0
         broker = _broker_status(settings)
-        ok = database == "ok" and broker.startswith("ok")
+        from backend.store import disk_status
+
+        disk = disk_status(settings)
+        ok = database == "ok" and broker.startswith("ok") and disk["disk"] == "ok"
         return {"status": "ok" if ok else "degraded", "database": database, "broker": broker,
-                "workers": int(workers), "worker_pids": _supervised_pids(request.app)}
+                "workers": int(workers), "worker_pids": _supervised_pids(request.app), **disk}
 
 
 def _add_pages(app: FastAPI, frontend: Path) -> None:
+    plotly_tag: list[str] = []
+
+    def plotly_file() -> Path:
+        import plotly
+
+        p = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+        if not p.is_file():
+            raise NotFound(f"plotly.min.js is not in the installed plotly package ({p})")
+        return p
+
+    def plotly_url() -> str:
+        """plotly.min.js at a URL naming its content, so browsers may keep it for good."""
+        if not plotly_tag:
+            import hashlib
+            plotly_tag.append(hashlib.sha256(plotly_file().read_bytes()).hexdigest()[:16])
+        return f"/static/vendor/plotly-{plotly_tag[0]}.min.js"
+
     def page(name: str):
-        def serve() -> FileResponse:
+        def serve() -> Response:
             p = frontend / name
             if not p.is_file():
                 raise NotFound(f"page {name} is missing: the dashboard is not installed in "
                                f"{frontend}")
-            return FileResponse(p, media_type="text/html", headers={"Cache-Control": "no-cache"})
+            html = p.read_text(encoding="utf-8").replace('src="/static/vendor/plotly.min.js"',
+                                                         f'src="{plotly_url()}"')
+            return Response(html, media_type="text/html", headers={"Cache-Control": "no-cache"})
         return serve
 
     app.add_api_route("/", page("index.html"), methods=["GET"], include_in_schema=False)
     app.add_api_route("/compare", page("compare.html"), methods=["GET"], include_in_schema=False)
     app.add_api_route("/mounts", page("mounts.html"), methods=["GET"], include_in_schema=False)
     study_page = page("study.html")
+    app.add_api_route("/studies", study_page, methods=["GET"], include_in_schema=False)
 
     @app.get("/studies/{study_id}", include_in_schema=False)
     def study_html(study_id: int) -> FileResponse:
@@ -244,18 +267,20 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
     job_page = page("job.html")
 
     @app.get("/jobs/{job_id}", include_in_schema=False)
-    def job_html(job_id: int) -> FileResponse:
+    def job_html(job_id: int) -> Response:
         return job_page()
 
     @app.get("/static/vendor/plotly.min.js", include_in_schema=False)
     def plotly_js() -> FileResponse:
-        import plotly
-
-        p = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
-        if not p.is_file():
-            raise NotFound(f"plotly.min.js is not in the installed plotly package ({p})")
-        return FileResponse(p, media_type="text/javascript",
+        return FileResponse(plotly_file(), media_type="text/javascript",
                             headers={"Cache-Control": "public, max-age=86400"})
+
+    @app.get("/static/vendor/plotly-{tag}.min.js", include_in_schema=False)
+    def plotly_js_immutable(tag: str) -> FileResponse:
+        if plotly_url() != f"/static/vendor/plotly-{tag}.min.js":
+            raise NotFound(f"no plotly.min.js with content tag {tag!r} (have {plotly_url()})")
+        return FileResponse(plotly_file(), media_type="text/javascript",
+                            headers={"Cache-Control": "public, max-age=31536000, immutable"})
 
     app.mount("/static", StaticFiles(directory=frontend, check_dir=False), name="static")
 
@@ -303,8 +328,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(schedules.router)
     app.include_router(parameter_sets.router)
     app.include_router(jobs.router)
-    from backend.api import mapping, mounts
+    from backend.api import housekeeping, mapping, mounts
 
+    housekeeping.install(app)
     app.include_router(mapping.router)
     app.include_router(mounts.router)
     app.include_router(studies.router)

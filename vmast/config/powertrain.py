@@ -118,6 +118,9 @@ class BushingConfig(StrictModel):
     rotational_stiffness_n_mm_per_deg: Vec3 = (0.0, 0.0, 0.0)
     rotational_damping_n_mm_s_per_deg: Vec3 = (0.0, 0.0, 0.0)
     curve: dict[Literal["x", "y", "z"], CurveConfig] = {}
+    # dynamic rubber (Maxwell, slip) and hydromount branches per mount-frame axis (docs/mounts.md)
+    dynamic: dict[Literal["x", "y", "z"], DynamicAxisConfig] = {}
+    hydro: dict[Literal["x", "y", "z"], HydroAxisConfig] = {}
     axes_deg: Vec3 = (0.0, 0.0, 0.0)
     stiffness_matrix_n_per_mm: Matrix3 | None = None
     damping_matrix_n_s_per_mm: Matrix3 | None = None
@@ -144,9 +147,6 @@ class BushingConfig(StrictModel):
         if self.damping_matrix_n_s_per_mm is not None:
             return tuple(self.damping_matrix_n_s_per_mm[i][i] for i in range(3))
         return self.damping_n_s_per_mm
-    # dynamic rubber (Maxwell, slip) and hydromount branches per mount-frame axis (docs/mounts.md)
-    dynamic: dict[Literal["x", "y", "z"], DynamicAxisConfig] = {}
-    hydro: dict[Literal["x", "y", "z"], HydroAxisConfig] = {}
 
     @field_validator("stiffness_n_per_mm", "damping_n_s_per_mm",
                      "rotational_stiffness_n_mm_per_deg", "rotational_damping_n_mm_s_per_deg")
