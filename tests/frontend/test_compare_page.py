@@ -73,6 +73,17 @@ LAYOUT_JS = """() => {
 }"""
 
 
+#: page loads wait this long [ms]: the machine is shared, plotly.min.js is 4.8 MB
+NAV_TIMEOUT_MS = 120_000
+
+
+def new_page(chromium, width: int = 1280, height: int = 900):
+    ctx = chromium.new_context(viewport={"width": width, "height": height})
+    ctx.set_default_navigation_timeout(NAV_TIMEOUT_MS)
+    ctx.set_default_timeout(NAV_TIMEOUT_MS)
+    return ctx, ctx.new_page()
+
+
 def check_layout(page, what: str) -> dict:
     facts = page.evaluate(LAYOUT_JS)
     assert facts["plots"] >= 4, (what, facts)
@@ -103,8 +114,7 @@ def inputs(service):
 
 def test_two_events_two_designs_paired(chromium, service, inputs, artifacts, tmp_path):
     base = service.url
-    ctx = chromium.new_context(viewport={"width": 1280, "height": 900})
-    page = ctx.new_page()
+    ctx, page = new_page(chromium)
     api = httpx.Client(base_url=base, timeout=30)
 
     # ------------------------------------------------ a design variant, saved as a new design
@@ -255,8 +265,7 @@ def test_old_page_address_with_job_ids(chromium, service, inputs):
         jobs = [j for j in c.get("/api/jobs").json() if j["status"] == "succeeded"]
     if len(jobs) < 2:
         pytest.skip("needs the jobs of test_two_events_two_designs_paired")
-    ctx = chromium.new_context(viewport={"width": 1280, "height": 900})
-    page = ctx.new_page()
+    ctx, page = new_page(chromium)
     watch = PageWatch(page, service.url)
     ids = ",".join(str(j["id"]) for j in jobs)
     page.goto(f"{service.url}/compare?job_ids={ids}")
@@ -276,8 +285,7 @@ def test_a_schedule_naming_an_unknown_event_is_refused_in_words(chromium, servic
                           if j["status"] == "succeeded"})
     if not batches:
         pytest.skip("needs the jobs of test_two_events_two_designs_paired")
-    ctx = chromium.new_context(viewport={"width": 1280, "height": 900})
-    page = ctx.new_page()
+    ctx, page = new_page(chromium)
     watch = PageWatch(page, service.url)
     page.goto(f"{service.url}/compare?batch_id={batches[0]}")
     wait_js(page, "window.vmast && window.vmast.ready && !document.getElementById('del').hidden",
