@@ -6,7 +6,8 @@ run it with ``uvicorn backend.app:create_app --factory`` or through ``vmast serv
 Security: every ``/api`` call needs ``Authorization: Bearer <token>`` when
 ``settings.api_token`` is set (required on non-loopback addresses); request bodies are
 limited to ``settings.max_upload_mb`` while they stream in (413, nothing stored); CORS is
-closed unless ``settings.cors_origins`` names origins; pages carry security headers.
+closed unless ``settings.cors_origins`` names origins; pages carry security headers;
+unknown ``Host`` names and cross-site changes are refused (:mod:`backend.security`).
 """
 
 from __future__ import annotations
@@ -306,8 +307,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                            allow_methods=["GET", "POST", "PUT", "DELETE"],
-                           allow_headers=["Authorization", "Content-Type"])
+                           allow_headers=["Authorization", "Content-Type", "X-VMAST-Client"])
     app.add_middleware(GuardMiddleware, settings=settings)
+    from backend.security import HostOriginGuard
+
+    app.add_middleware(HostOriginGuard, settings=settings)  # outermost: before any work
     app.state.engine = get_engine(settings)
     return app
 

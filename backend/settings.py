@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import ipaddress
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import Field, ValidationError, model_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, ValidationError, field_validator, model_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from vmast.errors import ConfigError
 
@@ -60,6 +60,21 @@ class Settings(BaseSettings):
     cors_origins: list[str] = Field(default_factory=list,
                                     description="Origins allowed by CORS (closed when empty).")
     frontend_dir: Path | None = Field(None, description="Dashboard files; default <repo>/frontend.")
+    allowed_hosts: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Host names besides loopback and the bound address that requests may name "
+                    "in their Host header (comma separated; '*' = any). See backend.security.")
+    max_batch_jobs: int = Field(1000, ge=1, description="Most jobs one POST /api/jobs may queue.")
+    max_channel_samples: int = Field(
+        2_000_000, ge=1000,
+        description="A channel read of more samples needs max_points (an envelope).")
+
+    @field_validator("allowed_hosts", mode="before")
+    @classmethod
+    def _split_hosts(cls, v: Any) -> Any:
+        if isinstance(v, str):
+            return [h.strip() for h in v.split(",") if h.strip()]
+        return v
 
     @model_validator(mode="after")
     def _derive_and_check(self) -> Settings:

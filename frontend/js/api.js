@@ -22,9 +22,13 @@ const tokenListeners = [];
 /** Called with no arguments when the API answers 401: the page asks for a token. */
 export function onTokenNeeded(fn) { tokenListeners.push(fn); }
 
+// Sent on every call: a custom header that a cross-site form cannot send (the server
+// refuses cross-site changes; see backend/security.py).
+const CLIENT_HEADER = { "X-VMAST-Client": "dashboard" };
+
 function authHeaders() {
   const t = getToken() || memoryToken;
-  return t ? { Authorization: `Bearer ${t}` } : {};
+  return t ? { ...CLIENT_HEADER, Authorization: `Bearer ${t}` } : { ...CLIENT_HEADER };
 }
 
 /** An API error with the server's message in words. */
@@ -89,7 +93,7 @@ export function uploadForm(path, formData, onProgress) {
     xhr.open("POST", path);
     xhr.setRequestHeader("Accept", "application/json");
     const auth = authHeaders();
-    if (auth.Authorization) xhr.setRequestHeader("Authorization", auth.Authorization);
+    for (const [k, v] of Object.entries(auth)) xhr.setRequestHeader(k, v);
     xhr.upload.onprogress = (ev) => {
       if (ev.lengthComputable && onProgress) onProgress(ev.loaded / ev.total, ev.loaded, ev.total);
     };

@@ -85,7 +85,8 @@ def make_client(make_settings):
     clients = []
 
     def make(**kw):
-        c = TestClient(create_app(make_settings(**kw)))
+        # a loopback Host (TestClient says "testserver", which the Host check refuses)
+        c = TestClient(create_app(make_settings(**kw)), base_url="http://127.0.0.1")
         clients.append(c)
         return c
 
