@@ -21,6 +21,7 @@ from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
+from pydantic import ValidationError as PydanticValidationError
 from sqlalchemy import func, select, text
 from sqlalchemy.exc import IntegrityError
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -166,6 +167,8 @@ def _add_handlers(app: FastAPI) -> None:
     async def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
         from fastapi.encoders import jsonable_encoder
 
+        from backend.storage import jsonable
+
         parts = []
         for err in exc.errors():
             loc = ".".join(str(p) for p in err.get("loc", ()) if p != "body")
@@ -174,8 +177,14 @@ def _add_handlers(app: FastAPI) -> None:
             msg = "unknown key" if err.get("type") == "extra_forbidden" else \
                 str(err.get("msg", "invalid")).removeprefix("Value error, ")
             parts.append(f"{loc}{val}: {msg}")
+        # jsonable: a NaN / Infinity input is shown as null (JSON has neither)
         return JSONResponse({"detail": "; ".join(parts),
-                             "errors": jsonable_encoder(exc.errors())}, status_code=422)
+                             "errors": jsonable(jsonable_encoder(exc.errors()))},
+                            status_code=422)
+
+    @app.exception_handler(PydanticValidationError)
+    async def invalid_model(request: Request, exc: PydanticValidationError) -> JSONResponse:
+        return await invalid_request(request, RequestValidationError(exc.errors()))
 
 
 def _broker_status(settings: Settings) -> str:

@@ -72,6 +72,10 @@ def session_factory(settings: Settings) -> sessionmaker[Session]:
         f = _factories.get(url)
         if f is None:
             f = _factories[url] = sessionmaker(eng, expire_on_commit=False)
+            from backend.validation import refuse_nul_on_flush
+
+            # NUL in any text column: a 422 naming the column, not PostgreSQL's 500
+            event.listen(f, "before_flush", refuse_nul_on_flush)
         return f
 
 

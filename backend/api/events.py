@@ -5,9 +5,11 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
+from fastapi.responses import StreamingResponse
 from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
+from backend.api.channel_reads import check_read_size, stream_json
 from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.models import Event, as_utc
 from backend.services.events import (
@@ -18,6 +20,7 @@ from backend.services.events import (
     remove_unreferenced,
 )
 from backend.storage import read_npz_channel
+from backend.validation import IdPath, check_text
 from vmast.errors import InputError
 
 router = APIRouter(prefix="/api/events", tags=["events"])
@@ -59,6 +62,7 @@ async def upload_event(request: Request, settings: SettingsDep, s: SessionDep) -
         name = form.get("name")
         if name is not None and not isinstance(name, str):
             raise InputError("field 'name' must be text")
+        check_text(name, "name")
         unknown = sorted(set(form.keys()) - {"files", "name"})
         if unknown:
             raise InputError(f"unknown form field(s): {', '.join(unknown)} (use 'files', 'name')")
@@ -81,19 +85,28 @@ def list_events(s: SessionDep) -> list[dict]:
 
 
 @router.get("/{event_id}", summary="One event with its channels")
-def get_event(event_id: int, s: SessionDep) -> dict:
+def get_event(event_id: IdPath, s: SessionDep) -> dict:
     return event_dict(get_or_404(s, Event, event_id, "event"))
 
 
-@router.get("/{event_id}/channels/{channel}", summary="Samples of one channel")
-def event_channel(event_id: int, channel: str, settings: SettingsDep, s: SessionDep,
+@router.get("/{event_id}/channels/{channel:path}", summary="Samples of one channel",
+            response_class=StreamingResponse, responses={200: {"content": {
+                "application/json": {}}}})
+@router.get("/{event_id}/channel", summary="Samples of one channel (name as ?channel=)",
+            response_class=StreamingResponse, responses={200: {"content": {
+                "application/json": {}}}})
+def event_channel(event_id: IdPath, channel: str, settings: SettingsDep, s: SessionDep,
                   max_points: Annotated[int | None, Query(ge=2, le=MAX_POINTS_LIMIT)] = None,
-                  t_start: Annotated[float | None, Query(description="window start [s]")] = None,
-                  t_end: Annotated[float | None, Query(description="window end [s]")] = None
-                  ) -> dict:
+                  t_start: Annotated[float | None, Query(description="window start [s]",
+                                                         allow_inf_nan=False)] = None,
+                  t_end: Annotated[float | None, Query(description="window end [s]",
+                                                       allow_inf_nan=False)] = None
+                  ) -> StreamingResponse:
     """All samples, or a min/max envelope of at most ``max_points`` (``t`` [s], ``y``).
 
-    ``channel`` is the channel name (id) as listed; the numeric row id also works.
+    ``channel`` is the channel name (id) as listed, URL-encoded in the path (``/`` as
+    ``%2F``; any name), or as the query ``?channel=`` (for names such as ``..`` that a
+    browser's URL rules would rewrite in a path); the numeric row id also works.
     """
     ev = get_or_404(s, Event, event_id, "event")
     idx = next((i for i, c in enumerate(ev.channels) if c.name == channel), None)
@@ -103,15 +116,18 @@ def event_channel(event_id: int, channel: str, settings: SettingsDep, s: Session
         raise NotFound(f"event {event_id} has no channel {channel!r} (have: "
                        f"{', '.join(c.name for c in ev.channels)})")
     c = ev.channels[idx]
+    check_read_size(n_samples=c.samples, t0=c.t0, dt=c.dt, t_start=t_start, t_end=t_end,
+                    max_points=max_points, limit=settings.max_channel_samples,
+                    what=f"event {event_id} channel {c.name!r}")
     data = read_npz_channel(settings.data_dir, ev.array_path, idx)
-    return {"event_id": ev.id, "name": c.name, "title": c.title, "units": c.units, "dt": c.dt,
-            "t0": c.t0, "samples": c.samples,
-            **envelope(data, t0=c.t0, dt=c.dt, max_points=max_points, t_start=t_start,
-                       t_end=t_end)}
+    return stream_json({"event_id": ev.id, "name": c.name, "title": c.title, "units": c.units,
+                        "dt": c.dt, "t0": c.t0, "samples": c.samples,
+                        **envelope(data, t0=c.t0, dt=c.dt, max_points=max_points,
+                                   t_start=t_start, t_end=t_end)})
 
 
 @router.delete("/{event_id}", status_code=204, summary="Delete an event no job uses")
-def remove_event(event_id: int, settings: SettingsDep, s: SessionDep) -> None:
+def remove_event(event_id: IdPath, settings: SettingsDep, s: SessionDep) -> None:
     files = delete_event(s, get_or_404(s, Event, event_id, "event"))
     s.commit()
     remove_unreferenced(settings, s, files)

@@ -5,9 +5,11 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Response
+from fastapi.responses import StreamingResponse
 from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
+from backend.api.channel_reads import check_read_size, stream_json
 from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.api.events import MAX_POINTS_LIMIT
 from backend.models import Batch, Job
@@ -16,14 +18,15 @@ from backend.services.events import envelope
 from backend.services.pipeline import FatigueOptions
 from backend.services.results import compare, download, job_dict, job_result, result_row
 from backend.storage import read_npz_channel
+from backend.validation import IdPath, IdQuery, StrictJSONRoute, check_id
 from vmast.errors import InputError
 
-router = APIRouter(prefix="/api", tags=["jobs"])
+router = APIRouter(prefix="/api", tags=["jobs"], route_class=StrictJSONRoute)
 
 
 @router.post("/jobs", status_code=202, summary="Queue a batch: one job per event × powertrain")
 def queue_jobs(req: JobRequest, settings: SettingsDep, s: SessionDep) -> dict:
-    batch = create_batch(s, req)
+    batch = create_batch(s, req, max_jobs=settings.max_batch_jobs)
     s.commit()  # publish only after the transaction commits
     ids = [j.id for j in batch.jobs]
     dispatch = enqueue(settings, ids)
@@ -31,7 +34,7 @@ def queue_jobs(req: JobRequest, settings: SettingsDep, s: SessionDep) -> dict:
 
 
 @router.get("/jobs", summary="List jobs (of one batch)")
-def list_jobs(s: SessionDep, batch_id: int | None = None,
+def list_jobs(s: SessionDep, batch_id: IdQuery | None = None,
               status: Annotated[str | None, Query()] = None,
               limit: Annotated[int, Query(ge=1, le=10_000)] = 1000) -> list[dict]:
     q = select(Job).order_by(Job.id.desc()).limit(limit).options(selectinload(Job.results))
@@ -44,22 +47,29 @@ def list_jobs(s: SessionDep, batch_id: int | None = None,
 
 
 @router.get("/jobs/{job_id}", summary="Status, progress, error and timings of a job")
-def get_job(job_id: int, s: SessionDep) -> dict:
+def get_job(job_id: IdPath, s: SessionDep) -> dict:
     return job_dict(get_or_404(s, Job, job_id, "job"))
 
 
 @router.get("/jobs/{job_id}/result", summary="Drive-file report, shaking summary, modes, "
             "fatigue table")
-def get_result(job_id: int, settings: SettingsDep, s: SessionDep) -> dict:
+def get_result(job_id: IdPath, settings: SettingsDep, s: SessionDep) -> dict:
     return job_result(settings, s, get_or_404(s, Job, job_id, "job"))
 
 
-@router.get("/jobs/{job_id}/channels/{group}/{channel}", summary="Samples of a result channel")
-def job_channel(job_id: int, group: str, channel: str, settings: SettingsDep, s: SessionDep,
+@router.get("/jobs/{job_id}/channels/{group}/{channel:path}",
+            summary="Samples of a result channel", response_class=StreamingResponse,
+            responses={200: {"content": {"application/json": {}}}})
+@router.get("/jobs/{job_id}/channel", summary="Samples of a result channel (?group=&channel=)",
+            response_class=StreamingResponse,
+            responses={200: {"content": {"application/json": {}}}})
+def job_channel(job_id: IdPath, group: str, channel: str, settings: SettingsDep, s: SessionDep,
                 max_points: Annotated[int | None, Query(ge=2, le=MAX_POINTS_LIMIT)] = None,
-                t_start: Annotated[float | None, Query(description="window start [s]")] = None,
-                t_end: Annotated[float | None, Query(description="window end [s]")] = None
-                ) -> dict:
+                t_start: Annotated[float | None, Query(description="window start [s]",
+                                                       allow_inf_nan=False)] = None,
+                t_end: Annotated[float | None, Query(description="window end [s]",
+                                                     allow_inf_nan=False)] = None
+                ) -> StreamingResponse:
     job = get_or_404(s, Job, job_id, "job")
     if group == "summary":
         raise NotFound("'summary' is not a channel group: see /api/jobs/{id}/result")
@@ -72,18 +82,22 @@ def job_channel(job_id: int, group: str, channel: str, settings: SettingsDep, s:
         raise NotFound(f"job {job_id} group {group!r} has no channel {channel!r} (have: "
                        f"{', '.join(names)})")
     idx = names.index(channel)
-    data = read_npz_channel(settings.data_dir, row.path, idx)
     dt, t0 = float(row.meta["dt"]), float(row.meta.get("t0", 0.0))
-    return {"job_id": job_id, "group": group, "name": channel,
-            "units": row.meta["channels"][idx].get("units", ""), "dt": dt, "t0": t0,
-            "samples": len(data),
-            **envelope(data, t0=t0, dt=dt, max_points=max_points, t_start=t_start, t_end=t_end)}
+    check_read_size(n_samples=int(row.meta.get("n") or 0), t0=t0, dt=dt, t_start=t_start,
+                    t_end=t_end, max_points=max_points, limit=settings.max_channel_samples,
+                    what=f"job {job_id} {group} channel {channel!r}")
+    data = read_npz_channel(settings.data_dir, row.path, idx)
+    return stream_json({"job_id": job_id, "group": group, "name": channel,
+                        "units": row.meta["channels"][idx].get("units", ""), "dt": dt,
+                        "t0": t0, "samples": len(data),
+                        **envelope(data, t0=t0, dt=dt, max_points=max_points,
+                                   t_start=t_start, t_end=t_end)})
 
 
 @router.get("/jobs/{job_id}/download", summary="A result group as RPC III, MAT, CSV or "
             "DAC (zip)", response_class=Response,
             responses={200: {"content": {"application/octet-stream": {}}}})
-def download_job(job_id: int, settings: SettingsDep, s: SessionDep,
+def download_job(job_id: IdPath, settings: SettingsDep, s: SessionDep,
                  what: Literal["drive", "loads", "motion"] = "drive",
                  format: Literal["rsp", "mat", "csv", "dac"] = "rsp") -> Response:
     job = get_or_404(s, Job, job_id, "job")
@@ -96,7 +110,7 @@ def download_job(job_id: int, settings: SettingsDep, s: SessionDep,
 
 
 @router.post("/jobs/{job_id}/cancel", summary="Cancel a queued or running job")
-def cancel(job_id: int, s: SessionDep) -> dict:
+def cancel(job_id: IdPath, s: SessionDep) -> dict:
     job = cancel_job(s, get_or_404(s, Job, job_id, "job"))
     s.commit()
     return job_dict(job)
@@ -110,7 +124,7 @@ def _ids(raw: list[str]) -> list[int]:
             continue
         if not part.isdigit():
             raise InputError(f"job_ids: {part!r} is not a job id")
-        out.append(int(part))
+        out.append(check_id(int(part), "job_ids"))
     if not out:
         raise InputError("job_ids: give at least one job id, e.g. ?job_ids=1,2")
     return out
@@ -120,10 +134,11 @@ def _ids(raw: list[str]) -> list[int]:
             "job, with ratios to the first job")
 def compare_jobs(settings: SettingsDep, s: SessionDep,
                  job_ids: Annotated[list[str], Query(description="comma-separated job ids")],
-                 k: float | None = Query(None, gt=0), ref: float | None = Query(None, gt=0),
+                 k: float | None = Query(None, gt=0, allow_inf_nan=False),
+                 ref: float | None = Query(None, gt=0, allow_inf_nan=False),
                  measure: Literal["range", "amplitude"] | None = None,
                  residue: Literal["half", "repeat"] | None = None,
-                 gate: float | None = Query(None, ge=0)) -> dict:
+                 gate: float | None = Query(None, ge=0, allow_inf_nan=False)) -> dict:
     ids = _ids(job_ids)
     overrides = {key: v for key, v in (("k", k), ("ref", ref), ("measure", measure),
                                         ("residue", residue), ("gate", gate)) if v is not None}

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response
@@ -11,6 +10,7 @@ from sqlalchemy import select
 from backend.api.deps import NotFound, SessionDep
 from backend.models import Setup
 from backend.services.setups import create_setup, setup_dict, update_setup
+from backend.validation import IdPath, IdQuery, check_nesting, check_text, loads_strict_json
 from vmast.errors import ConfigError, InputError
 
 TOML_TYPES = ("application/toml", "text/toml", "text/x-toml", "text/plain",
@@ -32,14 +32,12 @@ async def _body(request: Request) -> str | dict[str, Any]:
     except UnicodeDecodeError:
         raise ConfigError("setup body is not UTF-8 text") from None
     if ctype == "application/json":
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise ConfigError(f"setup body is not valid JSON: {e}") from None
+        data = loads_strict_json(text, "setup body")
         if not isinstance(data, dict):
             raise ConfigError(f"setup JSON must be an object, got {type(data).__name__}")
         return data
     if ctype in TOML_TYPES or not ctype:
+        check_nesting(text, "setup body", toml=True)
         return text
     raise InputError(f"Content-Type {ctype!r}: send application/toml (TOML text) or "
                      "application/json (its JSON equivalent)")
@@ -48,7 +46,7 @@ async def _body(request: Request) -> str | dict[str, Any]:
 def make_router(path: str, kind: str, label: str) -> APIRouter:
     router = APIRouter(prefix=f"/api/{path}", tags=["setups"])
 
-    def _get(s, setup_id: int) -> Setup:
+    def _get(s, setup_id: IdPath) -> Setup:
         row = s.get(Setup, setup_id)
         if row is None or row.kind != kind:
             raise NotFound(f"{label} {setup_id} does not exist")
@@ -57,8 +55,9 @@ def make_router(path: str, kind: str, label: str) -> APIRouter:
     @router.post("", status_code=201, summary=f"Add a {label} (or a new version: parent_id)",
                  openapi_extra=_BODY_DOC, name=f"create_{kind}")
     async def create(request: Request, s: SessionDep,
-                     parent_id: Annotated[int | None, Query()] = None,
+                     parent_id: IdQuery | None = None,
                      name: Annotated[str | None, Query(max_length=200)] = None) -> dict:
+        check_text(name, "name")
         body = await _body(request)
         parent = _get(s, parent_id) if parent_id is not None else None
         row = create_setup(s, kind, body, name=name, parent=parent)
@@ -71,13 +70,14 @@ def make_router(path: str, kind: str, label: str) -> APIRouter:
         return [setup_dict(r) for r in rows]
 
     @router.get("/{setup_id}", summary=f"One {label}", name=f"get_{kind}")
-    def get_one(setup_id: int, s: SessionDep) -> dict:
+    def get_one(setup_id: IdPath, s: SessionDep) -> dict:
         return setup_dict(_get(s, setup_id))
 
     @router.put("/{setup_id}", summary=f"Edit a {label}: in place while unused, else a new "
                 "version (201)", openapi_extra=_BODY_DOC, name=f"update_{kind}")
-    async def put(setup_id: int, request: Request, response: Response, s: SessionDep,
+    async def put(setup_id: IdPath, request: Request, response: Response, s: SessionDep,
                   name: Annotated[str | None, Query(max_length=200)] = None) -> dict:
+        check_text(name, "name")
         body = await _body(request)
         row, created = update_setup(s, _get(s, setup_id), body, name=name)
         s.commit()

@@ -7,6 +7,7 @@ the job ids only after that transaction has committed (``backend.dispatch.enqueu
 from __future__ import annotations
 
 import logging
+from collections import Counter
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -16,6 +17,7 @@ from sqlalchemy.orm import Session
 from backend.models import Batch, Event, EventChannel, Job, Result, Setup
 from backend.services.pipeline import DRIVE_CHANNELS, JobOptions
 from backend.settings import Settings
+from backend.validation import BodyId
 from vmast.errors import ConfigError, InputError
 
 __all__ = ["JobRequest", "create_batch", "enqueue", "cancel_job", "JobStateError"]
@@ -32,13 +34,13 @@ class JobRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     kind: Literal["full", "drivefile", "shake"] = "full"
-    event_ids: list[int] = Field(default_factory=list,
+    event_ids: list[BodyId] = Field(default_factory=list,
                                  description="Events (for shake: events holding A_x…C_z [mm])")
-    vehicle_id: int | None = Field(None, description="Vehicle setup (drivefile, full)")
-    powertrain_ids: list[int] = Field(default_factory=list,
+    vehicle_id: BodyId | None = Field(None, description="Vehicle setup (drivefile, full)")
+    powertrain_ids: list[BodyId] = Field(default_factory=list,
                                       description="Powertrain designs (shake, full)")
-    params_id: int | None = Field(None, description="Drive-file parameters; default preset")
-    drive_job_ids: list[int] = Field(
+    params_id: BodyId | None = Field(None, description="Drive-file parameters; default preset")
+    drive_job_ids: list[BodyId] = Field(
         default_factory=list,
         description="shake only: succeeded drivefile/full jobs whose drive files are shaken")
     options: JobOptions = Field(default_factory=lambda: JobOptions.model_validate({}))
@@ -68,10 +70,28 @@ def _check_measured(s: Session, ev: Event, opts: JobOptions) -> None:
                               f"({ev.name!r}) has no such channel")
 
 
-def create_batch(s: Session, req: JobRequest) -> Batch:
+def _check_size(req: JobRequest, max_jobs: int | None) -> None:
+    """Duplicate ids are refused (they would queue identical jobs); so is a batch of more
+    than ``max_jobs`` jobs (``VMAST_MAX_BATCH_JOBS``)."""
+    for field in ("event_ids", "powertrain_ids", "drive_job_ids"):
+        dup = sorted(i for i, n in Counter(getattr(req, field)).items() if n > 1)
+        if dup:
+            raise InputError(f"{field}: id(s) {', '.join(map(str, dup[:20]))} given more than "
+                             "once; each would queue an identical job")
+    if max_jobs is None:
+        return
+    n_ev = len(req.event_ids) or len(req.drive_job_ids)
+    n = n_ev if req.kind == "drivefile" else n_ev * max(1, len(req.powertrain_ids))
+    if n > max_jobs:
+        raise InputError(f"event_ids × powertrain_ids: {n} jobs in one batch; at most "
+                         f"{max_jobs} (VMAST_MAX_BATCH_JOBS)")
+
+
+def create_batch(s: Session, req: JobRequest, *, max_jobs: int | None = None) -> Batch:
     """Check the request and add a batch with its jobs (flushed, not committed)."""
     from vmast.config import check_compatible, load_powertrain, load_vehicle
 
+    _check_size(req, max_jobs)
     kind = req.kind
     events: list[Event] = []
     for eid in req.event_ids:

@@ -55,6 +55,11 @@ def safe_filename(name: str | None, *, fallback: str = "upload") -> str:
     return s[:200]
 
 
+def _no_nul(v):
+    """Text from a file header without NUL padding (PostgreSQL cannot store NUL)."""
+    return v.replace("\x00", "").strip() if isinstance(v, str) else v
+
+
 def _split_event_filename(filename: str) -> tuple[str, str]:
     try:
         from vmast.io import split_event_filename
@@ -150,9 +155,10 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
                 if k not in ("source", "title") and isinstance(v, (str, int, float, bool,
                                                                     type(None)))}
         rel, h = stored[f.filename]
+        meta = {k: _no_nul(v) for k, v in meta.items()}
         ev.channels.append(EventChannel(
-            position=i, name=cid, title=str(c.meta.get("title") or c.name)[:300],
-            units=c.units[:50], samples=c.n, rate_hz=c.fs, dt=c.dt, t0=c.t0, source=f.filename,
+            position=i, name=cid, title=_no_nul(str(c.meta.get("title") or c.name))[:300],
+            units=_no_nul(c.units)[:50], samples=c.n, rate_hz=c.fs, dt=c.dt, t0=c.t0, source=f.filename,
             file_path=rel, file_hash=h, meta=meta))
     s.add(ev)
     s.flush()

@@ -38,7 +38,7 @@ DRIVE_CHANNELS = [f"{a}_{x}" for a in "ABC" for x in "xyz"]
 class FatigueOptions(BaseModel):
     """Rainflow / pseudo-damage settings (stored with every fatigue number)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     k: float = Field(5.0, gt=0, description="S-N slope exponent [-]")
     ref: float = Field(1.0, gt=0, description="Reference range for pseudo-damage [N]")
     measure: Literal["range", "amplitude"] = "range"
@@ -49,7 +49,7 @@ class FatigueOptions(BaseModel):
 class JobOptions(BaseModel):
     """Options of ``POST /api/jobs`` (unknown keys are refused)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     preset: str | None = Field(None, description="Drive-file preset when no params_id is given")
     method: str = Field("accurate", description="Shaking integration method")
     init: str = Field("static", description="Initial state of the shaking simulation")
