@@ -19,6 +19,7 @@ from backend.services.events import (
     ingest_event,
     remove_unreferenced,
 )
+from backend.services.uploads import file_buffer, release
 from backend.storage import read_npz_channel
 from backend.validation import IdPath, check_text
 from vmast.errors import InputError
@@ -38,13 +39,15 @@ def event_dict(ev: Event) -> dict[str, Any]:
     }
 
 
-@router.post("", status_code=201, summary="Upload an event (multipart field 'files')",
+@router.post("", status_code=201, summary="Upload an event (multipart field 'files'): DAC "
+             "files of one event, or one RPC III / MAT / CSV file",
              openapi_extra={"requestBody": {"content": {"multipart/form-data": {"schema": {
                  "type": "object", "required": ["files"], "properties": {
                      "files": {"type": "array", "items": {"type": "string", "format": "binary"}},
                      "name": {"type": "string"}}}}}, "required": True}})
 async def upload_event(request: Request, settings: SettingsDep, s: SessionDep) -> dict:
-    """Many DAC files (one per channel) or one RPC III file, and an optional ``name``.
+    """Many DAC files (one per channel of one event), or one RPC III, MAT or CSV file,
+    and an optional ``name``.
 
     Every file is parsed before anything is stored; a bad file gives 422 naming it.
     """
@@ -53,12 +56,15 @@ async def upload_event(request: Request, settings: SettingsDep, s: SessionDep) -
         raise InputError(f"Content-Type {ctype or '(none)'!r}: send multipart/form-data with "
                          "the field 'files'")
     form = await request.form(max_files=10_000, max_fields=100)
+    buffers: list = []
     try:
         files = []
         for item in form.getlist("files"):
             if isinstance(item, str):
                 raise InputError("field 'files' must carry files, not text")
-            files.append(UploadedFile(item.filename or "", await item.read()))
+            # the spooled upload itself (an mmap of its temporary file), not a bytes copy
+            buffers.append(file_buffer(item.file))
+            files.append(UploadedFile(item.filename or "", buffers[-1]))
         name = form.get("name")
         if name is not None and not isinstance(name, str):
             raise InputError("field 'name' must be text")
@@ -66,16 +72,18 @@ async def upload_event(request: Request, settings: SettingsDep, s: SessionDep) -
         unknown = sorted(set(form.keys()) - {"files", "name"})
         if unknown:
             raise InputError(f"unknown form field(s): {', '.join(unknown)} (use 'files', 'name')")
+        from starlette.concurrency import run_in_threadpool
+
+        def store() -> dict:
+            ev = ingest_event(settings, s, files, name=name)
+            s.commit()
+            return event_dict(ev)
+
+        return await run_in_threadpool(store)
     finally:
+        files = []
+        release(buffers)
         await form.close()
-    from starlette.concurrency import run_in_threadpool
-
-    def store() -> dict:
-        ev = ingest_event(settings, s, files, name=name)
-        s.commit()
-        return event_dict(ev)
-
-    return await run_in_threadpool(store)
 
 
 @router.get("", summary="List events")

@@ -8,8 +8,10 @@ for display.
 
 from __future__ import annotations
 
+import mmap
 import re
 import unicodedata
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import PurePosixPath
 
@@ -19,7 +21,7 @@ from sqlalchemy.orm import Session
 
 from backend.models import Event, EventChannel, Job
 from backend.settings import Settings
-from backend.storage import channelset_npz, sha256, write_file
+from backend.storage import write_file
 from vmast.errors import FileFormatError, InputError
 from vmast.io.channel import Channel
 
@@ -37,8 +39,11 @@ class EventInUse(InputError):
 
 @dataclass(frozen=True)
 class UploadedFile:
+    """An uploaded file: its client-side name and its content (``bytes`` or an ``mmap`` of
+    the spooled upload)."""
+
     filename: str
-    data: bytes
+    data: bytes | mmap.mmap
 
 
 def safe_filename(name: str | None, *, fallback: str = "upload") -> str:
@@ -70,95 +75,176 @@ def _split_event_filename(filename: str) -> tuple[str, str]:
     return split_event_filename(filename)
 
 
+#: files that hold a whole event (all channels) and are uploaded alone, by kind
+WHOLE_EVENT_KINDS = {"rpc3": "RPC III", "mat": "MATLAB", "csv": "CSV"}
+ACCEPTED = "DAC files (one per channel), or one RPC III (.rsp/.drv/.tim/.rpc), MAT or CSV file"
+_STORED_SUFFIX = {"rpc3": ".rsp", "dac": ".dac", "mat": ".mat", "csv": ".csv"}
+
+
 def _kind(f: UploadedFile) -> str:
     low = f.filename.lower()
     if f.data[:4] in _ZIP_MAGIC or low.endswith((".zip", ".gz", ".tgz", ".7z", ".tar")):
-        raise FileFormatError(f"{f.filename}: archives are not accepted; upload the DAC or "
-                              "RPC III files themselves")
+        raise FileFormatError(f"{f.filename}: archives are not accepted; upload {ACCEPTED}")
     if low.endswith(RPC3_SUFFIXES) or f.data[:6] == b"FORMAT":
         return "rpc3"
+    if low.endswith(".mat") or f.data[:6] == b"MATLAB":
+        return "mat"
+    if low.endswith((".csv", ".txt")):
+        return "csv"
     return "dac"
 
 
-def _parse(files: list[UploadedFile]) -> tuple[str, list[tuple[Channel, str, UploadedFile]],
-                                              str]:
-    """Parse every file; return (kind, [(channel, channel id, file)], default event name)."""
-    from vmast.io.dac import parse_dac
-    from vmast.io.rpc3 import parse_rpc3
+def _read_whole_file(f: UploadedFile, kind: str):
+    """A MAT or CSV upload through the core's reader (which reads a path)."""
+    import tempfile
+    from pathlib import Path
 
+    from vmast.io import read_csv, read_mat
+
+    reader = read_mat if kind == "mat" else read_csv
+    with tempfile.TemporaryDirectory(prefix="vmast-upload-") as tmp:
+        p = Path(tmp) / f.filename
+        with open(p, "wb") as out:
+            out.write(f.data)
+        return reader(p)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    kind: str
+    default_name: str
+    #: DAC: channel id of each file
+    channel_ids: tuple[str, ...] = ()
+
+
+def _plan(files: list[UploadedFile]) -> _Plan:
+    """Check the upload's shape from the file names and magic bytes alone (no parsing):
+    one whole-event file, or DAC files of one event."""
     if not files:
-        raise InputError("no files: send one or more DAC files or one RPC III file in 'files'")
+        raise InputError(f"no files: send {ACCEPTED} in 'files'")
     kinds = [_kind(f) for f in files]
-    if "rpc3" in kinds:
+    whole = [(k, f) for k, f in zip(kinds, files, strict=True) if k in WHOLE_EVENT_KINDS]
+    if whole:
+        k, f = whole[0]
         if len(files) > 1:
-            rpc = files[kinds.index("rpc3")].filename
-            raise InputError(f"{rpc}: an RPC III file holds a whole event and must be uploaded "
-                             f"alone (got {len(files)} files)")
-        f = files[0]
-        chans = parse_rpc3(f.data, source=f.filename)
-        if not chans:
-            raise FileFormatError(f"{f.filename}: the RPC III file holds no channels")
-        out = [(c, c.name, f) for c in chans]
-        return "rpc3", out, PurePosixPath(f.filename).stem
-    out = []
-    event_names = []
+            raise InputError(f"{f.filename}: a {WHOLE_EVENT_KINDS[k]} file holds a whole event "
+                             f"and must be uploaded alone (got {len(files)} files: "
+                             f"{', '.join(x.filename for x in files[:10])})")
+        return _Plan(k, PurePosixPath(f.filename).stem)
+    by_event: dict[str, list[str]] = {}
+    ids = []
     for f in files:
         if not f.data:
             raise FileFormatError(f"{f.filename}: the file is empty")
-        c = parse_dac(f.data, source=f.filename)
         ev, cid = _split_event_filename(f.filename)
-        event_names.append(ev)
-        out.append((c, cid, f))
-    return "dac", out, event_names[0]
+        by_event.setdefault(ev, []).append(f.filename)
+        ids.append(cid)
+    if len(by_event) > 1:
+        parts = "; ".join(f"{ev}: {', '.join(names[:5])}{' …' if len(names) > 5 else ''}"
+                          for ev, names in by_event.items())
+        raise InputError(f"the files belong to {len(by_event)} different events ({parts}); "
+                         "upload one event at a time (DAC files are named "
+                         "<event>_<channel id>.dac)")
+    return _Plan("dac", next(iter(by_event)), tuple(ids))
 
 
-def _check_consistent(parsed: list[tuple[Channel, str, UploadedFile]]) -> None:
-    c0, id0, f0 = parsed[0]
-    seen: dict[str, str] = {}
-    for c, cid, f in parsed:
-        if cid in seen:
-            raise InputError(f"{f.filename}: channel id {cid!r} is also given by {seen[cid]}")
-        seen[cid] = f.filename
-        if not np.isclose(c.dt, c0.dt, rtol=1e-9, atol=0.0):
-            raise InputError(f"{f.filename}: sample rate {c.fs:g} Hz differs from "
-                             f"{c0.fs:g} Hz of {f0.filename}: mismatched files")
-        if c.n != c0.n:
-            raise InputError(f"{f.filename}: {c.n} samples but {f0.filename} has {c0.n}: "
-                             "mismatched files (all channels of an event must have equal length)")
-        if not np.isclose(c.t0, c0.t0, rtol=0.0, atol=0.5 * c0.dt):
-            raise InputError(f"{f.filename}: start time {c.t0:g} s differs from {c0.t0:g} s "
-                             f"of {f0.filename}: mismatched files")
+def _channels(plan: _Plan, files: list[UploadedFile]
+              ) -> Iterator[tuple[Channel, str, UploadedFile]]:
+    """The upload's channels one at a time: (channel, channel id, file)."""
+    from vmast.io.dac import parse_dac
+    from vmast.io.rpc3 import iter_rpc3
+
+    if plan.kind == "rpc3":
+        f = files[0]
+        for c in iter_rpc3(f.data, source=f.filename):
+            yield c, c.name, f
+    elif plan.kind in ("mat", "csv"):
+        f = files[0]
+        for c in _read_whole_file(f, plan.kind).channels:
+            yield c, c.name, f
+    else:
+        for f, cid in zip(files, plan.channel_ids, strict=True):
+            yield parse_dac(f.data, source=f.filename), cid, f
+
+
+@dataclass(frozen=True)
+class _Parsed:
+    """What is kept of a channel once its samples are written (no samples)."""
+
+    cid: str
+    file: UploadedFile
+    units: str
+    title: str
+    n: int
+    dt: float
+    fs: float
+    t0: float
+    meta: dict
+
+
+def _check_against(first: _Parsed | None, seen: dict[str, str], p: _Parsed) -> None:
+    f = p.file
+    if p.cid in seen:
+        raise InputError(f"{f.filename}: channel id {p.cid!r} is also given by {seen[p.cid]}")
+    seen[p.cid] = f.filename
+    if first is None:
+        return
+    f0 = first.file
+    if not np.isclose(p.dt, first.dt, rtol=1e-9, atol=0.0):
+        raise InputError(f"{f.filename}: sample rate {p.fs:g} Hz differs from "
+                         f"{first.fs:g} Hz of {f0.filename}: mismatched files")
+    if p.n != first.n:
+        raise InputError(f"{f.filename}: {p.n} samples but {f0.filename} has {first.n}: "
+                         "mismatched files (all channels of an event must have equal length)")
+    if not np.isclose(p.t0, first.t0, rtol=0.0, atol=0.5 * first.dt):
+        raise InputError(f"{f.filename}: start time {p.t0:g} s differs from {first.t0:g} s "
+                         f"of {f0.filename}: mismatched files")
 
 
 def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
                  name: str | None = None) -> Event:
-    """Parse, check and store an uploaded event; return the new (flushed) row."""
+    """Parse, check and store an uploaded event; return the new (flushed) row.
+
+    Channels are parsed one at a time and written into the event's NPZ (a temporary file
+    until every file has been parsed and checked), so memory holds one channel's samples,
+    not the whole event (:mod:`backend.services.uploads`).
+    """
+    from backend.services.uploads import NpzStreamWriter
+
     files = [UploadedFile(safe_filename(f.filename, fallback=f"file{i + 1}"), f.data)
              for i, f in enumerate(files)]
-    kind, parsed, default_name = _parse(files)
-    _check_consistent(parsed)
-    ev_name = (name or "").strip()[:200] or default_name or "event"
-    c0 = parsed[0][0]
-    chans = [Channel(name=cid, units=c.units, dt=c0.dt, data=c.data, t0=c0.t0)
-             for c, cid, _ in parsed]
-    npz, _meta = channelset_npz(chans)
-    # everything parsed: now store (content-hashed names, atomic renames)
+    plan = _plan(files)
+    parsed: list[_Parsed] = []
+    seen: dict[str, str] = {}
+    with NpzStreamWriter(settings.events_dir) as npz:
+        for c, cid, f in _channels(plan, files):
+            p = _Parsed(cid=cid, file=f, units=c.units, title=str(c.meta.get("title") or c.name),
+                        n=c.n, dt=c.dt, fs=c.fs, t0=c.t0, meta=dict(c.meta or {}))
+            _check_against(parsed[0] if parsed else None, seen, p)
+            npz.add(c.data)
+            parsed.append(p)
+            del c  # the samples are in the NPZ now
+        if not parsed:
+            raise FileFormatError(f"{files[0].filename}: the file holds no channels")
+        # everything parsed: now store (content-hashed names, atomic renames)
+        arr_rel, arr_hash = npz.commit(settings.data_dir, "events")
+    kind = plan.kind
+    ev_name = (name or "").strip()[:200] or plan.default_name or "event"
+    c0 = parsed[0]
     stored: dict[str, tuple[str, str]] = {}
     for f in files:
-        suffix = ".rsp" if kind == "rpc3" else ".dac"
-        stored[f.filename] = write_file(settings.data_dir, "events/raw", f.data, suffix)
-    arr_rel, _ = write_file(settings.data_dir, "events", npz, ".npz")
-    ev = Event(name=ev_name, kind=kind, n_samples=c0.n, rate_hz=c0.fs, duration_s=c0.duration,
-               array_path=arr_rel, content_hash=sha256(npz))
-    for i, (c, cid, f) in enumerate(parsed):
-        meta = {k: v for k, v in (c.meta or {}).items()
+        stored[f.filename] = write_file(settings.data_dir, "events/raw", f.data,
+                                        _STORED_SUFFIX[kind])
+    ev = Event(name=ev_name, kind=kind, n_samples=c0.n, rate_hz=c0.fs,
+               duration_s=c0.n * c0.dt, array_path=arr_rel, content_hash=arr_hash)
+    for i, p in enumerate(parsed):
+        meta = {k: _no_nul(v) for k, v in p.meta.items()
                 if k not in ("source", "title") and isinstance(v, (str, int, float, bool,
                                                                     type(None)))}
-        rel, h = stored[f.filename]
-        meta = {k: _no_nul(v) for k, v in meta.items()}
+        rel, h = stored[p.file.filename]
         ev.channels.append(EventChannel(
-            position=i, name=cid, title=_no_nul(str(c.meta.get("title") or c.name))[:300],
-            units=_no_nul(c.units)[:50], samples=c.n, rate_hz=c.fs, dt=c.dt, t0=c.t0, source=f.filename,
+            position=i, name=p.cid, title=_no_nul(p.title)[:300], units=_no_nul(p.units)[:50],
+            samples=p.n, rate_hz=p.fs, dt=p.dt, t0=p.t0, source=p.file.filename,
             file_path=rel, file_hash=h, meta=meta))
     s.add(ev)
     s.flush()

@@ -150,7 +150,8 @@ async function deleteEvent(ev) {
   } catch (e) { status($("#events-status"), `Could not delete ${ev.name}: ${e.message}`, "error"); }
 }
 
-function isRpc(name) { return /\.(rsp|drv|tim|rpc)$/i.test(name); }
+// files holding a whole event (uploaded alone): RPC III, MAT, CSV
+function isRpc(name) { return /\.(rsp|drv|tim|rpc|mat|csv)$/i.test(name); }
 
 function setFiles(files) {
   const list = Array.from(files || []);
@@ -158,7 +159,7 @@ function setFiles(files) {
   const st = $("#upload-status");
   const rpc = list.filter((f) => isRpc(f.name));
   let problem = "";
-  if (rpc.length && list.length > 1) problem = "An RPC III file holds a whole event: upload one RPC III file alone, or many DAC files.";
+  if (rpc.length && list.length > 1) problem = "An RPC III, MAT or CSV file holds a whole event: upload it alone, or many DAC files.";
   $("#upload-files").textContent = list.length
     ? `${list.length} file${list.length > 1 ? "s" : ""}, ${fmtBytes(list.reduce((s, f) => s + f.size, 0))}: ${list.slice(0, 12).map((f) => f.name).join(", ")}${list.length > 12 ? " …" : ""}`
     : "";

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +31,7 @@ from vmast.errors import FileFormatError, InputError
 from vmast.io._util import atomic_write_bytes, channel_list, first_nonfinite
 from vmast.io.channel import Channel, ChannelSet
 
-__all__ = ["read_rpc3", "parse_rpc3", "write_rpc3", "rpc3_bytes", "TIME_TYPES"]
+__all__ = ["read_rpc3", "parse_rpc3", "iter_rpc3", "write_rpc3", "rpc3_bytes", "TIME_TYPES"]
 
 BLOCK = 512
 RECORD = 128
@@ -125,7 +125,17 @@ def parse_header(buf: bytes, *, source: str = "<bytes>") -> tuple[dict[str, str]
 
 
 def parse_rpc3(buf: bytes, *, source: str = "<bytes>") -> list[Channel]:
-    """Decode an RPC III time-history file held in memory.
+    """Decode an RPC III time-history file held in memory (all of :func:`iter_rpc3`)."""
+    return list(iter_rpc3(buf, source=source))
+
+
+def iter_rpc3(buf: bytes, *, source: str = "<bytes>") -> Iterator[Channel]:
+    """Decode an RPC III time-history file held in memory, one channel at a time.
+
+    Only the channel being decoded is held as float64 (a caller that stores each channel
+    before asking for the next needs memory for one channel, not the whole file); ``buf``
+    may be any buffer, e.g. an ``mmap`` of the file. The header is checked before the
+    first channel is yielded.
 
     Parameters
     ----------
@@ -198,19 +208,31 @@ def parse_rpc3(buf: bytes, *, source: str = "<bytes>") -> list[Channel]:
             raise FileFormatError(
                 f"{name}: VMAST_NSAMPLES = {n} exceeds FRAMES × PTS_PER_FRAME = {npts}")
     t0 = _float(header, "VMAST_T0", name, default=0.0)
-    raw = np.frombuffer(buf, dtype=dtype, count=ngroups * nchan * pg, offset=hsize)
-    raw = raw.reshape(ngroups, nchan, pg).transpose(1, 0, 2).reshape(nchan, ngroups * pg)
+    # a view: (group, channel, point); one channel is copied out at a time
+    raw = np.frombuffer(buf, dtype=dtype, count=ngroups * nchan * pg,
+                        offset=hsize).reshape(ngroups, nchan, pg)
     general = {k: v for k, v in header.items() if ".CHAN_" not in k and "_CHAN_" not in k}
-    channels = []
+    if dtype_name == "SHORT_INTEGER":
+        for c in range(1, nchan + 1):
+            if f"SCALE.CHAN_{c}" not in header:
+                raise FileFormatError(
+                    f"{name}: RPC III header misses SCALE.CHAN_{c} (required for "
+                    "SHORT_INTEGER data)")
+    return _rpc3_channels(raw, header, general, name=name, n=n, dt=dt, t0=t0,
+                          dtype_name=dtype_name, bo=bo)
+
+
+def _rpc3_channels(raw: np.ndarray, header: dict[str, str], general: dict[str, str], *,
+                   name: str, n: int, dt: float, t0: float, dtype_name: str, bo: str
+                   ) -> Iterator[Channel]:
+    nchan = raw.shape[1]
     for i in range(nchan):
         c = i + 1
         key = f"SCALE.CHAN_{c}"
-        if dtype_name == "SHORT_INTEGER" and key not in header:
-            raise FileFormatError(
-                f"{name}: RPC III header misses {key} (required for SHORT_INTEGER data)")
         scale = _float(header, key, name, default=1.0)
         with np.errstate(invalid="ignore", over="ignore"):
-            data = raw[i, :n].astype(np.float64) * scale
+            data = raw[:, i, :].reshape(-1)[:n].astype(np.float64)
+            data *= scale
         k = first_nonfinite(data)
         if k is not None:
             raise FileFormatError(
@@ -234,9 +256,8 @@ def parse_rpc3(buf: bytes, *, source: str = "<bytes>") -> list[Channel]:
             "time_type": header.get("TIME_TYPE", ""), "ncode_stats": stats,
             "header": general,
         }
-        channels.append(Channel(name=title or f"CHAN_{c}", units=units, dt=dt,
-                                data=data, t0=t0, meta=meta))
-    return channels
+        yield Channel(name=title or f"CHAN_{c}", units=units, dt=dt, data=data, t0=t0,
+                      meta=meta)
 
 
 def read_rpc3(path: str | os.PathLike) -> list[Channel]:
