@@ -3,7 +3,7 @@
 
 import { api } from "./api.js";
 import { $, el, fmt, initTokenWidget, plotRegistry, status } from "./util.js";
-import { COLORS, PLOT_CONFIG, baseLayout, plotlyReady, registerPlot } from "./plots.js";
+import { COLORS, PLOT_CONFIG, baseLayout, plotText, plotlyReady, registerPlot } from "./plots.js";
 import { normalizeCompare } from "./compare_model.js";
 
 /* global Plotly */
@@ -33,12 +33,12 @@ async function draw() {
   const mlabel = $("#metric").selectedOptions[0].textContent;
   $("#damage-title").textContent = `${mlabel[0].toUpperCase()}${mlabel.slice(1)} per mount force channel`;
   const traces = data.jobs.map((j, i) => ({
-    type: "bar", name: jobLabel(j, i), x: chans, y: chans.map((c) => {
+    type: "bar", name: plotText(jobLabel(j, i)), x: chans, y: chans.map((c) => {
       const v = value(c, j.id, metric);
       return metric === "min" && v != null ? Math.abs(v) : v;
     }),
     marker: { color: COLORS[i % COLORS.length] },
-    hovertemplate: `%{x}: %{y:.4g}<extra>${jobLabel(j, i)}</extra>`,
+    hovertemplate: `%{x}: %{y:.4g}<extra>${plotText(jobLabel(j, i))}</extra>`,
   }));
   await Plotly.react("plot-damage", traces, baseLayout({ barmode: "group", height: 420, hovermode: "closest",
     yaxis: { type: log ? "log" : "linear", title: { text: metric === "pseudo_damage" ? "pseudo-damage [-] (log)" : `${metric}${metric === "min" ? " (magnitude)" : ""} [N]` } },
@@ -51,7 +51,7 @@ async function draw() {
     const b = value(c, baseline, metric), v = value(c, jid, metric);
     return b && v != null ? v / b : null;
   };
-  const rtr = others.map((j) => ({ type: "bar", name: jobLabel(j, data.jobs.indexOf(j)), x: chans, y: chans.map((c) => ratio(c, j.id)),
+  const rtr = others.map((j) => ({ type: "bar", name: plotText(jobLabel(j, data.jobs.indexOf(j))), x: chans, y: chans.map((c) => ratio(c, j.id)),
     marker: { color: COLORS[data.jobs.indexOf(j) % COLORS.length] }, text: chans.map((c) => fmt(ratio(c, j.id), 3)), textposition: "outside" }));
   await Plotly.react("plot-ratios", rtr, baseLayout({ barmode: "group", height: 380, hovermode: "closest",
     yaxis: { type: "log", title: { text: `ratio to #${baseline} [-] (log)` } },
@@ -75,7 +75,7 @@ async function drawSimTest() {
   $("#simtest").hidden = false;
   await plotlyReady();
   const nm = (x) => (x && typeof x === "object" ? (x.channel ?? x.name ?? "") : x);
-  const lab = (r) => `${nm(r.sim) ?? r.channel} vs channel ${nm(r.test) ?? "test"}${r.job_id ? ` (#${r.job_id})` : ""}`;
+  const lab = (r) => plotText(`${nm(r.sim) ?? r.channel} vs channel ${nm(r.test) ?? "test"}${r.job_id ? ` (#${r.job_id})` : ""}`);
   const keys = ["pseudo_damage_ratio", "rms_ratio", "max_ratio", "min_ratio", "max_range_ratio", "nrmse", "correlation"]
     .filter((k) => st.some((r) => typeof r[k] === "number"));
   const rk = keys.filter((k) => /ratio/.test(k) && k !== "min_ratio");

@@ -3,7 +3,7 @@
 import { api, asList, download } from "./api.js";
 import { $, el, fmt, fmtDuration, initTokenWidget, parseTime, plotRegistry, status } from "./util.js";
 import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotError, plotlyReady,
-  registerPlot, seriesStats, timePlot } from "./plots.js";
+  plotText, registerPlot, seriesStats, timePlot } from "./plots.js";
 import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
 
 /* global Plotly */
@@ -180,7 +180,7 @@ async function correlationGrid() {
     layout[`yaxis${k === 1 ? "" : k}`] = { title: c === 0 ? { text: `${acc} [g]` } : undefined };
     const fit = fitNumbers(ch);
     const txt = fitText(fit);
-    layout.annotations.push({ text: `<b>${ch}</b>${txt ? " " + txt : ""}`, xref: `${xa} domain`, yref: `${ya} domain`,
+    layout.annotations.push({ text: `<b>${plotText(ch)}</b>${txt ? " " + plotText(txt) : ""}`, xref: `${xa} domain`, yref: `${ya} domain`,
       x: 0.01, y: 1.0, xanchor: "left", yanchor: "bottom", showarrow: false, font: { size: 11 } });
   }));
   try {

@@ -50,7 +50,20 @@ export const COLORS = ["#1f5fa8", "#d9822b", "#2a9d5c", "#c0392b", "#7b4fa8", "#
 export const PLOT_CONFIG = { responsive: true, displaylogo: false,
   modeBarButtonsToRemove: ["lasso2d", "select2d"] };
 
+/**
+ * Text for Plotly. Plotly renders a subset of HTML in titles, legends, tick labels and hover
+ * text (an `<a href>` in an event name would become a link), so every name that comes from a
+ * file or a user goes through this: `<`, `>` and `&` become entities, which Plotly shows as
+ * the characters themselves.
+ */
+export function plotText(s) {
+  return String(s ?? "").replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
+}
+
 export function baseLayout(extra = {}) {
+  if (extra.title && typeof extra.title.text === "string") {
+    extra = { ...extra, title: { ...extra.title, text: plotText(extra.title.text) } };
+  }
   return {
     margin: { l: 60, r: 16, t: 40, b: 44 },
     font: { family: "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", size: 12 },
@@ -211,12 +224,12 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
     kept.push({ spec: s, series: r });
     traces.push({
       type: r.y.length > GL_THRESHOLD && hasWebGL() ? "scattergl" : "scatter",
-      mode: "lines", x: r.t, y: r.y, name: s.label,
+      mode: "lines", x: r.t, y: r.y, name: plotText(s.label),
       line: { width: s.width ?? 1, color: s.color, dash: s.dash },
       opacity: s.opacity,
       xaxis: s.xaxis, yaxis: s.yaxis,
       legendgroup: s.legendgroup, showlegend: s.showlegend,
-      hovertemplate: `${s.label}: %{y:.4g} ${r.units || s.units || ""}<extra></extra>`,
+      hovertemplate: `${plotText(s.label)}: %{y:.4g} ${plotText(r.units || s.units || "")}<extra></extra>`,
     });
   });
   const lay = baseLayout({

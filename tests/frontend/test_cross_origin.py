@@ -14,6 +14,7 @@ import base64
 import http.server
 import json
 import threading
+import time
 import urllib.request
 
 import pytest
@@ -212,3 +213,39 @@ def test_same_origin_dashboard_still_changes_data(chromium, quiet_service, state
     st, job = _call(svc, "GET", f"/api/jobs/{state['job_id']}")
     assert job["status"] == "cancelled"
 
+
+
+def test_markup_in_an_event_name_is_text_in_plot_titles(chromium, quiet_service):
+    """An event named with an ``<a href>`` shows the characters in the Plotly title; no
+    link (Plotly renders a subset of HTML in plot text)."""
+    from tests.backend.factories import sine_dac_files
+
+    svc = quiet_service
+    evil = '<a href="https://evil.example/x">click</a><b>B</b>'
+    files = sine_dac_files(name="html", n_channels=1, n=512)
+    b = "----vmastboundary"
+    body, ctype = _multipart(files)
+    body = body.replace(f"--{b}--\r\n".encode(),
+                        (f"--{b}\r\nContent-Disposition: form-data; name=\"name\"\r\n\r\n"
+                         f"{evil}\r\n--{b}--\r\n").encode())
+    st, ev = _call(svc, "POST", "/api/events", body, ctype)
+    assert st == 201 and ev["name"] == evil, ev
+    ctx = chromium.new_context(viewport={"width": 1280, "height": 800})
+    page = ctx.new_page()
+    page.goto(svc.url + "/")
+    page.wait_for_function("window.vmast && window.vmast.ready", timeout=30_000)
+    page.select_option("#ql-event", str(ev["id"]))
+    deadline = time.monotonic() + 20
+    while not page.evaluate("""() => { const t = document.querySelector('#ql-plot .gtitle');
+            return document.getElementById('ql-plot').dataset.rendered === 'true' && !!t
+                && t.textContent.includes('click'); }"""):
+        assert time.monotonic() < deadline, "the quick-look plot of the event did not render"
+        time.sleep(0.1)
+    title = page.evaluate("document.querySelector('#ql-plot .gtitle').textContent")
+    links = page.evaluate("Array.from(document.querySelectorAll('#ql-plot a')).map(a => "
+                          "a.getAttribute('href') || a.getAttribute('xlink:href'))")
+    bold = page.evaluate("document.querySelectorAll('#ql-plot .gtitle [style*=\"bold\"]').length")
+    ctx.close()
+    assert evil in title, title
+    assert not any("evil.example" in (h or "") for h in links), links
+    assert bold == 0
