@@ -98,6 +98,11 @@ def make_queue_app(settings: Settings) -> Celery:
         for key in ("data_folder_in", "data_folder_out", "processed_folder", "control_folder"):
             Path(opts[key]).mkdir(parents=True, exist_ok=True)
     app = Celery("vmast", broker=settings.broker_url, set_as_current=False)
+    from backend.broker_transports import TRANSPORTS
+
+    scheme = settings.broker_url.split("://", 1)[0]
+    if scheme in TRANSPORTS:  # the same transports, dropping a malformed message
+        app.conf.broker_transport = TRANSPORTS[scheme]
     app.conf.update(
         broker_transport_options=opts,
         broker_connection_retry_on_startup=True,

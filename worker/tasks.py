@@ -185,8 +185,19 @@ def register(app: Celery) -> None:
     # shared=False: this app's own task (a shared one would be added to every app made later)
     @app.task(name=TASK_RUN_JOB, bind=True, acks_late=True, reject_on_worker_lost=True,
               ignore_result=True, shared=False)
-    def run_job(self: Any, job_id: int) -> None:
-        """Run job ``job_id`` from the job table (idempotent)."""
-        _run_job(int(job_id), self.app.vmast_settings)
+    def run_job(self: Any, job_id: Any = None, *args: Any, **kwargs: Any) -> None:
+        """Run job ``job_id`` from the job table (idempotent).
+
+        A message without a usable job id is logged and dropped (never an exception that
+        a redelivery would repeat)."""
+        try:
+            jid = int(job_id)
+            if isinstance(job_id, bool) or jid < 0 or args or kwargs:
+                raise ValueError
+        except (TypeError, ValueError, OverflowError):
+            log.error("dropped a %s message without a job id: args %r, kwargs %r",
+                      TASK_RUN_JOB, (job_id, *args), kwargs)
+            return
+        _run_job(jid, self.app.vmast_settings)
 
     app.steps["worker"].add(_LivenessStep)
