@@ -298,11 +298,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.supervisor = None
     _add_handlers(app)
     _add_health(app)
-    from backend.api import events, jobs, setups
+    from backend.api import events, job_list, jobs, setups
 
     app.include_router(events.router)
     for r in setups.routers:
         app.include_router(r)
+    app.include_router(job_list.router)  # /api/jobs/page, /stream before /api/jobs/{job_id}
     app.include_router(jobs.router)
 
     @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"],

@@ -19,7 +19,8 @@ from sqlalchemy.orm import Session, sessionmaker
 from backend.models import Base
 from backend.settings import Settings
 
-__all__ = ["rows_changed", "get_engine", "session_factory", "session_scope", "create_all", "dispose_engines"]
+__all__ = ["rows_changed", "get_engine", "session_factory", "session_scope", "create_all",
+           "migrate", "dispose_engines"]
 
 _lock = threading.Lock()
 _engines: dict[str, Engine] = {}
@@ -98,12 +99,81 @@ def create_all(settings: Settings) -> None:
 
     for attempt in range(5):
         try:
-            Base.metadata.create_all(get_engine(settings))
+            eng = get_engine(settings)
+            Base.metadata.create_all(eng)
+            migrate(eng)
             return
         except DBAPIError:
             if attempt == 4:
                 raise
             time.sleep(0.2 * (attempt + 1))
+
+
+def migrate(engine: Engine) -> list[str]:
+    """Bring an older database up to the models; return what was done (idempotent).
+
+    * SQLite tables created without ``AUTOINCREMENT`` (which reuses the id of a deleted
+      last row) are rebuilt with it, rows and ids kept;
+    * indexes added to the models since are created (``CREATE INDEX`` if missing).
+    """
+    done: list[str] = []
+    if engine.dialect.name == "sqlite":
+        done += _sqlite_autoincrement(engine)
+    with engine.begin() as conn:
+        from sqlalchemy import inspect
+
+        insp = inspect(conn)
+        for table in Base.metadata.sorted_tables:
+            have = {ix["name"] for ix in insp.get_indexes(table.name)}
+            for ix in table.indexes:
+                if ix.name not in have:
+                    ix.create(conn, checkfirst=True)
+                    done.append(f"index {ix.name}")
+    return done
+
+
+def _sqlite_autoincrement(engine: Engine) -> list[str]:
+    from sqlalchemy import text
+
+    wanted = [t for t in Base.metadata.sorted_tables
+              if t.dialect_options["sqlite"].get("autoincrement")]
+    with engine.connect() as conn:
+        sql = dict(conn.execute(text("SELECT name, sql FROM sqlite_master WHERE type = 'table'"))
+                   .all())
+    todo = [t for t in wanted if t.name in sql and "AUTOINCREMENT" not in (sql[t.name] or "")]
+    if not todo:
+        return []
+    done = []
+    with engine.connect() as conn:
+        # no FK checks while tables are swapped, and no rewriting of other tables'
+        # REFERENCES to the renamed copy (both are per-connection settings)
+        conn.execute(text("PRAGMA foreign_keys = OFF"))
+        conn.execute(text("PRAGMA legacy_alter_table = ON"))
+        conn.commit()  # PRAGMA foreign_keys is a no-op inside a transaction
+        try:
+            with conn.begin():
+                for t in todo:
+                    old = f"_old_{t.name}"
+                    indexes = conn.execute(text(
+                        "SELECT name FROM sqlite_master WHERE type = 'index' AND "
+                        "tbl_name = :t AND sql IS NOT NULL"), {"t": t.name}).scalars().all()
+                    for ix in indexes:
+                        conn.execute(text(f'DROP INDEX "{ix}"'))
+                    conn.execute(text(f'ALTER TABLE "{t.name}" RENAME TO "{old}"'))
+                    t.create(conn)
+                    cols = ", ".join(f'"{c.name}"' for c in t.columns)
+                    conn.execute(text(f'INSERT INTO "{t.name}" ({cols}) SELECT {cols} '
+                                      f'FROM "{old}"'))
+                    conn.execute(text(f'DROP TABLE "{old}"'))
+                    done.append(f"{t.name}: AUTOINCREMENT")
+                bad = conn.execute(text("PRAGMA foreign_key_check")).all()
+                if bad:  # pragma: no cover - the copy keeps every row
+                    raise RuntimeError(f"foreign keys broken by the migration: {bad[:5]}")
+        finally:
+            conn.execute(text("PRAGMA legacy_alter_table = OFF"))
+            conn.execute(text("PRAGMA foreign_keys = ON"))
+            conn.commit()
+    return done
 
 
 def dispose_engines() -> None:

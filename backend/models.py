@@ -3,6 +3,9 @@
 Array data never lives in SQL: rows reference files under the data directory by a path
 relative to it, named by the SHA-256 of their content.
 
+Ids are never reused: SQLite tables use ``AUTOINCREMENT`` (:func:`backend.db.create_all`
+rebuilds tables of older databases that lack it), PostgreSQL sequences never go back.
+
 Job status values: ``queued`` → ``running`` → ``succeeded`` | ``failed`` | ``cancelled``.
 """
 
@@ -63,6 +66,7 @@ class Event(Base):
     """A measured (or synthetic) proving-ground event: one set of equally sampled channels."""
 
     __tablename__ = "events"
+    __table_args__ = ({"sqlite_autoincrement": True},)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(200))
@@ -84,7 +88,7 @@ class EventChannel(Base):
     """One channel of an event, with the uploaded file it came from."""
 
     __tablename__ = "event_channels"
-    __table_args__ = (UniqueConstraint("event_id", "name"),)
+    __table_args__ = (UniqueConstraint("event_id", "name"), {"sqlite_autoincrement": True})
 
     id: Mapped[int] = mapped_column(primary_key=True)
     event_id: Mapped[int] = mapped_column(ForeignKey("events.id", ondelete="CASCADE"), index=True)
@@ -115,7 +119,7 @@ class Setup(Base):
 
     __tablename__ = "setups"
     __table_args__ = (UniqueConstraint("kind", "root_id", "version"),
-                      Index("ix_setups_kind", "kind"))
+                      Index("ix_setups_kind", "kind"), {"sqlite_autoincrement": True})
 
     id: Mapped[int] = mapped_column(primary_key=True)
     kind: Mapped[str] = mapped_column(String(20))  # vehicle | powertrain | params
@@ -133,6 +137,7 @@ class Batch(Base):
     """The jobs queued by one ``POST /api/jobs`` (events × powertrains)."""
 
     __tablename__ = "batches"
+    __table_args__ = ({"sqlite_autoincrement": True},)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     kind: Mapped[str] = mapped_column(String(20))
@@ -146,7 +151,16 @@ class Job(Base):
     """One unit of work: its inputs (ids + options), state, heartbeat and results."""
 
     __tablename__ = "jobs"
-    __table_args__ = (Index("ix_jobs_status", "status"),)
+    #: ids never reused (AUTOINCREMENT on SQLite); the indexes serve the keyset-paginated
+    #: job list with its filters (newest first) and the reaper's scans
+    __table_args__ = (Index("ix_jobs_status", "status"),
+                      Index("ix_jobs_status_id", "status", "id"),
+                      Index("ix_jobs_batch_id_id", "batch_id", "id"),
+                      Index("ix_jobs_event_id_id", "event_id", "id"),
+                      Index("ix_jobs_powertrain_id_id", "powertrain_id", "id"),
+                      Index("ix_jobs_status_heartbeat", "status", "heartbeat_at"),
+                      Index("ix_jobs_finished_at", "finished_at"),
+                      {"sqlite_autoincrement": True})
 
     id: Mapped[int] = mapped_column(primary_key=True)
     batch_id: Mapped[int | None] = mapped_column(ForeignKey("batches.id"), index=True,
@@ -180,7 +194,7 @@ class Result(Base):
     """A result file of a job: one group of channels (NPZ) or the JSON summary."""
 
     __tablename__ = "results"
-    __table_args__ = (UniqueConstraint("job_id", "group"),)
+    __table_args__ = (UniqueConstraint("job_id", "group"), {"sqlite_autoincrement": True})
 
     id: Mapped[int] = mapped_column(primary_key=True)
     job_id: Mapped[int] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), index=True)

@@ -64,6 +64,8 @@ class Settings(BaseSettings):
         default_factory=list,
         description="Host names besides loopback and the bound address that requests may name "
                     "in their Host header (comma separated; '*' = any). See backend.security.")
+    sse_poll_s: float = Field(0.25, gt=0, le=5,
+                              description="How often a progress stream looks for changes [s].")
     max_batch_jobs: int = Field(1000, ge=1, description="Most jobs one POST /api/jobs may queue.")
     max_channel_samples: int = Field(
         2_000_000, ge=1000,
