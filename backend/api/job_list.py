@@ -23,7 +23,7 @@ from datetime import timedelta
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
-from fastapi.responses import StreamingResponse
+from fastapi.responses import JSONResponse, StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from backend.api.deps import SessionDep, SettingsDep
@@ -61,13 +61,13 @@ def jobs_page(s: SessionDep,
               powertrain_id: Annotated[IdQuery | None, Query(
                   description="the design (powertrain setup)")] = None,
               kind: str | None = None,
-              counts: bool = False) -> dict[str, Any]:
+              counts: bool = False) -> JSONResponse:
     flt = JobFilter.parse(status=status, kind=kind, batch_id=batch_id, event_id=event_id,
                           powertrain_id=powertrain_id)
     out = job_page(s, flt, limit=limit, cursor=cursor)
     if counts:
         out["counts"] = job_counts(s, flt)
-    return out
+    return JSONResponse(out)  # plain JSON values already: no response-model pass
 
 
 def _sse(event: str, data: Any) -> bytes:
@@ -97,7 +97,8 @@ class _Watcher:
         with session_factory(self.settings)() as s:
             rows = job_changes(s, self.flt, since=self.since, above_id=self.above_id,
                                watch=self.watch)
-            counts = job_counts(s, self.flt) if with_counts else None
+            counts = job_counts(s, self.flt, max_age_s=COUNTS_EVERY_S / 2) \
+                if with_counts else None
         # overlap the windows by a second: a row committed with a slightly older
         # finished_at is not missed; ``sent`` keeps duplicates out
         self.since = now - timedelta(seconds=1)

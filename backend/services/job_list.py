@@ -10,6 +10,8 @@ result groups): see :data:`SLIM_FIELDS`.
 
 from __future__ import annotations
 
+import threading
+import time
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
@@ -21,7 +23,7 @@ from backend.models import JOB_KINDS, JOB_STATUSES, Event, Job, Setup, as_utc, u
 from vmast.errors import InputError
 
 __all__ = ["JobFilter", "job_page", "job_counts", "job_changes", "max_job_id", "slim",
-           "SLIM_FIELDS", "MAX_PAGE"]
+           "SLIM_FIELDS", "MAX_PAGE", "clear_counts_cache"]
 
 MAX_PAGE = 500
 SLIM_FIELDS = ("id", "batch_id", "kind", "event_id", "event_name", "vehicle_id",
@@ -129,8 +131,40 @@ def job_page(s: Session, flt: JobFilter, *, limit: int = 50, cursor: int | None 
             "next_cursor": str(items[-1]["id"]) if len(rows) > limit else None}
 
 
-def job_counts(s: Session, flt: JobFilter) -> dict[str, int]:
-    """Jobs per status under the filter's other conditions, and ``total``."""
+#: counts are shared for this long by every page request and stream of a process [s]
+COUNTS_TTL_S = 1.0
+_counts_cache: dict[tuple, tuple[float, dict[str, int]]] = {}
+_counts_lock = threading.Lock()
+
+
+def job_counts(s: Session, flt: JobFilter, *, max_age_s: float = COUNTS_TTL_S
+               ) -> dict[str, int]:
+    """Jobs per status under the filter's other conditions, and ``total``.
+
+    A count over 100 000 rows is the one part of a page that grows with the table: the
+    answer is shared for ``max_age_s`` by every request of the process asking for the
+    same filter (counts are at most that old; the job rows themselves never are)."""
+    key = (str(s.get_bind().url), flt.batch_id, flt.event_id, flt.powertrain_id, flt.kind,
+           flt.job_id)
+    now = time.monotonic()
+    with _counts_lock:
+        hit = _counts_cache.get(key)
+    if hit is not None and now - hit[0] < max_age_s:
+        return dict(hit[1])
+    counts = _count(s, flt)
+    with _counts_lock:
+        if len(_counts_cache) > 1000:
+            _counts_cache.clear()
+        _counts_cache[key] = (now, counts)
+    return dict(counts)
+
+
+def clear_counts_cache() -> None:
+    with _counts_lock:
+        _counts_cache.clear()
+
+
+def _count(s: Session, flt: JobFilter) -> dict[str, int]:
     q = flt.apply(select(Job.status, func.count()).select_from(Job), with_status=False)
     counts = dict.fromkeys(JOB_STATUSES, 0)
     for status, n in s.execute(q.group_by(Job.status)).all():

@@ -17,7 +17,9 @@ def many_jobs(settings, client):
     directly: the list does not care how they were made)."""
     from backend.db import session_scope
     from backend.models import Batch, Event, Job, Setup
+    from backend.services.job_list import clear_counts_cache
 
+    clear_counts_cache()  # PostgreSQL tests reuse one database (and its URL)
     statuses = ["succeeded", "failed", "queued", "running", "cancelled"]
     with session_scope(settings) as s:
         evs = [Event(name=f"lap_{i}", kind="dac", n_samples=1, rate_hz=1, duration_s=1,
