@@ -26,6 +26,9 @@ export function onTokenNeeded(fn) { tokenListeners.push(fn); }
 // refuses cross-site changes; see backend/security.py).
 const CLIENT_HEADER = { "X-VMAST-Client": "dashboard" };
 
+/** The headers every API call carries (the client header, and the token when one is set). */
+export function apiHeaders() { return authHeaders(); }
+
 function authHeaders() {
   const t = getToken() || memoryToken;
   return t ? { ...CLIENT_HEADER, Authorization: `Bearer ${t}` } : { ...CLIENT_HEADER };

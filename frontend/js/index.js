@@ -5,6 +5,7 @@ import { api, asList, uploadForm } from "./api.js";
 import { $, $all, el, fmt, fmtBytes, fmtDuration, initTokenWidget, parseTime, parseToml,
   plotRegistry, status, toToml } from "./util.js";
 import { plotError, timePlot } from "./plots.js";
+import { createJobsFeed, pagerElement } from "./jobs_list.js";
 
 const SETUP_KINDS = {
   vehicles: { url: "/api/vehicles", label: "vehicle" },
@@ -652,25 +653,25 @@ async function cancelJob(id) {
   } catch (e) { status($("#jobs-status"), `Could not cancel job #${id}: ${e.message}`, "error"); }
 }
 
-async function pollJobs() {
-  state.pollTimer = null;
-  try {
-    const list = asList(await api("/api/jobs"), "jobs");
-    for (const j of list) state.jobs.set(String(j.id), j);
-  } catch (e) {
-    status($("#jobs-status"), `Could not read the jobs: ${e.message}`, "error");
-  }
+// the jobs shown: one page of the list, kept live by the progress stream (jobs_list.js)
+let jobsFeed = null;
+
+function showJobs(rows) {
+  state.jobs = new Map(rows.map((j) => [String(j.id), j]));
   renderJobs();
   renderDriveJobs();
   updateRunCount();
-  const active = Array.from(state.jobs.values()).some((j) => ACTIVE.has(j.status));
-  schedulePoll(active ? 250 : 5000);
 }
 
-function schedulePoll(ms) {
-  if (state.pollTimer) clearTimeout(state.pollTimer);
-  state.pollTimer = setTimeout(pollJobs, ms);
+async function pollJobs() {
+  if (!jobsFeed) {
+    jobsFeed = createJobsFeed({ pager: pagerElement(), onJobs: showJobs,
+      onError: (e) => status($("#jobs-status"), `Could not read the jobs: ${e.message}`, "error") });
+  }
+  await jobsFeed.refresh();
 }
+
+function schedulePoll() { if (jobsFeed) jobsFeed.first(); }
 
 function initJobs() {
   $("#compare-btn").addEventListener("click", () => {

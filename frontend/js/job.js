@@ -5,6 +5,7 @@ import { $, el, fmt, fmtDuration, initTokenWidget, parseTime, plotRegistry, stat
 import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotError, plotlyReady,
   plotText, registerPlot, seriesStats, timePlot } from "./plots.js";
 import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
+import { untilJobDone } from "./live.js";
 
 /* global Plotly */
 
@@ -493,18 +494,25 @@ async function names(j) {
 
 async function waitForJob() {
   const bar = $("#job-progress");
-  for (;;) {
-    job = await api(`/api/jobs/${jobId}`);
-    const p = Math.min(1, Number(job.progress) || 0);
-    if (["succeeded", "failed", "cancelled"].includes(job.status)) { bar.hidden = true; return job; }
+  const show = (j) => {
+    const p = Math.min(1, Number(j.progress) || 0);
     bar.hidden = false;
     $(".bar", bar).style.width = `${(100 * p).toFixed(1)}%`;
     bar.dataset.value = (100 * p).toFixed(1);
-    $(".label", bar).textContent = `${(100 * p).toFixed(0)} % · ${job.message ?? job.status}`;
-    status($("#job-status"), `Job is ${job.status}: the results appear here when it is done.`);
-    await new Promise((r) => setTimeout(r, 700));
+    $(".label", bar).textContent = `${(100 * p).toFixed(0)} % · ${j.message ?? j.status}`;
+    status($("#job-status"), `Job is ${j.status}: the results appear here when it is done.`);
+  };
+  job = await api(`/api/jobs/${jobId}`);
+  if (!FINAL_STATUSES.has(job.status)) {
+    show(job);
+    await untilJobDone(jobId, show);  // pushed by the progress stream (polling ≥ 2 s if down)
+    job = await api(`/api/jobs/${jobId}`);
   }
+  bar.hidden = true;
+  return job;
 }
+
+const FINAL_STATUSES = new Set(["succeeded", "failed", "cancelled"]);
 
 async function start() {
   reg.startAt = performance.now();
