@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Response
-from fastapi.responses import StreamingResponse
+from fastapi.responses import JSONResponse, StreamingResponse
 from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
@@ -53,8 +53,10 @@ def get_job(job_id: IdPath, s: SessionDep) -> dict:
 
 @router.get("/jobs/{job_id}/result", summary="Drive-file report, shaking summary, modes, "
             "fatigue table")
-def get_result(job_id: IdPath, settings: SettingsDep, s: SessionDep) -> dict:
-    return job_result(settings, s, get_or_404(s, Job, job_id, "job"))
+def get_result(job_id: IdPath, settings: SettingsDep, s: SessionDep) -> JSONResponse:
+    # encoded here, in the thread pool (a summary with rainflow matrices is megabytes),
+    # not by the response pass on the event loop
+    return JSONResponse(job_result(settings, s, get_or_404(s, Job, job_id, "job")))
 
 
 @router.get("/jobs/{job_id}/channels/{group}/{channel:path}",
@@ -138,7 +140,7 @@ def compare_jobs(settings: SettingsDep, s: SessionDep,
                  ref: float | None = Query(None, gt=0, allow_inf_nan=False),
                  measure: Literal["range", "amplitude"] | None = None,
                  residue: Literal["half", "repeat"] | None = None,
-                 gate: float | None = Query(None, ge=0, allow_inf_nan=False)) -> dict:
+                 gate: float | None = Query(None, ge=0, allow_inf_nan=False)) -> JSONResponse:
     ids = _ids(job_ids)
     overrides = {key: v for key, v in (("k", k), ("ref", ref), ("measure", measure),
                                         ("residue", residue), ("gate", gate)) if v is not None}
@@ -148,6 +150,6 @@ def compare_jobs(settings: SettingsDep, s: SessionDep,
         base = dict((first.options or {}).get("fatigue") or {})
         fo = FatigueOptions.model_validate({**base, **overrides})
     try:
-        return compare(settings, s, ids, fo)
+        return JSONResponse(compare(settings, s, ids, fo))  # encoded in the thread pool
     except LookupError as e:
         raise NotFound(str(e)) from None
