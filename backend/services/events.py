@@ -12,7 +12,7 @@ import mmap
 import re
 import unicodedata
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import PurePosixPath
 
 import numpy as np
@@ -180,6 +180,7 @@ class _Parsed:
     fs: float
     t0: float
     meta: dict
+    quality: list = field(default_factory=list)
 
 
 def _check_against(first: _Parsed | None, seen: dict[str, str], p: _Parsed) -> None:
@@ -209,6 +210,7 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
     until every file has been parsed and checked), so memory holds one channel's samples,
     not the whole event (:mod:`backend.services.uploads`).
     """
+    from backend.services.event_checks import channel_quality
     from backend.services.uploads import NpzStreamWriter
 
     files = [UploadedFile(safe_filename(f.filename, fallback=f"file{i + 1}"), f.data)
@@ -221,6 +223,9 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
             p = _Parsed(cid=cid, file=f, units=c.units, title=str(c.meta.get("title") or c.name),
                         n=c.n, dt=c.dt, fs=c.fs, t0=c.t0, meta=dict(c.meta or {}))
             _check_against(parsed[0] if parsed else None, seen, p)
+            # quality flags channel by channel (all of them would hold the whole event)
+            p.quality.extend(channel_quality([Channel(name=cid, units=c.units, dt=c.dt,
+                                                      data=c.data, t0=c.t0)]))
             npz.add(c.data)
             parsed.append(p)
             del c  # the samples are in the NPZ now
@@ -241,6 +246,7 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
         meta = {k: _no_nul(v) for k, v in p.meta.items()
                 if k not in ("source", "title") and isinstance(v, (str, int, float, bool,
                                                                     type(None)))}
+        meta["quality"] = [q for q in p.quality if q["channel"] == p.cid]
         rel, h = stored[p.file.filename]
         ev.channels.append(EventChannel(
             position=i, name=p.cid, title=_no_nul(p.title)[:300], units=_no_nul(p.units)[:50],

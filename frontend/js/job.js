@@ -296,10 +296,19 @@ function loadChannels() {
   return { forces: f, defl: f.map((c) => ({ name: c.name.replace(/^F_/, "defl_"), units: "mm" })) };
 }
 
+/** Which mounts carry dynamic (Maxwell, slip, hydro) models: "A z: 2 Maxwell, hydro; …". */
+function dynamicMountsNote(dyn) {
+  const parts = Object.entries(dyn || {}).flatMap(([m, axes]) => Object.entries(axes).map(([a, d]) => `${m} ${a}: ${d}`));
+  return el("p", { class: "small", id: "dynamic-mounts" }, parts.length
+    ? `Dynamic mounts (mount-frame axes; other axes static springs and dashpots): ${parts.join("; ")}.`
+    : "All mounts static: springs (or force–deflection curves) and dashpots, no dynamic models.");
+}
+
 async function bushingSection() {
   if (!hasGroup("loads")) return;
   const { forces, defl } = loadChannels();
   const sec = section("bushings", "Bushing deflections [mm] and loads [N]", "Zoom in one and the other follows.");
+  sec.appendChild(dynamicMountsNote(summary().shaking?.dynamic_mounts));
   const plots = await Promise.all([
     figure(sec, "plot-deflections", "bushing deflections", defl.map((c, i) => ({ url: chUrl("loads", c.name),
       label: c.name.replace(/^defl_/, ""), channel: c.name, color: COLORS[i % COLORS.length], units: c.units || "mm" })),
@@ -371,8 +380,11 @@ async function fatigueSection() {
   if (!rows.length) return;
   const f = fatigue();
   const settings = f.settings ?? rows[0]?.settings ?? {};
-  const sec = section("fatigue", "Fatigue: pseudo-damage per mount force channel",
-    `Settings: ${Object.entries(settings).map(([k, v]) => `${k} = ${v}`).join(", ") || "defaults"}.`);
+  const nEq = f.equivalent_cycles ?? 1e6;
+  for (const r of rows) r.del = r.del ?? damageEquivalentLoad(r.pseudo_damage, settings, nEq);
+  const sec = section("fatigue", "Fatigue: pseudo-damage and damage-equivalent load per mount force channel",
+    `Settings: ${Object.entries(settings).map(([k, v]) => `${k} = ${v}`).join(", ") || "defaults"}. `
+    + `DEL: the constant ${settings.measure === "amplitude" ? "amplitude" : "range"} doing this event's damage in N_eq = ${fmt(nEq, 3)} cycles.`);
   const div = plotBox(sec, "plot-fatigue", "fatigue bars");
   const side = el("div", {});
   sec.appendChild(side);
@@ -384,6 +396,7 @@ async function fatigueSection() {
   registerPlot("plot-fatigue", div);
   const ftable = side.appendChild(numbersTable(rows, [{ key: "channel", label: "Channel" }, { key: "units", label: "Units" },
     { key: "cycles", label: "Cycles", num: true }, { key: "max_range", label: "Max range", num: true },
+    { key: "del", label: `DEL [${rows[0]?.units || "N"}] (N_eq ${fmt(nEq, 3)})`, num: true },
     { key: "pseudo_damage", label: "Pseudo-damage [-]", num: true }, { key: "rms", label: "RMS", num: true },
     { key: "max", label: "Max", num: true }, { key: "min", label: "Min", num: true }]));
   ftable.id = "fatigue-table";
