@@ -160,7 +160,7 @@ function setFiles(files) {
   const st = $("#upload-status");
   const rpc = list.filter((f) => isRpc(f.name));
   let problem = "";
-  if (rpc.length && list.length > 1) problem = "An RPC III, MAT or CSV file holds a whole event: upload it alone, or many DAC files.";
+  if (rpc.length && list.length > 1) problem = "An RPC III, MAT or CSV file holds a whole event: upload one RPC III file alone (or one MAT or CSV file), or many DAC files.";
   $("#upload-files").textContent = list.length
     ? `${list.length} file${list.length > 1 ? "s" : ""}, ${fmtBytes(list.reduce((s, f) => s + f.size, 0))}: ${list.slice(0, 12).map((f) => f.name).join(", ")}${list.length > 12 ? " …" : ""}`
     : "";
@@ -667,8 +667,10 @@ async function pollJobs() {
   if (!jobsFeed) {
     jobsFeed = createJobsFeed({ pager: pagerElement(), onJobs: showJobs,
       onError: (e) => status($("#jobs-status"), `Could not read the jobs: ${e.message}`, "error") });
+    await jobsFeed.ready;
+  } else {
+    await jobsFeed.refresh();
   }
-  await jobsFeed.refresh();
 }
 
 function schedulePoll() { if (jobsFeed) jobsFeed.first(); }

@@ -21,6 +21,8 @@ export function createJobsFeed({ pager, onJobs, onError = () => {}, pageSize = P
   reg.jobsList = st;
 
   const emit = () => onJobs(Array.from(st.rows.values()).sort((a, b) => b.id - a.id));
+  let firstLoad;
+  const ready = new Promise((resolve) => { firstLoad = resolve; });
 
   async function load() {
     const q = new URLSearchParams({ limit: String(pageSize) });
@@ -35,6 +37,7 @@ export function createJobsFeed({ pager, onJobs, onError = () => {}, pageSize = P
       emit();
       render();
     } catch (e) { onError(e); }
+    firstLoad();
   }
 
   function upsert(j) {
@@ -94,7 +97,8 @@ export function createJobsFeed({ pager, onJobs, onError = () => {}, pageSize = P
     poll: load,   // the stream is down: read the page every 2 s or more
   });
 
-  return { refresh: load, first, older, newer, upsert, close: () => sub.close(), state: st };
+  // `ready`: the first page is shown (read when the stream opens, or by the first poll)
+  return { ready, refresh: load, first, older, newer, upsert, close: () => sub.close(), state: st };
 }
 
 /** The pager's place, under the jobs table (created when the page has none). */

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import sqlite3
 import time
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 
 import pytest
 
@@ -29,6 +29,8 @@ def listed_service(tmp_path_factory):
     try:
         svc.wait_ready(90)
         now = datetime.now(UTC).isoformat(sep=" ")
+        # the running job's heartbeat lies ahead, so the server's reaper leaves it running
+        later = (datetime.now(UTC) + timedelta(hours=1)).isoformat(sep=" ")
         con = sqlite3.connect(svc.data_dir / "vmast.db")
         con.execute("INSERT INTO batches (kind, options, created_at) VALUES ('full', '{}', ?)",
                     (now,))
@@ -40,7 +42,7 @@ def listed_service(tmp_path_factory):
              for i in range(119)])
         con.execute("INSERT INTO jobs (batch_id, kind, options, status, progress, message, "
                     "attempts, created_at, started_at, heartbeat_at) VALUES "
-                    "(1, 'full', '{}', 'running', 0.1, 'shaking', 1, ?, ?, ?)", (now, now, now))
+                    "(1, 'full', '{}', 'running', 0.1, 'shaking', 1, ?, ?, ?)", (now, now, later))
         con.commit()
         con.close()
         yield svc
@@ -122,7 +124,7 @@ def test_polling_fallback_when_the_stream_is_refused(chromium, listed_service):
             if "/api/jobs/page" in r.url else None)
     page.goto(svc.url + "/")
     _poll_until(page, "window.vmast && window.vmast.ready", 30, "the start page")
-    time.sleep(7)
+    page.wait_for_timeout(7000)  # (not time.sleep: the route handler runs meanwhile)
     mode = page.evaluate("window.vmast.live.mode")
     ctx.close()
     assert mode == "polling"
