@@ -6,8 +6,9 @@
 
 The virtual environment lives in ``.venv`` beside this file and is (re)installed only when
 ``pyproject.toml`` changed since the last install. ``test`` also installs Debian's Chromium
-(browser tests) and docker-compose (compose-file validation) when run as root with apt-get;
-elsewhere the tests that need them skip with a message.
+(browser tests) and docker-compose (compose-file validation) system-wide when they are
+missing and it runs as root with apt-get, and says so before it does; elsewhere the tests
+that need them skip with a message.
 """
 
 from __future__ import annotations
@@ -80,10 +81,24 @@ def cmd_serve(args: list[str]) -> int:
     return subprocess.call(argv, cwd=ROOT)
 
 
+def system_packages_needed() -> list[tuple[str, str, tuple[str, ...]]]:
+    """(binary, Debian package, apt options) that `test` would install system-wide."""
+    want = [("chromium", "chromium", ()),
+            ("docker-compose", "docker-compose", ("--no-install-recommends",))]
+    return [w for w in want if not (shutil.which(w[0]) or Path(f"/usr/bin/{w[0]}").exists())]
+
+
 def cmd_test(args: list[str]) -> int:
     ensure_venv("test")
-    apt_install("chromium", "chromium")
-    apt_install("docker-compose", "docker-compose", "--no-install-recommends")
+    missing = system_packages_needed()
+    if missing:
+        say("the browser tests need Chromium and the compose check needs docker-compose; "
+            "missing here: " + ", ".join(m[0] for m in missing))
+        if os.name == "posix" and os.geteuid() == 0 and shutil.which("apt-get"):
+            say("installing system-wide with apt-get (outside .venv): Debian package(s) "
+                + ", ".join(m[1] for m in missing))
+    for binary, package, extra in missing:
+        apt_install(binary, package, *extra)
     return subprocess.call([str(PY), "-m", "pytest", *args], cwd=ROOT)
 
 

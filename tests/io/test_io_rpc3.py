@@ -46,7 +46,7 @@ def test_header_keywords(byteorder, data_type):
     assert head["DATA_TYPE"] == ("FLOATING_POINT" if data_type == "float" else "SHORT_INTEGER")
     assert head["DELTA_T"] == "1.953125E-03" and head["CHANNELS"] == "3"
     pf, pg, frames = int(head["PTS_PER_FRAME"]), int(head["PTS_PER_GROUP"]), int(head["FRAMES"])
-    assert pf == 1024 and pg % pf == 0 and frames == 2
+    assert pf == 1024 and pg == 2048 and frames == 2
     assert head["VMAST_NSAMPLES"] == "1500"
     for c in (1, 2, 3):
         for k in ("MAP", "DESC", "UNITS", "SCALE", "LOWER_LIMIT", "UPPER_LIMIT"):
@@ -110,14 +110,14 @@ def test_group_layouts_match_an_independent_encoder(n, pf, fpg):
     head, size = parse_header(buf)
     ref = _reference_layout(data, pf, pf * fpg)
     assert len(buf) - size == len(ref)
-    # our padding repeats the last value; compare the samples that are really data
+    # the padding is zeros, as MTS writes it
     got = np.frombuffer(buf[size:], dtype="<f4").reshape(-1, 3, pf * fpg)
     want = np.frombuffer(ref, dtype="<f4").reshape(-1, 3, pf * fpg)
     flat_got = got.transpose(1, 0, 2).reshape(3, -1)
     flat_want = want.transpose(1, 0, 2).reshape(3, -1)
     np.testing.assert_array_equal(flat_got[:, :n], flat_want[:, :n])
-    np.testing.assert_array_equal(flat_got[:, n:], np.repeat(data[:, -1:], flat_got.shape[1] - n,
-                                                              axis=1))
+    np.testing.assert_array_equal(flat_got[:, n:], 0.0)
+    assert buf[size:] == ref
     back = parse_rpc3(buf)
     np.testing.assert_array_equal(np.array([c.data for c in back]), data)
 
@@ -325,3 +325,33 @@ def test_nonfinite_float_samples():
 def test_bad_private_length():
     with pytest.raises(FileFormatError, match="VMAST_NSAMPLES"):
         parse_rpc3(_edit(_good(), "VMAST_NSAMPLES", "5000"), source="v.rsp")
+
+
+@pytest.mark.parametrize("n", [1, 3, 1023, 1025, 307_200])
+@pytest.mark.parametrize("data_type", ["float", "short"])
+def test_default_layout_is_inside_the_mts_ranges(n, data_type):
+    """PTS_PER_FRAME 256–2048, PTS_PER_GROUP 2048–16384 (MTS "RPC File Formats"), both
+    powers of two, FRAMES = ceil(n / PTS_PER_FRAME), whole groups stored, the padding
+    zeros, and our reader returns the true length."""
+    rng = np.random.default_rng(n)
+    data = rng.normal(size=(n, 2)) + 3.0   # no zeros in the data: padding is recognisable
+    cs = ChannelSet.from_array(data, ["A_x", "A_y"], "mm", 1 / 512)
+    buf = rpc3_bytes(cs, data_type=data_type, time_type="DRIVE")
+    head, size = parse_header(buf)
+    pf, pg, frames = int(head["PTS_PER_FRAME"]), int(head["PTS_PER_GROUP"]), int(head["FRAMES"])
+    assert 256 <= pf <= 2048 and pf & (pf - 1) == 0
+    assert 2048 <= pg <= 16384 and pg & (pg - 1) == 0 and pg % pf == 0
+    assert frames == math.ceil(n / pf)
+    groups = math.ceil(frames * pf / pg)
+    itemsize = 4 if data_type == "float" else 2
+    assert len(buf) - size == groups * 2 * pg * itemsize
+    raw = np.frombuffer(buf[size:], dtype="<f4" if data_type == "float" else "<i2")
+    flat = raw.reshape(groups, 2, pg).transpose(1, 0, 2).reshape(2, -1)
+    assert np.all(flat[:, n:] == 0) and np.all(flat[:, :n] != 0)
+    back = parse_rpc3(buf)
+    assert [c.n for c in back] == [n, n]
+    if data_type == "float":
+        np.testing.assert_array_equal(back[1].data, data[:, 1].astype(np.float32))
+    else:
+        step = back[1].meta["scale"]
+        assert np.abs(back[1].data - data[:, 1]).max() <= 0.5 * step * (1 + 1e-6)

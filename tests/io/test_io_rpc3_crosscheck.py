@@ -32,10 +32,10 @@ def test_rpc3_file_reads_what_we_write(tmp_path, data_type, n, pf, fpg):
     assert [c.name for c in theirs] == cs.names and [c.unit for c in theirs] == ["mm", "N", "g"]
     for t, o in zip(theirs, ours, strict=True):
         assert t.dt == pytest.approx(o.dt, rel=1e-15)
-        # they return F·Pf samples (our padding repeats the last value) as float32
+        # they return F·Pf samples (the padding is zeros, as MTS writes it) as float32
         assert t.data.size >= o.n
         np.testing.assert_allclose(t.data[:o.n], o.data, rtol=1e-6, atol=1e-6 * o.data.std())
-        assert np.all(t.data[o.n:] == np.float32(o.data[-1]))
+        assert np.all(t.data[o.n:] == 0.0)
 
 
 def test_we_read_what_rpc3_file_writes(tmp_path):

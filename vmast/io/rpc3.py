@@ -10,11 +10,12 @@ Data types: ``SHORT_INTEGER`` (int16 times ``SCALE.CHAN_n``) and ``FLOATING_POIN
 (float32; ``SCALE.CHAN_n`` is applied too, and this writer always writes 1.0 so that
 readers that ignore it agree).
 
-Files written here pad each channel to whole frames with its last value (a rig
-playing a drive file does not jump to zero) and store the true length in the private
-keyword ``VMAST_NSAMPLES`` and the start time in ``VMAST_T0``; the reader honours them,
-so our own round trips return exactly the samples written. Other tools ignore unknown
-keywords and see ``FRAMES × PTS_PER_FRAME`` samples.
+Files written here use a layout inside the ranges of the MTS "RPC File Formats" document
+by default (``PTS_PER_FRAME`` 256–1024, ``PTS_PER_GROUP`` 2048, both powers of two), pad
+the last frame and group with zeros, as MTS does, and store the true length in the
+private keyword ``VMAST_NSAMPLES`` and the start time in ``VMAST_T0``; the reader honours
+them, so our own round trips return exactly the samples written. Other tools ignore
+unknown keywords and see ``FRAMES × PTS_PER_FRAME`` samples (the padding is zeros).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from vmast.errors import FileFormatError, InputError
 from vmast.io._util import atomic_write_bytes, channel_list, first_nonfinite
 from vmast.io.channel import Channel, ChannelSet
 
-__all__ = ["read_rpc3", "parse_rpc3", "write_rpc3", "rpc3_bytes", "TIME_TYPES"]
+__all__ = ["read_rpc3", "parse_rpc3", "write_rpc3", "rpc3_bytes", "TIME_TYPES", "default_layout"]
 
 BLOCK = 512
 RECORD = 128
@@ -260,10 +261,23 @@ def _pow2_at_least(n: int) -> int:
     return 1 << max(0, (n - 1).bit_length())
 
 
+#: ranges of the MTS "RPC File Formats" document
+PTS_PER_FRAME_RANGE = (256, 2048)
+PTS_PER_GROUP_RANGE = (2048, 16384)
+
+
+def default_layout(n: int) -> tuple[int, int]:
+    """``(PTS_PER_FRAME, frames per group)`` for ``n`` samples inside the document's ranges:
+    frames of the smallest power of two ≥ n between 256 and 1024 (less padding for short
+    records, 1024 as rig software writes for long ones) and groups of 2048 points."""
+    pf = min(1024, max(PTS_PER_FRAME_RANGE[0], _pow2_at_least(n)))
+    return pf, PTS_PER_GROUP_RANGE[0] // pf
+
+
 def rpc3_bytes(channels: Channel | ChannelSet | Iterable[Channel], *,
                time_type: str = "RESPONSE", data_type: str = "float",
                byteorder: str = "little", pts_per_frame: int | None = None,
-               frames_per_group: int = 1) -> bytes:
+               frames_per_group: int | None = None) -> bytes:
     """The bytes of an RPC III file holding ``channels`` (see :func:`write_rpc3`)."""
     where = "RPC III"
     if time_type not in TIME_TYPES:
@@ -275,12 +289,15 @@ def rpc3_bytes(channels: Channel | ChannelSet | Iterable[Channel], *,
         raise InputError(f"{where}: byteorder must be 'little' or 'big', got {byteorder!r}")
     chans = channel_list(channels, where)
     nchan, n, dt = len(chans), chans[0].n, chans[0].dt
+    pf_default, fpg_default = default_layout(n)
     if pts_per_frame is None:
-        pf = min(1024, _pow2_at_least(n))
+        pf = pf_default
     else:
         pf = int(pts_per_frame)
         if pf < 1 or pf & (pf - 1):
             raise InputError(f"{where}: pts_per_frame must be a power of two, got {pts_per_frame}")
+    if frames_per_group is None:
+        frames_per_group = max(1, PTS_PER_GROUP_RANGE[0] // pf)
     fpg = int(frames_per_group)
     if fpg < 1 or fpg & (fpg - 1):
         raise InputError(
@@ -293,7 +310,7 @@ def rpc3_bytes(channels: Channel | ChannelSet | Iterable[Channel], *,
     block = np.empty((nchan, total), dtype=np.float64)
     for i, ch in enumerate(chans):
         block[i, :n] = ch.data
-        block[i, n:] = ch.data[-1]
+        block[i, n:] = 0.0   # the last frame and group zero-padded, as MTS writes them
     scales = []
     if data_type == "float":
         with np.errstate(over="ignore"):
@@ -353,7 +370,7 @@ def rpc3_bytes(channels: Channel | ChannelSet | Iterable[Channel], *,
 def write_rpc3(path: str | os.PathLike, channels: Channel | ChannelSet | Iterable[Channel], *,
                time_type: str = "RESPONSE", data_type: str = "float",
                byteorder: str = "little", pts_per_frame: int | None = None,
-               frames_per_group: int = 1) -> None:
+               frames_per_group: int | None = None) -> None:
     """Write channels of one rate and length as an RPC III time-history file.
 
     Parameters
@@ -373,11 +390,13 @@ def write_rpc3(path: str | os.PathLike, channels: Channel | ChannelSet | Iterabl
     byteorder : {"little", "big"}
         ``BINARY_IEEE_LITTLE_END`` or ``BINARY_IEEE_BIG_END``.
     pts_per_frame : int, optional
-        Power of two; default the smallest power of two ≥ the length, at most 1024.
-    frames_per_group : int
-        Power of two; ``PTS_PER_GROUP = frames_per_group × pts_per_frame``.
+        Power of two; default the smallest power of two ≥ the length between 256 and
+        1024 (the MTS document allows 256–2048).
+    frames_per_group : int, optional
+        Power of two; ``PTS_PER_GROUP = frames_per_group × pts_per_frame``; default
+        ``2048 / pts_per_frame`` (at least 1), the document's smallest group (2048–16384).
 
-    Each channel is padded to whole groups with its last value; the true length goes
+    Each channel is padded with zeros to whole frames and groups; the true length goes
     into ``VMAST_NSAMPLES`` (other readers return ``FRAMES × PTS_PER_FRAME`` samples).
     """
     atomic_write_bytes(path, rpc3_bytes(channels, time_type=time_type, data_type=data_type,
