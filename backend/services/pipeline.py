@@ -33,6 +33,8 @@ __all__ = ["JobOptions", "FatigueOptions", "PipelineInputs", "PipelineOutput", "
 Progress = Callable[[float, str], None]
 
 DRIVE_CHANNELS = [f"{a}_{x}" for a in "ABC" for x in "xyz"]
+#: N_eq of the damage-equivalent load in a job's fatigue table (one pass of the event)
+EVENT_N_EQ = 1.0e6
 
 
 class FatigueOptions(BaseModel):
@@ -106,6 +108,8 @@ class PipelineInputs:
     params_toml: str | None = None
     options: dict[str, Any] = field(default_factory=dict)
     labels: dict[str, str] = field(default_factory=dict)  # names for messages
+    #: ``mount_fit``: the bushing test's normalised table (CSV text) and its label
+    mount_test_csv: str | None = None
 
 
 @dataclass(frozen=True)
@@ -173,6 +177,9 @@ def _shake(drive: ChannelSet, inp: PipelineInputs, progress: Progress):
                          "torque channels but the job has no event to take them from")
     res = shake(drive, pt, method=opts.method, init=opts.init, torque=torque,
                 progress=progress)
+    from vmast.mounts import describe_dynamic
+
+    res.summary.setdefault("dynamic_mounts", describe_dynamic(pt))  # for the job page
     return res, modes(pt)
 
 
@@ -195,12 +202,16 @@ def _rainflow_plots(forces: ChannelSet, fo: FatigueOptions) -> dict[str, Any]:
 
 
 def _fatigue(loads: ChannelSet, event: ChannelSet | None, opts: JobOptions) -> dict[str, Any]:
-    from vmast.fatigue import correlate, fatigue_table
+    from vmast.fatigue import correlate, damage_equivalent_load, fatigue_table
 
     settings = fatigue_settings(opts.fatigue)
     forces = _force_channels(loads)
-    out: dict[str, Any] = {"settings": opts.fatigue.model_dump(),
-                           "table": fatigue_table(forces, settings),
+    table = fatigue_table(forces, settings)
+    for row in table:  # the damage-equivalent load of one pass of the event, N_eq = 1e6
+        row["del"] = damage_equivalent_load(row["pseudo_damage"], k=settings.k,
+                                            ref=settings.ref, equivalent_cycles=EVENT_N_EQ)
+    out: dict[str, Any] = {"settings": opts.fatigue.model_dump(), "table": table,
+                           "equivalent_cycles": EVENT_N_EQ,
                            "rainflow": _rainflow_plots(forces, opts.fatigue)}
     if opts.measured_loads:
         if event is None:
@@ -228,6 +239,13 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
     progress : callable(fraction, message), optional
         Overall progress 0–1 of the job.
     """
+    if inp.kind == "mount_fit":   # its own options and service module
+        from backend.services.mount_fits import run_mount_fit
+
+        if inp.mount_test_csv is None:
+            raise InputError("a mount_fit job needs its bushing test (options.mount_test_id)")
+        return run_mount_fit(inp.mount_test_csv, inp.labels.get("mount_test", "mount test"),
+                             inp.options, progress)
     opts = JobOptions.model_validate(inp.options)
     groups: dict[str, ChannelSet] = {}
     summary: dict[str, Any] = {"kind": inp.kind, "options": opts.model_dump()}
