@@ -243,6 +243,12 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
 
     job_page = page("job.html")
 
+    event_page = page("event.html")
+
+    @app.get("/events/{event_id}", include_in_schema=False)
+    def event_html(event_id: int) -> FileResponse:
+        return event_page()
+
     @app.get("/jobs/{job_id}", include_in_schema=False)
     def job_html(job_id: int) -> FileResponse:
         return job_page()

@@ -31,6 +31,23 @@ class NotReady(InputError):
     """A result asked for before the job succeeded."""
 
 
+def _input_names(job: Job) -> dict[str, str | None]:
+    """``event_name``, ``vehicle_name``, ``powertrain_name`` (so pages never show "#2" where
+    a name exists); None when the row is gone or the job has none."""
+    from sqlalchemy.orm import object_session
+
+    from backend.models import Event, Setup
+
+    s = object_session(job)
+    out: dict[str, str | None] = {}
+    for key, model, ident in (("event_name", Event, job.event_id),
+                              ("vehicle_name", Setup, job.vehicle_id),
+                              ("powertrain_name", Setup, job.powertrain_id)):
+        row = s.get(model, ident) if (s is not None and ident is not None) else None
+        out[key] = row.name if row is not None else None
+    return out
+
+
 def job_dict(job: Job) -> dict[str, Any]:
     started, finished = as_utc(job.started_at), as_utc(job.finished_at)
     elapsed = None
@@ -44,7 +61,7 @@ def job_dict(job: Job) -> dict[str, Any]:
         "attempts": job.attempts, "worker_id": job.worker_id,
         "heartbeat_at": as_utc(job.heartbeat_at), "created_at": as_utc(job.created_at),
         "started_at": started, "finished_at": finished, "elapsed_s": elapsed,
-        "error": job.error,
+        "error": job.error, **_input_names(job),
         "results": [{"group": r.group, "format": r.format,
                      "channels": r.meta.get("channels", []) if r.meta else [],
                      "dt": (r.meta or {}).get("dt"), "n": (r.meta or {}).get("n")}

@@ -5,6 +5,7 @@ import { api, asList, uploadForm } from "./api.js";
 import { $, $all, el, fmt, fmtBytes, fmtDuration, initTokenWidget, parseTime, parseToml,
   plotRegistry, status, toToml } from "./util.js";
 import { plotError, timePlot } from "./plots.js";
+import { openMappingDialog, statusBadge, statusCell } from "./mapping.js";
 
 const SETUP_KINDS = {
   vehicles: { url: "/api/vehicles", label: "vehicle" },
@@ -30,7 +31,7 @@ export function eventInfo(ev) {
   let duration = ev.duration ?? ev.duration_s ?? null;
   if (duration == null && channels[0]?.samples && rate) duration = channels[0].samples / rate;
   return { id: ev.id, name: ev.name || `event ${ev.id}`, channels, rate, duration,
-    created: ev.created_at ?? ev.created ?? null, raw: ev };
+    created: ev.created_at ?? ev.created ?? null, status: ev.status, reasons: ev.reasons || [], raw: ev };
 }
 
 function chId(c) { return String(c.name ?? c.id); }
@@ -74,12 +75,13 @@ function renderEvents() {
   tbody.innerHTML = "";
   for (const ev of state.events) {
     const details = el("tr", { class: "details", hidden: true },
-      el("td", { colspan: 7 }, channelTable(ev)));
+      el("td", { colspan: 8 }, channelTable(ev)));
     const toggle = el("button", { type: "button", class: "link", "aria-label": "show channels",
       onclick: () => { details.hidden = !details.hidden; toggle.textContent = details.hidden ? "▸" : "▾"; } }, "▸");
     tbody.appendChild(el("tr", { dataset: { eventId: ev.id } },
       el("td", {}, toggle),
-      el("td", {}, el("strong", {}, ev.name)),
+      el("td", {}, el("a", { href: `/events/${ev.id}`, title: "event page: quality checks, channels" }, el("strong", {}, ev.name))),
+      el("td", {}, statusCell(ev, { onMap: mapChannels })),
       el("td", {}, `${ev.channels.length}: ${ev.channels.slice(0, 9).map((c) => `${chId(c)} [${c.units ?? ""}]`).join(", ")}${ev.channels.length > 9 ? " …" : ""}`),
       el("td", { class: "num" }, fmt(ev.rate)),
       el("td", { class: "num" }, fmt(ev.duration)),
@@ -150,6 +152,48 @@ async function deleteEvent(ev) {
   } catch (e) { status($("#events-status"), `Could not delete ${ev.name}: ${e.message}`, "error"); }
 }
 
+/** The channel-mapping dialog (mapping.js); saving adds a vehicle version and refreshes. */
+async function mapChannels(raw) {
+  const ev = state.events.find((e) => e.id === raw.id) || eventInfo(raw);
+  await openMappingDialog(ev, { vehicles: state.setups.vehicles, vehicleId: $("#run-vehicle").value || null,
+    onSaved: async (created) => {
+      await loadSetups("vehicles");
+      renderRunLists();
+      $("#run-vehicle").value = String(created.id);
+      await loadEvents();
+      const box = $(`#run-events input[value="${ev.id}"]`);
+      if (box) box.checked = true;
+      updateRunCount();
+      status($("#events-status"), `Event ${ev.name} mapped: vehicle #${created.id} ${created.name} v${created.version}.`, "ok");
+    } });
+}
+
+/** Uploads, new setups and mappings from colleagues or the API appear while the page is open. */
+async function refreshInputs() {
+  const sig = (list) => JSON.stringify(list.map((x) => [x.id, x.status ?? x.version ?? "", x.name]));
+  try {
+    const events = asList(await api("/api/events"), "events").map(eventInfo);
+    if (sig(events) !== sig(state.events)) { state.events = events; renderEvents(); renderRunLists(); }
+    let changed = false;
+    for (const kind of Object.keys(SETUP_KINDS)) {
+      const items = asList(await api(SETUP_KINDS[kind].url), kind);
+      if (sig(items) !== sig(state.setups[kind])) { state.setups[kind] = items; changed = true; }
+    }
+    if (changed) { refreshSetupOptions(); renderRunLists(); }
+  } catch (e) { /* the next poll tries again; pollJobs reports errors */ }
+}
+
+/** New setups in the select without rebuilding the form being edited. */
+function refreshSetupOptions() {
+  const sel = $("#setup-select");
+  const keep = sel.value;
+  const items = state.setups[state.kind];
+  if (!keep) { renderSetupSelect(); return; }
+  sel.innerHTML = "";
+  for (const it of items) sel.appendChild(el("option", { value: it.id }, setupLabel(it)));
+  sel.value = keep;
+}
+
 function isRpc(name) { return /\.(rsp|drv|tim|rpc)$/i.test(name); }
 
 function setFiles(files) {
@@ -194,8 +238,12 @@ async function upload() {
     $("#event-name").value = "";
     await loadEvents();
     status($("#upload-status"), `Event ${ev.name}: ${ev.channels.length} channels, ${fmt(ev.rate)} Hz, ${fmt(ev.duration)} s.`, "ok");
+    // an event that cannot run is listed with its reason, not ticked
     const box = $(`#run-events input[value="${ev.id}"]`);
-    if (box) box.checked = true;
+    if (box) box.checked = ev.status === "ready";
+    if (ev.status && ev.status !== "ready") {
+      status($("#upload-status"), `Event ${ev.name}: ${ev.status} — ${ev.reasons.join("; ")}`, ev.status === "needs mapping" || ev.status === "drive file" ? "info" : "error");
+    }
     updateRunCount();
     if (ev.channels.length) quickLook(ev.id, chId(ev.channels[0]));
   } catch (e) {
@@ -456,7 +504,7 @@ function renderRunLists() {
   if (!state.events.length) evBox.appendChild(el("p", { class: "small" }, "Upload an event first."));
   for (const ev of state.events) {
     evBox.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: ev.id, checked: evKeep.has(String(ev.id)) }),
-      ` #${ev.id} ${ev.name} `, el("span", { class: "small" }, `(${ev.channels.length} ch, ${fmt(ev.duration)} s)`)));
+      ` #${ev.id} ${ev.name} `, el("span", { class: "small" }, `(${ev.channels.length} ch, ${fmt(ev.duration)} s) `), statusBadge(ev)));
   }
   const ptBox = $("#run-powertrains");
   ptBox.innerHTML = "";
@@ -501,7 +549,7 @@ function renderDriveJobs() {
   if (!jobs.length) box.appendChild(el("p", { class: "small" }, "No finished drive-file jobs yet."));
   for (const j of jobs) {
     box.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: j.id, checked: keep.has(String(j.id)) }),
-      ` job #${j.id} `, el("span", { class: "small" }, `(${name(state.events, j.event_id)}, ${j.kind})`)));
+      ` job #${j.id} `, el("span", { class: "small" }, `(${j.event_name ?? name(state.events, j.event_id)}, ${j.kind})`)));
   }
 }
 
@@ -627,8 +675,8 @@ function renderJobs() {
     tbody.appendChild(el("tr", { dataset: { jobId: id, status: j.status } },
       el("td", {}, box),
       el("td", {}, done ? el("a", { href: `/jobs/${id}` }, `#${id}`) : el("a", { href: `/jobs/${id}` }, `#${id}`)),
-      el("td", {}, name(state.events, evId)),
-      el("td", {}, ptId == null ? "–" : name(state.setups.powertrains, ptId)),
+      el("td", {}, j.event_name ?? name(state.events, evId)),
+      el("td", {}, ptId == null ? "–" : (j.powertrain_name ?? name(state.setups.powertrains, ptId))),
       el("td", {}, j.kind ?? ""),
       el("td", {}, el("span", { class: `badge ${j.status}` }, j.status),
         ACTIVE.has(j.status) ? el("button", { type: "button", class: "link danger", title: "cancel this job",
@@ -663,6 +711,8 @@ async function pollJobs() {
   renderDriveJobs();
   updateRunCount();
   const active = Array.from(state.jobs.values()).some((j) => ACTIVE.has(j.status));
+  state.polls = (state.polls || 0) + 1;
+  if (!active || state.polls % 20 === 0) await refreshInputs();
   schedulePoll(active ? 250 : 5000);
 }
 
