@@ -75,6 +75,27 @@ def _kind(f: UploadedFile) -> str:
     return "dac"
 
 
+_FORMS = "nCode DAC files (.dac, one per channel) or one RPC III file (.rsp, .drv, .tim, .rpc)"
+
+
+def _not_expected(f: UploadedFile, kind: str, exc: FileFormatError) -> FileFormatError:
+    """The reader's error, led by what kind of file was expected ("x.dac: not a DAC file:
+    …"), the file name said once; errors in the samples of a real file are kept as they are."""
+    msg = str(exc)
+    detail = msg.removeprefix(f"{f.filename}: ").removesuffix(": not a DAC file?")
+    for lead in ("not an RPC III file ", "not a DAC file "):
+        if detail.startswith(lead + "("):
+            detail = detail.removeprefix(lead)[1:].removesuffix(")")
+    if any(w in detail for w in ("NaN", "infinite", "non-finite")):
+        return exc
+    low = f.filename.lower()
+    if kind == "dac" and not low.endswith(".dac"):
+        return FileFormatError(f"{f.filename}: not a DAC or RPC III file (the upload takes "
+                               f"{_FORMS}): {detail}")
+    what = "an RPC III file" if kind == "rpc3" else "a DAC file"
+    return FileFormatError(f"{f.filename}: not {what}: {detail}")
+
+
 def _parse(files: list[UploadedFile]) -> tuple[str, list[tuple[Channel, str, UploadedFile]],
                                               str]:
     """Parse every file; return (kind, [(channel, channel id, file)], default event name)."""
@@ -90,7 +111,10 @@ def _parse(files: list[UploadedFile]) -> tuple[str, list[tuple[Channel, str, Upl
             raise InputError(f"{rpc}: an RPC III file holds a whole event and must be uploaded "
                              f"alone (got {len(files)} files)")
         f = files[0]
-        chans = parse_rpc3(f.data, source=f.filename)
+        try:
+            chans = parse_rpc3(f.data, source=f.filename)
+        except FileFormatError as e:
+            raise _not_expected(f, "rpc3", e) from None
         if not chans:
             raise FileFormatError(f"{f.filename}: the RPC III file holds no channels")
         out = [(c, c.name, f) for c in chans]
@@ -100,7 +124,10 @@ def _parse(files: list[UploadedFile]) -> tuple[str, list[tuple[Channel, str, Upl
     for f in files:
         if not f.data:
             raise FileFormatError(f"{f.filename}: the file is empty")
-        c = parse_dac(f.data, source=f.filename)
+        try:
+            c = parse_dac(f.data, source=f.filename)
+        except FileFormatError as e:
+            raise _not_expected(f, "dac", e) from None
         ev, cid = _split_event_filename(f.filename)
         event_names.append(ev)
         out.append((c, cid, f))

@@ -5,6 +5,7 @@ import { $, el, fmt, fmtDuration, initTokenWidget, parseTime, plotRegistry, stat
 import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotError, plotlyReady,
   registerPlot, seriesStats, timePlot } from "./plots.js";
 import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
+import { renderDriveFileReport } from "./drivefile_report.js";
 
 /* global Plotly */
 
@@ -115,19 +116,7 @@ function reportFacts() {
   const r = report();
   const sec = section("drivefile-report", "Drive-file report",
     "How well the rigid-body fit reproduces the measured accelerations, and what it found.");
-  const dl = el("dl", { class: "facts columns" });
-  const add = (k, v) => { if (v != null && v !== "") dl.append(el("dt", {}, k), el("dd", {}, v)); };
-  const flat = (obj, prefix = "") => {
-    for (const [k, v] of Object.entries(obj || {})) {
-      if (["params", "version", "inputs", "input_hashes", "warnings", "channels", "per_channel", "fit", "rigid_fit",
-        "max_drive_mm", "drive_channels", "additional_locations", "thesis_error_note"].includes(k)) continue;
-      if (v && typeof v === "object" && !Array.isArray(v)) flat(v, `${prefix}${k}.`);
-      else if (Array.isArray(v)) { if (v.length <= 9 && v.every((x) => typeof x !== "object")) add(prefix + k, v.map((x) => fmt(x)).join(", ")); }
-      else add(prefix + k, typeof v === "number" ? fmt(v) : String(v));
-    }
-  };
-  flat(r);
-  sec.appendChild(dl);
+  renderDriveFileReport(sec, r);   // labelled quantities, limits, pass / warn (drivefile_report.js)
   if (r.thesis_error_note) sec.appendChild(el("p", { class: "small" }, `Thesis error: ${r.thesis_error_note}`));
   if (r.params) sec.appendChild(el("details", {}, el("summary", {}, "Processing parameters used"),
     el("p", { class: "small mono" }, Object.entries(r.params).map(([k, v]) => `${k} = ${Array.isArray(v) ? v.join(", ") : v}`).join(" · "))));
@@ -449,8 +438,9 @@ function modalSection() {
     dirs.forEach((d, j) => { r[`e${j}`] = Array.isArray(e) ? e[j] : e[d]; });
     return r;
   });
-  sec.appendChild(numbersTable(rows, [{ key: "mode", label: "Mode" }, { key: "f", label: "Frequency [Hz]", num: true, fixed: 2 },
-    { key: "zeta", label: "Damping ratio", num: true, fixed: 3 }, { key: "dominant", label: "Dominant" },
+  rows.forEach((r) => { r.note = r.zeta != null && r.zeta >= 1 ? "overdamped (ζ ≥ 1): no oscillation" : ""; });
+  sec.appendChild(numbersTable(rows, [{ key: "mode", label: "Mode" }, { key: "f", label: "Undamped natural frequency [Hz]", num: true, fixed: 2 },
+    { key: "zeta", label: "Damping ratio ζ [-]", num: true, fixed: 3 }, { key: "note", label: "Note" }, { key: "dominant", label: "Dominant" },
     { key: "decoupling", label: "Decoupling [%]", num: true, fixed: 1 },
     ...dirs.map((d, j) => ({ key: `e${j}`, label: `${d} [%]`, num: true, fixed: 1 })),
     { key: "tra", label: "Angle to TRA [deg]", num: true, fixed: 1 }]));

@@ -74,3 +74,16 @@ def test_quality_of_a_clean_event_is_empty(client):
     ev = upload_event(client, files).json()
     q = client.get(f"/api/events/{ev['id']}/quality").json()
     assert q["flags"] == [] and np.isclose(q["duration_s"], 8.0)
+
+
+def test_upload_errors_say_what_was_expected_first(client):
+    cases = [("notes.txt", b"hello world, not a time history " * 40,
+              "notes.txt: not a DAC or RPC III file (the upload takes nCode DAC files"),
+             ("a.dac", b"\x89PNG\r\n" + b"0" * 900, "a.dac: not a DAC file: unknown DAC byte-order"),
+             ("b.rsp", b"garbage" * 100, "b.rsp: not an RPC III file: the first header keyword")]
+    for name, data, start in cases:
+        r = upload_event(client, [(name, data)])
+        detail = r.json()["detail"]
+        assert r.status_code == 422 and detail.startswith(start), detail
+        assert detail.count(name) == 1, detail
+    assert client.get("/api/events").json() == []

@@ -486,10 +486,12 @@ def test_progress_and_heartbeat_while_running(client, settings, pf24, event, mon
                powertrain_ids=[pf24["powertrain_id"]])
     run_job(settings, b["jobs"][0]["id"], worker_id="w")
     assert seen and all(0.0 <= f <= 1.0 for f in seen)
-    assert seen == sorted(seen) and seen[-1] == 1.0
+    # the computation never reports 100 %: only the stored, succeeded job is done
+    assert seen == sorted(seen) and 0.95 <= seen[-1] < 1.0
     with session_scope(settings) as s:
         job = s.get(Job, b["jobs"][0]["id"])
         assert job.heartbeat_at is not None and job.status == "succeeded"
+        assert job.progress == 1.0 and job.message == "done"
 
 
 def test_drivefile_with_a_parameters_setup(client, settings, pf24, event):

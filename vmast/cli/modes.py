@@ -35,11 +35,14 @@ def run(args: argparse.Namespace) -> int:
         return 0
     rows = []
     for m in d["modes"]:
-        rows.append([str(m["mode"]), f"{m['frequency_hz']:.2f}", f"{m['damping_ratio']:.3f}",
+        zeta = f"{m['damping_ratio']:.3f}" + (" overdamped" if m.get("overdamped") else "")
+        rows.append([str(m["mode"]), f"{m['frequency_hz']:.2f}", zeta,
                      m["dominant"], *(f"{m['energy_percent'][k]:.1f}" for k in DIRECTIONS),
                      f"{m['tra_angle_deg']:.1f}"])
     print(f"{pt.name or args.powertrain}: modes about the static equilibrium "
           f"(gravity {res.equilibrium['gravity_m_per_s2']:g} m/s²)")
+    print("f: undamped natural frequency; zeta: damping ratio (>= 1: overdamped, no "
+          "oscillation)")
     print(format_table(rows, ["mode", "f [Hz]", "zeta", "dominant",
                               *(f"{k} [%]" for k in DIRECTIONS), "TRA angle [deg]"]))
     shape_rows = [[str(m["mode"]), f"{m['frequency_hz']:.2f}",

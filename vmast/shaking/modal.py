@@ -76,6 +76,7 @@ class ModalResult:
                 "mode": j + 1,
                 "frequency_hz": float(self.frequencies_hz[j]),
                 "damping_ratio": float(self.damping_ratio[j]),
+                "overdamped": bool(self.damping_ratio[j] >= 1.0),
                 "dominant": self.dominant_direction(j),
                 "decoupling_percent": float(np.max(self.energy_percent[j])),
                 "energy_percent": {d: float(e) for d, e in zip(DIRECTIONS, self.energy_percent[j],
