@@ -52,8 +52,10 @@ async function draw() {
     return b && v != null ? v / b : null;
   };
   const rtr = others.map((j) => ({ type: "bar", name: jobLabel(j, data.jobs.indexOf(j)), x: chans, y: chans.map((c) => ratio(c, j.id)),
-    marker: { color: COLORS[data.jobs.indexOf(j) % COLORS.length] }, text: chans.map((c) => fmt(ratio(c, j.id), 3)), textposition: "outside" }));
+    marker: { color: COLORS[data.jobs.indexOf(j) % COLORS.length] }, text: chans.map((c) => fmt(ratio(c, j.id), 3)), textposition: "outside", textangle: others.length > 2 ? -90 : 0, cliponaxis: false }));
+  // value labels never overlap: rotated when many bars share a group, hidden when they still do not fit
   await Plotly.react("plot-ratios", rtr, baseLayout({ barmode: "group", height: 380, hovermode: "closest",
+    uniformtext: { mode: "hide", minsize: 9 },
     yaxis: { type: "log", title: { text: `ratio to #${baseline} [-] (log)` } },
     shapes: [{ type: "line", xref: "paper", x0: 0, x1: 1, y0: 1, y1: 1, line: { color: "#333", dash: "dash", width: 1 } }],
     legend: { orientation: "h", y: -0.25 } }), PLOT_CONFIG);

@@ -6,6 +6,7 @@ import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotErro
   registerPlot, seriesStats, timePlot } from "./plots.js";
 import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
 import { renderDriveFileReport } from "./drivefile_report.js";
+import { perMountPlot } from "./small_multiples.js";
 
 /* global Plotly */
 
@@ -147,12 +148,13 @@ function fitText(fit) {
 async function correlationGrid() {
   if (!hasGroup("accel_measured")) return;
   const sec = section("correlation", "Correlation: measured vs rigid-regenerated vs reproduced accelerations [g]",
-    "Rows: accelerometers A, B, C; columns: x, y, z. Numbers per panel: the fit of the reproduced to the measured signal.");
+    "Rows: accelerometers A, B, C; columns: x, y, z. Numbers per panel: the fit of the reproduced to the measured signal. "
+    + "Shown: a 2 s window around the largest measured peak (double-click a panel for the whole record); the residual is measured − rigid.");
   const div = plotBox(sec, "plot-correlation", "the 3×3 correlation plot");
   div.classList.add("tall");
   const specs = [];
   const groups = [["accel_measured", "measured", COLORS[0]], ["accel_rigid", "rigid-regenerated", COLORS[1]],
-    ["accel_reproduced", "reproduced", COLORS[2]]];
+    ["accel_reproduced", "reproduced", COLORS[2]], ["accel_residual", "residual (measured − rigid)", COLORS[3]]];
   const layout = { grid: { rows: 3, columns: 3, pattern: "independent" }, showlegend: true, annotations: [],
     legend: { orientation: "h", x: 0, xanchor: "left", y: -0.11, yanchor: "top" } };
   ["A", "B", "C"].forEach((acc, r) => AXES.forEach((ax, c) => {
@@ -162,8 +164,8 @@ async function correlationGrid() {
     groups.forEach(([g, label, color], gi) => {
       if (!hasGroup(g)) return;
       specs.push({ url: chUrl(g, ch), label, channel: ch, color, xaxis: xa, yaxis: ya, group: g,
-        legendgroup: label, showlegend: k === 1, dash: gi === 1 ? "dot" : undefined,
-        width: gi === 0 ? 2.5 : 1, opacity: gi === 0 ? 0.55 : 1 });
+        legendgroup: label, showlegend: k === 1, dash: gi === 1 ? "dot" : (gi === 3 ? "dash" : undefined),
+        width: gi === 0 ? 2.5 : (gi === 2 ? 1.5 : 1), opacity: gi === 0 ? 0.55 : 1 });
     });
     layout[`xaxis${k === 1 ? "" : k}`] = { title: r === 2 ? { text: "time [s]" } : undefined, matches: k === 1 ? undefined : "x" };
     layout[`yaxis${k === 1 ? "" : k}`] = { title: c === 0 ? { text: `${acc} [g]` } : undefined };
@@ -176,6 +178,18 @@ async function correlationGrid() {
     const p = await timePlot(div, specs, { layout: { ...layout, margin: { l: 60, r: 10, t: 30, b: 95 } }, height: 740,
       pointsFraction: 1 / 3, id: "plot-correlation", sharedX: true });
     sec.appendChild(fitTable(p));
+    // default zoom: 2 s around the largest measured peak, so the three lines can be told apart
+    let best = null;
+    for (const { spec, series } of p.series) {
+      if (spec.group !== "accel_measured") continue;
+      series.y.forEach((v, i) => { if (best == null || Math.abs(v) > best[0]) best = [Math.abs(v), series.t[i]]; });
+    }
+    const t = p.series[0]?.series.t ?? [];
+    if (best && t.length && t[t.length - 1] - t[0] > 4) {
+      const lo = Math.max(t[0], Math.min(best[1] - 1, t[t.length - 1] - 2));
+      await p.setRange([lo, lo + 2]);
+      div.dataset.window = `${lo.toFixed(3)},${(lo + 2).toFixed(3)}`;
+    }
   } catch (e) { plotError(div, `Could not draw the correlation plot: ${e.message}`); }
 }
 
@@ -297,13 +311,12 @@ async function bushingSection() {
   const { forces, defl } = loadChannels();
   const sec = section("bushings", "Bushing deflections [mm] and loads [N]", "Zoom in one and the other follows.");
   sec.appendChild(dynamicMountsNote(summary().shaking?.dynamic_mounts));
+  // small multiples: one panel per mount (x, y, z), one shared time axis (small_multiples.js)
+  const d = perMountPlot(defl, "defl_", (n) => chUrl("loads", n), "deflection", "mm");
+  const f = perMountPlot(forces, "F_", (n) => chUrl("loads", n), "force", "N");
   const plots = await Promise.all([
-    figure(sec, "plot-deflections", "bushing deflections", defl.map((c, i) => ({ url: chUrl("loads", c.name),
-      label: c.name.replace(/^defl_/, ""), channel: c.name, color: COLORS[i % COLORS.length], units: c.units || "mm" })),
-    { ytitle: "deflection [mm]", height: 300 }),
-    figure(sec, "plot-loads", "bushing loads", forces.map((c, i) => ({ url: chUrl("loads", c.name),
-      label: c.name.replace(/^F_/, ""), channel: c.name, color: COLORS[i % COLORS.length], units: c.units || "N" })),
-    { ytitle: "force [N]", height: 300, withDamage: true }),
+    figure(sec, "plot-deflections", "bushing deflections", d.specs, { layout: d.layout, height: d.height, sharedX: true }),
+    figure(sec, "plot-loads", "bushing loads", f.specs, { layout: f.layout, height: f.height, sharedX: true, withDamage: true }),
   ]);
   linkZoom(plots.filter(Boolean));
 }

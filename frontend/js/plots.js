@@ -51,14 +51,32 @@ export const PLOT_CONFIG = { responsive: true, displaylogo: false,
   modeBarButtonsToRemove: ["lasso2d", "select2d"] };
 
 export function baseLayout(extra = {}) {
-  return {
+  return readableAxes({
     margin: { l: 60, r: 16, t: 40, b: 44 },
     font: { family: "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", size: 12 },
     paper_bgcolor: "#fff", plot_bgcolor: "#fff",
     legend: { orientation: "h", x: 1, xanchor: "right", y: 1.0, yanchor: "bottom" },
     hovermode: "x",
     ...extra,
-  };
+  });
+}
+
+/**
+ * Every axis grows its margin to fit its tick labels and title (no clipped axis titles), and
+ * log axes label their ticks as numbers (1, 10, 100, 10⁻⁵), not SI letters such as "100μ".
+ */
+export function readableAxes(layout) {
+  for (const [k, ax] of Object.entries(layout)) {
+    if (!/^[xy]axis\d*$/.test(k) || !ax || typeof ax !== "object") continue;
+    if (ax.automargin === undefined) ax.automargin = true;
+    if (ax.type === "log" && ax.exponentformat === undefined) {
+      ax.exponentformat = "power";
+      ax.showexponent = "all";
+    }
+  }
+  if (!layout.xaxis) layout.xaxis = { automargin: true };
+  if (!layout.yaxis) layout.yaxis = { automargin: true };
+  return layout;
 }
 
 /**

@@ -29,13 +29,18 @@ def test_contract_shapes_and_names(short, short_result) -> None:
     assert res.drive.n == short.event.n and res.drive.dt == short.event.dt
     acc = [f"{m}_{a}" for m in "ABC" for a in "xyz"]
     for key, names, unit in (("accel_measured", acc, "g"), ("accel_rigid", acc, "g"),
-                             ("accel_reproduced", acc, "g"), ("flex", acc, "mm"),
+                             ("accel_reproduced", acc, "g"), ("accel_residual", acc, "g"),
+                             ("flex", acc, "mm"),
                              ("euler", ["roll", "pitch", "yaw"], "deg"),
                              ("relative", ["AB", "AC", "BC"], "mm")):
         cs = res.arrays[key]
         assert cs.names == names and all(c.units == unit for c in cs.channels), key
         assert cs.n == short.event.n
     assert res.locations is None
+    # the residual is measured − rigid, sample by sample
+    np.testing.assert_allclose(res.arrays["accel_residual"].to_array(),
+                               res.arrays["accel_measured"].to_array()
+                               - res.arrays["accel_rigid"].to_array(), atol=1e-12)
     with pytest.raises(AttributeError):
         res.drive = res.drive  # frozen
 

@@ -57,7 +57,8 @@ class DriveFileResult:
     report : dict
         JSON-able diagnostics (see ``docs/drivefile.md``).
     arrays : dict of str to ChannelSet
-        Plot data: ``accel_measured``, ``accel_rigid``, ``accel_reproduced``
+        Plot data: ``accel_measured``, ``accel_rigid``, ``accel_reproduced``, ``accel_residual``
+        (measured − rigid),
         (``<accelerometer>_x…`` [g], chassis frame), ``euler`` (``roll``, ``pitch``, ``yaw``
         [deg]), ``flex`` (``<accelerometer>_x…`` [mm], chassis frame), ``relative``
         (``AB``, ``AC``, ``BC`` … change of accelerometer-to-accelerometer distance [mm]),
@@ -602,6 +603,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         "accel_measured": cs(a_meas / G0, ch_names, "g", "accel_measured"),
         "accel_rigid": cs(a_rigid / G0, ch_names, "g", "accel_rigid"),
         "accel_reproduced": cs(a_rep / G0, ch_names, "g", "accel_reproduced"),
+        "accel_residual": cs((a_meas - a_rigid) / G0, ch_names, "g", "accel_residual"),
         "euler": cs(euler_deg, ["roll", "pitch", "yaw"], "deg", "euler"),
         "flex": cs(u * 1e3, ch_names, "mm", "flex"),
         "relative": cs(rel_mm, pair_names, "mm", "relative"),
