@@ -237,13 +237,12 @@ async function upload() {
     $("#file-input").value = "";
     $("#event-name").value = "";
     await loadEvents();
-    status($("#upload-status"), `Event ${ev.name}: ${ev.channels.length} channels, ${fmt(ev.rate)} Hz, ${fmt(ev.duration)} s.`, "ok");
     // an event that cannot run is listed with its reason, not ticked
+    const bad = ev.status === "not accelerations" || ev.status === "cannot run";
+    status($("#upload-status"), `Event ${ev.name}: ${ev.channels.length} channels, ${fmt(ev.rate)} Hz, ${fmt(ev.duration)} s`
+      + `${ev.status ? ` — ${ev.status}${ev.reasons.length ? ": " + ev.reasons.join("; ") : ""}` : "."}`, bad ? "error" : "ok");
     const box = $(`#run-events input[value="${ev.id}"]`);
     if (box) box.checked = ev.status === "ready";
-    if (ev.status && ev.status !== "ready") {
-      status($("#upload-status"), `Event ${ev.name}: ${ev.status} — ${ev.reasons.join("; ")}`, ev.status === "needs mapping" || ev.status === "drive file" ? "info" : "error");
-    }
     updateRunCount();
     if (ev.channels.length) quickLook(ev.id, chId(ev.channels[0]));
   } catch (e) {
