@@ -177,7 +177,7 @@ async function correlationGrid() {
   try {
     const p = await timePlot(div, specs, { layout: { ...layout, margin: { l: 60, r: 10, t: 30, b: 95 } }, height: 740,
       pointsFraction: 1 / 3, id: "plot-correlation", sharedX: true });
-    sec.appendChild(fitTable(p));
+    sec.appendChild(el("div", { class: "table-scroll wide" }, fitTable(p)));
     // default zoom: 2 s around the largest measured peak, so the three lines can be told apart
     let best = null;
     for (const { spec, series } of p.series) {
@@ -187,7 +187,8 @@ async function correlationGrid() {
     const t = p.series[0]?.series.t ?? [];
     if (best && t.length && t[t.length - 1] - t[0] > 4) {
       const lo = Math.max(t[0], Math.min(best[1] - 1, t[t.length - 1] - 2));
-      await p.setRange([lo, lo + 2]);
+      // as a user's zoom: the plot's relayout handler refetches every panel (sharedX)
+      await Plotly.relayout(div, { "xaxis.range[0]": lo, "xaxis.range[1]": lo + 2 });
       div.dataset.window = `${lo.toFixed(3)},${(lo + 2).toFixed(3)}`;
     }
   } catch (e) { plotError(div, `Could not draw the correlation plot: ${e.message}`); }

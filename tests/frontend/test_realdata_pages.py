@@ -175,6 +175,27 @@ def test_real_files_and_the_mapping_dialog(chromium, service, artifacts, real_da
     # 4. the job page and the other pages, for the screenshots
     page.goto(base + f"/jobs/{job['id']}")
     wait_js(page, "window.vmast && window.vmast.ready", 60, "the job page")
+    # the drive-file report: labelled quantities, units, limits, pass / warn; the flags
+    quantities = page.locator("#drivefile-quantities tbody tr[data-quantity]")
+    assert quantities.count() >= 12
+    rig = page.text_content("#drivefile-quantities tr[data-quantity^='Largest change']")
+    assert "mm" in rig and "≤ 3 mm" in rig and ("pass" in rig or "warn" in rig)
+    faults = page.text_content("#drivefile-quantities tr[data-quantity='Faults found']")
+    assert "1 flag: 1 spike" in faults and "warn" in faults
+    assert "quality.settings" not in page.text_content("#drivefile-report")
+    assert "RHF-acc-y" in page.text_content("#drivefile-report .quality-table")
+    # the correlation plot opens on a 2 s window in every panel, with the residual
+    win = wait_js(page, "document.getElementById('plot-correlation').dataset.window", 30,
+                  "the default zoom window")
+    lo, hi = (float(x) for x in win.split(","))
+    assert abs(hi - lo - 2.0) < 1e-6
+    ranges = page.evaluate("(() => { const l = document.getElementById('plot-correlation')"
+                           ".layout; return [1, 5, 9].map(k => l[k === 1 ? 'xaxis' : "
+                           "'xaxis' + k].range); })()")
+    assert all(abs(r[0] - lo) < 2e-3 and abs(r[1] - hi) < 2e-3 for r in ranges), ranges
+    names = page.evaluate("Array.from(new Set(document.getElementById('plot-correlation')"
+                          ".data.map(t => t.name)))")
+    assert "residual (measured − rigid)" in names
     _shots(page, artifacts, "job-drivefile")
     for path, name in (("/compare", "compare"), ("/mounts", "mounts")):
         page.goto(base + path)
