@@ -165,7 +165,9 @@ async function correlationGrid() {
       if (!hasGroup(g)) return;
       specs.push({ url: chUrl(g, ch), label, channel: ch, color, xaxis: xa, yaxis: ya, group: g,
         legendgroup: label, showlegend: k === 1, dash: gi === 1 ? "dot" : (gi === 3 ? "dash" : undefined),
-        width: gi === 0 ? 2.5 : (gi === 2 ? 1.5 : 1), opacity: gi === 0 ? 0.55 : 1 });
+        // measured: a wide light band underneath; rigid dotted and reproduced thin on top, so a
+        // close fit still shows all three
+        width: gi === 0 ? 5 : (gi === 1 ? 2 : 1), opacity: gi === 0 ? 0.35 : 1 });
     });
     layout[`xaxis${k === 1 ? "" : k}`] = { title: r === 2 ? { text: "time [s]" } : undefined, matches: k === 1 ? undefined : "x" };
     layout[`yaxis${k === 1 ? "" : k}`] = { title: c === 0 ? { text: `${acc} [g]` } : undefined };
