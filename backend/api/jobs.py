@@ -14,10 +14,8 @@ from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.api.events import MAX_POINTS_LIMIT
 from backend.models import Batch, Job
 from backend.services.batches import JobRequest, cancel_job, create_batch, enqueue
-from backend.services.events import envelope
 from backend.services.pipeline import FatigueOptions
 from backend.services.results import compare, download, job_dict, job_result, result_row
-from backend.storage import read_npz_channel
 from backend.validation import IdPath, IdQuery, StrictJSONRoute, check_id
 from vmast.errors import InputError
 
@@ -73,27 +71,69 @@ def job_channel(job_id: IdPath, group: str, channel: str, settings: SettingsDep,
                                                      allow_inf_nan=False)] = None
                 ) -> StreamingResponse:
     job = get_or_404(s, Job, job_id, "job")
+    row, names = _group_row(s, job, group)
+    if channel not in names:
+        raise NotFound(f"job {job_id} group {group!r} has no channel {channel!r} (have: "
+                       f"{', '.join(names)})")
+    _check_size(row, job_id, group, channel, max_points, t_start, t_end, settings)
+    return stream_json(_channel_payload(settings, s, job, group, row, names.index(channel),
+                                        max_points=max_points, t_start=t_start, t_end=t_end))
+
+
+@router.get("/jobs/{job_id}/channels/{group}", summary="Several channels of a result group "
+            "in one answer (a plot's traces)")
+def job_channels(job_id: IdPath, group: str, settings: SettingsDep, s: SessionDep,
+                 names: Annotated[str | None, Query(description="comma-separated channel "
+                                                    "names (default: all)")] = None,
+                 max_points: Annotated[int | None, Query(ge=2, le=MAX_POINTS_LIMIT)] = None,
+                 t_start: Annotated[float | None, Query(description="window start [s]",
+                                                        allow_inf_nan=False)] = None,
+                 t_end: Annotated[float | None, Query(description="window end [s]",
+                                                      allow_inf_nan=False)] = None
+                 ) -> StreamingResponse:
+    job = get_or_404(s, Job, job_id, "job")
+    row, have = _group_row(s, job, group)
+    wanted = [n for n in (names.split(",") if names else have) if n]
+    missing = [n for n in wanted if n not in have]
+    if missing:
+        raise NotFound(f"job {job_id} group {group!r} has no channel(s) "
+                       f"{', '.join(map(repr, missing))} (have: {', '.join(have)})")
+    for n in wanted:
+        _check_size(row, job_id, group, n, max_points, t_start, t_end, settings)
+    return JSONResponse({"job_id": job_id, "group": group,  # encoded in the thread pool
+                         "channels": [_channel_payload(settings, s, job, group, row,
+                                                       have.index(n), max_points=max_points,
+                                                       t_start=t_start, t_end=t_end)
+                                      for n in wanted]})
+
+
+def _check_size(row, job_id: int, group: str, channel: str, max_points, t_start, t_end,
+                settings) -> None:
+    check_read_size(n_samples=int(row.meta.get("n") or 0), t0=float(row.meta.get("t0", 0.0)),
+                    dt=float(row.meta["dt"]), t_start=t_start, t_end=t_end,
+                    max_points=max_points, limit=settings.max_channel_samples,
+                    what=f"job {job_id} {group} channel {channel!r}")
+
+
+def _group_row(s, job: Job, group: str):
     if group == "summary":
         raise NotFound("'summary' is not a channel group: see /api/jobs/{id}/result")
     try:
         row = result_row(s, job, group)
     except LookupError as e:
         raise NotFound(str(e)) from None
-    names = [c["name"] for c in row.meta["channels"]]
-    if channel not in names:
-        raise NotFound(f"job {job_id} group {group!r} has no channel {channel!r} (have: "
-                       f"{', '.join(names)})")
-    idx = names.index(channel)
+    return row, [c["name"] for c in row.meta["channels"]]
+
+
+def _channel_payload(settings, s, job: Job, group: str, row, idx: int, **window) -> dict:
+    """One channel's plot samples, read through its pyramid (backend.services.stored)."""
+    from backend.services.stored import channel_envelope
+
     dt, t0 = float(row.meta["dt"]), float(row.meta.get("t0", 0.0))
-    check_read_size(n_samples=int(row.meta.get("n") or 0), t0=t0, dt=dt, t_start=t_start,
-                    t_end=t_end, max_points=max_points, limit=settings.max_channel_samples,
-                    what=f"job {job_id} {group} channel {channel!r}")
-    data = read_npz_channel(settings.data_dir, row.path, idx)
-    return stream_json({"job_id": job_id, "group": group, "name": channel,
-                        "units": row.meta["channels"][idx].get("units", ""), "dt": dt,
-                        "t0": t0, "samples": len(data),
-                        **envelope(data, t0=t0, dt=dt, max_points=max_points,
-                                   t_start=t_start, t_end=t_end)})
+    return {"job_id": job.id, "group": group, "name": row.meta["channels"][idx]["name"],
+            "units": row.meta["channels"][idx].get("units", ""), "dt": dt, "t0": t0,
+            "samples": int(row.meta.get("n") or 0),
+            **channel_envelope(settings, s, row, idx, **window)}
 
 
 @router.get("/jobs/{job_id}/download", summary="A result group as RPC III, MAT, CSV or "
@@ -145,6 +185,8 @@ def compare_jobs(settings: SettingsDep, s: SessionDep,
                  baseline_design: Annotated[IdQuery | None, Query(
                      description="powertrain id of the baseline design (paired comparison); "
                                  "default: the first job's")] = None,
+                 paired: Annotated[bool, Query(
+                     description="the paired comparison also for job_ids alone")] = False,
                  k: float | None = Query(None, gt=0, allow_inf_nan=False),
                  ref: float | None = Query(None, gt=0, allow_inf_nan=False),
                  measure: Literal["range", "amplitude"] | None = None,
@@ -165,11 +207,10 @@ def compare_jobs(settings: SettingsDep, s: SessionDep,
         base = dict(((first.options if first else None) or {}).get("fatigue") or {})
         fo = FatigueOptions.model_validate({**base, **overrides})
     try:
-        # encoded here, in the thread pool, not by the response pass on the event loop
-        if batches or schedule_id is not None or baseline_design is not None:
+        if paired or batches or schedule_id is not None or baseline_design is not None:
             return JSONResponse(paired_compare(settings, s, job_ids=ids, batch_ids=batches,
                                                schedule_id=schedule_id,
                                                baseline_design=baseline_design, fatigue=fo))
-        return JSONResponse(compare(settings, s, ids, fo))
+        return JSONResponse(compare(settings, s, ids, fo))  # encoded in the thread pool
     except LookupError as e:
         raise NotFound(str(e)) from None

@@ -16,16 +16,15 @@ from dataclasses import dataclass, field
 from pathlib import PurePosixPath
 
 import numpy as np
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend.models import Event, EventChannel, Job
+from backend.models import Event, EventChannel
 from backend.settings import Settings
-from backend.storage import write_file
+from backend.storage import sha256
 from vmast.errors import FileFormatError, InputError
 from vmast.io.channel import Channel
 
-__all__ = ["UploadedFile", "safe_filename", "ingest_event", "delete_event",
+__all__ = ["UploadedFile", "safe_filename", "ingest_event",
            "remove_unreferenced", "envelope",
            "RPC3_SUFFIXES", "EventInUse"]
 
@@ -39,11 +38,8 @@ class EventInUse(InputError):
 
 @dataclass(frozen=True)
 class UploadedFile:
-    """An uploaded file: its client-side name and its content (``bytes`` or an ``mmap`` of
-    the spooled upload)."""
-
     filename: str
-    data: bytes | mmap.mmap
+    data: bytes | mmap.mmap  # bytes, or an mmap of the spooled upload
 
 
 def safe_filename(name: str | None, *, fallback: str = "upload") -> str:
@@ -73,6 +69,27 @@ def _split_event_filename(filename: str) -> tuple[str, str]:
         m = re.match(r"^(.*)_([^_]+)$", stem)
         return (m.group(1), m.group(2)) if m else (stem, stem)
     return split_event_filename(filename)
+
+
+_FORMS = "nCode DAC files (.dac, one per channel) or one RPC III file (.rsp, .drv, .tim, .rpc)"
+
+
+def _not_expected(f: UploadedFile, kind: str, exc: FileFormatError) -> FileFormatError:
+    """The reader's error, led by what kind of file was expected ("x.dac: not a DAC file:
+    …"), the file name said once; errors in the samples of a real file are kept as they are."""
+    msg = str(exc)
+    detail = msg.removeprefix(f"{f.filename}: ").removesuffix(": not a DAC file?")
+    for lead in ("not an RPC III file ", "not a DAC file "):
+        if detail.startswith(lead + "("):
+            detail = detail.removeprefix(lead)[1:].removesuffix(")")
+    if any(w in detail for w in ("NaN", "infinite", "non-finite")):
+        return exc
+    low = f.filename.lower()
+    if kind == "dac" and not low.endswith(".dac"):
+        return FileFormatError(f"{f.filename}: not a DAC or RPC III file (the upload takes "
+                               f"{_FORMS}): {detail}")
+    what = "an RPC III file" if kind == "rpc3" else "a DAC file"
+    return FileFormatError(f"{f.filename}: not {what}: {detail}")
 
 
 #: files that hold a whole event (all channels) and are uploaded alone, by kind
@@ -156,15 +173,22 @@ def _channels(plan: _Plan, files: list[UploadedFile]
 
     if plan.kind == "rpc3":
         f = files[0]
-        for c in iter_rpc3(f.data, source=f.filename):
-            yield c, c.name, f
+        try:
+            for c in iter_rpc3(f.data, source=f.filename):
+                yield c, c.name, f
+        except FileFormatError as e:
+            raise _not_expected(f, "rpc3", e) from None
     elif plan.kind in ("mat", "csv"):
         f = files[0]
         for c in _read_whole_file(f, plan.kind).channels:
             yield c, c.name, f
     else:
         for f, cid in zip(files, plan.channel_ids, strict=True):
-            yield parse_dac(f.data, source=f.filename), cid, f
+            try:
+                c = parse_dac(f.data, source=f.filename)
+            except FileFormatError as e:
+                raise _not_expected(f, "dac", e) from None
+            yield c, cid, f
 
 
 @dataclass(frozen=True)
@@ -202,91 +226,103 @@ def _check_against(first: _Parsed | None, seen: dict[str, str], p: _Parsed) -> N
                          f"of {f0.filename}: mismatched files")
 
 
+class _LazyChannels:
+    """The upload's channels for :func:`backend.store.write_group`, parsed one at a time
+    while the container is encoded (each channel's samples are dropped once compressed), and
+    checked against each other on the way; ``parsed`` keeps what the rows need."""
+
+    def __init__(self, plan: _Plan, files: list[UploadedFile]) -> None:
+        self.plan, self.files = plan, files
+        self.parsed: list[_Parsed] = []
+        self._first: tuple[str, str, np.ndarray] | None = None
+        self._n = 0
+
+    def _iter(self) -> Iterator[tuple[str, str, np.ndarray]]:
+        from backend.services.event_checks import channel_quality
+
+        seen: dict[str, str] = {}
+        for c, cid, f in _channels(self.plan, self.files):
+            p = _Parsed(cid=cid, file=f, units=c.units, title=str(c.meta.get("title") or c.name),
+                        n=c.n, dt=c.dt, fs=c.fs, t0=c.t0, meta=dict(c.meta or {}))
+            _check_against(self.parsed[0] if self.parsed else None, seen, p)
+            # quality flags channel by channel (all of them would hold the whole event)
+            p.quality.extend(channel_quality([Channel(name=cid, units=c.units, dt=c.dt,
+                                                      data=c.data, t0=c.t0)]))
+            self.parsed.append(p)
+            yield cid, c.units, c.data
+        if not self.parsed:
+            raise FileFormatError(f"{self.files[0].filename}: the file holds no channels")
+
+    def first(self) -> tuple[str, str, np.ndarray]:
+        if self._first is None:
+            it = self._iter()
+            self._first = next(it)
+            self._rest = it
+        return self._first
+
+    def __len__(self) -> int:  # only "not empty" is asked
+        return 1
+
+    def __getitem__(self, i: int) -> tuple[str, str, np.ndarray]:
+        if i != 0:
+            raise IndexError(i)
+        return self.first()
+
+    def __iter__(self) -> Iterator[tuple[str, str, np.ndarray]]:
+        yield self.first()
+        self._first = (self._first[0], self._first[1], np.empty(0))  # drop its samples
+        yield from self._rest
+
+
 def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
                  name: str | None = None) -> Event:
     """Parse, check and store an uploaded event; return the new (flushed) row.
 
-    Channels are parsed one at a time and written into the event's NPZ (a temporary file
-    until every file has been parsed and checked), so memory holds one channel's samples,
-    not the whole event (:mod:`backend.services.uploads`).
+    Channels are parsed one at a time (from the spooled upload, no copy) while the event's
+    chunked container is encoded, so memory holds one channel's samples plus the compressed
+    container, not the whole event as float64 (:class:`_LazyChannels`).
     """
-    from backend.services.event_checks import channel_quality
-    from backend.services.uploads import NpzStreamWriter
+    from backend.services.stored import STORE_META_KEY
+    from backend.store import ensure_space, write_group
 
     files = [UploadedFile(safe_filename(f.filename, fallback=f"file{i + 1}"), f.data)
              for i, f in enumerate(files)]
     plan = _plan(files)
-    parsed: list[_Parsed] = []
-    seen: dict[str, str] = {}
-    with NpzStreamWriter(settings.events_dir) as npz:
-        for c, cid, f in _channels(plan, files):
-            p = _Parsed(cid=cid, file=f, units=c.units, title=str(c.meta.get("title") or c.name),
-                        n=c.n, dt=c.dt, fs=c.fs, t0=c.t0, meta=dict(c.meta or {}))
-            _check_against(parsed[0] if parsed else None, seen, p)
-            # quality flags channel by channel (all of them would hold the whole event)
-            p.quality.extend(channel_quality([Channel(name=cid, units=c.units, dt=c.dt,
-                                                      data=c.data, t0=c.t0)]))
-            npz.add(c.data)
-            parsed.append(p)
-            del c  # the samples are in the NPZ now
-        if not parsed:
-            raise FileFormatError(f"{files[0].filename}: the file holds no channels")
-        # everything parsed: now store (content-hashed names, atomic renames)
-        arr_rel, arr_hash = npz.commit(settings.data_dir, "events")
-    kind = plan.kind
     ev_name = (name or "").strip()[:200] or plan.default_name or "event"
-    c0 = parsed[0]
-    stored: dict[str, tuple[str, str]] = {}
-    for f in files:
-        stored[f.filename] = write_file(settings.data_dir, "events/raw", f.data,
-                                        _STORED_SUFFIX[kind])
-    ev = Event(name=ev_name, kind=kind, n_samples=c0.n, rate_hz=c0.fs,
-               duration_s=c0.n * c0.dt, array_path=arr_rel, content_hash=arr_hash)
+    ensure_space(settings, sum(len(f.data) for f in files), what=f"event {ev_name!r}")
+    lazy = _LazyChannels(plan, files)
+    c0 = lazy.first()
+    first = lazy.parsed[0]
+    arr_rel, arr_hash, arr_meta = write_group(settings, "events", lazy, dt=first.dt,
+                                              t0=first.t0)
+    del c0
+    parsed = lazy.parsed
+    hashes = {f.filename: sha256(f.data) for f in files}
+    ev = Event(name=ev_name, kind=plan.kind, n_samples=first.n, rate_hz=first.fs,
+               duration_s=first.n * first.dt, array_path=arr_rel, content_hash=arr_hash)
     for i, p in enumerate(parsed):
         meta = {k: _no_nul(v) for k, v in p.meta.items()
                 if k not in ("source", "title") and isinstance(v, (str, int, float, bool,
                                                                     type(None)))}
         meta["quality"] = [q for q in p.quality if q["channel"] == p.cid]
-        rel, h = stored[p.file.filename]
+        if i == 0:
+            meta[STORE_META_KEY] = {"header_sha256": arr_meta["header_sha256"],
+                                    "header_len": arr_meta["header_len"],
+                                    "bytes": arr_meta["bytes"]}
         ev.channels.append(EventChannel(
             position=i, name=p.cid, title=_no_nul(p.title)[:300], units=_no_nul(p.units)[:50],
             samples=p.n, rate_hz=p.fs, dt=p.dt, t0=p.t0, source=p.file.filename,
-            file_path=rel, file_hash=h, meta=meta))
+            file_path=arr_rel, file_hash=hashes[p.file.filename], meta=meta))
     s.add(ev)
     s.flush()
     return ev
 
 
-def delete_event(s: Session, event: Event) -> list[str]:
-    """Delete an event unless jobs refer to it (their results must stay reproducible).
-
-    Returns the stored files it referenced; pass them to :func:`remove_unreferenced` after
-    the transaction commits.
-    """
-    used = s.scalars(select(Job.id).where(Job.event_id == event.id).limit(20)).all()
-    if used:
-        raise EventInUse(f"event {event.id} ({event.name!r}) is used by job(s) "
-                         f"{', '.join(map(str, used))}; delete those results first")
-    files = [event.array_path, *(c.file_path for c in event.channels)]
-    s.delete(event)
-    return sorted(set(files))
-
-
 def remove_unreferenced(settings: Settings, s: Session, paths: list[str]) -> list[str]:
-    """Unlink those stored event files that no row refers to any more; return them."""
-    from backend.storage import resolve
+    """Remove those stored files that no row refers to any more (nor a lease); return them."""
+    from backend.services.housekeeping import remove_unreferenced_keys
 
-    removed = []
-    for rel in paths:
-        still = s.scalar(select(Event.id).where(Event.array_path == rel).limit(1)) or \
-            s.scalar(select(EventChannel.id).where(EventChannel.file_path == rel).limit(1))
-        if still is None:
-            try:
-                resolve(settings.data_dir, rel).unlink()
-                removed.append(rel)
-            except FileNotFoundError:
-                pass
-    return removed
+    return remove_unreferenced_keys(settings, s, paths)
 
 
 def envelope(data: np.ndarray, *, t0: float, dt: float, max_points: int | None,
@@ -294,36 +330,11 @@ def envelope(data: np.ndarray, *, t0: float, dt: float, max_points: int | None,
     """Samples for plotting: all of them, or a min/max envelope of at most ``max_points``.
 
     The envelope splits the window into ``max_points // 2`` buckets and keeps each
-    bucket's minimum and maximum in time order, so peaks survive decimation.
+    bucket's minimum and maximum in time order, so peaks survive decimation. (Stored
+    channels are read through their pyramid instead: :meth:`GroupReader.envelope`.)
     """
-    n_all = len(data)
-    i0 = 0 if t_start is None else int(np.clip(np.floor((t_start - t0) / dt), 0, n_all))
-    i1 = n_all if t_end is None else int(np.clip(np.ceil((t_end - t0) / dt) + 1, i0, n_all))
-    y = np.asarray(data[i0:i1], dtype=np.float64)
-    n = len(y)
-    # max, min and RMS of every sample in the window (an envelope keeps max/min but not RMS)
-    stats = ({"max": float(y.max()), "min": float(y.min()),
-              "rms": float(np.sqrt(np.mean(y * y)))} if n else None)
-    if max_points is None or n <= max_points or n == 0:
-        idx = np.arange(i0, i1)
-        return {"envelope": False, "n": n, "t": (t0 + idx * dt).tolist(), "y": y.tolist(),
-                "stats": stats}
-    nb = max(1, max_points // 2)
-    b = -(-n // nb)  # ceil
-    pad = nb * b - n
-    yp = np.concatenate([y, np.full(pad, y[-1])]) if pad else y
-    blocks = yp.reshape(nb, b)
-    amin = np.minimum(blocks.argmin(axis=1), b - 1)
-    amax = blocks.argmax(axis=1)
-    base = np.arange(nb) * b
-    lo, hi = base + amin, base + amax
-    first = np.minimum(lo, hi)
-    second = np.maximum(lo, hi)
-    pos = np.stack([first, second], axis=1).reshape(-1)
-    pos = np.minimum(pos, n - 1)
-    # drop duplicates when min and max coincide (flat bucket)
-    keep = np.ones(len(pos), dtype=bool)
-    keep[1:] = pos[1:] != pos[:-1]
-    pos = pos[keep]
-    return {"envelope": True, "n": n, "t": (t0 + (pos + i0) * dt).tolist(),
-            "y": y[pos].tolist(), "stats": stats}
+    from backend.store.chunked import array_envelope, window_indices
+
+    i0, i1 = window_indices(len(data), t0, dt, t_start, t_end)
+    return array_envelope(np.asarray(data[i0:i1]), t0=t0, dt=dt, max_points=max_points,
+                          offset=i0)

@@ -56,6 +56,10 @@ class JobOptions(BaseModel):
     method: str = Field("accurate", description="Shaking integration method")
     init: str = Field("static", description="Initial state of the shaking simulation")
     fatigue: FatigueOptions = Field(default_factory=lambda: FatigueOptions.model_validate({}))
+    outputs: Literal["all", "loads"] = Field(
+        "all", description="'loads': store the drive and loads groups and the fatigue table "
+                           "only (no motion group, no rainflow plot data): the design "
+                           "studies' stage-2 jobs")
     measured_loads: dict[str, str] = Field(
         default_factory=dict,
         description="Simulated load channel (e.g. 'F_A_z') → measured event channel id")
@@ -212,7 +216,8 @@ def _fatigue(loads: ChannelSet, event: ChannelSet | None, opts: JobOptions) -> d
                                             ref=settings.ref, equivalent_cycles=EVENT_N_EQ)
     out: dict[str, Any] = {"settings": opts.fatigue.model_dump(), "table": table,
                            "equivalent_cycles": EVENT_N_EQ,
-                           "rainflow": _rainflow_plots(forces, opts.fatigue)}
+                           "rainflow": (_rainflow_plots(forces, opts.fatigue)
+                                        if opts.outputs == "all" else {})}
     if opts.measured_loads:
         if event is None:
             raise InputError("options.measured_loads needs an event carrying measured loads")
@@ -257,8 +262,10 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
         hi = 1.0 if inp.kind == "drivefile" else 0.45
         df = _drivefile(inp, _stage(progress, 0.0, hi, "drive file",
                                     "" if inp.kind == "drivefile" else "shaking, fatigue"))
-        drive = df.drive
-        groups["drive"] = df.drive
+        from vmast.drivefile import drive_with_locations
+        # the additional locations ride along: torque rods ([links]) follow them
+        drive = drive_with_locations(df)
+        groups["drive"] = drive
         for key, cs in (df.arrays or {}).items():
             groups[key] = cs
         summary["drivefile"] = df.report
@@ -270,12 +277,17 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
             if missing:
                 raise InputError(f"event {inp.event.name!r} is not a drive file: channels "
                                  f"{', '.join(missing)} are missing (expected A_x … C_z [mm])")
-            drive = inp.event.select(DRIVE_CHANNELS)
+            # plus the chassis points' channels <point>_x … (torque rods, [links]); a shake
+            # ignores drive channels it does not use
+            extra = [c for c in inp.event.names if c not in DRIVE_CHANNELS
+                     and c[-2:] in ("_x", "_y", "_z")]
+            drive = inp.event.select(DRIVE_CHANNELS + extra)
             groups["drive"] = drive
         lo = 0.0 if inp.kind == "shake" else 0.45
         res, modal = _shake(drive, inp, _stage(progress, lo, 0.95, "shaking", "fatigue"))
         groups["loads"] = res.loads
-        groups["motion"] = res.motion
+        if opts.outputs == "all":
+            groups["motion"] = res.motion
         summary["shaking"] = res.summary
         summary["modes"] = modal.to_dict() if hasattr(modal, "to_dict") else modal
         if progress:

@@ -29,10 +29,9 @@ from sqlalchemy.orm import Session
 from backend.db import rows_changed, session_factory
 from backend.models import Batch, Event, Job, Result, Setup, Study, as_utc, utcnow
 from backend.services.batches import JobStateError, enqueue
-from backend.services.jobs import load_result_group
 from backend.services.setups import create_setup
 from backend.settings import Settings
-from backend.storage import json_bytes, resolve, write_file
+from backend.storage import json_bytes, read_npz_channel, resolve, write_file
 from vmast.errors import ConfigError, InputError, VmastError
 
 __all__ = ["StudyRequest", "create_study", "start_study", "run_study_row", "study_dict",
@@ -62,6 +61,8 @@ class StudyRequest(BaseModel):
                                   "default: the study's [shaking] preset)")
     schedule: dict[str, Any] | str | None = Field(None, description="schedule (del "
                                                   "objectives): TOML text or JSON")
+    schedule_id: int | None = Field(None, description="or a stored schedule setup "
+                                    "(POST /api/schedules)")
     events: dict[str, int] = Field(default_factory=dict, description="schedule event name → "
                                    "event id (default: the event of that name, or id)")
 
@@ -137,6 +138,12 @@ def create_study(s: Session, req: StudyRequest) -> Study:
     event_ids: dict[str, int] = {}
     if problem.del_idx:
         k = problem.del_idx[0]
+        if req.schedule is not None and req.schedule_id is not None:
+            raise InputError("give schedule or schedule_id, not both")
+        if req.schedule_id is not None:
+            srow = _setup(s, req.schedule_id, "schedule", "schedule_id")
+            srow.used = True
+            req = req.model_copy(update={"schedule": srow.toml})
         need = [f for f, v in (("schedule", req.schedule), ("vehicle_id", req.vehicle_id))
                 if v is None]
         if need:
@@ -160,8 +167,9 @@ def create_study(s: Session, req: StudyRequest) -> Study:
             raise InputError(f"events: {', '.join(map(repr, unknown))} are not events of the "
                              f"schedule ({', '.join(sched.event_names)})")
         sched_json = sched.model_dump(mode="json")
-    elif req.schedule is not None or req.vehicle_id is not None:
-        raise InputError("schedule and vehicle_id are only for studies with del objectives")
+    elif req.schedule is not None or req.schedule_id is not None or req.vehicle_id is not None:
+        raise InputError("schedule, schedule_id and vehicle_id are only for studies with del "
+                         "objectives")
     row = Study(name=spec.name or f"study on {pt.name}", spec=spec.model_dump(mode="json"),
                 powertrain_id=pt.id, vehicle_id=vehicle.id if vehicle else None,
                 params_id=params.id if params else None, schedule=sched_json,
@@ -185,11 +193,6 @@ class _Progress:
         self.id = study_id
         self.last = 0.0
         self.highest = 0.0
-
-    def cancelled(self) -> bool:
-        with session_factory(self.settings)() as s:
-            st = s.scalar(select(Study.status).where(Study.id == self.id))
-        return st != "running"
 
     def __call__(self, fraction: float, message: str) -> None:
         self.highest = max(self.highest, min(max(float(fraction), 0.0), 1.0))
@@ -234,7 +237,7 @@ class ServiceDelEvaluator:
 
         return JobOptions.model_validate({
             "method": self.spec.shaking.method, "init": self.spec.shaking.init,
-            "fatigue": self.spec.fatigue.model_dump()}).model_dump()
+            "fatigue": self.spec.fatigue.model_dump(), "outputs": "loads"}).model_dump()
 
     def _batch(self, s: Session) -> Batch:
         if self.batch_id is not None:
@@ -354,8 +357,7 @@ class ServiceDelEvaluator:
                     if r is None:
                         err = f"stage 2: shake job {jid} has no loads"
                         break
-                    cs = load_result_group(self.settings, r)
-                    loads[name] = cs.select([c for c in chans if c in cs] or cs.names)
+                    loads[name] = _channels_of(self.settings, r, chans, jid)
                 if err is not None:
                     d.error = err
                     continue
@@ -365,6 +367,23 @@ class ServiceDelEvaluator:
                 except VmastError as e:
                     d.error = f"stage 2: {e}"
         progress(1.0, "stage 2 done")
+
+
+def _channels_of(settings: Settings, row: Result, names: list[str], job_id: int):
+    """The named channels of a stored loads group (only those members are read)."""
+    from vmast.io.channel import Channel, ChannelSet
+
+    have = [c["name"] for c in row.meta["channels"]]
+    chans = []
+    for n in names:
+        if n not in have:
+            raise InputError(f"stage 2: shake job {job_id} has no load channel {n!r} "
+                             f"(have {', '.join(have)})")
+        i = have.index(n)
+        chans.append(Channel(name=n, units=row.meta["channels"][i].get("units", ""),
+                             dt=float(row.meta["dt"]), t0=float(row.meta.get("t0", 0.0)),
+                             data=read_npz_channel(settings.data_dir, row.path, i)))
+    return ChannelSet(chans, name="loads")
 
 
 def _finish(settings: Settings, study_id: int, **values: Any) -> bool:

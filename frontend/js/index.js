@@ -6,6 +6,10 @@ import { $, $all, el, fmt, fmtBytes, fmtDuration, initTokenWidget, parseTime, pa
   plotRegistry, status, toToml } from "./util.js";
 import { plotError, timePlot } from "./plots.js";
 import { createJobsFeed, pagerElement } from "./jobs_list.js";
+import { openMappingDialog, statusBadge, statusCell } from "./mapping.js";
+import { deleteEventConfirmed, deleteJobButton, renderStorageCard } from "./housekeeping.js";
+import { scaleMountArrays, setTomlName, variantName } from "./variants.js";
+import { initMountTools, refreshMountGeometry } from "./mount_layout.js";
 
 const SETUP_KINDS = {
   vehicles: { url: "/api/vehicles", label: "vehicle" },
@@ -31,7 +35,7 @@ export function eventInfo(ev) {
   let duration = ev.duration ?? ev.duration_s ?? null;
   if (duration == null && channels[0]?.samples && rate) duration = channels[0].samples / rate;
   return { id: ev.id, name: ev.name || `event ${ev.id}`, channels, rate, duration,
-    created: ev.created_at ?? ev.created ?? null, raw: ev };
+    created: ev.created_at ?? ev.created ?? null, status: ev.status, reasons: ev.reasons || [], raw: ev };
 }
 
 function chId(c) { return String(c.name ?? c.id); }
@@ -75,12 +79,13 @@ function renderEvents() {
   tbody.innerHTML = "";
   for (const ev of state.events) {
     const details = el("tr", { class: "details", hidden: true },
-      el("td", { colspan: 7 }, channelTable(ev)));
+      el("td", { colspan: 8 }, channelTable(ev)));
     const toggle = el("button", { type: "button", class: "link", "aria-label": "show channels",
       onclick: () => { details.hidden = !details.hidden; toggle.textContent = details.hidden ? "▸" : "▾"; } }, "▸");
     tbody.appendChild(el("tr", { dataset: { eventId: ev.id } },
       el("td", {}, toggle),
-      el("td", {}, el("strong", {}, ev.name)),
+      el("td", {}, el("a", { href: `/events/${ev.id}`, title: "event page: quality checks, channels" }, el("strong", {}, ev.name))),
+      el("td", {}, statusCell(ev, { onMap: mapChannels })),
       el("td", {}, `${ev.channels.length}: ${ev.channels.slice(0, 9).map((c) => `${chId(c)} [${c.units ?? ""}]`).join(", ")}${ev.channels.length > 9 ? " …" : ""}`),
       el("td", { class: "num" }, fmt(ev.rate)),
       el("td", { class: "num" }, fmt(ev.duration)),
@@ -144,11 +149,61 @@ async function quickLook(eventId, channel) {
 }
 
 async function deleteEvent(ev) {
-  if (!window.confirm(`Delete event ${ev.name}? Jobs already run keep their results.`)) return;
+  const done = await deleteEventConfirmed(ev, $("#events-status"));
+  if (done) await refreshAfterDelete(done, "#events-status");
+}
+
+async function refreshAfterDelete(message, where = "#global-status") {
+  state.jobs.clear();
+  await Promise.all([loadEvents(), pollJobs()]);
+  await renderStorage();
+  if (message) status($(where), message, "ok");
+}
+
+function renderStorage() {
+  return renderStorageCard({ events: state.events, jobs: Array.from(state.jobs.values()), onChange: refreshAfterDelete });
+}
+
+/** The channel-mapping dialog (mapping.js); saving adds a vehicle version and refreshes. */
+async function mapChannels(raw) {
+  const ev = state.events.find((e) => e.id === raw.id) || eventInfo(raw);
+  await openMappingDialog(ev, { vehicles: state.setups.vehicles, vehicleId: $("#run-vehicle").value || null,
+    onSaved: async (created) => {
+      await loadSetups("vehicles");
+      renderRunLists();
+      $("#run-vehicle").value = String(created.id);
+      await loadEvents();
+      const box = $(`#run-events input[value="${ev.id}"]`);
+      if (box) box.checked = true;
+      updateRunCount();
+      status($("#events-status"), `Event ${ev.name} mapped: vehicle #${created.id} ${created.name} v${created.version}.`, "ok");
+    } });
+}
+
+/** Uploads, new setups and mappings from colleagues or the API appear while the page is open. */
+async function refreshInputs() {
+  const sig = (list) => JSON.stringify(list.map((x) => [x.id, x.status ?? x.version ?? "", x.name]));
   try {
-    await api(`/api/events/${ev.id}`, { method: "DELETE" });
-    await loadEvents();
-  } catch (e) { status($("#events-status"), `Could not delete ${ev.name}: ${e.message}`, "error"); }
+    const events = asList(await api("/api/events"), "events").map(eventInfo);
+    if (sig(events) !== sig(state.events)) { state.events = events; renderEvents(); renderRunLists(); }
+    let changed = false;
+    for (const kind of Object.keys(SETUP_KINDS)) {
+      const items = asList(await api(SETUP_KINDS[kind].url), kind);
+      if (sig(items) !== sig(state.setups[kind])) { state.setups[kind] = items; changed = true; }
+    }
+    if (changed) { refreshSetupOptions(); renderRunLists(); }
+  } catch (e) { /* the next poll tries again; pollJobs reports errors */ }
+}
+
+/** New setups in the select without rebuilding the form being edited. */
+function refreshSetupOptions() {
+  const sel = $("#setup-select");
+  const keep = sel.value;
+  const items = state.setups[state.kind];
+  if (!keep) { renderSetupSelect(); return; }
+  sel.innerHTML = "";
+  for (const it of items) sel.appendChild(el("option", { value: it.id }, setupLabel(it)));
+  sel.value = keep;
 }
 
 // files holding a whole event (uploaded alone): RPC III, MAT, CSV
@@ -195,9 +250,12 @@ async function upload() {
     $("#file-input").value = "";
     $("#event-name").value = "";
     await loadEvents();
-    status($("#upload-status"), `Event ${ev.name}: ${ev.channels.length} channels, ${fmt(ev.rate)} Hz, ${fmt(ev.duration)} s.`, "ok");
+    // an event that cannot run is listed with its reason, not ticked
+    const bad = ev.status === "not accelerations" || ev.status === "cannot run";
+    status($("#upload-status"), `Event ${ev.name}: ${ev.channels.length} channels, ${fmt(ev.rate)} Hz, ${fmt(ev.duration)} s`
+      + `${ev.status ? ` — ${ev.status}${ev.reasons.length ? ": " + ev.reasons.join("; ") : ""}` : "."}`, bad ? "error" : "ok");
     const box = $(`#run-events input[value="${ev.id}"]`);
-    if (box) box.checked = true;
+    if (box) box.checked = ev.status === "ready";
     updateRunCount();
     if (ev.channels.length) quickLook(ev.id, chId(ev.channels[0]));
   } catch (e) {
@@ -238,9 +296,10 @@ async function loadSetups(kind) {
 }
 
 async function loadAllSetups() {
-  await Promise.all(Object.keys(SETUP_KINDS).map(loadSetups));
+  await Promise.all([...Object.keys(SETUP_KINDS).map(loadSetups), loadParamKeys().catch(() => null)]);
   renderSetupSelect();
   renderRunLists();
+  renderJobs();   // the jobs table names vehicles, designs and parameter sets
 }
 
 function renderSetupSelect(selectId) {
@@ -257,6 +316,8 @@ function renderSetupSelect(selectId) {
 async function showSetup(id) {
   const form = $("#setup-form");
   $("#variant-tools").hidden = state.kind !== "powertrains";
+  $("#mount-tools").hidden = $("#mount-layout-box").hidden = state.kind !== "powertrains";
+  $("#setup-save-design").hidden = state.kind !== "powertrains";
   $("#preset-tools").hidden = state.kind !== "params";
   status($("#setup-status"), "");
   if (!id) { state.current = null; state.fromFile = false; buildForm({}); $("#setup-toml").value = ""; $("#setup-meta").textContent = ""; return; }
@@ -274,9 +335,11 @@ async function showSetup(id) {
   const meta = [];
   if (item.created_at) meta.push(`created ${new Date(parseTime(item.created_at)).toLocaleString()}`);
   if (item.parent_id) meta.push(`new version of #${item.parent_id}`);
+  if (item.derived_from_id) meta.push(`design derived from #${item.derived_from_id}`);
   if (item.used || item.locked) meta.push("used by jobs (immutable)");
   $("#setup-meta").textContent = meta.join(" · ");
   renderVariantMounts(cfg);
+  if (state.kind === "powertrains") refreshMountGeometry(cfg);
 }
 
 /** A form for any nested setup object: tables as fieldsets, 3-vectors as three number fields. */
@@ -292,8 +355,11 @@ function buildForm(obj) {
         walk(v, p, fs);
         parent.appendChild(fs);
       } else if (Array.isArray(v)) {
-        const row = el("div", { class: "field" }, el("span", { class: "key" }, k));
-        v.forEach((x, i) => row.appendChild(input(x, `${key}[${i}]`, `${k} ${i + 1}`)));
+        const row = el("div", { class: "field" + (Array.isArray(v[0]) ? " matrix" : "") }, el("span", { class: "key" }, k));
+        // a 3-vector as three fields; a matrix (array of rows) as a grid of fields
+        v.forEach((x, i) => (Array.isArray(x)
+          ? row.appendChild(el("span", { class: "matrix-row" }, ...x.map((y, j) => input(y, `${key}[${i}][${j}]`, `${k} ${i + 1},${j + 1}`))))
+          : row.appendChild(input(x, `${key}[${i}]`, `${k} ${i + 1}`))));
         parent.appendChild(row);
       } else {
         parent.appendChild(el("label", { class: "field" }, el("span", { class: "key" }, k), input(v, key, k)));
@@ -321,8 +387,9 @@ function readForm() {
     let o = out;
     for (const part of parts.slice(0, -1)) { o[part] = o[part] || {}; o = o[part]; }
     const last = parts[parts.length - 1];
-    const m = /^(.*)\[(\d+)\]$/.exec(last);
-    if (m) { o[m[1]] = o[m[1]] || []; o[m[1]][Number(m[2])] = v; } else o[last] = v;
+    const m = /^(.*?)\[(\d+)\](?:\[(\d+)\])?$/.exec(last);
+    if (m && m[3] !== undefined) { o[m[1]] = o[m[1]] || []; (o[m[1]][Number(m[2])] ||= [])[Number(m[3])] = v; }
+    else if (m) { o[m[1]] = o[m[1]] || []; o[m[1]][Number(m[2])] = v; } else o[last] = v;
   }
   return out;
 }
@@ -335,38 +402,33 @@ function renderVariantMounts(cfg) {
   }
 }
 
+/** Scale stiffness or damping of the ticked mounts and axes in the TOML text (comments kept). */
 function applyVariant() {
   const factor = Number($("#variant-factor").value);
-  if (!Number.isFinite(factor) || factor < 0) { status($("#setup-status"), `The factor must be a non-negative number, got ${$("#variant-factor").value}`, "error"); return; }
-  const mounts = $all("#variant-mounts input:checked").map((i) => i.value);
-  const axes = $("#variant-axes").value;
-  const cfg = readForm();
-  for (const m of mounts) {
-    const k = cfg.mounts?.[m]?.stiffness_n_per_mm;
-    if (!Array.isArray(k)) continue;
-    cfg.mounts[m].stiffness_n_per_mm = k.map((x, i) => (axes.includes("xyz"[i]) ? Number((x * factor).toPrecision(12)) : x));
-  }
-  const pct = Math.round((factor - 1) * 100);
-  const base = setupName(state.current || {}) || "powertrain";
-  const label = `${base}, mounts ${mounts.join("")} ${axes === "xyz" ? "" : axes + " "}${pct >= 0 ? "+" : ""}${pct} % stiffness`;
-  cfg.name = label;
-  buildForm(cfg);
-  $("#setup-toml").value = toToml(cfg);
+  const opts = { what: $("#variant-what").value, mounts: $all("#variant-mounts input:checked").map((i) => i.value),
+    axes: $all("#variant-axes input:checked").map((i) => i.value).join(""), factor };
+  if (!opts.mounts.length || !opts.axes) { status($("#setup-status"), "Tick at least one mount and one axis.", "error"); return; }
+  let res;
+  try { res = scaleMountArrays($("#setup-toml").value, opts); } catch (e) { status($("#setup-status"), e.message, "error"); return; }
+  const label = variantName(setupName(state.current || {}) || "powertrain", opts);
+  const text = setTomlName(res.text, label);
+  $("#setup-toml").value = text;
+  buildForm(parseToml(text));
   $("#setup-name").value = label;
-  state.lastEdited = "form";
-  status($("#setup-status"), `Stiffness of mounts ${mounts.join(", ")} (${axes}) × ${factor}: check and save as a new version.`, "info");
+  state.lastEdited = "toml";
+  const skipped = res.skipped.length ? ` Not changed (no plain ${opts.what} vector): mounts ${res.skipped.join(", ")}.` : "";
+  status($("#setup-status"), `${opts.what} × ${factor}: ${res.changed.join(", ") || "nothing"}.${skipped} Save it as a new design (or a new version).`,
+    res.changed.length ? "info" : "error");
 }
 
-async function saveSetup() {
+/** Store the edits: as the next version of the same design, or (asDesign) as a new design. */
+async function saveSetup(asDesign = false) {
   const kind = state.kind;
   const name = $("#setup-name").value.trim();
   let opts;
   if (state.lastEdited === "toml") {
     let text = $("#setup-toml").value;
-    if (name) {
-      text = /^name\s*=.*$/m.test(text) ? text.replace(/^name\s*=.*$/m, `name = ${JSON.stringify(name)}`)
-        : `name = ${JSON.stringify(name)}\n${text}`;
-    }
+    if (name) text = setTomlName(text, name);
     opts = { method: "POST", body: text, headers: { "Content-Type": "application/toml" } };
   } else {
     const cfg = readForm();
@@ -374,12 +436,13 @@ async function saveSetup() {
     opts = { method: "POST", json: cfg };
   }
   const q = new URLSearchParams();
-  if (state.current && !state.fromFile) q.set("parent_id", state.current.id);
+  if (state.current && !state.fromFile) q.set(asDesign ? "derived_from" : "parent_id", state.current.id);
   if (name) q.set("name", name);
   status($("#setup-status"), "Saving…");
   try {
     const created = await api(`${SETUP_KINDS[kind].url}${q.toString() ? "?" + q : ""}`, opts);
     await loadSetups(kind);
+    if (kind === "params") await loadParamKeys().catch(() => null);
     renderSetupSelect(created.id);
     renderRunLists();
     if (kind === "powertrains") {
@@ -387,7 +450,8 @@ async function saveSetup() {
       if (box) box.checked = true;
       updateRunCount();
     }
-    status($("#setup-status"), `Saved as ${SETUP_KINDS[kind].label} #${created.id}.`, "ok");
+    status($("#setup-status"), `Saved as ${SETUP_KINDS[kind].label} #${created.id}`
+      + `${created.derived_from_id ? `, a new design derived from #${created.derived_from_id}` : (created.version > 1 ? `, version ${created.version}` : "")}.`, "ok");
   } catch (e) {
     status($("#setup-status"), `Not saved: ${e.message}`, "error");
   }
@@ -400,6 +464,7 @@ async function fromPreset(preset) {
     const created = await api(`${SETUP_KINDS.params.url}?name=${encodeURIComponent(`${preset} preset`)}`,
       { method: "POST", json: { preset } });
     await loadSetups("params");
+    await loadParamKeys().catch(() => null);
     renderSetupSelect(created.id);
     renderRunLists();
     status($("#setup-status"), `Stored as processing parameters #${created.id}: edit and save as a new version.`, "ok");
@@ -416,13 +481,27 @@ function initSetups() {
   }
   $("#setup-select").addEventListener("change", (e) => showSetup(e.target.value));
   $("#setup-form").addEventListener("input", () => {
-    $("#setup-toml").value = toToml(readForm());
+    const cfg = readForm();
+    $("#setup-toml").value = toToml(cfg);
     state.lastEdited = "form";
+    if (state.kind === "powertrains") refreshMountGeometry(cfg);
   });
+  initMountTools($("#mount-tools"), { readForm, apply: (cfg, message) => {
+    buildForm(cfg);
+    $("#setup-toml").value = toToml(cfg);
+    state.lastEdited = "form";
+    refreshMountGeometry(cfg);
+    status($("#setup-status"), `${message} Save as a new version to keep it.`, "info");
+  } });
   $("#setup-form").addEventListener("submit", (e) => e.preventDefault());
   $("#setup-toml").addEventListener("input", () => {
     state.lastEdited = "toml";
-    try { buildForm(parseToml($("#setup-toml").value)); status($("#setup-status"), ""); } catch (e) { status($("#setup-status"), e.message, "error"); }
+    try {
+      const cfg = parseToml($("#setup-toml").value);
+      buildForm(cfg);
+      if (state.kind === "powertrains") refreshMountGeometry(cfg);
+      status($("#setup-status"), "");
+    } catch (e) { status($("#setup-status"), e.message, "error"); }
   });
   $("#setup-file").addEventListener("change", async (e) => {
     const f = e.target.files[0];
@@ -435,6 +514,7 @@ function initSetups() {
       const cfg = parseToml(text);
       buildForm(cfg);
       renderVariantMounts(cfg);
+      if (state.kind === "powertrains") refreshMountGeometry(cfg);
       $("#setup-name").value = cfg.name || f.name.replace(/\.toml$/i, "");
       status($("#setup-status"), `${f.name} loaded: save it to store it.`);
     } catch (err) { status($("#setup-status"), `${f.name}: ${err.message}`, "error"); }
@@ -444,7 +524,8 @@ function initSetups() {
   for (const pr of PRESETS) {
     $("#preset-tools").appendChild(el("button", { type: "button", dataset: { preset: pr }, onclick: () => fromPreset(pr) }, pr));
   }
-  $("#setup-save").addEventListener("click", saveSetup);
+  $("#setup-save").addEventListener("click", () => saveSetup(false));
+  $("#setup-save-design").addEventListener("click", () => saveSetup(true));
 }
 
 // ---------------------------------------------------------------- run
@@ -458,14 +539,14 @@ function renderRunLists() {
   if (!state.events.length) evBox.appendChild(el("p", { class: "small" }, "Upload an event first."));
   for (const ev of state.events) {
     evBox.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: ev.id, checked: evKeep.has(String(ev.id)) }),
-      ` #${ev.id} ${ev.name} `, el("span", { class: "small" }, `(${ev.channels.length} ch, ${fmt(ev.duration)} s)`)));
+      ` #${ev.id} ${ev.name} `, el("span", { class: "small" }, `(${ev.channels.length} ch, ${fmt(ev.duration)} s) `), statusBadge(ev)));
   }
   const ptBox = $("#run-powertrains");
   ptBox.innerHTML = "";
   if (!state.setups.powertrains.length) ptBox.appendChild(el("p", { class: "small" }, "Add a powertrain under Setups."));
   for (const pt of state.setups.powertrains) {
     ptBox.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: pt.id, checked: ptKeep.has(String(pt.id)) }),
-      ` ${setupLabel(pt)}`));
+      ` ${setupLabel(pt)} `, pt.derived_from_id ? el("span", { class: "small" }, `(derived from #${pt.derived_from_id})`) : null));
   }
   const fill = (sel, items, emptyLabel) => {
     const s = $(sel);
@@ -503,7 +584,7 @@ function renderDriveJobs() {
   if (!jobs.length) box.appendChild(el("p", { class: "small" }, "No finished drive-file jobs yet."));
   for (const j of jobs) {
     box.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: j.id, checked: keep.has(String(j.id)) }),
-      ` job #${j.id} `, el("span", { class: "small" }, `(${name(state.events, j.event_id)}, ${j.kind})`)));
+      ` job #${j.id} `, el("span", { class: "small" }, `(${j.event_name ?? name(state.events, j.event_id)}, ${j.kind})`)));
   }
 }
 
@@ -514,12 +595,41 @@ function updateRunCount() {
   $all("#run-params input").forEach((i) => { i.disabled = kind === "shake"; });
   const ne = $all("#run-events input:checked").length + (kind === "shake" ? $all("#run-drivejobs input:checked").length : 0);
   const np = $all("#run-powertrains input:checked").length;
-  const npar = kind === "shake" ? 1 : $all("#run-params input:checked").length;
+  const ticked = uniqueParamChoices($all("#run-params input:checked").map((i) => i.value));
+  const npar = kind === "shake" ? 1 : ticked.pvs.length;
   const n = (kind === "drivefile" ? ne : ne * np) * npar;
   $("#run-count").textContent = `${n} job${n === 1 ? "" : "s"} (${ne} event${ne === 1 ? "" : "s"}`
     + `${kind === "drivefile" ? "" : ` × ${np} design${np === 1 ? "" : "s"}`}`
-    + `${kind === "shake" ? "" : ` × ${npar} parameter set${npar === 1 ? "" : "s"}`})`;
+    + `${kind === "shake" ? "" : ` × ${npar} parameter set${npar === 1 ? "" : "s"}`})`
+    + `${kind !== "shake" && ticked.dropped.length ? `; ${ticked.dropped.join(", ")}: the same parameters, run once` : ""}`;
   $("#run-btn").disabled = n === 0 || (kind !== "shake" && !$("#run-vehicle").value);
+}
+
+/** choice -> key of the parameters it resolves to (GET /api/parameter-sets). */
+async function loadParamKeys() {
+  state.paramKeys = new Map(asList(await api("/api/parameter-sets")).map((c) => [c.choice, c.key]));
+}
+
+/** The ticked choices without repeats of the same parameters, and what was dropped. */
+function uniqueParamChoices(pvs) {
+  const keys = state.paramKeys || new Map();
+  const first = new Map();
+  const out = [];
+  const dropped = [];
+  for (const pv of pvs) {
+    const k = keys.get(pv) ?? `choice:${pv}`;
+    if (first.has(k)) dropped.push(`${choiceLabel(pv)} = ${choiceLabel(first.get(k))}`);
+    else { first.set(k, pv); out.push(pv); }
+  }
+  return { pvs: out, dropped };
+}
+
+/** The run form's label of a parameter choice ("" = the default preset). */
+function choiceLabel(pv) {
+  if (pv === "") return "default preset";
+  if (pv.startsWith("preset:")) return `preset: ${pv.slice(7)}`;
+  const it = state.setups.params.find((x) => String(x.id) === pv);
+  return it ? setupLabel(it) : `#${pv}`;
 }
 
 async function queueBatch() {
@@ -545,7 +655,15 @@ async function queueBatch() {
       body.options.measured_loads[sim] = test;
     }
   }
-  const pvs = kind === "shake" ? [""] : $all("#run-params input:checked").map((i) => i.value);
+  let pvs = kind === "shake" ? [""] : $all("#run-params input:checked").map((i) => i.value);
+  let dedupNote = "";
+  if (pvs.length > 1) {
+    // choices that resolve to the same parameters ("default preset" = "preset: accurate") run once
+    try { await loadParamKeys(); } catch (e) { status($("#run-status"), `Could not check the parameter sets: ${e.message}`, "error"); return; }
+    const u = uniqueParamChoices(pvs);
+    pvs = u.pvs;
+    if (u.dropped.length) dedupNote = ` The same parameters were ticked twice (${u.dropped.join("; ")}): queued once.`;
+  }
   status($("#run-status"), "Queuing…");
   $("#run-btn").disabled = true;
   const batches = [];
@@ -561,7 +679,7 @@ async function queueBatch() {
       batches.push(res.batch_id);
       queued += jobs.length;
     }
-    status($("#run-status"), `Batch${batches.length > 1 ? "es" : ""} ${batches.join(", ")} queued: ${queued} job${queued === 1 ? "" : "s"}.`, "ok");
+    status($("#run-status"), `Batch${batches.length > 1 ? "es" : ""} ${batches.join(", ")} queued: ${queued} job${queued === 1 ? "" : "s"}.${dedupNote}`, "ok");
     renderJobs();
     schedulePoll(200);
   } catch (e) {
@@ -601,6 +719,21 @@ function name(list, id) {
   return it ? (it.name || setupName(it)) : (id == null ? "–" : `#${id}`);
 }
 
+/** "#7 PF 2.4 basic v2" of a setup id (the id alone while the list is loading). */
+function setupCell(list, id) {
+  if (id == null) return "–";
+  const it = list.find((x) => String(x.id) === String(id));
+  return it ? setupLabel(it) : `#${id}`;   // only until the refreshed setup list has it
+}
+
+/** The drive-file parameters a job ran with, named as the run form names them. */
+function parameterSetLabel(j) {
+  if (j.kind === "shake") return j.source_job_id != null ? `as job #${j.source_job_id}` : "uploaded drive file";
+  if (j.params_id != null) return setupCell(state.setups.params, j.params_id);
+  const pr = j.options?.preset;
+  return pr ? `${pr} preset` : `${PRESETS[0]} preset (default)`;
+}
+
 function renderJobs() {
   const tbody = $("#jobs-table tbody");
   tbody.innerHTML = "";
@@ -628,18 +761,21 @@ function renderJobs() {
       el("span", { class: "label" }, `${(100 * p).toFixed(0)} %${msg ? " · " + msg : ""}`));
     tbody.appendChild(el("tr", { dataset: { jobId: id, status: j.status } },
       el("td", {}, box),
-      el("td", {}, done ? el("a", { href: `/jobs/${id}` }, `#${id}`) : el("a", { href: `/jobs/${id}` }, `#${id}`)),
-      el("td", {}, name(state.events, evId)),
-      el("td", {}, ptId == null ? "–" : name(state.setups.powertrains, ptId)),
+      el("td", {}, el("a", { href: `/jobs/${id}` }, `#${id}`)),
+      el("td", { class: "num" }, j.batch_id == null ? "–" : String(j.batch_id)),
+      el("td", {}, j.event_name ?? name(state.events, evId)),
+      el("td", {}, setupCell(state.setups.vehicles, j.vehicle_id)),
+      el("td", {}, setupCell(state.setups.powertrains, ptId)),
+      el("td", {}, parameterSetLabel(j)),
       el("td", {}, j.kind ?? ""),
       el("td", {}, el("span", { class: `badge ${j.status}` }, j.status),
         ACTIVE.has(j.status) ? el("button", { type: "button", class: "link danger", title: "cancel this job",
-          onclick: () => cancelJob(id) }, "cancel") : null),
+          onclick: () => cancelJob(id) }, "cancel") : deleteJobButton(id, $("#global-status"), refreshAfterDelete)),
       el("td", {}, bar),
       el("td", { class: "num" }, fmtDuration(elapsed(j)))));
     if (j.status === "failed" || (j.error && j.status !== "cancelled")) {
       tbody.appendChild(el("tr", { class: "job-error" }, el("td", {}),
-        el("td", { colspan: 7 }, `Job #${id} failed: ${j.error || j.error_text || msg || "no message"}`)));
+        el("td", { colspan: 10 }, `Job #${id} failed: ${j.error || j.error_text || msg || "no message"}`)));
     }
   }
   $("#jobs-status").hidden = !!jobs.length;
@@ -667,6 +803,8 @@ async function pollJobs() {
   if (!jobsFeed) {
     jobsFeed = createJobsFeed({ pager: pagerElement(), onJobs: showJobs,
       onError: (e) => status($("#jobs-status"), `Could not read the jobs: ${e.message}`, "error") });
+    // uploads, setups and mappings made elsewhere: looked for every 5 s (the jobs are pushed)
+    setInterval(refreshInputs, 5000);
     await jobsFeed.ready;
   } else {
     await jobsFeed.refresh();
@@ -692,6 +830,7 @@ async function start() {
   window.addEventListener("vmast-token", () => { loadEvents(); loadAllSetups(); pollJobs(); });
   status($("#global-status"), "Loading events, setups and jobs…");
   await Promise.all([loadEvents(), loadAllSetups(), pollJobs()]);
+  await renderStorage();
   status($("#global-status"), "");
   reg.ready = true;
 }

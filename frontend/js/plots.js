@@ -64,14 +64,32 @@ export function baseLayout(extra = {}) {
   if (extra.title && typeof extra.title.text === "string") {
     extra = { ...extra, title: { ...extra.title, text: plotText(extra.title.text) } };
   }
-  return {
+  return readableAxes({
     margin: { l: 60, r: 16, t: 40, b: 44 },
     font: { family: "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", size: 12 },
     paper_bgcolor: "#fff", plot_bgcolor: "#fff",
     legend: { orientation: "h", x: 1, xanchor: "right", y: 1.0, yanchor: "bottom" },
     hovermode: "x",
     ...extra,
-  };
+  });
+}
+
+/**
+ * Every axis grows its margin to fit its tick labels and title (no clipped axis titles), and
+ * log axes label their ticks as numbers (1, 10, 100, 10⁻⁵), not SI letters such as "100μ".
+ */
+export function readableAxes(layout) {
+  for (const [k, ax] of Object.entries(layout)) {
+    if (!/^[xy]axis\d*$/.test(k) || !ax || typeof ax !== "object") continue;
+    if (ax.automargin === undefined) ax.automargin = true;
+    if (ax.type === "log" && ax.exponentformat === undefined) {
+      ax.exponentformat = "power";
+      ax.showexponent = "all";
+    }
+  }
+  if (!layout.xaxis) layout.xaxis = { automargin: true };
+  if (!layout.yaxis) layout.yaxis = { automargin: true };
+  return layout;
 }
 
 /**
@@ -127,6 +145,31 @@ function withParam(url, key, value) {
 
 export async function fetchEnvelope(url, maxPoints) {
   return normalizeSeries(await api(withParam(url, "max_points", maxPoints)));
+}
+
+const JOB_CHANNEL = /^(\/api\/jobs\/[^/]+\/channels\/[^/?]+)\/([^/?]+)$/;
+
+/**
+ * Envelopes of a plot's channels, one promise per spec: the channels of one job result group
+ * come in one request (`/api/jobs/{id}/channels/{group}?names=…`), anything else one by one.
+ */
+export function fetchEnvelopes(specs, maxPoints) {
+  const groups = new Map();            // group URL -> [[spec index, channel name]]
+  const out = specs.map((s, i) => {
+    const m = JOB_CHANNEL.exec(s.url);
+    const name = m ? decodeURIComponent(m[2]) : "";
+    if (!m || name.includes(",")) return fetchEnvelope(s.url, maxPoints);
+    if (!groups.has(m[1])) groups.set(m[1], []);
+    groups.get(m[1]).push([i, name]);
+    return null;
+  });
+  for (const [base, items] of groups) {
+    const names = [...new Set(items.map(([, n]) => n))].join(",");
+    const got = api(`${base}?names=${encodeURIComponent(names)}&max_points=${maxPoints}`)
+      .then((r) => new Map(r.channels.map((c) => [c.name, normalizeSeries(c)])));
+    for (const [i, n] of items) out[i] = got.then((m) => m.get(n));
+  }
+  return out;
 }
 
 /** Every sample of a channel (cached: used for rainflow counting in the page). */
@@ -212,8 +255,8 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
   height = 320, sharedX = false } = {}) {
   div.classList.add("plot");
   const maxPts = pointsFor(div, pointsFraction);
-  const results = await Promise.all(specs.map((s) => fetchEnvelope(s.url, maxPts)
-    .then((r) => scaled(r, s.scale)).catch((e) => ({ error: e, spec: s }))));
+  const results = await Promise.all(fetchEnvelopes(specs, maxPts).map((p, i) => p
+    .then((r) => scaled(r, specs[i].scale)).catch((e) => ({ error: e, spec: specs[i] }))));
   const failures = results.filter((r) => r.error);
   if (failures.length === results.length) throw failures[0].error;
   const traces = [];

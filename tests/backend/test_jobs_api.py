@@ -16,6 +16,7 @@ from sqlalchemy import func, select, update
 from backend.db import session_scope
 from backend.models import Job, Result, utcnow
 from backend.services.jobs import claim_job, run_job
+from backend.services.stored import DERIVED_GROUPS
 from tests.backend.factories import (
     drive_rpc3_file,
     pf24_texts,
@@ -75,6 +76,10 @@ def test_full_job_end_to_end(client, settings, pf24, event):
     res = client.get(f"/api/jobs/{job['id']}/result").json()
     assert {"drivefile", "shaking", "modes", "fatigue"} <= set(res)
     assert res["fatigue"]["settings"]["k"] == 6.0
+    # the damage-equivalent load of one pass beside each pseudo-damage (N_eq = 1e6)
+    assert res["fatigue"]["equivalent_cycles"] == 1e6
+    for row in res["fatigue"]["table"]:
+        assert row["del"] == pytest.approx((row["pseudo_damage"] / 1e6) ** (1 / 6.0), rel=1e-12)
     # the drive-file report names each input file with the SHA-256 of the uploaded bytes
     import hashlib
 
@@ -119,6 +124,9 @@ def test_full_job_end_to_end(client, settings, pf24, event):
     with session_scope(settings) as s:
         rows = s.scalars(select(Result).where(Result.job_id == job["id"])).all()
         for r in rows:
+            if r.format == "derived":  # drive-file plot arrays: recomputed, not stored
+                assert not r.path and r.group in DERIVED_GROUPS
+                continue
             p = settings.data_dir / r.path
             assert p.is_file() and r.content_hash in p.name
 
@@ -369,11 +377,11 @@ def test_failed_job_carries_the_error_text(client, settings, pf24, event):
     # a lost input file: failed, with the error, never stuck running
     b = _queue(client, kind="drivefile", event_ids=[event["id"]],
                vehicle_id=pf24["vehicle_id"])
-    for p in (settings.data_dir / "events").glob("*/*.npz"):
+    for p in (settings.data_dir / "events").glob("*/*.vcg"):
         p.unlink()
     run_job(settings, b["jobs"][0]["id"], worker_id="w")
     j = client.get(f"/api/jobs/{b['jobs'][0]['id']}").json()
-    assert j["status"] == "failed" and "FileNotFoundError" in j["error"]
+    assert j["status"] == "failed" and "is missing" in j["error"] and "event" in j["error"]
 
 
 def test_claims_are_exclusive_and_stale_jobs_are_reclaimed(client, settings, pf24, event):
@@ -486,10 +494,12 @@ def test_progress_and_heartbeat_while_running(client, settings, pf24, event, mon
                powertrain_ids=[pf24["powertrain_id"]])
     run_job(settings, b["jobs"][0]["id"], worker_id="w")
     assert seen and all(0.0 <= f <= 1.0 for f in seen)
-    assert seen == sorted(seen) and seen[-1] == 1.0
+    # the computation never reports 100 %: only the stored, succeeded job is done
+    assert seen == sorted(seen) and 0.95 <= seen[-1] < 1.0
     with session_scope(settings) as s:
         job = s.get(Job, b["jobs"][0]["id"])
         assert job.heartbeat_at is not None and job.status == "succeeded"
+        assert job.progress == 1.0 and job.message == "done"
 
 
 def test_drivefile_with_a_parameters_setup(client, settings, pf24, event):
@@ -516,8 +526,8 @@ def test_results_of_a_job_cancelled_while_finishing_are_discarded(client, settin
 
     real_store = jobs_mod._store
 
-    def store_then_cancel(st, out):
-        rows = real_store(st, out)
+    def store_then_cancel(*args):
+        rows = real_store(*args)
         assert client.post(f"/api/jobs/{jid}/cancel").status_code == 200  # the race
         return rows
 
@@ -529,6 +539,8 @@ def test_results_of_a_job_cancelled_while_finishing_are_discarded(client, settin
     j = client.get(f"/api/jobs/{jid}").json()
     assert j["status"] == "cancelled" and j["results"] == []
     assert _result_count(settings, jid) == 0
+    # the files it wrote are removed with it (no row refers to them)
+    assert not [p for p in (settings.data_dir / "results").rglob("*") if p.is_file()]
 
 
 def test_the_same_job_delivered_twice_at_once_runs_once(client, settings, pf24, event):
