@@ -74,6 +74,9 @@ class Settings(BaseSettings):
         "arrays", description="What retention drops: 'arrays' keeps summaries, 'jobs' deletes jobs.")
     orphan_grace_s: float = Field(3600.0, gt=0, description="Stored files no row refers to are "
                                   "removed by the reaper after this age [s].")
+    store_motion: bool = Field(False, description="Store the powertrain motion (float32, plot "
+                               "data) instead of recomputing it on demand: faster first plots, "
+                               "≈ 30 % more bytes per job.")
     db_busy_timeout_s: float = Field(5.0, gt=0, description="How long an API request waits for "
                                      "another writer's lock (SQLite) before answering 503 [s].")
 

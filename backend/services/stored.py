@@ -67,13 +67,15 @@ def store_groups(settings: Settings, groups: dict[str, ChannelSet], summary: byt
                  "dt": float(chans[0].dt) if chans else None,
                  "t0": float(chans[0].t0) if chans else 0.0,
                  "n": int(chans[0].n) if chans else 0}
-        if group in DERIVED_GROUPS or (group == "drive" and drive_from_event):
+        stored_motion = group in SHAKE_GROUPS and settings.store_motion
+        if (group in DERIVED_GROUPS and not stored_motion) or (group == "drive"
+                                                               and drive_from_event):
             src = ("event" if group == "drive" else
                    "shake" if group in SHAKE_GROUPS else "drivefile")
             rows.append({"group": group, "format": "derived", "path": "", "content_hash": "",
                          "meta": {**meta0, "source": src}})
             continue
-        dtype = "<f4" if group in FLOAT32_GROUPS else "<f8"
+        dtype = "<f4" if group in FLOAT32_GROUPS or stored_motion else "<f8"
         key, h, meta = write_group(settings, "results", [(c.name, c.units, c.data) for c in chans],
                                    dt=meta0["dt"] or 1.0, t0=meta0["t0"],
                                    dtypes=[dtype] * len(chans))

@@ -485,3 +485,24 @@ def test_results_written_by_older_versions_stay_readable_and_checked(client, set
     r = client.get(f"/api/jobs/{jid}/channels/loads/F_A_z")
     assert r.status_code == 409 and "does not match" in r.json()["detail"]
     assert client.delete(f"/api/jobs/{jid}").status_code == 200 and not p.exists()
+
+
+def test_motion_can_be_stored_as_float32_instead(make_client):
+    """``VMAST_STORE_MOTION=true``: the motion is a stored float32 group, equal to the
+    recomputed float64 one to float32 precision."""
+    client = make_client(store_motion=True)
+    st = client.app.state.settings
+    veh, pt = pf24_texts()
+    vid = client.post("/api/vehicles", content=veh, headers=TOML).json()["id"]
+    pid = client.post("/api/powertrains", content=pt, headers=TOML).json()["id"]
+    ev = _event(client)
+    jid = _run(client, st, kind="full", event_ids=[ev["id"]], vehicle_id=vid,
+               powertrain_ids=[pid])["jobs"][0]["id"]
+    groups = {r["group"]: r["format"] for r in client.get(f"/api/jobs/{jid}").json()["results"]}
+    assert groups["motion"] == "vcg" and groups["euler"] == "derived"
+    y = np.asarray(client.get(f"/api/jobs/{jid}/channels/motion/roll").json()["y"])
+    from backend.services.stored import _recompute
+
+    with session_scope(st) as s:
+        ref = _recompute(st, s, s.get(Job, jid), "shake")["motion"]["roll"].data
+    assert np.array_equal(y, ref.astype(np.float32).astype(np.float64))
