@@ -50,6 +50,8 @@ def test_disk_use_and_confirmed_deletion(chromium, service, artifacts):
     page.wait_for_selector("#job-storage [data-bytes]", timeout=60_000)
     assert int(page.get_attribute("#job-storage [data-bytes]", "data-bytes")) == ju["bytes"]
     assert page.is_visible(f"#job-storage [data-delete-job='{jid}']")
+    wait_js(page, "window.vmast && window.vmast.ready", 120, "the job page")
+    screenshot(page, artifacts, "housekeeping-job-1280")
 
     page.goto(base + "/")
     wait_js(page, "window.vmast && window.vmast.ready", 60, "the start page")
