@@ -1,6 +1,9 @@
 """Accuracy figures of the dynamic mount models (issue 13), printed for the report.
 
-    python bench/bench_mounts.py
+    python bench/bench_mounts.py            # accuracy figures
+    python bench/bench_mounts.py --shake    # 200 s accurate shake: dynamic z on all three
+                                            # mounts (examples/pf24/powertrain-hydro.toml) vs
+                                            # the static PF 2.4 (target ≤ 2×)
 
 * virtual rig vs the analytic K*(ω) of the issue's example (slip off, gap 0), 0.5–100 Hz;
 * with slip elements vs the describing function of the elasto-plastic elements;
@@ -120,5 +123,50 @@ def main() -> None:
           f"(target 2 deg) [{time.perf_counter() - t0:.1f} s]")
 
 
+def bench_shake(seconds: float = 200.0, repeats: int = 3) -> None:
+    import os
+
+    from scipy.signal import butter, sosfiltfilt
+
+    from vmast.config import load_powertrain
+    from vmast.io import ChannelSet
+    from vmast.shaking import shake
+
+    ex = Path(__file__).resolve().parents[1] / "examples" / "pf24"
+    fs = 512.0
+    n = int(seconds * fs)
+    rng = np.random.default_rng(0)
+    d = sosfiltfilt(butter(4, 30.0, fs=fs, output="sos"), rng.standard_normal((n, 9)), axis=0)
+    d *= 1.0 / d.std()
+    names = [f"{m}_{a}" for m in "ABC" for a in "xyz"]
+    drive = ChannelSet.from_array(d, names, "mm", 1.0 / fs, name="random")
+    short = ChannelSet.from_array(d[:2048], names, "mm", 1.0 / fs, name="warm")
+    pts = {"static": load_powertrain(ex / "powertrain.toml"),
+           "dynamic": load_powertrain(ex / "powertrain-hydro.toml")}
+    for pt in pts.values():
+        shake(short, pt)                                   # compile / load the kernels
+    times: dict[str, list[float]] = {k: [] for k in pts}
+    loops: dict[str, list[float]] = {k: [] for k in pts}
+    subs = {}
+    for _ in range(repeats):
+        for k, pt in pts.items():
+            t0 = time.perf_counter()
+            r = shake(drive, pt)
+            times[k].append(time.perf_counter() - t0)
+            loops[k].append(r.summary["runtime_s"])
+            subs[k] = r.summary["settings"]["substeps_per_sample"]
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    lmed = {k: float(np.median(v)) for k, v in loops.items()}
+    print(f"200 s accurate shake at 512 Hz ({repeats} runs each, load {os.getloadavg()[0]:.1f}):")
+    for k in pts:
+        print(f"  {k:8s}: shake() median {med[k]:.2f} s, time loop {lmed[k]:.2f} s, "
+              f"{subs[k]} RK4 steps per sample")
+    print(f"  ratio dynamic/static: shake() {med['dynamic'] / med['static']:.2f}x, "
+          f"time loop {lmed['dynamic'] / lmed['static']:.2f}x (target <= 2x)")
+
+
 if __name__ == "__main__":
-    main()
+    if "--shake" in sys.argv:
+        bench_shake()
+    else:
+        main()

@@ -87,4 +87,34 @@ def test_mount_fit_page(chromium, service, artifacts, tmp_path):
     page.set_viewport_size({"width": 1920, "height": 1000})
     page.screenshot(path=str(artifacts / "mounts-1920.png"), full_page=True)
     watch.assert_clean(allow=["422"])
+
+    # shake a drive file with the new version: the job page says which mounts are dynamic
+    import time
+
+    import httpx
+
+    from tests.backend.factories import drive_rpc3_file
+
+    fn, data = drive_rpc3_file(n=1024)
+    ev = httpx.post(service.url + "/api/events",
+                    files=[("files", (fn, data, "application/octet-stream"))], timeout=30).json()
+    job = httpx.post(service.url + "/api/jobs", json={
+        "kind": "shake", "event_ids": [ev["id"]], "powertrain_ids": [v2[0]["id"]]},
+        timeout=30).json()["jobs"][0]
+    t_end = time.monotonic() + 600
+    while time.monotonic() < t_end:
+        j = httpx.get(f"{service.url}/api/jobs/{job['id']}", timeout=10).json()
+        if j["status"] in ("succeeded", "failed"):
+            break
+        time.sleep(0.5)
+    assert j["status"] == "succeeded", j
+    page2 = ctx.new_page()
+    watch2 = PageWatch(page2, service.url)
+    page2.goto(f"{service.url}/jobs/{job['id']}")
+    wait_js(page2, "window.vmast && window.vmast.ready", 120, what="the job page")
+    note = page2.locator("#dynamic-mounts").inner_text()
+    assert note.startswith("Dynamic mounts") and "B z: " in note and "Maxwell" in note, note
+    assert "A z" not in note
+    page2.screenshot(path=str(artifacts / "mounts-job-1280.png"), full_page=True)
+    watch2.assert_clean()
     ctx.close()

@@ -38,18 +38,30 @@ def _replace(powertrain: PowertrainConfig, rates) -> PowertrainConfig:
         if not axes:
             mounts[name] = b
             continue
-        k = list(b.stiffness_n_per_mm)
-        c = list(b.damping_n_s_per_mm)
         curve = dict(b.curve)
+        upd: dict = {}
+        km = getattr(b, "stiffness_matrix_n_per_mm", None)
+        cm = getattr(b, "damping_matrix_n_s_per_mm", None)
+        k = [list(r) for r in km] if km is not None else list(b.stiffness_n_per_mm)
+        c = [list(r) for r in cm] if cm is not None else list(b.damping_n_s_per_mm)
         for a, (ka, ca) in axes.items():
             i = AXES.index(a)
-            k[i], c[i] = float(ka), float(ca)
+            if km is not None:
+                k[i][i] = float(ka)
+            else:
+                k[i] = float(ka)
+            if cm is not None:
+                c[i][i] = float(ca)
+            else:
+                c[i] = float(ca)
             curve.pop(a, None)
-        dyn = {a: v for a, v in b.dynamic.items() if a not in axes}
-        hyd = {a: v for a, v in b.hydro.items() if a not in axes}
-        mounts[name] = b.model_copy(update={"stiffness_n_per_mm": tuple(k),
-                                            "damping_n_s_per_mm": tuple(c), "curve": curve,
-                                            "dynamic": dyn, "hydro": hyd})
+        upd["stiffness_matrix_n_per_mm" if km is not None else "stiffness_n_per_mm"] = \
+            tuple(tuple(r) for r in k) if km is not None else tuple(k)
+        upd["damping_matrix_n_s_per_mm" if cm is not None else "damping_n_s_per_mm"] = \
+            tuple(tuple(r) for r in c) if cm is not None else tuple(c)
+        upd.update(curve=curve, dynamic={a: v for a, v in b.dynamic.items() if a not in axes},
+                   hydro={a: v for a, v in b.hydro.items() if a not in axes})
+        mounts[name] = b.model_copy(update=upd)
     out = powertrain.model_copy(update={"mounts": mounts})
     out._source = powertrain.source
     return out

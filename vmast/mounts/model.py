@@ -160,7 +160,13 @@ def jenkins_harmonic(k: float, f: float, amplitude_mm) -> np.ndarray:
 def axis_model(bushing: BushingConfig, axis: str) -> MountAxisModel:
     """The model of ``axis`` ("x", "y" or "z" of the mount frame) of a bushing."""
     i = AXES.index(axis)
-    k = bushing.stiffness_n_per_mm[i]
+    if bushing.stiffness_n_per_mm is not None:
+        k = bushing.stiffness_n_per_mm[i]
+    else:   # a coupled mount: the diagonal rate of the axis (mount frame)
+        k = bushing.stiffness_matrix_n_per_mm[i][i]
+    damping = (bushing.damping_matrix_n_s_per_mm[i][i]
+               if getattr(bushing, "damping_matrix_n_s_per_mm", None) is not None
+               else bushing.damping_n_s_per_mm[i])
     if axis in bushing.curve:
         from scipy.interpolate import PchipInterpolator
 
@@ -169,7 +175,7 @@ def axis_model(bushing: BushingConfig, axis: str) -> MountAxisModel:
         k = float(PchipInterpolator(c.deflection_mm, c.force_n).derivative()(
             min(max(0.0, d0), d1)))
     return MountAxisModel.from_tables(static_rate_n_per_mm=k,
-                                      damping_n_s_per_mm=bushing.damping_n_s_per_mm[i],
+                                      damping_n_s_per_mm=damping,
                                       dynamic=bushing.dynamic.get(axis),
                                       hydro=bushing.hydro.get(axis))
 

@@ -32,6 +32,8 @@ import math
 import numpy as np
 from numba import njit
 
+from vmast.mounts.kernel import dynamic_axis_force
+
 # fast-math flags without 'nnan'/'ninf', so that the divergence checks (isfinite) survive
 _FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
@@ -124,15 +126,20 @@ def _rotvec3(qw, qa, qb, qc):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
-def _axis_force(i, a, d, dv, klin, cdmp, ctab, tab_off, tab_x, tab_c):
+def _axis_force(i, a, d, dv, klin, cdmp, ctab, tab_off, tab_x, tab_c, y, dy, dyn):
     """The force law of one mount axis in its mount frame: spring (linear or table) plus
-    viscous damper, for deflection d [m] and deflection rate dv [m/s] along that axis."""
+    viscous damper, for deflection d [m] and deflection rate dv [m/s] along that axis, plus
+    the axis's dynamic elements (Maxwell, slip, hydro; :mod:`vmast.mounts.kernel`), whose
+    internal states live in ``y[13:]`` and whose rates go to ``dy[13:]``."""
     k = ctab[i, a]
     if k < 0:
         fk = klin[i, a] * d
     else:
         fk = _table_eval(k, d, tab_off, tab_x, tab_c)
-    return fk + cdmp[i, a] * dv
+    f = fk + cdmp[i, a] * dv
+    if dyn[3][i, a] >= 0:   # an axis with dynamic elements
+        f += dynamic_axis_force(dyn, i, a, d, dv, y, dy)
+    return f
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
@@ -158,7 +165,9 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
       whose axes need their own law (curves, states) must have ``plin[i]`` false.
     """
     (r, rpm, rotated, klin, cdmp, kcpl, ccpl, coupled, plin, kp, cp, krot, crot, rot_on, ctab,
-     tab_off, tab_x, tab_c, lr, lk, lc, l0, mass, inertia, inv_inertia, grav) = mp
+     tab_off, tab_x, tab_c, lr, lk, lc, l0, mass, inertia, inv_inertia, grav, dyn) = mp
+    for j in range(13, dy.shape[0]):
+        dy[j] = 0.0
     D, T, FG, LO, R = wk[1], wk[2], wk[3], wk[4], wk[5]
     nm = r.shape[0]
     nl = lr.shape[0]
@@ -259,9 +268,12 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
                 e2 = q[0, 2] * v0 + q[1, 2] * v1 + q[2, 2] * v2
                 v0, v1, v2 = e0, e1, e2
             # per mount axis in the mount frame
-            f0 = _axis_force(i, 0, d0, v0, klin, cdmp, ctab, tab_off, tab_x, tab_c)
-            f1 = _axis_force(i, 1, d1, v1, klin, cdmp, ctab, tab_off, tab_x, tab_c)
-            f2 = _axis_force(i, 2, d2, v2, klin, cdmp, ctab, tab_off, tab_x, tab_c)
+            f0 = _axis_force(i, 0, d0, v0, klin, cdmp, ctab, tab_off, tab_x, tab_c,
+                             y, dy, dyn)
+            f1 = _axis_force(i, 1, d1, v1, klin, cdmp, ctab, tab_off, tab_x, tab_c,
+                             y, dy, dyn)
+            f2 = _axis_force(i, 2, d2, v2, klin, cdmp, ctab, tab_off, tab_x, tab_c,
+                             y, dy, dyn)
             if coupled[i]:
                 kc = kcpl[i]
                 cc = ccpl[i]
@@ -417,7 +429,7 @@ def mount_frames(rpm, rotated, FG, D, F):
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _record(k, y, xf, vf, mh, mp, out, states, dy, wk, max_defl, max_pitch):
     """Evaluate and store the outputs of sample k; return a status code."""
-    for j in range(13):
+    for j in range(y.shape[0]):
         if not math.isfinite(y[j]):
             return NONFINITE
     rhs(y, xf, vf, mh, mp, dy, wk)
@@ -426,7 +438,7 @@ def _record(k, y, xf, vf, mh, mp, out, states, dy, wk, max_defl, max_pitch):
     r = mp[0]
     nm = r.shape[0]
     nl = mp[18].shape[0]
-    for j in range(13):
+    for j in range(y.shape[0]):
         states[k, j] = y[j]
     col = 0
     for i in range(nm):
@@ -533,9 +545,11 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     nm = mp[0].shape[0]
     nl = mp[18].shape[0]
     y = y0.copy()
-    yp = np.empty(13)
-    k1 = np.empty(13)
-    k2 = np.empty(13)
+    ny = y.shape[0]
+    ctl = mp[-1][6]   # dynamic mounts: stage offset, completed step, mode
+    yp = np.empty(ny)
+    k1 = np.empty(ny)
+    k2 = np.empty(ny)
     F = np.empty((nm, 3))
     D = np.empty((nm, 3))
     T = np.empty((nm, 3))
@@ -544,16 +558,19 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     R = np.empty((3, 3))
     wk = (F, D, T, FG, LO, R)
     for k in range(n):
+        ctl[0] = 0.0
+        ctl[1] = 0.0 if k == 0 else h
         st = _record(k, y, xf[k], vf[k], mh[k], mp, out, states, k1, wk, max_defl, max_pitch)
         if st != OK:
             return st, k
         if k == n - 1:
             break
         # k1 = f(t_k, y) was left by _record
-        for j in range(13):
+        for j in range(ny):
             yp[j] = y[j] + h * k1[j]
+        ctl[0] = h
         rhs(yp, xf[k + 1], vf[k + 1], mh[k + 1], mp, k2, wk)
-        for j in range(13):
+        for j in range(ny):
             y[j] = y[j] + 0.5 * h * (k1[j] + k2[j])
         _normalise(y)
     return OK, n
@@ -599,11 +616,13 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
     nrow = nm + nl + 1
     h = dt / nsub
     y = y0.copy()
-    yt = np.empty(13)
-    k1 = np.empty(13)
-    k2 = np.empty(13)
-    k3 = np.empty(13)
-    k4 = np.empty(13)
+    ny = y.shape[0]
+    ctl = mp[-1][6]   # dynamic mounts: stage offset, completed step, mode
+    yt = np.empty(ny)
+    k1 = np.empty(ny)
+    k2 = np.empty(ny)
+    k3 = np.empty(ny)
+    k4 = np.empty(ny)
     F = np.empty((nm, 3))
     D = np.empty((nm, 3))
     T = np.empty((nm, 3))
@@ -620,6 +639,8 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
         else:
             _spline_at(cdrive, nseg - 1, dt, nrow, xf, vf)
             mh = _torque_at(ctorque, nseg - 1, dt)
+        ctl[0] = 0.0
+        ctl[1] = 0.0 if k == 0 else h
         st = _record(k, y, xf, vf, mh, mp, out, states, k1, wk, max_defl, max_pitch)
         if st != OK:
             return st, k
@@ -630,24 +651,28 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
             if s > 0:
                 _spline_at(cdrive, k, tau, nrow, xf, vf)
                 mh = _torque_at(ctorque, k, tau)
+                ctl[0] = 0.0
+                ctl[1] = h
                 _rhs_inline(y, xf, vf, mh, mp, k1, wk)
             _spline_at(cdrive, k, tau + 0.5 * h, nrow, xf, vf)
             mh = _torque_at(ctorque, k, tau + 0.5 * h)
-            for j in range(13):
+            for j in range(ny):
                 yt[j] = y[j] + 0.5 * h * k1[j]
+            ctl[0] = 0.5 * h
             _rhs_inline(yt, xf, vf, mh, mp, k2, wk)
-            for j in range(13):
+            for j in range(ny):
                 yt[j] = y[j] + 0.5 * h * k2[j]
             _rhs_inline(yt, xf, vf, mh, mp, k3, wk)
             _spline_at(cdrive, k, tau + h, nrow, xf, vf)
             mh = _torque_at(ctorque, k, tau + h)
-            for j in range(13):
+            for j in range(ny):
                 yt[j] = y[j] + h * k3[j]
+            ctl[0] = h
             _rhs_inline(yt, xf, vf, mh, mp, k4, wk)
-            for j in range(13):
+            for j in range(ny):
                 y[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
             _normalise(y)
-            for j in range(13):
+            for j in range(ny):
                 if not math.isfinite(y[j]):
                     return NONFINITE, k
     return OK, n

@@ -143,7 +143,14 @@ def modes(powertrain: PowertrainConfig, *, linear: LinearModel | None = None) ->
     Returns
     -------
     ModalResult
+        With dynamic mounts (``[mounts.<m>.dynamic|hydro.<axis>]``, no ``linear`` given):
+        each mode with the storage stiffness Re K*(ω) of those axes at its own frequency,
+        iterated (:func:`vmast.mounts.modal.dynamic_modes`; its ``to_dict`` says so).
     """
+    if linear is None and any(b.dynamic or b.hydro for b in powertrain.mounts.values()):
+        from vmast.mounts.modal import dynamic_modes
+
+        return dynamic_modes(powertrain)
     model = build_model(powertrain)
     lin = linearise(model) if linear is None else linear
     M, K, C = lin.M, lin.K, lin.C

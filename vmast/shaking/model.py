@@ -113,6 +113,8 @@ class ShakingModel:
     name: str = ""
     nonlinear: bool = False
     meta: dict = field(default_factory=dict)
+    #: dynamic mount elements (:func:`vmast.mounts.kernel.pack_dynamic`); None: none
+    dyn: object = None
 
     def __post_init__(self):
         nm = len(self.mounts)
@@ -124,6 +126,10 @@ class ShakingModel:
                     "kp": np.zeros((nm, 3, 3)), "cp": np.zeros((nm, 3, 3)),
                     "lr": np.zeros((0, 3)), "link0": np.zeros((0, 3)), "lk": np.zeros(0),
                     "lc": np.zeros(0), "l0": np.zeros(0)}
+        if self.dyn is None:
+            from vmast.mounts.kernel import pack_dynamic
+
+            defaults["dyn"] = pack_dynamic(None, self.mounts)
         for k, v in defaults.items():
             if getattr(self, k) is None:
                 object.__setattr__(self, k, v)
@@ -145,20 +151,27 @@ class ShakingModel:
     def has_rotational(self) -> bool:
         return bool(np.any(self.krot) or np.any(self.crot))
 
-    def kernel_args(self) -> tuple:
+    @property
+    def n_states(self) -> int:
+        """Length of the integrated state vector: 13 rigid-body states plus the dynamic mounts'
+        internal states (:mod:`vmast.mounts.kernel`)."""
+        return 13 + self.dyn.n_states
+
+    def kernel_args(self, *, dynamic: bool = False) -> tuple:
         """The model arrays as the one tuple ``mp`` the kernels take (after the drive
         arguments; one argument, since a Python call with more than 30 arguments cannot be
         inlined by numba)."""
         return (self.r, self.rpm, self.rotated, self.klin, self.cdmp, self.kcpl, self.ccpl,
                 self.coupled, self.plin, self.kp, self.cp, self.krot, self.crot, self.has_rotational, self.ctab,
                 self.tab_off, self.tab_x, self.tab_c, self.lr, self.lk, self.lc, self.l0,
-                self.mass, self.inertia, self.inv_inertia, self.gravity)
+                self.mass, self.inertia, self.inv_inertia, self.gravity,
+                self.dyn.kernel_tuple(dynamic=dynamic))
 
     def work_arrays(self) -> tuple:
         """Fresh kernel outputs ``dy`` (13,) and ``wk = (F, D, T, FG, LO, R)`` (see
         :func:`vmast.shaking._kernels.rhs`)."""
         nm = self.n_mounts
-        return np.empty(13), (np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)),
+        return np.empty(self.n_states), (np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)),
                               np.empty((nm, 3)), np.empty((self.n_links, 2)),
                               np.empty((3, 3)))
 
@@ -221,7 +234,10 @@ def build_model(powertrain: PowertrainConfig, *, gravity: float | None = None) -
             offs.append(offs[-1] + d.size)
             klin[i, a] = float(pp.derivative()(0.0))  # only informative
     # inclined linear mounts: rates transformed to P once (the kernel's cheap path)
-    plin = rotated & np.all(ctab < 0, axis=1)
+    from vmast.mounts.kernel import pack_dynamic
+
+    dyn = pack_dynamic(powertrain, names)
+    plin = rotated & np.all(ctab < 0, axis=1) & np.all(dyn.dso < 0, axis=1)
     kp = np.einsum("nij,njk,nlk->nil", rpm, kmat, rpm)
     cp = np.einsum("nij,njk,nlk->nil", rpm, cmat, rpm)
     kp[~plin] = 0.0
@@ -247,7 +263,7 @@ def build_model(powertrain: PowertrainConfig, *, gravity: float | None = None) -
         lk=np.array([lk.stiffness_n_per_mm for lk in links], float) * 1e3,
         lc=np.array([lk.damping_n_s_per_mm for lk in links], float) * 1e3,
         l0=np.array([lk.rest_length_mm() for lk in links], float) * MM,
-        name=powertrain.name, nonlinear=bool(xs))
+        name=powertrain.name, nonlinear=bool(xs), dyn=dyn)
 
 
 def state_from_pose(model: ShakingModel, x: np.ndarray, rotvec: np.ndarray,

@@ -109,16 +109,78 @@ _STATUS = {
 }
 
 
+def _high_frequency_model(model: ShakingModel) -> ShakingModel:
+    """The model with each dynamic axis at its high-frequency rate and no internal states."""
+    import dataclasses
+
+    klin = model.klin.copy()
+    for m, axes in model.dyn.axes.items():
+        i = model.mounts.index(m)
+        for ax, am in axes.items():
+            klin[i, AXES.index(ax)] += (am.high_frequency_rate_n_per_mm()
+                                        - am.static_rate_n_per_mm) * 1e3
+    return dataclasses.replace(model, klin=klin, dyn=None)
+
+
+def _fluid_rate(model: ShakingModel) -> float:
+    """Largest ``√(k_h/m_h)``, ``c_h/m_h`` [1/s] of the hydromounts' fluid columns."""
+    lam = 0.0
+    for axes in model.dyn.axes.values():
+        for am in axes.values():
+            if am.hydro is not None:
+                kh, mh, ch, _g = am.hydro
+                lam = max(lam, math.sqrt(kh * 1e3 / mh), ch * 1e3 / mh)
+    return lam
+
+
+def relaxed_internal_states(model: ShakingModel, y: np.ndarray, frame0: np.ndarray,
+                            chassis0: np.ndarray | None = None) -> np.ndarray:
+    """The internal states of the dynamic mounts at rest in the pose ``y`` (13,) with the
+    driven points at ``frame0`` (nm + nl, 3) [m]: Maxwell forces 0, sliders unloaded, the
+    fluid at rest at the mount-frame deflection (the static equilibrium is the relaxed
+    state)."""
+    if not model.dyn.active:
+        return np.zeros(0)
+    dy, wk = model.work_arrays()
+    npts = model.n_mounts + model.n_links
+    kern.rhs(np.ascontiguousarray(y[:13], float), extend_frame(model, frame0[:npts], chassis0),
+             np.zeros((npts + 1, 3)), 0.0, model.kernel_args(), dy, wk)
+    F, D, T, FG, LO, R = wk
+    kern.mount_frames(model.rpm, model.rotated, FG, D, F)
+    return model.dyn.relaxed_states(D)
+
+
+def _dynamic_description(model: ShakingModel) -> dict:
+    """Per dynamic mount and axis what it carries (``"2 Maxwell, 1 slip, hydro"``), for the
+    summary and the job page; empty for a static model."""
+    out: dict = {}
+    for m, axes in model.dyn.axes.items():
+        out[m] = {}
+        for ax, am in axes.items():
+            parts = [f"{len(am.maxwell)} Maxwell"] if am.maxwell else []
+            parts += [f"{len(am.slip)} slip"] if am.slip else []
+            if am.hydro is not None:
+                parts.append("hydro" + (f" (gap {am.hydro[3]:g} mm)" if am.hydro[3] > 0 else ""))
+            out[m][ax] = ", ".join(parts)
+    return out
+
+
 def auto_substeps(model: ShakingModel, dt: float, *, lin=None) -> int:
     """RK4 steps per sample interval so that |λ|max·h ≤ ``RK4_LAMBDA_H`` for the linearised
     system's fastest eigenvalue (undamped and damped) and at least 2."""
     lin = lin or linearise(model)
+    lam_fluid = 0.0
+    if model.dyn.active:
+        # dynamic mounts: the instantaneous (high-frequency) rates k + Σk_i + Σk_j + k_h set
+        # the fastest mode, not the static ones; the fluid columns have their own rates
+        lin = linearise(_high_frequency_model(model), lin.equilibrium)
+        lam_fluid = _fluid_rate(model)
     Minv = np.linalg.inv(lin.M)
     A = np.zeros((12, 12))
     A[:6, 6:] = np.eye(6)
     A[6:, :6] = -Minv @ lin.K
     A[6:, 6:] = -Minv @ lin.C
-    lam = float(np.max(np.abs(np.linalg.eigvals(A))))
+    lam = max(float(np.max(np.abs(np.linalg.eigvals(A)))), lam_fluid)
     # a nonlinear curve may stiffen: allow a factor two on the stiffest rate
     if model.nonlinear:
         lam *= 2.0
@@ -181,9 +243,16 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     frame = np.ascontiguousarray(np.concatenate([frame, rot], axis=1))  # (n, npts + 1, 3)
     n_out = kern.n_outputs(nm, model.n_links)
     out = np.empty((n, n_out))
-    states = np.empty((n, 13))
     y0 = np.ascontiguousarray(y0, float)
-    args = model.kernel_args()
+    if y0.shape[0] == 13 and model.dyn.active:
+        y0 = np.concatenate([y0, relaxed_internal_states(
+            model, y0, frame[0, :npts], None if chassis_rotation is None
+            else np.asarray(chassis_rotation, float).reshape(n, 3)[0])])
+    if y0.shape[0] != model.n_states:
+        raise InputError(f"the initial state must have {model.n_states} elements, got "
+                         f"{y0.shape[0]}")
+    states = np.empty((n, model.n_states))
+    args = model.kernel_args(dynamic=True)
     prog = progress or (lambda f, m: None)
     # the time loop runs compiled, in chunks so that progress can be reported between them;
     # each chunk starts from the state recorded at the last sample of the previous one, so
@@ -527,6 +596,7 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
             "frame_side_rotation_peak_deg": frame_rot_peak,
         },
         "channels": chan_stats,
+        "dynamic_mounts": _dynamic_description(model),
         "runtime_s": sim.seconds,
         "versions": _versions(),
     }
