@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import ipaddress
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import Field, ValidationError, model_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, ValidationError, field_validator, model_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from vmast.errors import ConfigError
 
@@ -74,8 +74,28 @@ class Settings(BaseSettings):
         "arrays", description="What retention drops: 'arrays' keeps summaries, 'jobs' deletes jobs.")
     orphan_grace_s: float = Field(3600.0, gt=0, description="Stored files no row refers to are "
                                   "removed by the reaper after this age [s].")
+    store_motion: bool = Field(False, description="Store the powertrain motion (float32, plot "
+                               "data) instead of recomputing it on demand: faster first plots, "
+                               "≈ 30 % more bytes per job.")
     db_busy_timeout_s: float = Field(5.0, gt=0, description="How long an API request waits for "
                                      "another writer's lock (SQLite) before answering 503 [s].")
+    allowed_hosts: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Host names besides loopback and the bound address that requests may name "
+                    "in their Host header (comma separated; '*' = any). See backend.security.")
+    sse_poll_s: float = Field(0.25, gt=0, le=5,
+                              description="How often a progress stream looks for changes [s].")
+    max_batch_jobs: int = Field(1000, ge=1, description="Most jobs one POST /api/jobs may queue.")
+    max_channel_samples: int = Field(
+        2_000_000, ge=1000,
+        description="A channel read of more samples needs max_points (an envelope).")
+
+    @field_validator("allowed_hosts", mode="before")
+    @classmethod
+    def _split_hosts(cls, v: Any) -> Any:
+        if isinstance(v, str):
+            return [h.strip() for h in v.split(",") if h.strip()]
+        return v
 
     @model_validator(mode="after")
     def _derive_and_check(self) -> Settings:

@@ -5,6 +5,8 @@ import { api, asList, uploadForm } from "./api.js";
 import { $, $all, el, fmt, fmtBytes, fmtDuration, initTokenWidget, parseTime, parseToml,
   plotRegistry, status, toToml } from "./util.js";
 import { plotError, timePlot } from "./plots.js";
+import { createJobsFeed, pagerElement } from "./jobs_list.js";
+import { openMappingDialog, statusBadge, statusCell } from "./mapping.js";
 import { deleteEventConfirmed, deleteJobButton, renderStorageCard } from "./housekeeping.js";
 import { scaleMountArrays, setTomlName, variantName } from "./variants.js";
 import { initMountTools, refreshMountGeometry } from "./mount_layout.js";
@@ -33,7 +35,7 @@ export function eventInfo(ev) {
   let duration = ev.duration ?? ev.duration_s ?? null;
   if (duration == null && channels[0]?.samples && rate) duration = channels[0].samples / rate;
   return { id: ev.id, name: ev.name || `event ${ev.id}`, channels, rate, duration,
-    created: ev.created_at ?? ev.created ?? null, raw: ev };
+    created: ev.created_at ?? ev.created ?? null, status: ev.status, reasons: ev.reasons || [], raw: ev };
 }
 
 function chId(c) { return String(c.name ?? c.id); }
@@ -77,12 +79,13 @@ function renderEvents() {
   tbody.innerHTML = "";
   for (const ev of state.events) {
     const details = el("tr", { class: "details", hidden: true },
-      el("td", { colspan: 7 }, channelTable(ev)));
+      el("td", { colspan: 8 }, channelTable(ev)));
     const toggle = el("button", { type: "button", class: "link", "aria-label": "show channels",
       onclick: () => { details.hidden = !details.hidden; toggle.textContent = details.hidden ? "▸" : "▾"; } }, "▸");
     tbody.appendChild(el("tr", { dataset: { eventId: ev.id } },
       el("td", {}, toggle),
-      el("td", {}, el("strong", {}, ev.name)),
+      el("td", {}, el("a", { href: `/events/${ev.id}`, title: "event page: quality checks, channels" }, el("strong", {}, ev.name))),
+      el("td", {}, statusCell(ev, { onMap: mapChannels })),
       el("td", {}, `${ev.channels.length}: ${ev.channels.slice(0, 9).map((c) => `${chId(c)} [${c.units ?? ""}]`).join(", ")}${ev.channels.length > 9 ? " …" : ""}`),
       el("td", { class: "num" }, fmt(ev.rate)),
       el("td", { class: "num" }, fmt(ev.duration)),
@@ -161,7 +164,50 @@ function renderStorage() {
   return renderStorageCard({ events: state.events, jobs: Array.from(state.jobs.values()), onChange: refreshAfterDelete });
 }
 
-function isRpc(name) { return /\.(rsp|drv|tim|rpc)$/i.test(name); }
+/** The channel-mapping dialog (mapping.js); saving adds a vehicle version and refreshes. */
+async function mapChannels(raw) {
+  const ev = state.events.find((e) => e.id === raw.id) || eventInfo(raw);
+  await openMappingDialog(ev, { vehicles: state.setups.vehicles, vehicleId: $("#run-vehicle").value || null,
+    onSaved: async (created) => {
+      await loadSetups("vehicles");
+      renderRunLists();
+      $("#run-vehicle").value = String(created.id);
+      await loadEvents();
+      const box = $(`#run-events input[value="${ev.id}"]`);
+      if (box) box.checked = true;
+      updateRunCount();
+      status($("#events-status"), `Event ${ev.name} mapped: vehicle #${created.id} ${created.name} v${created.version}.`, "ok");
+    } });
+}
+
+/** Uploads, new setups and mappings from colleagues or the API appear while the page is open. */
+async function refreshInputs() {
+  const sig = (list) => JSON.stringify(list.map((x) => [x.id, x.status ?? x.version ?? "", x.name]));
+  try {
+    const events = asList(await api("/api/events"), "events").map(eventInfo);
+    if (sig(events) !== sig(state.events)) { state.events = events; renderEvents(); renderRunLists(); }
+    let changed = false;
+    for (const kind of Object.keys(SETUP_KINDS)) {
+      const items = asList(await api(SETUP_KINDS[kind].url), kind);
+      if (sig(items) !== sig(state.setups[kind])) { state.setups[kind] = items; changed = true; }
+    }
+    if (changed) { refreshSetupOptions(); renderRunLists(); }
+  } catch (e) { /* the next poll tries again; pollJobs reports errors */ }
+}
+
+/** New setups in the select without rebuilding the form being edited. */
+function refreshSetupOptions() {
+  const sel = $("#setup-select");
+  const keep = sel.value;
+  const items = state.setups[state.kind];
+  if (!keep) { renderSetupSelect(); return; }
+  sel.innerHTML = "";
+  for (const it of items) sel.appendChild(el("option", { value: it.id }, setupLabel(it)));
+  sel.value = keep;
+}
+
+// files holding a whole event (uploaded alone): RPC III, MAT, CSV
+function isRpc(name) { return /\.(rsp|drv|tim|rpc|mat|csv)$/i.test(name); }
 
 function setFiles(files) {
   const list = Array.from(files || []);
@@ -169,7 +215,7 @@ function setFiles(files) {
   const st = $("#upload-status");
   const rpc = list.filter((f) => isRpc(f.name));
   let problem = "";
-  if (rpc.length && list.length > 1) problem = "An RPC III file holds a whole event: upload one RPC III file alone, or many DAC files.";
+  if (rpc.length && list.length > 1) problem = "An RPC III, MAT or CSV file holds a whole event: upload one RPC III file alone (or one MAT or CSV file), or many DAC files.";
   $("#upload-files").textContent = list.length
     ? `${list.length} file${list.length > 1 ? "s" : ""}, ${fmtBytes(list.reduce((s, f) => s + f.size, 0))}: ${list.slice(0, 12).map((f) => f.name).join(", ")}${list.length > 12 ? " …" : ""}`
     : "";
@@ -204,9 +250,12 @@ async function upload() {
     $("#file-input").value = "";
     $("#event-name").value = "";
     await loadEvents();
-    status($("#upload-status"), `Event ${ev.name}: ${ev.channels.length} channels, ${fmt(ev.rate)} Hz, ${fmt(ev.duration)} s.`, "ok");
+    // an event that cannot run is listed with its reason, not ticked
+    const bad = ev.status === "not accelerations" || ev.status === "cannot run";
+    status($("#upload-status"), `Event ${ev.name}: ${ev.channels.length} channels, ${fmt(ev.rate)} Hz, ${fmt(ev.duration)} s`
+      + `${ev.status ? ` — ${ev.status}${ev.reasons.length ? ": " + ev.reasons.join("; ") : ""}` : "."}`, bad ? "error" : "ok");
     const box = $(`#run-events input[value="${ev.id}"]`);
-    if (box) box.checked = true;
+    if (box) box.checked = ev.status === "ready";
     updateRunCount();
     if (ev.channels.length) quickLook(ev.id, chId(ev.channels[0]));
   } catch (e) {
@@ -490,7 +539,7 @@ function renderRunLists() {
   if (!state.events.length) evBox.appendChild(el("p", { class: "small" }, "Upload an event first."));
   for (const ev of state.events) {
     evBox.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: ev.id, checked: evKeep.has(String(ev.id)) }),
-      ` #${ev.id} ${ev.name} `, el("span", { class: "small" }, `(${ev.channels.length} ch, ${fmt(ev.duration)} s)`)));
+      ` #${ev.id} ${ev.name} `, el("span", { class: "small" }, `(${ev.channels.length} ch, ${fmt(ev.duration)} s) `), statusBadge(ev)));
   }
   const ptBox = $("#run-powertrains");
   ptBox.innerHTML = "";
@@ -535,7 +584,7 @@ function renderDriveJobs() {
   if (!jobs.length) box.appendChild(el("p", { class: "small" }, "No finished drive-file jobs yet."));
   for (const j of jobs) {
     box.appendChild(el("label", { class: "check" }, el("input", { type: "checkbox", value: j.id, checked: keep.has(String(j.id)) }),
-      ` job #${j.id} `, el("span", { class: "small" }, `(${name(state.events, j.event_id)}, ${j.kind})`)));
+      ` job #${j.id} `, el("span", { class: "small" }, `(${j.event_name ?? name(state.events, j.event_id)}, ${j.kind})`)));
   }
 }
 
@@ -674,7 +723,7 @@ function name(list, id) {
 function setupCell(list, id) {
   if (id == null) return "–";
   const it = list.find((x) => String(x.id) === String(id));
-  return it ? setupLabel(it) : `#${id}`;
+  return it ? setupLabel(it) : `#${id}`;   // only until the refreshed setup list has it
 }
 
 /** The drive-file parameters a job ran with, named as the run form names them. */
@@ -714,7 +763,7 @@ function renderJobs() {
       el("td", {}, box),
       el("td", {}, el("a", { href: `/jobs/${id}` }, `#${id}`)),
       el("td", { class: "num" }, j.batch_id == null ? "–" : String(j.batch_id)),
-      el("td", {}, name(state.events, evId)),
+      el("td", {}, j.event_name ?? name(state.events, evId)),
       el("td", {}, setupCell(state.setups.vehicles, j.vehicle_id)),
       el("td", {}, setupCell(state.setups.powertrains, ptId)),
       el("td", {}, parameterSetLabel(j)),
@@ -740,25 +789,29 @@ async function cancelJob(id) {
   } catch (e) { status($("#jobs-status"), `Could not cancel job #${id}: ${e.message}`, "error"); }
 }
 
-async function pollJobs() {
-  state.pollTimer = null;
-  try {
-    const list = asList(await api("/api/jobs"), "jobs");
-    for (const j of list) state.jobs.set(String(j.id), j);
-  } catch (e) {
-    status($("#jobs-status"), `Could not read the jobs: ${e.message}`, "error");
-  }
+// the jobs shown: one page of the list, kept live by the progress stream (jobs_list.js)
+let jobsFeed = null;
+
+function showJobs(rows) {
+  state.jobs = new Map(rows.map((j) => [String(j.id), j]));
   renderJobs();
   renderDriveJobs();
   updateRunCount();
-  const active = Array.from(state.jobs.values()).some((j) => ACTIVE.has(j.status));
-  schedulePoll(active ? 250 : 5000);
 }
 
-function schedulePoll(ms) {
-  if (state.pollTimer) clearTimeout(state.pollTimer);
-  state.pollTimer = setTimeout(pollJobs, ms);
+async function pollJobs() {
+  if (!jobsFeed) {
+    jobsFeed = createJobsFeed({ pager: pagerElement(), onJobs: showJobs,
+      onError: (e) => status($("#jobs-status"), `Could not read the jobs: ${e.message}`, "error") });
+    // uploads, setups and mappings made elsewhere: looked for every 5 s (the jobs are pushed)
+    setInterval(refreshInputs, 5000);
+    await jobsFeed.ready;
+  } else {
+    await jobsFeed.refresh();
+  }
 }
+
+function schedulePoll() { if (jobsFeed) jobsFeed.first(); }
 
 function initJobs() {
   $("#compare-btn").addEventListener("click", () => {
