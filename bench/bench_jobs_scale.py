@@ -191,7 +191,7 @@ def main() -> int:
         print(f"  yardstick: a static file over the same HTTP: median "
               f"{statistics.median(floor):.1f} ms, p95 {_pct(floor, 95):.1f} ms")
         t = time.perf_counter()
-        r = client.get("/api/jobs", params={"limit": 10_000})
+        r = client.get("/api/jobs", params={"limit": 10_000}, timeout=300)
         print(f"  (old GET /api/jobs?limit=10000: {len(r.json())} full rows, "
               f"{len(r.content) / 2**20:.1f} MB, {time.perf_counter() - t:.2f} s)")
 
