@@ -73,7 +73,7 @@ def main() -> None:
         written: list[str] = []
         t = time.perf_counter()
         rows = store_groups(settings, out.groups, json_bytes(out.summary),
-                            drive_from_event=False, written=written)
+                            drive_from_event=False, written=written, kind="full")
         t_write = time.perf_counter() - t
         after = du_b(settings.results_dir)
         print(f"   before (float64 NPZ per group + JSON): {before / 1e6:8.2f} MB")

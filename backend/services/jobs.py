@@ -145,7 +145,7 @@ def _store(settings: Settings, out: PipelineOutput, kind: str,
     raw = sum(c.data.nbytes for cs in out.groups.values() for c in cs.channels)
     ensure_space(settings, raw // 3, what="the job's results")  # ≈ compressed size
     return store_groups(settings, out.groups, json_bytes(out.summary),
-                        drive_from_event=(kind == "shake"), written=written)
+                        drive_from_event=(kind == "shake"), written=written, kind=kind)
 
 
 def _remove_unreferenced(settings: Settings, keys: list[str]) -> None:

@@ -42,8 +42,8 @@ __all__ = ["store_groups", "load_group", "load_summary", "load_event", "channel_
 log = logging.getLogger(__name__)
 
 #: drive-file plot arrays: recomputed from the event, vehicle and parameters on demand
-DRIVEFILE_GROUPS = ("accel_measured", "accel_rigid", "accel_reproduced", "euler", "flex",
-                    "relative", "locations")
+DRIVEFILE_GROUPS = ("accel_measured", "accel_rigid", "accel_reproduced", "accel_residual",
+                    "euler", "flex", "relative", "locations")
 #: shaking outputs recomputed from the drive and the powertrain on demand
 SHAKE_GROUPS = ("motion",)
 DERIVED_GROUPS = DRIVEFILE_GROUPS + SHAKE_GROUPS
@@ -55,7 +55,8 @@ STORE_META_KEY = "_store"
 
 # -- writing ----------------------------------------------------------------------------
 def store_groups(settings: Settings, groups: dict[str, ChannelSet], summary: bytes, *,
-                 drive_from_event: bool, written: list[str]) -> list[dict[str, Any]]:
+                 drive_from_event: bool, written: list[str], kind: str = ""
+                 ) -> list[dict[str, Any]]:
     """Store a job's outputs; return the rows' values. Keys written are appended to
     ``written`` (so that a failure can remove them)."""
     from backend.store import put_content
@@ -68,10 +69,9 @@ def store_groups(settings: Settings, groups: dict[str, ChannelSet], summary: byt
                  "t0": float(chans[0].t0) if chans else 0.0,
                  "n": int(chans[0].n) if chans else 0}
         stored_motion = group in SHAKE_GROUPS and settings.store_motion
-        if (group in DERIVED_GROUPS and not stored_motion) or (group == "drive"
-                                                               and drive_from_event):
-            src = ("event" if group == "drive" else
-                   "shake" if group in SHAKE_GROUPS else "drivefile")
+        src = _derived_source(group, kind, drive_from_event=drive_from_event,
+                              store_motion=settings.store_motion)
+        if src is not None:
             rows.append({"group": group, "format": "derived", "path": "", "content_hash": "",
                          "meta": {**meta0, "source": src}})
             continue
@@ -87,6 +87,21 @@ def store_groups(settings: Settings, groups: dict[str, ChannelSet], summary: byt
     rows.append({"group": "summary", "format": "json", "path": key, "content_hash": h,
                  "meta": {"bytes": len(summary)}})
     return rows
+
+
+def _derived_source(group: str, kind: str, *, drive_from_event: bool,
+                    store_motion: bool) -> str | None:
+    """What recomputes ``group`` (None: it is stored). Every drive-file plot array is
+    derived, also ones added to the core later."""
+    if group == "drive":
+        return "event" if drive_from_event else None
+    if group == "loads":
+        return None
+    if group in SHAKE_GROUPS:
+        return None if store_motion else "shake"
+    if group in DRIVEFILE_GROUPS or kind in ("drivefile", "full"):
+        return "drivefile"
+    return None
 
 
 # -- integrity ----------------------------------------------------------------------------
