@@ -5,6 +5,7 @@ import { api, asList, uploadForm } from "./api.js";
 import { $, $all, el, fmt, fmtBytes, fmtDuration, initTokenWidget, parseTime, parseToml,
   plotRegistry, status, toToml } from "./util.js";
 import { plotError, timePlot } from "./plots.js";
+import { createJobsFeed, pagerElement } from "./jobs_list.js";
 import { openMappingDialog, statusBadge, statusCell } from "./mapping.js";
 import { deleteEventConfirmed, deleteJobButton, renderStorageCard } from "./housekeeping.js";
 import { scaleMountArrays, setTomlName, variantName } from "./variants.js";
@@ -205,7 +206,8 @@ function refreshSetupOptions() {
   sel.value = keep;
 }
 
-function isRpc(name) { return /\.(rsp|drv|tim|rpc)$/i.test(name); }
+// files holding a whole event (uploaded alone): RPC III, MAT, CSV
+function isRpc(name) { return /\.(rsp|drv|tim|rpc|mat|csv)$/i.test(name); }
 
 function setFiles(files) {
   const list = Array.from(files || []);
@@ -213,7 +215,7 @@ function setFiles(files) {
   const st = $("#upload-status");
   const rpc = list.filter((f) => isRpc(f.name));
   let problem = "";
-  if (rpc.length && list.length > 1) problem = "An RPC III file holds a whole event: upload one RPC III file alone, or many DAC files.";
+  if (rpc.length && list.length > 1) problem = "An RPC III, MAT or CSV file holds a whole event: upload one RPC III file alone (or one MAT or CSV file), or many DAC files.";
   $("#upload-files").textContent = list.length
     ? `${list.length} file${list.length > 1 ? "s" : ""}, ${fmtBytes(list.reduce((s, f) => s + f.size, 0))}: ${list.slice(0, 12).map((f) => f.name).join(", ")}${list.length > 12 ? " …" : ""}`
     : "";
@@ -787,27 +789,29 @@ async function cancelJob(id) {
   } catch (e) { status($("#jobs-status"), `Could not cancel job #${id}: ${e.message}`, "error"); }
 }
 
-async function pollJobs() {
-  state.pollTimer = null;
-  try {
-    const list = asList(await api("/api/jobs"), "jobs");
-    for (const j of list) state.jobs.set(String(j.id), j);
-  } catch (e) {
-    status($("#jobs-status"), `Could not read the jobs: ${e.message}`, "error");
-  }
+// the jobs shown: one page of the list, kept live by the progress stream (jobs_list.js)
+let jobsFeed = null;
+
+function showJobs(rows) {
+  state.jobs = new Map(rows.map((j) => [String(j.id), j]));
   renderJobs();
   renderDriveJobs();
   updateRunCount();
-  const active = Array.from(state.jobs.values()).some((j) => ACTIVE.has(j.status));
-  state.polls = (state.polls || 0) + 1;
-  if (!active || state.polls % 20 === 0) await refreshInputs();
-  schedulePoll(active ? 250 : 5000);
 }
 
-function schedulePoll(ms) {
-  if (state.pollTimer) clearTimeout(state.pollTimer);
-  state.pollTimer = setTimeout(pollJobs, ms);
+async function pollJobs() {
+  if (!jobsFeed) {
+    jobsFeed = createJobsFeed({ pager: pagerElement(), onJobs: showJobs,
+      onError: (e) => status($("#jobs-status"), `Could not read the jobs: ${e.message}`, "error") });
+    // uploads, setups and mappings made elsewhere: looked for every 5 s (the jobs are pushed)
+    setInterval(refreshInputs, 5000);
+    await jobsFeed.ready;
+  } else {
+    await jobsFeed.refresh();
+  }
 }
+
+function schedulePoll() { if (jobsFeed) jobsFeed.first(); }
 
 function initJobs() {
   $("#compare-btn").addEventListener("click", () => {

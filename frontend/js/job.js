@@ -4,11 +4,12 @@ import { api, asList, download } from "./api.js";
 import { jobStorageBox } from "./housekeeping.js";
 import { $, el, fmt, fmtDuration, initTokenWidget, parseTime, plotRegistry, status } from "./util.js";
 import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotError, plotlyReady,
-  registerPlot, seriesStats, timePlot } from "./plots.js";
+  plotText, registerPlot, seriesStats, timePlot } from "./plots.js";
 import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
 import { renderDriveFileReport } from "./drivefile_report.js";
 import { perMountPlot } from "./small_multiples.js";
 import { damageEquivalentLoad } from "./compare_model.js";
+import { untilJobDone } from "./live.js";
 
 /* global Plotly */
 
@@ -175,7 +176,7 @@ async function correlationGrid() {
     layout[`yaxis${k === 1 ? "" : k}`] = { title: c === 0 ? { text: `${acc} [g]` } : undefined };
     const fit = fitNumbers(ch);
     const txt = fitText(fit);
-    layout.annotations.push({ text: `<b>${ch}</b>${txt ? " " + txt : ""}`, xref: `${xa} domain`, yref: `${ya} domain`,
+    layout.annotations.push({ text: `<b>${plotText(ch)}</b>${txt ? " " + plotText(txt) : ""}`, xref: `${xa} domain`, yref: `${ya} domain`,
       x: 0.01, y: 1.0, xanchor: "left", yanchor: "bottom", showarrow: false, font: { size: 11 } });
   }));
   try {
@@ -527,18 +528,25 @@ async function names(j) {
 
 async function waitForJob() {
   const bar = $("#job-progress");
-  for (;;) {
-    job = await api(`/api/jobs/${jobId}`);
-    const p = Math.min(1, Number(job.progress) || 0);
-    if (["succeeded", "failed", "cancelled"].includes(job.status)) { bar.hidden = true; return job; }
+  const show = (j) => {
+    const p = Math.min(1, Number(j.progress) || 0);
     bar.hidden = false;
     $(".bar", bar).style.width = `${(100 * p).toFixed(1)}%`;
     bar.dataset.value = (100 * p).toFixed(1);
-    $(".label", bar).textContent = `${(100 * p).toFixed(0)} % · ${job.message ?? job.status}`;
-    status($("#job-status"), `Job is ${job.status}: the results appear here when it is done.`);
-    await new Promise((r) => setTimeout(r, 700));
+    $(".label", bar).textContent = `${(100 * p).toFixed(0)} % · ${j.message ?? j.status}`;
+    status($("#job-status"), `Job is ${j.status}: the results appear here when it is done.`);
+  };
+  job = await api(`/api/jobs/${jobId}`);
+  if (!FINAL_STATUSES.has(job.status)) {
+    show(job);
+    await untilJobDone(jobId, show);  // pushed by the progress stream (polling ≥ 2 s if down)
+    job = await api(`/api/jobs/${jobId}`);
   }
+  bar.hidden = true;
+  return job;
 }
+
+const FINAL_STATUSES = new Set(["succeeded", "failed", "cancelled"]);
 
 async function start() {
   reg.startAt = performance.now();
