@@ -6,7 +6,8 @@ run it with ``uvicorn backend.app:create_app --factory`` or through ``vmast serv
 Security: every ``/api`` call needs ``Authorization: Bearer <token>`` when
 ``settings.api_token`` is set (required on non-loopback addresses); request bodies are
 limited to ``settings.max_upload_mb`` while they stream in (413, nothing stored); CORS is
-closed unless ``settings.cors_origins`` names origins; pages carry security headers.
+closed unless ``settings.cors_origins`` names origins; pages carry security headers;
+unknown ``Host`` names and cross-site changes are refused (:mod:`backend.security`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
+from pydantic import ValidationError as PydanticValidationError
 from sqlalchemy import func, select, text
 from sqlalchemy.exc import IntegrityError
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -165,6 +167,8 @@ def _add_handlers(app: FastAPI) -> None:
     async def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
         from fastapi.encoders import jsonable_encoder
 
+        from backend.storage import jsonable
+
         parts = []
         for err in exc.errors():
             loc = ".".join(str(p) for p in err.get("loc", ()) if p != "body")
@@ -173,8 +177,14 @@ def _add_handlers(app: FastAPI) -> None:
             msg = "unknown key" if err.get("type") == "extra_forbidden" else \
                 str(err.get("msg", "invalid")).removeprefix("Value error, ")
             parts.append(f"{loc}{val}: {msg}")
+        # jsonable: a NaN / Infinity input is shown as null (JSON has neither)
         return JSONResponse({"detail": "; ".join(parts),
-                             "errors": jsonable_encoder(exc.errors())}, status_code=422)
+                             "errors": jsonable(jsonable_encoder(exc.errors()))},
+                            status_code=422)
+
+    @app.exception_handler(PydanticValidationError)
+    async def invalid_model(request: Request, exc: PydanticValidationError) -> JSONResponse:
+        return await invalid_request(request, RequestValidationError(exc.errors()))
 
 
 def _broker_status(settings: Settings) -> str:
@@ -217,9 +227,12 @@ def _add_health(app: FastAPI) -> None:
         except Exception as e:  # noqa: BLE001
             database, workers = f"unavailable: {type(e).__name__}", 0
         broker = _broker_status(settings)
-        ok = database == "ok" and broker.startswith("ok")
+        from backend.store import disk_status
+
+        disk = disk_status(settings)
+        ok = database == "ok" and broker.startswith("ok") and disk["disk"] == "ok"
         return {"status": "ok" if ok else "degraded", "database": database, "broker": broker,
-                "workers": int(workers), "worker_pids": _supervised_pids(request.app)}
+                "workers": int(workers), "worker_pids": _supervised_pids(request.app), **disk}
 
 
 def _add_pages(app: FastAPI, frontend: Path) -> None:
@@ -262,6 +275,12 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
         return study_page()
 
     job_page = page("job.html")
+
+    event_page = page("event.html")
+
+    @app.get("/events/{event_id}", include_in_schema=False)
+    def event_html(event_id: int) -> FileResponse:
+        return event_page()
 
     @app.get("/jobs/{job_id}", include_in_schema=False)
     def job_html(job_id: int) -> Response:
@@ -316,7 +335,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.supervisor = None
     _add_handlers(app)
     _add_health(app)
-    from backend.api import events, jobs, parameter_sets, schedules, setups, studies
+    from backend.api import events, job_list, jobs, parameter_sets, schedules, setups, studies
     from backend.services.studies import recover_studies
 
     app.include_router(events.router)
@@ -324,9 +343,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(r)
     app.include_router(schedules.router)
     app.include_router(parameter_sets.router)
+    app.include_router(job_list.router)  # /api/jobs/page, /stream before /api/jobs/{job_id}
     app.include_router(jobs.router)
-    from backend.api import mapping, mounts
+    from backend.api import housekeeping, mapping, mounts
 
+    housekeeping.install(app)
     app.include_router(mapping.router)
     app.include_router(mounts.router)
     app.include_router(studies.router)
@@ -343,8 +364,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                            allow_methods=["GET", "POST", "PUT", "DELETE"],
-                           allow_headers=["Authorization", "Content-Type"])
+                           allow_headers=["Authorization", "Content-Type", "X-VMAST-Client"])
     app.add_middleware(GuardMiddleware, settings=settings)
+    from backend.security import HostOriginGuard
+
+    app.add_middleware(HostOriginGuard, settings=settings)  # outermost: before any work
     app.state.engine = get_engine(settings)
     return app
 

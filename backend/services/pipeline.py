@@ -40,7 +40,7 @@ EVENT_N_EQ = 1.0e6
 class FatigueOptions(BaseModel):
     """Rainflow / pseudo-damage settings (stored with every fatigue number)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     k: float = Field(5.0, gt=0, description="S-N slope exponent [-]")
     ref: float = Field(1.0, gt=0, description="Reference range for pseudo-damage [N]")
     measure: Literal["range", "amplitude"] = "range"
@@ -51,7 +51,7 @@ class FatigueOptions(BaseModel):
 class JobOptions(BaseModel):
     """Options of ``POST /api/jobs`` (unknown keys are refused)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     preset: str | None = Field(None, description="Drive-file preset when no params_id is given")
     method: str = Field("accurate", description="Shaking integration method")
     init: str = Field("static", description="Initial state of the shaking simulation")
@@ -262,8 +262,10 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
         hi = 1.0 if inp.kind == "drivefile" else 0.45
         df = _drivefile(inp, _stage(progress, 0.0, hi, "drive file",
                                     "" if inp.kind == "drivefile" else "shaking, fatigue"))
-        drive = df.drive
-        groups["drive"] = df.drive
+        from vmast.drivefile import drive_with_locations
+        # the additional locations ride along: torque rods ([links]) follow them
+        drive = drive_with_locations(df)
+        groups["drive"] = drive
         for key, cs in (df.arrays or {}).items():
             groups[key] = cs
         summary["drivefile"] = df.report
@@ -275,7 +277,11 @@ def run_pipeline(inp: PipelineInputs, *, progress: Progress | None = None) -> Pi
             if missing:
                 raise InputError(f"event {inp.event.name!r} is not a drive file: channels "
                                  f"{', '.join(missing)} are missing (expected A_x … C_z [mm])")
-            drive = inp.event.select(DRIVE_CHANNELS)
+            # plus the chassis points' channels <point>_x … (torque rods, [links]); a shake
+            # ignores drive channels it does not use
+            extra = [c for c in inp.event.names if c not in DRIVE_CHANNELS
+                     and c[-2:] in ("_x", "_y", "_z")]
+            drive = inp.event.select(DRIVE_CHANNELS + extra)
             groups["drive"] = drive
         lo = 0.0 if inp.kind == "shake" else 0.45
         res, modal = _shake(drive, inp, _stage(progress, lo, 0.95, "shaking", "fatigue"))

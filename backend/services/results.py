@@ -31,6 +31,23 @@ class NotReady(InputError):
     """A result asked for before the job succeeded."""
 
 
+def _input_names(job: Job) -> dict[str, str | None]:
+    """``event_name``, ``vehicle_name``, ``powertrain_name`` (so pages never show "#2" where
+    a name exists); None when the row is gone or the job has none."""
+    from sqlalchemy.orm import object_session
+
+    from backend.models import Event, Setup
+
+    s = object_session(job)
+    out: dict[str, str | None] = {}
+    for key, model, ident in (("event_name", Event, job.event_id),
+                              ("vehicle_name", Setup, job.vehicle_id),
+                              ("powertrain_name", Setup, job.powertrain_id)):
+        row = s.get(model, ident) if (s is not None and ident is not None) else None
+        out[key] = row.name if row is not None else None
+    return out
+
+
 def job_dict(job: Job) -> dict[str, Any]:
     started, finished = as_utc(job.started_at), as_utc(job.finished_at)
     elapsed = None
@@ -44,7 +61,7 @@ def job_dict(job: Job) -> dict[str, Any]:
         "attempts": job.attempts, "worker_id": job.worker_id,
         "heartbeat_at": as_utc(job.heartbeat_at), "created_at": as_utc(job.created_at),
         "started_at": started, "finished_at": finished, "elapsed_s": elapsed,
-        "error": job.error,
+        "error": job.error, **_input_names(job),
         "results": [{"group": r.group, "format": r.format,
                      "channels": r.meta.get("channels", []) if r.meta else [],
                      "dt": (r.meta or {}).get("dt"), "n": (r.meta or {}).get("n")}
@@ -53,6 +70,8 @@ def job_dict(job: Job) -> dict[str, Any]:
 
 
 def result_row(s: Session, job: Job, group: str) -> Result:
+    if job.status == "corrupt":
+        raise NotReady(f"job {job.id} is corrupt: {job.error}")
     if job.status != "succeeded":
         raise NotReady(f"job {job.id} is {job.status}: no results yet")
     row = s.scalar(select(Result).where(Result.job_id == job.id, Result.group == group))
@@ -75,7 +94,11 @@ def download(settings: Settings, s: Session, job: Job, what: str, fmt: str
         raise InputError(f"what = {what!r}: choose one of {', '.join(DOWNLOAD_WHAT)}")
     if fmt not in DOWNLOAD_FORMATS:
         raise InputError(f"format = {fmt!r}: choose one of {', '.join(DOWNLOAD_FORMATS)}")
-    cs = load_result_group(settings, result_row(s, job, what))
+    row = result_row(s, job, what)
+    from backend.store import lease
+
+    with lease(settings, [row.path]):  # deletion leaves it alone while it is read
+        cs = load_result_group(settings, row, s)
     base = f"job{job.id}_{what}"
     if fmt == "rsp":
         from vmast.io.rpc3 import rpc3_bytes
@@ -145,7 +168,7 @@ def compare(settings: Settings, s: Session, job_ids: list[int],
     channels: dict[str, dict[str, Any]] = {}
     sim_vs_test: list[dict[str, Any]] = []
     for job in jobs:
-        loads = load_result_group(settings, result_row(s, job, "loads"))
+        loads = load_result_group(settings, result_row(s, job, "loads"), s)
         forces = ChannelSet([c for c in loads.channels if c.name.startswith("F_")] or
                             loads.channels, name=loads.name)
         for row in fatigue_table(forces, fs):

@@ -7,6 +7,6 @@ Presets: ``accurate`` (default) and ``thesis`` (:mod:`vmast.config.params`).
 """
 
 import vmast._numba_cache  # noqa: F401  (before the kernels: their persistent cache)
-from vmast.drivefile.pipeline import G0, DriveFileResult, make_drive_file
+from vmast.drivefile.pipeline import G0, DriveFileResult, drive_with_locations, make_drive_file
 
-__all__ = ["make_drive_file", "DriveFileResult", "G0"]
+__all__ = ["make_drive_file", "DriveFileResult", "G0", "drive_with_locations"]

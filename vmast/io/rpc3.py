@@ -10,11 +10,12 @@ Data types: ``SHORT_INTEGER`` (int16 times ``SCALE.CHAN_n``) and ``FLOATING_POIN
 (float32; ``SCALE.CHAN_n`` is applied too, and this writer always writes 1.0 so that
 readers that ignore it agree).
 
-Files written here pad each channel to whole frames with its last value (a rig
-playing a drive file does not jump to zero) and store the true length in the private
-keyword ``VMAST_NSAMPLES`` and the start time in ``VMAST_T0``; the reader honours them,
-so our own round trips return exactly the samples written. Other tools ignore unknown
-keywords and see ``FRAMES × PTS_PER_FRAME`` samples.
+Files written here use a layout inside the ranges of the MTS "RPC File Formats" document
+by default (``PTS_PER_FRAME`` 256–1024, ``PTS_PER_GROUP`` 2048, both powers of two), pad
+the last frame and group with zeros, as MTS does, and store the true length in the
+private keyword ``VMAST_NSAMPLES`` and the start time in ``VMAST_T0``; the reader honours
+them, so our own round trips return exactly the samples written. Other tools ignore
+unknown keywords and see ``FRAMES × PTS_PER_FRAME`` samples (the padding is zeros).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +32,8 @@ from vmast.errors import FileFormatError, InputError
 from vmast.io._util import atomic_write_bytes, channel_list, first_nonfinite
 from vmast.io.channel import Channel, ChannelSet
 
-__all__ = ["read_rpc3", "parse_rpc3", "write_rpc3", "rpc3_bytes", "TIME_TYPES"]
+__all__ = ["read_rpc3", "parse_rpc3", "iter_rpc3", "write_rpc3", "rpc3_bytes", "TIME_TYPES",
+           "default_layout"]
 
 BLOCK = 512
 RECORD = 128
@@ -125,7 +127,17 @@ def parse_header(buf: bytes, *, source: str = "<bytes>") -> tuple[dict[str, str]
 
 
 def parse_rpc3(buf: bytes, *, source: str = "<bytes>") -> list[Channel]:
-    """Decode an RPC III time-history file held in memory.
+    """Decode an RPC III time-history file held in memory (all of :func:`iter_rpc3`)."""
+    return list(iter_rpc3(buf, source=source))
+
+
+def iter_rpc3(buf: bytes, *, source: str = "<bytes>") -> Iterator[Channel]:
+    """Decode an RPC III time-history file held in memory, one channel at a time.
+
+    Only the channel being decoded is held as float64 (a caller that stores each channel
+    before asking for the next needs memory for one channel, not the whole file); ``buf``
+    may be any buffer, e.g. an ``mmap`` of the file. The header is checked before the
+    first channel is yielded.
 
     Parameters
     ----------
@@ -198,19 +210,31 @@ def parse_rpc3(buf: bytes, *, source: str = "<bytes>") -> list[Channel]:
             raise FileFormatError(
                 f"{name}: VMAST_NSAMPLES = {n} exceeds FRAMES × PTS_PER_FRAME = {npts}")
     t0 = _float(header, "VMAST_T0", name, default=0.0)
-    raw = np.frombuffer(buf, dtype=dtype, count=ngroups * nchan * pg, offset=hsize)
-    raw = raw.reshape(ngroups, nchan, pg).transpose(1, 0, 2).reshape(nchan, ngroups * pg)
+    # a view: (group, channel, point); one channel is copied out at a time
+    raw = np.frombuffer(buf, dtype=dtype, count=ngroups * nchan * pg,
+                        offset=hsize).reshape(ngroups, nchan, pg)
     general = {k: v for k, v in header.items() if ".CHAN_" not in k and "_CHAN_" not in k}
-    channels = []
+    if dtype_name == "SHORT_INTEGER":
+        for c in range(1, nchan + 1):
+            if f"SCALE.CHAN_{c}" not in header:
+                raise FileFormatError(
+                    f"{name}: RPC III header misses SCALE.CHAN_{c} (required for "
+                    "SHORT_INTEGER data)")
+    return _rpc3_channels(raw, header, general, name=name, n=n, dt=dt, t0=t0,
+                          dtype_name=dtype_name, bo=bo)
+
+
+def _rpc3_channels(raw: np.ndarray, header: dict[str, str], general: dict[str, str], *,
+                   name: str, n: int, dt: float, t0: float, dtype_name: str, bo: str
+                   ) -> Iterator[Channel]:
+    nchan = raw.shape[1]
     for i in range(nchan):
         c = i + 1
         key = f"SCALE.CHAN_{c}"
-        if dtype_name == "SHORT_INTEGER" and key not in header:
-            raise FileFormatError(
-                f"{name}: RPC III header misses {key} (required for SHORT_INTEGER data)")
         scale = _float(header, key, name, default=1.0)
         with np.errstate(invalid="ignore", over="ignore"):
-            data = raw[i, :n].astype(np.float64) * scale
+            data = raw[:, i, :].reshape(-1)[:n].astype(np.float64)
+            data *= scale
         k = first_nonfinite(data)
         if k is not None:
             raise FileFormatError(
@@ -234,9 +258,8 @@ def parse_rpc3(buf: bytes, *, source: str = "<bytes>") -> list[Channel]:
             "time_type": header.get("TIME_TYPE", ""), "ncode_stats": stats,
             "header": general,
         }
-        channels.append(Channel(name=title or f"CHAN_{c}", units=units, dt=dt,
-                                data=data, t0=t0, meta=meta))
-    return channels
+        yield Channel(name=title or f"CHAN_{c}", units=units, dt=dt, data=data, t0=t0,
+                      meta=meta)
 
 
 def read_rpc3(path: str | os.PathLike) -> list[Channel]:
@@ -260,10 +283,23 @@ def _pow2_at_least(n: int) -> int:
     return 1 << max(0, (n - 1).bit_length())
 
 
+#: ranges of the MTS "RPC File Formats" document
+PTS_PER_FRAME_RANGE = (256, 2048)
+PTS_PER_GROUP_RANGE = (2048, 16384)
+
+
+def default_layout(n: int) -> tuple[int, int]:
+    """``(PTS_PER_FRAME, frames per group)`` for ``n`` samples inside the document's ranges:
+    frames of the smallest power of two ≥ n between 256 and 1024 (less padding for short
+    records, 1024 as rig software writes for long ones) and groups of 2048 points."""
+    pf = min(1024, max(PTS_PER_FRAME_RANGE[0], _pow2_at_least(n)))
+    return pf, PTS_PER_GROUP_RANGE[0] // pf
+
+
 def rpc3_bytes(channels: Channel | ChannelSet | Iterable[Channel], *,
                time_type: str = "RESPONSE", data_type: str = "float",
                byteorder: str = "little", pts_per_frame: int | None = None,
-               frames_per_group: int = 1) -> bytes:
+               frames_per_group: int | None = None) -> bytes:
     """The bytes of an RPC III file holding ``channels`` (see :func:`write_rpc3`)."""
     where = "RPC III"
     if time_type not in TIME_TYPES:
@@ -275,12 +311,15 @@ def rpc3_bytes(channels: Channel | ChannelSet | Iterable[Channel], *,
         raise InputError(f"{where}: byteorder must be 'little' or 'big', got {byteorder!r}")
     chans = channel_list(channels, where)
     nchan, n, dt = len(chans), chans[0].n, chans[0].dt
+    pf_default, fpg_default = default_layout(n)
     if pts_per_frame is None:
-        pf = min(1024, _pow2_at_least(n))
+        pf = pf_default
     else:
         pf = int(pts_per_frame)
         if pf < 1 or pf & (pf - 1):
             raise InputError(f"{where}: pts_per_frame must be a power of two, got {pts_per_frame}")
+    if frames_per_group is None:
+        frames_per_group = max(1, PTS_PER_GROUP_RANGE[0] // pf)
     fpg = int(frames_per_group)
     if fpg < 1 or fpg & (fpg - 1):
         raise InputError(
@@ -293,7 +332,7 @@ def rpc3_bytes(channels: Channel | ChannelSet | Iterable[Channel], *,
     block = np.empty((nchan, total), dtype=np.float64)
     for i, ch in enumerate(chans):
         block[i, :n] = ch.data
-        block[i, n:] = ch.data[-1]
+        block[i, n:] = 0.0   # the last frame and group zero-padded, as MTS writes them
     scales = []
     if data_type == "float":
         with np.errstate(over="ignore"):
@@ -353,7 +392,7 @@ def rpc3_bytes(channels: Channel | ChannelSet | Iterable[Channel], *,
 def write_rpc3(path: str | os.PathLike, channels: Channel | ChannelSet | Iterable[Channel], *,
                time_type: str = "RESPONSE", data_type: str = "float",
                byteorder: str = "little", pts_per_frame: int | None = None,
-               frames_per_group: int = 1) -> None:
+               frames_per_group: int | None = None) -> None:
     """Write channels of one rate and length as an RPC III time-history file.
 
     Parameters
@@ -373,11 +412,13 @@ def write_rpc3(path: str | os.PathLike, channels: Channel | ChannelSet | Iterabl
     byteorder : {"little", "big"}
         ``BINARY_IEEE_LITTLE_END`` or ``BINARY_IEEE_BIG_END``.
     pts_per_frame : int, optional
-        Power of two; default the smallest power of two ≥ the length, at most 1024.
-    frames_per_group : int
-        Power of two; ``PTS_PER_GROUP = frames_per_group × pts_per_frame``.
+        Power of two; default the smallest power of two ≥ the length between 256 and
+        1024 (the MTS document allows 256–2048).
+    frames_per_group : int, optional
+        Power of two; ``PTS_PER_GROUP = frames_per_group × pts_per_frame``; default
+        ``2048 / pts_per_frame`` (at least 1), the document's smallest group (2048–16384).
 
-    Each channel is padded to whole groups with its last value; the true length goes
+    Each channel is padded with zeros to whole frames and groups; the true length goes
     into ``VMAST_NSAMPLES`` (other readers return ``FRAMES × PTS_PER_FRAME`` samples).
     """
     atomic_write_bytes(path, rpc3_bytes(channels, time_type=time_type, data_type=data_type,
