@@ -58,7 +58,10 @@ def test_dynamic_mounts_use_dynamic_modes():
     pt = load_powertrain(EX / "powertrain-hydro.toml")
     got = study_modes(pt)
     np.testing.assert_array_equal(got.frequencies_hz, dynamic_modes(pt).frequencies_hz)
-    assert np.max(np.abs(got.frequencies_hz - modes(pt).frequencies_hz)) > 0.01
+    from vmast.shaking.model import build_model, linearise
+
+    static = modes(pt, linear=linearise(build_model(pt)))  # the static rates' modes
+    assert np.max(np.abs(got.frequencies_hz - static.frequencies_hz)) > 0.01
 
 
 def _geometry_cases() -> dict[str, dict]:

@@ -89,7 +89,7 @@ class _Evaluator:
         self.vf = np.zeros_like(self.xf)
         self.mh = float(torque)
         self.dy, self.wk = model.work_arrays()
-        self.y = np.zeros(13)
+        self.y = np.zeros(model.n_states)
         self.mass = model.mass
         self.inertia = model.inertia
 
