@@ -29,9 +29,10 @@ from sqlalchemy.orm import Session
 from backend.db import rows_changed, session_factory
 from backend.models import Batch, Event, Job, Result, Setup, Study, as_utc, utcnow
 from backend.services.batches import JobStateError, enqueue
+from backend.services.jobs import load_result_group
 from backend.services.setups import create_setup
 from backend.settings import Settings
-from backend.storage import json_bytes, read_npz_channel, resolve, write_file
+from backend.storage import json_bytes, resolve, write_file
 from vmast.errors import ConfigError, InputError, VmastError
 
 __all__ = ["StudyRequest", "create_study", "start_study", "run_study_row", "study_dict",
@@ -357,7 +358,13 @@ class ServiceDelEvaluator:
                     if r is None:
                         err = f"stage 2: shake job {jid} has no loads"
                         break
-                    loads[name] = _channels_of(self.settings, r, chans, jid)
+                    cs = load_result_group(self.settings, r, s)
+                    missing = [c for c in chans if c not in cs]
+                    if missing:
+                        err = (f"stage 2: shake job {jid} has no load channel "
+                               f"{', '.join(missing)} (have {', '.join(cs.names)})")
+                        break
+                    loads[name] = cs.select(chans)
                 if err is not None:
                     d.error = err
                     continue
@@ -367,23 +374,6 @@ class ServiceDelEvaluator:
                 except VmastError as e:
                     d.error = f"stage 2: {e}"
         progress(1.0, "stage 2 done")
-
-
-def _channels_of(settings: Settings, row: Result, names: list[str], job_id: int):
-    """The named channels of a stored loads group (only those members are read)."""
-    from vmast.io.channel import Channel, ChannelSet
-
-    have = [c["name"] for c in row.meta["channels"]]
-    chans = []
-    for n in names:
-        if n not in have:
-            raise InputError(f"stage 2: shake job {job_id} has no load channel {n!r} "
-                             f"(have {', '.join(have)})")
-        i = have.index(n)
-        chans.append(Channel(name=n, units=row.meta["channels"][i].get("units", ""),
-                             dt=float(row.meta["dt"]), t0=float(row.meta.get("t0", 0.0)),
-                             data=read_npz_channel(settings.data_dir, row.path, i)))
-    return ChannelSet(chans, name="loads")
 
 
 def _finish(settings: Settings, study_id: int, **values: Any) -> bool:
