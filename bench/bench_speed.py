@@ -63,7 +63,16 @@ TARGETS = {
 }
 PAGE_TARGET = 1.25
 
-ROWS: list[tuple[str, float, float | None, str]] = []   # (name, wall, CPU [s], detail)
+class _Rows(list):
+    """The measured rows; each is also printed as soon as it is measured."""
+
+    def append(self, row) -> None:
+        super().append(row)
+        print("measured:", " | ".join(f"{v:.3f}" if isinstance(v, float) else str(v)
+                                      for v in row), flush=True)
+
+
+ROWS: list[tuple[str, float, float | None, str]] = _Rows()   # (name, wall, CPU [s], detail)
 CPU: dict[str, float] = {}      # median CPU times of the last median_time call, by name
 
 
@@ -242,7 +251,11 @@ def bench_page(repeat: int, width: int = 1280) -> None:
                 b = pw.chromium.launch(executable_path=CHROMIUM)
                 pg = b.new_page(viewport={"width": width, "height": 800})
                 pg.goto(f"{base}/jobs/{job_id}")
-                pg.wait_for_function("window.vmast && window.vmast.ready", timeout=120_000)
+                t_end = time.monotonic() + 120     # (the page's CSP forbids wait_for_function)
+                while not pg.evaluate("!!(window.vmast && window.vmast.ready)"):
+                    if time.monotonic() > t_end:
+                        raise SystemExit("the results page did not finish drawing in 120 s")
+                    time.sleep(0.05)
                 n_plots = pg.evaluate("Object.keys(window.vmast.plots).length")
                 b.close()
                 floor_html = FLOOR_HTML % {"n": n_plots}
@@ -263,6 +276,7 @@ def bench_page(repeat: int, width: int = 1280) -> None:
     mp, mf = statistics.median(pages), statistics.median(floors)
     api_requests = max(REQUESTS[0::2])      # the page's loads (the floor makes none)
     PAGE[:] = [mp, mf, n_plots, spread(pages) + f"; {api_requests} API requests", spread(floors)]
+    print("measured: page", PAGE, flush=True)
 
 
 PAGE: list = []
