@@ -50,15 +50,46 @@ export const COLORS = ["#1f5fa8", "#d9822b", "#2a9d5c", "#c0392b", "#7b4fa8", "#
 export const PLOT_CONFIG = { responsive: true, displaylogo: false,
   modeBarButtonsToRemove: ["lasso2d", "select2d"] };
 
+/**
+ * Text for Plotly. Plotly renders a subset of HTML in titles, legends, tick labels and hover
+ * text (an `<a href>` in an event name would become a link), so every name that comes from a
+ * file or a user goes through this: `<`, `>` and `&` become entities, which Plotly shows as
+ * the characters themselves.
+ */
+export function plotText(s) {
+  return String(s ?? "").replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
+}
+
 export function baseLayout(extra = {}) {
-  return {
+  if (extra.title && typeof extra.title.text === "string") {
+    extra = { ...extra, title: { ...extra.title, text: plotText(extra.title.text) } };
+  }
+  return readableAxes({
     margin: { l: 60, r: 16, t: 40, b: 44 },
     font: { family: "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", size: 12 },
     paper_bgcolor: "#fff", plot_bgcolor: "#fff",
     legend: { orientation: "h", x: 1, xanchor: "right", y: 1.0, yanchor: "bottom" },
     hovermode: "x",
     ...extra,
-  };
+  });
+}
+
+/**
+ * Every axis grows its margin to fit its tick labels and title (no clipped axis titles), and
+ * log axes label their ticks as numbers (1, 10, 100, 10⁻⁵), not SI letters such as "100μ".
+ */
+export function readableAxes(layout) {
+  for (const [k, ax] of Object.entries(layout)) {
+    if (!/^[xy]axis\d*$/.test(k) || !ax || typeof ax !== "object") continue;
+    if (ax.automargin === undefined) ax.automargin = true;
+    if (ax.type === "log" && ax.exponentformat === undefined) {
+      ax.exponentformat = "power";
+      ax.showexponent = "all";
+    }
+  }
+  if (!layout.xaxis) layout.xaxis = { automargin: true };
+  if (!layout.yaxis) layout.yaxis = { automargin: true };
+  return layout;
 }
 
 /**
@@ -236,12 +267,12 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
     kept.push({ spec: s, series: r });
     traces.push({
       type: r.y.length > GL_THRESHOLD && hasWebGL() ? "scattergl" : "scatter",
-      mode: "lines", x: r.t, y: r.y, name: s.label,
+      mode: "lines", x: r.t, y: r.y, name: plotText(s.label),
       line: { width: s.width ?? 1, color: s.color, dash: s.dash },
       opacity: s.opacity,
       xaxis: s.xaxis, yaxis: s.yaxis,
       legendgroup: s.legendgroup, showlegend: s.showlegend,
-      hovertemplate: `${s.label}: %{y:.4g} ${r.units || s.units || ""}<extra></extra>`,
+      hovertemplate: `${plotText(s.label)}: %{y:.4g} ${plotText(r.units || s.units || "")}<extra></extra>`,
     });
   });
   const lay = baseLayout({

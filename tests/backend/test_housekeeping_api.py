@@ -428,3 +428,81 @@ def test_a_disk_filling_up_while_a_job_writes(make_client, tmp_path, db_url):
 
         dispose_engines()
         subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+
+
+def test_a_stalled_writer_does_not_hang_every_write(make_client, tmp_path, db_url):
+    """A process holding SQLite's write lock (a stalled writer): writes answer 503 within
+    ``db_busy_timeout_s`` instead of hanging 30 s then 500; reads go on; then all is well."""
+    import sqlite3
+
+    if not db_url.startswith("sqlite"):
+        pytest.skip("SQLite's single write lock")
+    client = make_client(db_busy_timeout_s=1.0)
+    veh, _ = pf24_texts()
+    assert client.post("/api/vehicles", content=veh, headers=TOML).status_code == 201
+    path = db_url.removeprefix("sqlite:///")
+    stalled = sqlite3.connect(path, timeout=1.0, isolation_level=None)
+    stalled.execute("BEGIN IMMEDIATE")  # takes the write lock and sits on it
+    try:
+        t = time.monotonic()
+        r = client.post("/api/vehicles", content=veh.replace("PF 2.4", "PF 2.4 b"),
+                        headers=TOML)
+        took = time.monotonic() - t
+        assert r.status_code == 503 and "busy" in r.json()["detail"], r.text
+        assert r.headers["retry-after"] == "2" and took < 10.0
+        assert client.get("/api/vehicles").status_code == 200  # readers are not blocked
+    finally:
+        stalled.execute("ROLLBACK")
+        stalled.close()
+    assert client.post("/api/vehicles", content=veh.replace("PF 2.4", "PF 2.4 c"),
+                       headers=TOML).status_code == 201
+
+
+def test_results_written_by_older_versions_stay_readable_and_checked(client, settings, pf24):
+    """A data directory from before the containers: NPZ result groups (float64, one member
+    per channel) are served, bit-exact, and still checked against their hash."""
+    from backend.storage import channelset_npz, write_file
+    from vmast.io.channel import Channel, ChannelSet
+
+    y = np.cumsum(np.random.default_rng(5).normal(size=3000))
+    cs = ChannelSet([Channel(name="F_A_z", units="N", dt=1 / 512, data=y)], name="loads")
+    data, meta = channelset_npz(cs)
+    rel, h = write_file(settings.data_dir, "results", data, ".npz")
+    with session_scope(settings) as s:
+        job = Job(kind="shake", status="succeeded", options={}, finished_at=utcnow())
+        s.add(job)
+        s.flush()
+        s.add(Result(job_id=job.id, group="loads", format="npz", path=rel, content_hash=h,
+                     meta=meta))
+        jid = job.id
+    got = client.get(f"/api/jobs/{jid}/channels/loads/F_A_z").json()
+    assert np.asarray(got["y"]).tobytes() == y.tobytes()
+    env = client.get(f"/api/jobs/{jid}/channels/loads/F_A_z", params={"max_points": 100}).json()
+    assert env["envelope"] and env["stats"]["max"] == y.max()
+    assert client.get(f"/api/jobs/{jid}/usage").json()["bytes"] == len(data)
+    p = settings.data_dir / rel
+    p.write_bytes(p.read_bytes()[:-10] + b"0123456789")
+    r = client.get(f"/api/jobs/{jid}/channels/loads/F_A_z")
+    assert r.status_code == 409 and "does not match" in r.json()["detail"]
+    assert client.delete(f"/api/jobs/{jid}").status_code == 200 and not p.exists()
+
+
+def test_motion_can_be_stored_as_float32_instead(make_client):
+    """``VMAST_STORE_MOTION=true``: the motion is a stored float32 group, equal to the
+    recomputed float64 one to float32 precision."""
+    client = make_client(store_motion=True)
+    st = client.app.state.settings
+    veh, pt = pf24_texts()
+    vid = client.post("/api/vehicles", content=veh, headers=TOML).json()["id"]
+    pid = client.post("/api/powertrains", content=pt, headers=TOML).json()["id"]
+    ev = _event(client)
+    jid = _run(client, st, kind="full", event_ids=[ev["id"]], vehicle_id=vid,
+               powertrain_ids=[pid])["jobs"][0]["id"]
+    groups = {r["group"]: r["format"] for r in client.get(f"/api/jobs/{jid}").json()["results"]}
+    assert groups["motion"] == "vcg" and groups["euler"] == "derived"
+    y = np.asarray(client.get(f"/api/jobs/{jid}/channels/motion/roll").json()["y"])
+    from backend.services.stored import _recompute
+
+    with session_scope(st) as s:
+        ref = _recompute(st, s, s.get(Job, jid), "shake")["motion"]["roll"].data
+    assert np.array_equal(y, ref.astype(np.float32).astype(np.float64))

@@ -76,6 +76,7 @@ class ModalResult:
                 "mode": j + 1,
                 "frequency_hz": float(self.frequencies_hz[j]),
                 "damping_ratio": float(self.damping_ratio[j]),
+                "overdamped": bool(self.damping_ratio[j] >= 1.0),
                 "dominant": self.dominant_direction(j),
                 "decoupling_percent": float(np.max(self.energy_percent[j])),
                 "energy_percent": {d: float(e) for d, e in zip(DIRECTIONS, self.energy_percent[j],
@@ -143,7 +144,14 @@ def modes(powertrain: PowertrainConfig, *, linear: LinearModel | None = None) ->
     Returns
     -------
     ModalResult
+        With dynamic mounts (``[mounts.<m>.dynamic|hydro.<axis>]``, no ``linear`` given):
+        each mode with the storage stiffness Re K*(ω) of those axes at its own frequency,
+        iterated (:func:`vmast.mounts.modal.dynamic_modes`; its ``to_dict`` says so).
     """
+    if linear is None and any(b.dynamic or b.hydro for b in powertrain.mounts.values()):
+        from vmast.mounts.modal import dynamic_modes
+
+        return dynamic_modes(powertrain)
     model = build_model(powertrain)
     lin = linearise(model) if linear is None else linear
     M, K, C = lin.M, lin.K, lin.C
