@@ -5,7 +5,7 @@
 
 import { api, asList } from "./api.js";
 import { $, $all, el, fmt, initTokenWidget, plotRegistry, status } from "./util.js";
-import { COLORS, PLOT_CONFIG, baseLayout, plotlyReady, registerPlot } from "./plots.js";
+import { COLORS, PLOT_CONFIG, baseLayout, plotText, plotlyReady, registerPlot } from "./plots.js";
 import { normalizeCompare, pairedModel } from "./compare_model.js";
 
 /* global Plotly */
@@ -133,13 +133,13 @@ async function delPlot(m) {
   const chans = m.channels.map((c) => c.channel);
   const nBars = chans.length * m.delRows.length;
   const traces = m.delRows.map((r, i) => ({
-    type: "bar", name: r.label, x: chans, y: chans.map((c) => r.cells[c]?.del ?? null),
+    type: "bar", name: plotText(r.label), x: chans, y: chans.map((c) => r.cells[c]?.del ?? null),
     marker: { color: COLORS[i % COLORS.length] },
     text: chans.map((c) => (r.baseline ? "" : (r.cells[c]?.ratio != null ? `×${fmt(r.cells[c].ratio, 3)}` : ""))),
     // many narrow bars: vertical labels (they fit the bar's width); none where nothing fits
     textposition: "outside", cliponaxis: false, textfont: { size: 11 }, textangle: nBars > 24 ? -90 : 0,
     constraintext: nBars > 24 ? "none" : "both",
-    hovertemplate: `%{x}: DEL %{y:.4g} ${units(m, chans[0])}<extra>${r.label}</extra>`,
+    hovertemplate: `%{x}: DEL %{y:.4g} ${units(m, chans[0])}<extra>${plotText(r.label)}</extra>`,
   }));
   await Plotly.react("plot-del", traces, baseLayout({
     barmode: "group", height: sized("plot-del", 420), hovermode: "closest", bargap: 0.25,
@@ -174,11 +174,11 @@ async function eventPlots(m) {
       continue;
     }
     const traces = ev.ratios.map((r) => ({
-      type: "bar", name: r.label, x: chans, y: chans.map((c) => r.values[c]),
+      type: "bar", name: plotText(r.label), x: chans, y: chans.map((c) => r.values[c]),
       // labels inside the bar top: clear of the dashed line at 1 and of the neighbours
       marker: { color: colorOf(r.key) }, text: chans.map((c) => fmt(r.values[c], 3)),
       textposition: "inside", insidetextanchor: "end", textangle: 0, textfont: { size: 10, color: "#fff" },
-      hovertemplate: `${ev.event} · %{x}: %{y:.4g}<extra>${r.label}</extra>`,
+      hovertemplate: `${plotText(ev.event)} · %{x}: %{y:.4g}<extra>${plotText(r.label)}</extra>`,
     }));
     const ys = traces.flatMap((t) => t.y).filter((v) => typeof v === "number");
     const top = Math.max(1.2, ...ys) * 1.15;
@@ -237,7 +237,7 @@ async function drawSimTest(ids) {
   if (!st.length) return;
   $("#simtest").hidden = false;
   const nm = (x) => (x && typeof x === "object" ? (x.channel ?? x.name ?? "") : x);
-  const lab = (r) => `${nm(r.sim) ?? r.channel} vs channel ${nm(r.test) ?? "test"}${r.job_id ? ` (#${r.job_id})` : ""}`;
+  const lab = (r) => plotText(`${nm(r.sim) ?? r.channel} vs channel ${nm(r.test) ?? "test"}${r.job_id ? ` (#${r.job_id})` : ""}`);
   const keys = ["pseudo_damage_ratio", "rms_ratio", "max_ratio", "min_ratio", "max_range_ratio", "nrmse", "correlation"]
     .filter((k) => st.some((r) => typeof r[k] === "number"));
   const rk = keys.filter((k) => /ratio/.test(k) && k !== "min_ratio");

@@ -4,9 +4,12 @@ import { api, asList, download } from "./api.js";
 import { jobStorageBox } from "./housekeeping.js";
 import { $, el, fmt, fmtDuration, initTokenWidget, parseTime, plotRegistry, status } from "./util.js";
 import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotError, plotlyReady,
-  registerPlot, seriesStats, timePlot } from "./plots.js";
+  plotText, registerPlot, seriesStats, timePlot } from "./plots.js";
 import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
+import { renderDriveFileReport } from "./drivefile_report.js";
+import { perMountPlot } from "./small_multiples.js";
 import { damageEquivalentLoad } from "./compare_model.js";
+import { untilJobDone } from "./live.js";
 
 /* global Plotly */
 
@@ -117,19 +120,7 @@ function reportFacts() {
   const r = report();
   const sec = section("drivefile-report", "Drive-file report",
     "How well the rigid-body fit reproduces the measured accelerations, and what it found.");
-  const dl = el("dl", { class: "facts columns" });
-  const add = (k, v) => { if (v != null && v !== "") dl.append(el("dt", {}, k), el("dd", {}, v)); };
-  const flat = (obj, prefix = "") => {
-    for (const [k, v] of Object.entries(obj || {})) {
-      if (["params", "version", "inputs", "input_hashes", "warnings", "channels", "per_channel", "fit", "rigid_fit",
-        "max_drive_mm", "drive_channels", "additional_locations", "thesis_error_note"].includes(k)) continue;
-      if (v && typeof v === "object" && !Array.isArray(v)) flat(v, `${prefix}${k}.`);
-      else if (Array.isArray(v)) { if (v.length <= 9 && v.every((x) => typeof x !== "object")) add(prefix + k, v.map((x) => fmt(x)).join(", ")); }
-      else add(prefix + k, typeof v === "number" ? fmt(v) : String(v));
-    }
-  };
-  flat(r);
-  sec.appendChild(dl);
+  renderDriveFileReport(sec, r);   // labelled quantities, limits, pass / warn (drivefile_report.js)
   if (r.thesis_error_note) sec.appendChild(el("p", { class: "small" }, `Thesis error: ${r.thesis_error_note}`));
   if (r.params) sec.appendChild(el("details", {}, el("summary", {}, "Processing parameters used"),
     el("p", { class: "small mono" }, Object.entries(r.params).map(([k, v]) => `${k} = ${Array.isArray(v) ? v.join(", ") : v}`).join(" · "))));
@@ -160,12 +151,13 @@ function fitText(fit) {
 async function correlationGrid() {
   if (!hasGroup("accel_measured")) return;
   const sec = section("correlation", "Correlation: measured vs rigid-regenerated vs reproduced accelerations [g]",
-    "Rows: accelerometers A, B, C; columns: x, y, z. Numbers per panel: the fit of the reproduced to the measured signal.");
+    "Rows: accelerometers A, B, C; columns: x, y, z. Numbers per panel: the fit of the reproduced to the measured signal. "
+    + "Shown: a 2 s window around the largest measured peak (double-click a panel for the whole record); the residual is measured − rigid.");
   const div = plotBox(sec, "plot-correlation", "the 3×3 correlation plot");
   div.classList.add("tall");
   const specs = [];
   const groups = [["accel_measured", "measured", COLORS[0]], ["accel_rigid", "rigid-regenerated", COLORS[1]],
-    ["accel_reproduced", "reproduced", COLORS[2]]];
+    ["accel_reproduced", "reproduced", COLORS[2]], ["accel_residual", "residual (measured − rigid)", COLORS[3]]];
   const layout = { grid: { rows: 3, columns: 3, pattern: "independent" }, showlegend: true, annotations: [],
     legend: { orientation: "h", x: 0, xanchor: "left", y: -0.11, yanchor: "top" } };
   ["A", "B", "C"].forEach((acc, r) => AXES.forEach((ax, c) => {
@@ -175,20 +167,35 @@ async function correlationGrid() {
     groups.forEach(([g, label, color], gi) => {
       if (!hasGroup(g)) return;
       specs.push({ url: chUrl(g, ch), label, channel: ch, color, xaxis: xa, yaxis: ya, group: g,
-        legendgroup: label, showlegend: k === 1, dash: gi === 1 ? "dot" : undefined,
-        width: gi === 0 ? 2.5 : 1, opacity: gi === 0 ? 0.55 : 1 });
+        legendgroup: label, showlegend: k === 1, dash: gi === 1 ? "dot" : (gi === 3 ? "dash" : undefined),
+        // measured: a wide light band underneath; rigid dotted and reproduced thin on top, so a
+        // close fit still shows all three
+        width: gi === 0 ? 5 : (gi === 1 ? 2 : 1), opacity: gi === 0 ? 0.35 : 1 });
     });
     layout[`xaxis${k === 1 ? "" : k}`] = { title: r === 2 ? { text: "time [s]" } : undefined, matches: k === 1 ? undefined : "x" };
     layout[`yaxis${k === 1 ? "" : k}`] = { title: c === 0 ? { text: `${acc} [g]` } : undefined };
     const fit = fitNumbers(ch);
     const txt = fitText(fit);
-    layout.annotations.push({ text: `<b>${ch}</b>${txt ? " " + txt : ""}`, xref: `${xa} domain`, yref: `${ya} domain`,
+    layout.annotations.push({ text: `<b>${plotText(ch)}</b>${txt ? " " + plotText(txt) : ""}`, xref: `${xa} domain`, yref: `${ya} domain`,
       x: 0.01, y: 1.0, xanchor: "left", yanchor: "bottom", showarrow: false, font: { size: 11 } });
   }));
   try {
     const p = await timePlot(div, specs, { layout: { ...layout, margin: { l: 60, r: 10, t: 30, b: 95 } }, height: 740,
       pointsFraction: 1 / 3, id: "plot-correlation", sharedX: true });
-    sec.appendChild(fitTable(p));
+    sec.appendChild(el("div", { class: "table-scroll wide" }, fitTable(p)));
+    // default zoom: 2 s around the largest measured peak, so the three lines can be told apart
+    let best = null;
+    for (const { spec, series } of p.series) {
+      if (spec.group !== "accel_measured") continue;
+      series.y.forEach((v, i) => { if (best == null || Math.abs(v) > best[0]) best = [Math.abs(v), series.t[i]]; });
+    }
+    const t = p.series[0]?.series.t ?? [];
+    if (best && t.length && t[t.length - 1] - t[0] > 4) {
+      const lo = Math.max(t[0], Math.min(best[1] - 1, t[t.length - 1] - 2));
+      // as a user's zoom: the plot's relayout handler refetches every panel (sharedX)
+      await Plotly.relayout(div, { "xaxis.range[0]": lo, "xaxis.range[1]": lo + 2 });
+      div.dataset.window = `${lo.toFixed(3)},${(lo + 2).toFixed(3)}`;
+    }
   } catch (e) { plotError(div, `Could not draw the correlation plot: ${e.message}`); }
 }
 
@@ -315,13 +322,12 @@ async function bushingSection() {
   const { forces, defl, rodForces = [], rodLengths = [] } = loadChannels();
   const sec = section("bushings", "Bushing deflections [mm] and loads [N]", "Zoom in one and the other follows.");
   sec.appendChild(dynamicMountsNote(summary().shaking?.dynamic_mounts));
+  // small multiples: one panel per mount (x, y, z), one shared time axis (small_multiples.js)
+  const d = perMountPlot(defl, "defl_", (n) => chUrl("loads", n), "deflection", "mm");
+  const f = perMountPlot(forces, "F_", (n) => chUrl("loads", n), "force", "N");
   const plots = await Promise.all([
-    figure(sec, "plot-deflections", "bushing deflections", defl.map((c, i) => ({ url: chUrl("loads", c.name),
-      label: c.name.replace(/^defl_/, ""), channel: c.name, color: COLORS[i % COLORS.length], units: c.units || "mm" })),
-    { ytitle: "deflection [mm]", height: 300 }),
-    figure(sec, "plot-loads", "bushing loads", forces.map((c, i) => ({ url: chUrl("loads", c.name),
-      label: c.name.replace(/^F_/, ""), channel: c.name, color: COLORS[i % COLORS.length], units: c.units || "N" })),
-    { ytitle: "force [N]", height: 300, withDamage: true }),
+    figure(sec, "plot-deflections", "bushing deflections", d.specs, { layout: d.layout, height: d.height, sharedX: true }),
+    figure(sec, "plot-loads", "bushing loads", f.specs, { layout: f.layout, height: f.height, sharedX: true, withDamage: true }),
     ...(rodForces.length ? [
       figure(sec, "plot-rod-lengths", "torque-rod length changes", rodLengths.map((c, i) => ({ url: chUrl("loads", c.name),
         label: `rod ${c.name.replace(/^L_/, "")}`, channel: c.name, color: COLORS[(i + 4) % COLORS.length], units: c.units || "mm" })),
@@ -464,8 +470,9 @@ function modalSection() {
     dirs.forEach((d, j) => { r[`e${j}`] = Array.isArray(e) ? e[j] : e[d]; });
     return r;
   });
-  sec.appendChild(numbersTable(rows, [{ key: "mode", label: "Mode" }, { key: "f", label: "Frequency [Hz]", num: true, fixed: 2 },
-    { key: "zeta", label: "Damping ratio", num: true, fixed: 3 }, { key: "dominant", label: "Dominant" },
+  rows.forEach((r) => { r.note = r.zeta != null && r.zeta >= 1 ? "overdamped (ζ ≥ 1): no oscillation" : ""; });
+  sec.appendChild(numbersTable(rows, [{ key: "mode", label: "Mode" }, { key: "f", label: "Undamped natural frequency [Hz]", num: true, fixed: 2 },
+    { key: "zeta", label: "Damping ratio ζ [-]", num: true, fixed: 3 }, { key: "note", label: "Note" }, { key: "dominant", label: "Dominant" },
     { key: "decoupling", label: "Decoupling [%]", num: true, fixed: 1 },
     ...dirs.map((d, j) => ({ key: `e${j}`, label: `${d} [%]`, num: true, fixed: 1 })),
     { key: "tra", label: "Angle to TRA [deg]", num: true, fixed: 1 }]));
@@ -521,18 +528,25 @@ async function names(j) {
 
 async function waitForJob() {
   const bar = $("#job-progress");
-  for (;;) {
-    job = await api(`/api/jobs/${jobId}`);
-    const p = Math.min(1, Number(job.progress) || 0);
-    if (["succeeded", "failed", "cancelled"].includes(job.status)) { bar.hidden = true; return job; }
+  const show = (j) => {
+    const p = Math.min(1, Number(j.progress) || 0);
     bar.hidden = false;
     $(".bar", bar).style.width = `${(100 * p).toFixed(1)}%`;
     bar.dataset.value = (100 * p).toFixed(1);
-    $(".label", bar).textContent = `${(100 * p).toFixed(0)} % · ${job.message ?? job.status}`;
-    status($("#job-status"), `Job is ${job.status}: the results appear here when it is done.`);
-    await new Promise((r) => setTimeout(r, 700));
+    $(".label", bar).textContent = `${(100 * p).toFixed(0)} % · ${j.message ?? j.status}`;
+    status($("#job-status"), `Job is ${j.status}: the results appear here when it is done.`);
+  };
+  job = await api(`/api/jobs/${jobId}`);
+  if (!FINAL_STATUSES.has(job.status)) {
+    show(job);
+    await untilJobDone(jobId, show);  // pushed by the progress stream (polling ≥ 2 s if down)
+    job = await api(`/api/jobs/${jobId}`);
   }
+  bar.hidden = true;
+  return job;
 }
+
+const FINAL_STATUSES = new Set(["succeeded", "failed", "cancelled"]);
 
 async function start() {
   reg.startAt = performance.now();
