@@ -71,7 +71,8 @@ def _split_event_filename(filename: str) -> tuple[str, str]:
     return split_event_filename(filename)
 
 
-_FORMS = "nCode DAC files (.dac, one per channel) or one RPC III file (.rsp, .drv, .tim, .rpc)"
+_WHAT = {"rpc3": "an RPC III file", "dac": "a DAC file", "mat": "a MATLAB file",
+         "csv": "a CSV file"}
 
 
 def _not_expected(f: UploadedFile, kind: str, exc: FileFormatError) -> FileFormatError:
@@ -86,10 +87,9 @@ def _not_expected(f: UploadedFile, kind: str, exc: FileFormatError) -> FileForma
         return exc
     low = f.filename.lower()
     if kind == "dac" and not low.endswith(".dac"):
-        return FileFormatError(f"{f.filename}: not a DAC or RPC III file (the upload takes "
-                               f"{_FORMS}): {detail}")
-    what = "an RPC III file" if kind == "rpc3" else "a DAC file"
-    return FileFormatError(f"{f.filename}: not {what}: {detail}")
+        return FileFormatError(f"{f.filename}: not a DAC, RPC III, MAT or CSV file (the upload "
+                               f"takes {ACCEPTED}): {detail}")
+    return FileFormatError(f"{f.filename}: not {_WHAT[kind]}: {detail}")
 
 
 #: files that hold a whole event (all channels) and are uploaded alone, by kind
@@ -180,7 +180,11 @@ def _channels(plan: _Plan, files: list[UploadedFile]
             raise _not_expected(f, "rpc3", e) from None
     elif plan.kind in ("mat", "csv"):
         f = files[0]
-        for c in _read_whole_file(f, plan.kind).channels:
+        try:
+            whole = _read_whole_file(f, plan.kind)
+        except FileFormatError as e:
+            raise _not_expected(f, plan.kind, e) from None
+        for c in whole.channels:
             yield c, c.name, f
     else:
         for f, cid in zip(files, plan.channel_ids, strict=True):

@@ -77,9 +77,12 @@ def test_quality_of_a_clean_event_is_empty(client):
 
 
 def test_upload_errors_say_what_was_expected_first(client):
-    cases = [("notes.txt", b"hello world, not a time history " * 40,
-              "notes.txt: not a DAC or RPC III file (the upload takes nCode DAC files"),
-             ("a.dac", b"\x89PNG\r\n" + b"0" * 900, "a.dac: not a DAC file: unknown DAC byte-order"),
+    cases = [("lap_1.bin", b"hello world, not a time history " * 40,
+              "lap_1.bin: not a DAC, RPC III, MAT or CSV file (the upload takes DAC files"),
+             ("notes.txt", b"hello world, not a time history " * 40,
+              "notes.txt: not a CSV file: "),
+             ("lap_a.dac", b"\x89PNG\r\n" + b"0" * 900,
+              "lap_a.dac: not a DAC file: unknown DAC byte-order"),
              ("b.rsp", b"garbage" * 100, "b.rsp: not an RPC III file: the first header keyword")]
     for name, data, start in cases:
         r = upload_event(client, [(name, data)])
