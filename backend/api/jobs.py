@@ -5,23 +5,26 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Response
+from fastapi.responses import JSONResponse, StreamingResponse
 from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
+from backend.api.channel_reads import check_read_size, stream_json
 from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.api.events import MAX_POINTS_LIMIT
 from backend.models import Batch, Job
 from backend.services.batches import JobRequest, cancel_job, create_batch, enqueue
 from backend.services.pipeline import FatigueOptions
 from backend.services.results import compare, download, job_dict, job_result, result_row
+from backend.validation import IdPath, IdQuery, StrictJSONRoute, check_id
 from vmast.errors import InputError
 
-router = APIRouter(prefix="/api", tags=["jobs"])
+router = APIRouter(prefix="/api", tags=["jobs"], route_class=StrictJSONRoute)
 
 
 @router.post("/jobs", status_code=202, summary="Queue a batch: one job per event × powertrain")
 def queue_jobs(req: JobRequest, settings: SettingsDep, s: SessionDep) -> dict:
-    batch = create_batch(s, req)
+    batch = create_batch(s, req, max_jobs=settings.max_batch_jobs)
     s.commit()  # publish only after the transaction commits
     ids = [j.id for j in batch.jobs]
     dispatch = enqueue(settings, ids)
@@ -29,7 +32,7 @@ def queue_jobs(req: JobRequest, settings: SettingsDep, s: SessionDep) -> dict:
 
 
 @router.get("/jobs", summary="List jobs (of one batch)")
-def list_jobs(s: SessionDep, batch_id: int | None = None,
+def list_jobs(s: SessionDep, batch_id: IdQuery | None = None,
               status: Annotated[str | None, Query()] = None,
               limit: Annotated[int, Query(ge=1, le=10_000)] = 1000) -> list[dict]:
     q = select(Job).order_by(Job.id.desc()).limit(limit).options(selectinload(Job.results))
@@ -42,40 +45,52 @@ def list_jobs(s: SessionDep, batch_id: int | None = None,
 
 
 @router.get("/jobs/{job_id}", summary="Status, progress, error and timings of a job")
-def get_job(job_id: int, s: SessionDep) -> dict:
+def get_job(job_id: IdPath, s: SessionDep) -> dict:
     return job_dict(get_or_404(s, Job, job_id, "job"))
 
 
 @router.get("/jobs/{job_id}/result", summary="Drive-file report, shaking summary, modes, "
             "fatigue table")
-def get_result(job_id: int, settings: SettingsDep, s: SessionDep) -> dict:
-    return job_result(settings, s, get_or_404(s, Job, job_id, "job"))
+def get_result(job_id: IdPath, settings: SettingsDep, s: SessionDep) -> JSONResponse:
+    # encoded here, in the thread pool (a summary with rainflow matrices is megabytes),
+    # not by the response pass on the event loop
+    return JSONResponse(job_result(settings, s, get_or_404(s, Job, job_id, "job")))
 
 
-@router.get("/jobs/{job_id}/channels/{group}/{channel}", summary="Samples of a result channel")
-def job_channel(job_id: int, group: str, channel: str, settings: SettingsDep, s: SessionDep,
+@router.get("/jobs/{job_id}/channels/{group}/{channel:path}",
+            summary="Samples of a result channel", response_class=StreamingResponse,
+            responses={200: {"content": {"application/json": {}}}})
+@router.get("/jobs/{job_id}/channel", summary="Samples of a result channel (?group=&channel=)",
+            response_class=StreamingResponse,
+            responses={200: {"content": {"application/json": {}}}})
+def job_channel(job_id: IdPath, group: str, channel: str, settings: SettingsDep, s: SessionDep,
                 max_points: Annotated[int | None, Query(ge=2, le=MAX_POINTS_LIMIT)] = None,
-                t_start: Annotated[float | None, Query(description="window start [s]")] = None,
-                t_end: Annotated[float | None, Query(description="window end [s]")] = None
-                ) -> dict:
+                t_start: Annotated[float | None, Query(description="window start [s]",
+                                                       allow_inf_nan=False)] = None,
+                t_end: Annotated[float | None, Query(description="window end [s]",
+                                                     allow_inf_nan=False)] = None
+                ) -> StreamingResponse:
     job = get_or_404(s, Job, job_id, "job")
     row, names = _group_row(s, job, group)
     if channel not in names:
         raise NotFound(f"job {job_id} group {group!r} has no channel {channel!r} (have: "
                        f"{', '.join(names)})")
-    return _channel_payload(settings, s, job, group, row, names.index(channel),
-                            max_points=max_points, t_start=t_start, t_end=t_end)
+    _check_size(row, job_id, group, channel, max_points, t_start, t_end, settings)
+    return stream_json(_channel_payload(settings, s, job, group, row, names.index(channel),
+                                        max_points=max_points, t_start=t_start, t_end=t_end))
 
 
 @router.get("/jobs/{job_id}/channels/{group}", summary="Several channels of a result group "
             "in one answer (a plot's traces)")
-def job_channels(job_id: int, group: str, settings: SettingsDep, s: SessionDep,
+def job_channels(job_id: IdPath, group: str, settings: SettingsDep, s: SessionDep,
                  names: Annotated[str | None, Query(description="comma-separated channel "
                                                     "names (default: all)")] = None,
                  max_points: Annotated[int | None, Query(ge=2, le=MAX_POINTS_LIMIT)] = None,
-                 t_start: Annotated[float | None, Query(description="window start [s]")] = None,
-                 t_end: Annotated[float | None, Query(description="window end [s]")] = None
-                 ) -> dict:
+                 t_start: Annotated[float | None, Query(description="window start [s]",
+                                                        allow_inf_nan=False)] = None,
+                 t_end: Annotated[float | None, Query(description="window end [s]",
+                                                      allow_inf_nan=False)] = None
+                 ) -> StreamingResponse:
     job = get_or_404(s, Job, job_id, "job")
     row, have = _group_row(s, job, group)
     wanted = [n for n in (names.split(",") if names else have) if n]
@@ -83,10 +98,21 @@ def job_channels(job_id: int, group: str, settings: SettingsDep, s: SessionDep,
     if missing:
         raise NotFound(f"job {job_id} group {group!r} has no channel(s) "
                        f"{', '.join(map(repr, missing))} (have: {', '.join(have)})")
-    return {"job_id": job_id, "group": group,
-            "channels": [_channel_payload(settings, s, job, group, row, have.index(n),
-                                          max_points=max_points, t_start=t_start, t_end=t_end)
-                         for n in wanted]}
+    for n in wanted:
+        _check_size(row, job_id, group, n, max_points, t_start, t_end, settings)
+    return JSONResponse({"job_id": job_id, "group": group,  # encoded in the thread pool
+                         "channels": [_channel_payload(settings, s, job, group, row,
+                                                       have.index(n), max_points=max_points,
+                                                       t_start=t_start, t_end=t_end)
+                                      for n in wanted]})
+
+
+def _check_size(row, job_id: int, group: str, channel: str, max_points, t_start, t_end,
+                settings) -> None:
+    check_read_size(n_samples=int(row.meta.get("n") or 0), t0=float(row.meta.get("t0", 0.0)),
+                    dt=float(row.meta["dt"]), t_start=t_start, t_end=t_end,
+                    max_points=max_points, limit=settings.max_channel_samples,
+                    what=f"job {job_id} {group} channel {channel!r}")
 
 
 def _group_row(s, job: Job, group: str):
@@ -113,7 +139,7 @@ def _channel_payload(settings, s, job: Job, group: str, row, idx: int, **window)
 @router.get("/jobs/{job_id}/download", summary="A result group as RPC III, MAT, CSV or "
             "DAC (zip)", response_class=Response,
             responses={200: {"content": {"application/octet-stream": {}}}})
-def download_job(job_id: int, settings: SettingsDep, s: SessionDep,
+def download_job(job_id: IdPath, settings: SettingsDep, s: SessionDep,
                  what: Literal["drive", "loads", "motion"] = "drive",
                  format: Literal["rsp", "mat", "csv", "dac"] = "rsp") -> Response:
     job = get_or_404(s, Job, job_id, "job")
@@ -126,7 +152,7 @@ def download_job(job_id: int, settings: SettingsDep, s: SessionDep,
 
 
 @router.post("/jobs/{job_id}/cancel", summary="Cancel a queued or running job")
-def cancel(job_id: int, s: SessionDep) -> dict:
+def cancel(job_id: IdPath, s: SessionDep) -> dict:
     job = cancel_job(s, get_or_404(s, Job, job_id, "job"))
     s.commit()
     return job_dict(job)
@@ -140,7 +166,7 @@ def _ids(raw: list[str], what: str = "job_ids") -> list[int]:
             continue
         if not part.isdigit():
             raise InputError(f"{what}: {part!r} is not a {what.removesuffix('s').replace('_', ' ')}")
-        out.append(int(part))
+        out.append(check_id(int(part), what))
     if not out:
         raise InputError(f"{what}: give at least one id, e.g. ?{what}=1,2")
     return out
@@ -153,18 +179,19 @@ def compare_jobs(settings: SettingsDep, s: SessionDep,
                      description="comma-separated job ids")] = None,
                  batch_id: Annotated[list[str] | None, Query(
                      description="comma-separated batch ids (paired comparison)")] = None,
-                 schedule_id: Annotated[int | None, Query(
+                 schedule_id: Annotated[IdQuery | None, Query(
                      description="duty-cycle schedule (paired comparison); default: each "
                                  "event once")] = None,
-                 baseline_design: Annotated[int | None, Query(
+                 baseline_design: Annotated[IdQuery | None, Query(
                      description="powertrain id of the baseline design (paired comparison); "
                                  "default: the first job's")] = None,
                  paired: Annotated[bool, Query(
                      description="the paired comparison also for job_ids alone")] = False,
-                 k: float | None = Query(None, gt=0), ref: float | None = Query(None, gt=0),
+                 k: float | None = Query(None, gt=0, allow_inf_nan=False),
+                 ref: float | None = Query(None, gt=0, allow_inf_nan=False),
                  measure: Literal["range", "amplitude"] | None = None,
                  residue: Literal["half", "repeat"] | None = None,
-                 gate: float | None = Query(None, ge=0)) -> dict:
+                 gate: float | None = Query(None, ge=0, allow_inf_nan=False)) -> JSONResponse:
     from backend.services.compare import paired_compare
 
     ids = _ids(job_ids, "job_ids") if job_ids else []
@@ -181,9 +208,9 @@ def compare_jobs(settings: SettingsDep, s: SessionDep,
         fo = FatigueOptions.model_validate({**base, **overrides})
     try:
         if paired or batches or schedule_id is not None or baseline_design is not None:
-            return paired_compare(settings, s, job_ids=ids, batch_ids=batches,
-                                  schedule_id=schedule_id, baseline_design=baseline_design,
-                                  fatigue=fo)
-        return compare(settings, s, ids, fo)
+            return JSONResponse(paired_compare(settings, s, job_ids=ids, batch_ids=batches,
+                                               schedule_id=schedule_id,
+                                               baseline_design=baseline_design, fatigue=fo))
+        return JSONResponse(compare(settings, s, ids, fo))  # encoded in the thread pool
     except LookupError as e:
         raise NotFound(str(e)) from None
