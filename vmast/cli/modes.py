@@ -43,6 +43,8 @@ def run(args: argparse.Namespace) -> int:
           f"(gravity {res.equilibrium['gravity_m_per_s2']:g} m/s²)")
     print("f: undamped natural frequency; zeta: damping ratio (>= 1: overdamped, no "
           "oscillation)")
+    if d.get("mount_stiffness"):
+        print(d["mount_stiffness"]["method"])
     print(format_table(rows, ["mode", "f [Hz]", "zeta", "dominant",
                               *(f"{k} [%]" for k in DIRECTIONS), "TRA angle [deg]"]))
     shape_rows = [[str(m["mode"]), f"{m['frequency_hz']:.2f}",
