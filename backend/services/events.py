@@ -168,6 +168,7 @@ def _plan(files: list[UploadedFile]) -> _Plan:
 def _channels(plan: _Plan, files: list[UploadedFile]
               ) -> Iterator[tuple[Channel, str, UploadedFile]]:
     """The upload's channels one at a time: (channel, channel id, file)."""
+    from backend.services.uploads import drop_pages
     from vmast.io.dac import parse_dac
     from vmast.io.rpc3 import iter_rpc3
 
@@ -192,7 +193,9 @@ def _channels(plan: _Plan, files: list[UploadedFile]
                 c = parse_dac(f.data, source=f.filename)
             except FileFormatError as e:
                 raise _not_expected(f, "dac", e) from None
+            drop_pages(f.data)  # the samples are copied out: the file's pages can go
             yield c, cid, f
+            del c  # parse the next channel without holding this one
 
 
 @dataclass(frozen=True)
@@ -253,7 +256,10 @@ class _LazyChannels:
             p.quality.extend(channel_quality([Channel(name=cid, units=c.units, dt=c.dt,
                                                       data=c.data, t0=c.t0)]))
             self.parsed.append(p)
-            yield cid, c.units, c.data
+            units, data = c.units, c.data
+            del c
+            yield cid, units, data
+            del data  # the encoder is done with it: the next channel takes its place
         if not self.parsed:
             raise FileFormatError(f"{self.files[0].filename}: the file holds no channels")
 
@@ -287,6 +293,7 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
     container, not the whole event as float64 (:class:`_LazyChannels`).
     """
     from backend.services.stored import STORE_META_KEY
+    from backend.services.uploads import drop_pages
     from backend.store import ensure_space, write_group
 
     files = [UploadedFile(safe_filename(f.filename, fallback=f"file{i + 1}"), f.data)
@@ -301,7 +308,10 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
                                               t0=first.t0)
     del c0
     parsed = lazy.parsed
-    hashes = {f.filename: sha256(f.data) for f in files}
+    hashes = {}
+    for f in files:
+        hashes[f.filename] = sha256(f.data)
+        drop_pages(f.data)
     ev = Event(name=ev_name, kind=plan.kind, n_samples=first.n, rate_hz=first.fs,
                duration_s=first.n * first.dt, array_path=arr_rel, content_hash=arr_hash)
     for i, p in enumerate(parsed):

@@ -22,7 +22,7 @@ from typing import IO, Any
 
 import numpy as np
 
-__all__ = ["file_buffer", "NpzStreamWriter", "release"]
+__all__ = ["file_buffer", "NpzStreamWriter", "release", "drop_pages"]
 
 _HASH_BLOCK = 1 << 20
 
@@ -40,6 +40,17 @@ def file_buffer(f: IO[bytes] | Any) -> bytes | mmap.mmap:
         except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
             pass  # no real file behind it
     return f.read()
+
+
+def drop_pages(buf: Any) -> None:
+    """Let the kernel drop the pages of an uploaded file's ``mmap`` that were read so far
+    (they count in the process's resident memory until then; a later read faults them in
+    again from the file), so a parsed upload does not stay resident file by file."""
+    if isinstance(buf, mmap.mmap) and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            buf.madvise(mmap.MADV_DONTNEED)
+        except (OSError, ValueError):  # closed, or not supported here: only a hint
+            pass
 
 
 def release(buffers: list[Any]) -> None:

@@ -85,17 +85,15 @@ class _Level:
     ss: np.ndarray   # float64 sums of squares
 
 
-def _pyramid(y: np.ndarray) -> list[_Level]:
-    """Levels of min/max/argmin/argmax/sum-of-squares blocks (the last block may be short)."""
-    n = len(y)
-    levels: list[_Level] = []
-    if n <= BLOCK:
-        return levels
-    nb = -(-n // BLOCK)
-    pad = nb * BLOCK - n
+def _level0(y: np.ndarray, start: int, n: int) -> _Level:
+    """Level-0 blocks of ``y`` = samples ``start:start + len(y)`` of a channel of ``n``
+    (``start`` a multiple of :data:`BLOCK`; only the channel's last block may be short)."""
+    m = len(y)
+    nb = -(-m // BLOCK)
+    pad = nb * BLOCK - m
     yp = np.concatenate([y, np.full(pad, y[-1], dtype=y.dtype)]) if pad else y
     blocks = yp.reshape(nb, BLOCK)
-    base = np.arange(nb, dtype=np.int64) * BLOCK
+    base = start + np.arange(nb, dtype=np.int64) * BLOCK
     imn = base + blocks.argmin(axis=1)
     imx = base + blocks.argmax(axis=1)
     imn = np.minimum(imn, n - 1)
@@ -103,8 +101,18 @@ def _pyramid(y: np.ndarray) -> list[_Level]:
     y64 = y.astype(np.float64)
     with np.errstate(over="ignore"):
         sq = np.concatenate([y64 * y64, np.zeros(pad)]).reshape(nb, BLOCK).sum(axis=1)
-    lev = _Level(BLOCK, y[imn], y[imx], imn, imx, sq)
-    levels.append(lev)
+    return _Level(BLOCK, y[imn - start], y[imx - start], imn, imx, sq)
+
+
+def _pyramid(y: np.ndarray) -> list[_Level]:
+    """Levels of min/max/argmin/argmax/sum-of-squares blocks (the last block may be short)."""
+    n = len(y)
+    return _levels_from(_level0(y, 0, n)) if n > BLOCK else []
+
+
+def _levels_from(lev: _Level) -> list[_Level]:
+    """Level 0 and the levels built on it."""
+    levels = [lev]
     while len(lev.mn) > FANOUT:
         m = len(lev.mn)
         k = -(-m // FANOUT)
@@ -141,12 +149,24 @@ def encode_group(channels: Sequence[tuple[str, str, np.ndarray]], *, dt: float, 
     chans = []
     for i, (name, units, data) in enumerate(channels):
         dtype = (dtypes[i] if dtypes else "<f8")
-        y = np.ascontiguousarray(np.asarray(data, dtype=np.float64).astype(np.dtype(dtype)))
-        if len(y) != n:
-            raise ValueError(f"channel {name!r} has {len(y)} samples, expected {n}")
-        chunks = [add([y[a:a + CHUNK]]) for a in range(0, n, CHUNK)]
+        if len(data) != n:
+            raise ValueError(f"channel {name!r} has {len(data)} samples, expected {n}")
+        # chunk by chunk: the stored-dtype copy and the level-0 pyramid of one chunk at a
+        # time (CHUNK is a multiple of BLOCK, so the blocks are those of the whole channel)
+        chunks = []
+        parts0: list[_Level] = []
+        for a in range(0, n, CHUNK):
+            y = np.asarray(data[a:a + CHUNK], dtype=np.float64).astype(np.dtype(dtype))
+            chunks.append(add([y]))
+            if n > BLOCK:
+                parts0.append(_level0(y, a, n))
+            del y
+        pyramid = (_levels_from(_Level(BLOCK, *(np.concatenate([getattr(p, f) for p in parts0])
+                                                for f in ("mn", "mx", "imn", "imx", "ss"))))
+                   if parts0 else [])
+        del parts0, data
         levels = []
-        for lev in _pyramid(y):
+        for lev in pyramid:
             m = len(lev.mn)
             levels.append({"block": lev.block, "n": m, "chunks": [
                 add([lev.mn[a:a + LEVEL_CHUNK], lev.mx[a:a + LEVEL_CHUNK],
@@ -157,7 +177,8 @@ def encode_group(channels: Sequence[tuple[str, str, np.ndarray]], *, dt: float, 
     header = {"version": VERSION, "n": n, "dt": float(dt), "t0": float(t0), "chunk": CHUNK,
               "level_chunk": LEVEL_CHUNK, "channels": chans}
     hbytes = json.dumps(header, separators=(",", ":")).encode()
-    blob = _PREFIX.pack(MAGIC, VERSION, len(hbytes)) + hbytes + b"".join(segs)
+    blob = b"".join([_PREFIX.pack(MAGIC, VERSION, len(hbytes)), hbytes, *segs])
+    segs.clear()
     return blob, header
 
 

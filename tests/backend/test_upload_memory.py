@@ -76,12 +76,6 @@ def _write_dac_event(folder: Path, *, n_channels: int, n: int) -> list[Path]:
     return paths
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "issue 15: 1.31x before the upload quality check and the chunked event container were "
-    "merged; now 3.4x: channels are parsed one at a time from the spooled files, but per "
-    "channel the quality check (vmast.quality, +6.5x one channel) and the container encoder "
-    "(backend.store.chunked.encode_group, +5.5x one channel) hold temporaries of several "
-    "channel sizes"))
 def test_200_mb_dac_upload_peaks_below_twice_its_size(api_process, tmp_path):
     import httpx
 

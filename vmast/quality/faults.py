@@ -205,26 +205,64 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), stops.tolist(), strict=True))
 
 
+#: elements per block where a whole-channel temporary would otherwise be made
+_BLOCK = 1 << 18
+
+
+def _any_nan(a: np.ndarray) -> bool:
+    flat = a.reshape(-1) if a.flags.c_contiguous else a
+    if flat.ndim != 1:
+        return bool(np.isnan(a).any())
+    return any(np.isnan(flat[i:i + _BLOCK]).any() for i in range(0, flat.size, _BLOCK))
+
+
 def _nanmedian_rows(a: np.ndarray) -> np.ndarray:
     """``np.nanmedian(a, axis=1)``; without NaN the same numbers from ``np.median`` (numpy's
-    nanmedian loops over the rows in Python)."""
-    return np.nanmedian(a, axis=1) if np.isnan(a).any() else np.median(a, axis=1)
+    nanmedian loops over the rows in Python). Rows are taken a block at a time, so the
+    copy a median makes is one block, not the whole array (row medians are independent)."""
+    fn = np.nanmedian if _any_nan(a) else np.median
+    rows = max(1, _BLOCK // max(1, a.shape[1]))
+    if a.shape[0] <= rows:
+        return fn(a, axis=1)
+    return np.concatenate([fn(a[i:i + rows], axis=1) for i in range(0, a.shape[0], rows)])
 
 
 def _robust_std(x: np.ndarray) -> float:
     """1.4826 × median absolute deviation: the standard deviation of a Gaussian core."""
     if x.size == 0:
         return 0.0
-    med = np.median(x)
-    return float(1.4826 * np.median(np.abs(x - med)))
+    return _robust_std_inplace(np.array(x, dtype=np.float64, copy=True))
+
+
+def _robust_std_inplace(x: np.ndarray) -> float:
+    """:func:`_robust_std` overwriting ``x`` (a median does not depend on the order)."""
+    if x.size == 0:
+        return 0.0
+    med = np.median(x, overwrite_input=True)
+    np.subtract(x, med, out=x)
+    np.abs(x, out=x)
+    return float(1.4826 * np.median(x, overwrite_input=True))
+
+
+def _quantum_sorted(u: np.ndarray, n: int) -> float:
+    """:func:`_quantum` of data already sorted (``u``, ``n`` values): the distinct values
+    are those where the sorted data changes, their steps the non-zero steps of it."""
+    count = 1 if u.size else 0
+    step = math.inf
+    for i in range(0, max(u.size - 1, 0), _BLOCK):
+        d = np.diff(u[i:i + _BLOCK + 1])
+        d = d[d != 0]
+        count += d.size
+        if d.size:
+            step = min(step, float(d.min()))
+    if count < 2 or count > 0.5 * n:
+        return 0.0
+    return step
 
 
 def _quantum(x: np.ndarray) -> float:
     """The quantisation step of integer-coded data, or 0 for continuous data."""
-    u = np.unique(x)
-    if u.size < 2 or u.size > 0.5 * x.size:
-        return 0.0
-    return float(np.min(np.diff(u)))
+    return _quantum_sorted(np.sort(x), x.size)
 
 
 def _flag(ch: Channel, kind: str, i0: int, i1: int, size: float, detail: str) -> QualityFlag:
@@ -273,7 +311,7 @@ def _dropouts_and_clipping(ch: Channel, x: np.ndarray, sigma: float, s: QualityS
     finite = np.isfinite(x)
     if not finite.any():
         return flags, covered
-    xf = x[finite]
+    xf = x[finite]  # a copy: sorted in place below
     hi, lo = float(xf.max()), float(xf.min())
     span = hi - lo
     if span <= 0.0:
@@ -281,13 +319,17 @@ def _dropouts_and_clipping(ch: Channel, x: np.ndarray, sigma: float, s: QualityS
                            f"the whole channel holds one value ({hi:g} {ch.units})"))
         covered[:] = True
         return flags, covered
-    q = _quantum(xf)
+    xf.sort()
+    q = _quantum_sorted(xf, xf.size)
+    del xf
     tol = max(0.5 * q, 1e-9 * span)
     # clipping: samples at the channel's extreme value, in runs of >= 2
     for side, level in (("upper", hi), ("lower", lo)):
         if level == 0.0:
             continue   # exact zeros at an extreme: a drop-out (below), not saturation
-        at = np.abs(x - level) <= tol
+        at = np.empty(x.size, dtype=bool)
+        for i in range(0, x.size, _BLOCK):
+            at[i:i + _BLOCK] = np.abs(x[i:i + _BLOCK] - level) <= tol
         if q == 0.0:
             # continuous data never repeats its extreme value exactly: two samples do it
             runs = _runs(at)
@@ -314,21 +356,42 @@ def _dropouts_and_clipping(ch: Channel, x: np.ndarray, sigma: float, s: QualityS
     return flags, covered
 
 
+def _residual(x: np.ndarray, i: int, j: int) -> np.ndarray:
+    """``(x - median_filter(x, size=5, mode="nearest"))[i:j]`` from ``x[i-2:j+2]`` alone
+    (the same five samples give the same median; the ends of ``x`` are extended alike)."""
+    a, b = max(0, i - 2), min(x.size, j + 2)
+    med = median_filter(x[a:b], size=5, mode="nearest")[i - a:j - a]
+    return x[i:j] - med
+
+
 def _spikes(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: QualitySettings
             ) -> list[QualityFlag]:
     if x.size < 7 or sigma <= 0:
         return []
-    med = median_filter(x, size=5, mode="nearest")
-    r = x - med
-    scale = _robust_std(r[~skip])
+    # the residual r = x - (5-sample running median) a block at a time: only the samples
+    # that set the robust scale are held at once, not the residual beside them
+    n = x.size
+    keep = ~skip
+    sel = np.empty(int(keep.sum()))
+    o = 0
+    for i in range(0, n, _BLOCK):
+        ri = _residual(x, i, min(n, i + _BLOCK))
+        ri = ri[keep[i:i + _BLOCK]]
+        sel[o:o + ri.size] = ri
+        o += ri.size
+    scale = _robust_std_inplace(sel)
+    del sel
     thr = max(s.spike_threshold * scale, s.spike_min_sigma * sigma)
-    out = np.abs(r) > thr
-    out &= ~skip
+    out = np.empty(n, dtype=bool)
+    for i in range(0, n, _BLOCK):
+        out[i:i + _BLOCK] = np.abs(_residual(x, i, min(n, i + _BLOCK))) > thr
+    out &= keep
     flags = []
     for a, b in _runs(out):
         if b - a > s.spike_max_samples:
             continue
-        k = a + int(np.argmax(np.abs(r[a:b])))
+        r = _residual(x, a, b)
+        k = int(np.argmax(np.abs(r)))
         dev = float(r[k])
         flags.append(_flag(ch, "spike", a, b, dev,
                            f"spike of {abs(dev) / sigma:.1f} σ ({dev:+.4g} {ch.units})"))
@@ -341,7 +404,7 @@ def _offsets(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: Qual
     n = x.size
     if n < 4 * w or sigma <= 0:
         return []
-    y = np.where(skip, np.nan, x)
+    y = np.where(skip, np.nan, x) if skip.any() else x
     # medians of non-overlapping blocks of w/4 samples, then windows of 4 blocks either side
     b = max(2, w // 4)
     nb = n // b
@@ -389,10 +452,21 @@ def _refine_step(x: np.ndarray, guess: int, b: int) -> int:
     lo, hi = max(L, guess - b), min(n - L, guess + b)
     if hi <= lo:
         return guess
-    c = np.concatenate([[0.0], np.cumsum(x)])
-    k = np.arange(lo, hi + 1)
+    # the running sum c[j] = sum(x[:j]) (sequential, as np.cumsum) for j in lo-L..hi+L only,
+    # a block at a time carrying the total, so no whole-channel array is made
+    j0, j1 = lo - L, hi + L + 1
+    c = np.empty(j1 - j0)
+    total = 0.0
+    for a in range(0, j1 - 1, _BLOCK):
+        b_ = min(a + _BLOCK, j1 - 1)
+        cs = np.cumsum(np.concatenate([[total], x[a:b_]]))  # cs[m] = c[a + m]
+        lo_m, hi_m = max(j0 - a, 0), min(j1 - a, cs.size)
+        if hi_m > lo_m:
+            c[a + lo_m - j0:a + hi_m - j0] = cs[lo_m:hi_m]
+        total = cs[-1]
+    k = np.arange(lo, hi + 1) - j0
     d = (c[k + L] - c[k]) / L - (c[k] - c[k - L]) / L
-    return int(k[np.argmax(np.abs(d))])
+    return int(lo + np.argmax(np.abs(d)))
 
 
 def _drift(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: QualitySettings,
@@ -401,7 +475,7 @@ def _drift(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: Qualit
     nseg = 10
     if n < 50 * nseg or sigma <= 0 or jumps:
         return []
-    y = np.where(skip, np.nan, x)
+    y = np.where(skip, np.nan, x) if skip.any() else x
     seg = y[:n // nseg * nseg].reshape(nseg, -1)
     import warnings
     with warnings.catch_warnings():
@@ -452,11 +526,13 @@ def check_channel(channel: Channel, *, settings: QualitySettings | None = None
         return []
     flags = _non_finite(channel, x)
     finite = np.isfinite(x)
-    xf = np.where(finite, x, 0.0)
-    if (~finite).any() and finite.any():
+    all_finite = bool(finite.all())
+    # without non-finite samples, x serves as itself (no copies of the channel)
+    xf = x if all_finite else np.where(finite, x, 0.0)
+    if not all_finite and finite.any():
         idx = np.arange(x.size)
         xf[~finite] = np.interp(idx[~finite], idx[finite], x[finite])
-    sigma = float(np.std(x[finite])) if finite.sum() > 1 else 0.0
+    sigma = (float(np.std(x if all_finite else x[finite])) if finite.sum() > 1 else 0.0)
     # held values (drop-outs, clipping plateaus) and their borders are not spikes
     held = np.zeros(x.size, dtype=bool)
     for a, b in _repeated_runs(x):
@@ -465,15 +541,17 @@ def check_channel(channel: Channel, *, settings: QualitySettings | None = None
     spikes = _spikes(channel, xf, sigma, held | ~finite, s)
     flags += spikes
     # the level of clipping is the extreme of the channel without its spikes
-    xc = x.copy()
+    xc = x.copy() if spikes else x
     for f in spikes:
         xc[f.start_index:f.start_index + f.samples] = np.nan
     runs, covered = _dropouts_and_clipping(channel, xc, sigma, s)
+    del xc
     flags += runs
     skip = covered | ~finite
     for f in spikes:
         skip[f.start_index:f.start_index + f.samples] = True
-    xs = xf.copy()
+    # the detectors below do not write into their input: copy only to fill faults
+    xs = xf.copy() if skip.any() and (~skip).any() else xf
     if skip.any() and (~skip).any():
         # fill the known faults so that the running medians do not see them
         idx = np.arange(x.size)
