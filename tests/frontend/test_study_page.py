@@ -12,7 +12,7 @@ import pytest
 
 from tests.backend.factories import PF24, synthetic_dac_files
 from tests.frontend.helpers import PageWatch
-from tests.frontend.test_dashboard import assert_plot, screenshot
+from tests.frontend.test_dashboard import assert_plot, screenshot, wait_js
 
 STUDY = """
 name = "page: two rates"
@@ -85,8 +85,8 @@ def open_study(chromium, service, sid: int, width: int):
     page = ctx.new_page()
     watch = PageWatch(page, service.url)
     page.goto(f"{service.url}/studies/{sid}")
-    page.wait_for_function("window.vmast && window.vmast.ready && window.vmast.pending === 0",
-                           timeout=60_000)
+    wait_js(page, "window.vmast && window.vmast.ready && window.vmast.pending === 0", 60.0,
+            "the study page")
     return ctx, page, watch
 
 
@@ -151,9 +151,9 @@ def test_del_study_opens_in_compare(chromium, service, setups, artifacts):
         screenshot(page, artifacts, "study-del-1280")
         link.click()
         page.wait_for_url("**/compare?job_ids=*")
-        page.wait_for_function("window.vmast && window.vmast.plots && "
-                               "window.vmast.plots['plot-damage']", timeout=60_000)
-        assert_plot(page, "plot-damage", 2)
+        wait_js(page, "!!(window.vmast && window.vmast.plots && "
+                "window.vmast.plots['plot-del'])", 60.0, "the compare plot")
+        assert_plot(page, "plot-del", 1)
         watch.assert_clean()
     finally:
         ctx.close()
