@@ -20,6 +20,7 @@ import urllib.request
 import pytest
 
 from tests.frontend.conftest import CHROMIUM, CHROMIUM_ARGS, Service, free_port
+from tests.frontend.test_dashboard import wait_js
 
 
 def _call(svc: Service, method: str, path: str, body: bytes | None = None,
@@ -144,7 +145,7 @@ def test_cross_origin_page_cannot_change_anything(chromium, quiet_service, state
         page.on("response", lambda r: seen.append((r.request.method, r.url, r.status))
                 if r.url.startswith(svc.url) else None)
         page.goto(attacker + "/")
-        page.wait_for_function("window.done === true", timeout=20_000)
+        wait_js(page, "window.done === true", 20.0, "the cross-origin page to finish")
         page.wait_for_timeout(1500)  # the form's navigation of the iframe
         results = page.evaluate("window.results")
         ctx.close()
@@ -201,7 +202,7 @@ def test_same_origin_dashboard_still_changes_data(chromium, quiet_service, state
     ctx = chromium.new_context()
     page = ctx.new_page()
     page.goto(svc.url + "/")
-    page.wait_for_function("window.vmast && window.vmast.ready", timeout=30_000)
+    wait_js(page, "!!(window.vmast && window.vmast.ready)", 30.0, "the dashboard")
     # the dashboard's own api() helper (with its X-VMAST-Client header), same origin
     out = page.evaluate("""async (id) => {
         const m = await import('/static/js/api.js');
@@ -233,7 +234,7 @@ def test_markup_in_an_event_name_is_text_in_plot_titles(chromium, quiet_service)
     ctx = chromium.new_context(viewport={"width": 1280, "height": 800})
     page = ctx.new_page()
     page.goto(svc.url + "/")
-    page.wait_for_function("window.vmast && window.vmast.ready", timeout=30_000)
+    wait_js(page, "!!(window.vmast && window.vmast.ready)", 30.0, "the dashboard")
     page.select_option("#ql-event", str(ev["id"]))
     deadline = time.monotonic() + 20
     while not page.evaluate("""() => { const t = document.querySelector('#ql-plot .gtitle');

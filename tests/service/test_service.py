@@ -48,10 +48,10 @@ def _worker_pid(job: dict) -> int:
     return int(wid.rsplit(":", 1)[1])
 
 
-def _result_rows(svc, job_id: int) -> list[tuple[str, str, str]]:
+def _result_rows(svc, job_id: int) -> list[tuple[str, str, str, str]]:
     with sqlite3.connect(svc.data_dir / "vmast.db") as c:
-        return c.execute('SELECT "group", path, content_hash FROM results WHERE job_id = ?',
-                         (job_id,)).fetchall()
+        return c.execute('SELECT "group", format, path, content_hash FROM results '
+                         'WHERE job_id = ?', (job_id,)).fetchall()
 
 
 def test_refuses_public_host_without_token(tmp_path):
@@ -121,9 +121,11 @@ def test_worker_killed_mid_job_still_succeeds_once(sqlite_service, event_factory
 
     # exactly one result set, every file complete (content hash matches)
     rows = _result_rows(svc, job_id)
-    groups = [g for g, _, _ in rows]
+    groups = [g for g, _, _, _ in rows]
     assert len(groups) == len(set(groups)) and RESULT_GROUPS <= set(groups), groups
-    for _group, path, digest in rows:
+    stored = [(g, path, digest) for g, fmt, path, digest in rows if fmt != "derived"]
+    assert stored and all(path for _, path, _ in stored), rows
+    for _group, path, digest in stored:  # derived groups are recomputed on demand, no file
         assert hashlib.sha256((svc.data_dir / path).read_bytes()).hexdigest() == digest
     batch = svc.client.get("/api/jobs", params={"batch_id": batch_id}).json()
     assert [j["id"] for j in batch] == [job_id], "no job was duplicated"
