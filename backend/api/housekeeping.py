@@ -25,6 +25,7 @@ from backend.services.housekeeping import (
     usage,
 )
 from backend.store import CorruptData, StorageFull, disk_status, get_store
+from backend.validation import IdPath
 
 router = APIRouter(prefix="/api", tags=["housekeeping"])
 
@@ -36,32 +37,32 @@ def _done(settings, s, out: dict[str, Any]) -> dict[str, Any]:
 
 
 @router.get("/jobs/{job_id}/usage", summary="Disk use of a job's stored results")
-def job_usage(job_id: int, settings: SettingsDep, s: SessionDep) -> dict:
+def job_usage(job_id: IdPath, settings: SettingsDep, s: SessionDep) -> dict:
     get_or_404(s, Job, job_id, "job")
     return {"job_id": job_id, **usage(settings, s, job_ids=[job_id])}
 
 
 @router.delete("/jobs/{job_id}", summary="Delete a finished job and its results")
-def remove_job(job_id: int, settings: SettingsDep, s: SessionDep) -> dict:
+def remove_job(job_id: IdPath, settings: SettingsDep, s: SessionDep) -> dict:
     get_or_404(s, Job, job_id, "job")
     return _done(settings, s, delete_jobs(settings, s, [job_id], what=f"job {job_id}"))
 
 
 @router.get("/batches/{batch_id}/usage", summary="Disk use of a batch's jobs")
-def batch_usage(batch_id: int, settings: SettingsDep, s: SessionDep) -> dict:
+def batch_usage(batch_id: IdPath, settings: SettingsDep, s: SessionDep) -> dict:
     get_or_404(s, Batch, batch_id, "batch")
     ids = list(s.scalars(select(Job.id).where(Job.batch_id == batch_id)))
     return {"batch_id": batch_id, **usage(settings, s, job_ids=ids)}
 
 
 @router.delete("/batches/{batch_id}", summary="Delete a batch: all its jobs and their results")
-def remove_batch(batch_id: int, settings: SettingsDep, s: SessionDep) -> dict:
+def remove_batch(batch_id: IdPath, settings: SettingsDep, s: SessionDep) -> dict:
     return _done(settings, s, delete_batch(settings, s, get_or_404(s, Batch, batch_id, "batch")))
 
 
 @router.get("/events/{event_id}/usage", summary="Disk use of an event and of the jobs made "
             "from it (what DELETE …?with_jobs=true removes)")
-def event_usage(event_id: int, settings: SettingsDep, s: SessionDep) -> dict:
+def event_usage(event_id: IdPath, settings: SettingsDep, s: SessionDep) -> dict:
     ev = get_or_404(s, Event, event_id, "event")
     rows = s.execute(select(Job.id, Job.status).where(Job.event_id == event_id)
                      .order_by(Job.id)).all()

@@ -11,9 +11,10 @@ from backend.api.deps import SessionDep, SettingsDep, get_or_404
 from backend.models import Event, Setup
 from backend.services.event_checks import event_quality, mapping_proposal, save_mapping
 from backend.services.setups import setup_dict
+from backend.validation import BodyId, IdPath, IdQuery, StrictJSONRoute, check_text
 from vmast.errors import InputError
 
-router = APIRouter(prefix="/api/events", tags=["events"])
+router = APIRouter(prefix="/api/events", tags=["events"], route_class=StrictJSONRoute)
 
 
 class AccelerometerMap(BaseModel):
@@ -25,7 +26,7 @@ class AccelerometerMap(BaseModel):
 
 class MappingRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    vehicle_id: int = Field(description="vehicle setup whose geometry the new version keeps")
+    vehicle_id: BodyId = Field(description="vehicle setup whose geometry the new version keeps")
     accelerometers: dict[str, AccelerometerMap]
     name: str | None = Field(None, description="name of the new vehicle version")
 
@@ -41,7 +42,7 @@ def _vehicle(s, vehicle_id: int | None) -> Setup | None:
 
 
 @router.get("/{event_id}/quality", summary="Quality flags of an event's channels")
-def quality(event_id: int, settings: SettingsDep, s: SessionDep) -> dict[str, Any]:
+def quality(event_id: IdPath, settings: SettingsDep, s: SessionDep) -> dict[str, Any]:
     """Spikes, drop-outs, clipping, offset jumps, drift, non-finite samples: per flag the
     channel, ``start_s``/``end_s`` [s], ``kind``, ``size`` [channel units], ``detail``."""
     ev = get_or_404(s, Event, event_id, "event")
@@ -51,8 +52,8 @@ def quality(event_id: int, settings: SettingsDep, s: SessionDep) -> dict[str, An
 
 
 @router.get("/{event_id}/mapping", summary="The event's channels and a suggested channel map")
-def get_mapping(event_id: int, s: SessionDep,
-                vehicle_id: Annotated[int | None, Query(description="vehicle setup")] = None
+def get_mapping(event_id: IdPath, s: SessionDep,
+                vehicle_id: Annotated[IdQuery | None, Query(description="vehicle setup")] = None
                 ) -> dict[str, Any]:
     ev = get_or_404(s, Event, event_id, "event")
     return mapping_proposal(s, ev, _vehicle(s, vehicle_id))
@@ -60,7 +61,8 @@ def get_mapping(event_id: int, s: SessionDep,
 
 @router.post("/{event_id}/mapping", status_code=201,
              summary="Save a channel map as a new version of a vehicle setup")
-def post_mapping(event_id: int, body: MappingRequest, s: SessionDep) -> dict[str, Any]:
+def post_mapping(event_id: IdPath, body: MappingRequest, s: SessionDep) -> dict[str, Any]:
+    check_text(body.name, "name")
     ev = get_or_404(s, Event, event_id, "event")
     vehicle = _vehicle(s, body.vehicle_id)
     assert vehicle is not None

@@ -22,9 +22,10 @@ from backend.services.mount_fits import (
 )
 from backend.services.results import job_dict
 from backend.services.setups import setup_dict
+from backend.validation import IdPath, StrictJSONRoute, check_text
 from vmast.errors import InputError
 
-router = APIRouter(prefix="/api", tags=["mounts"])
+router = APIRouter(prefix="/api", tags=["mounts"], route_class=StrictJSONRoute)
 
 
 @router.post("/mount-tests", status_code=201,
@@ -52,6 +53,7 @@ async def upload_mount_test(request: Request, settings: SettingsDep, s: SessionD
         name = form.get("name")
         if name is not None and not isinstance(name, str):
             raise InputError("field 'name' must be text")
+        check_text(name, "name")
     finally:
         await form.close()
     row = ingest_mount_test(settings, s, files, name=name)
@@ -65,14 +67,15 @@ def list_mount_tests(s: SessionDep) -> list[dict]:
 
 
 @router.get("/mount-tests/{test_id}", summary="One bushing test with its rows")
-def get_mount_test(test_id: int, s: SessionDep) -> dict:
+def get_mount_test(test_id: IdPath, s: SessionDep) -> dict:
     return mount_test_dict(get_or_404(s, MountTest, test_id, "mount test"), with_rows=True)
 
 
 @router.post("/mount-tests/{test_id}/fits", status_code=202,
              summary="Fit a mount-axis model to a bushing test (a mount_fit job)")
-def fit_mount_test(test_id: int, req: FitRequest, settings: SettingsDep,
+def fit_mount_test(test_id: IdPath, req: FitRequest, settings: SettingsDep,
                    s: SessionDep) -> dict[str, Any]:
+    check_text(req.mount, "mount")
     job = queue_mount_fit(s, get_or_404(s, MountTest, test_id, "mount test"), req)
     s.commit()  # publish only after the transaction commits
     return {"dispatch": enqueue(settings, [job.id]), "job": job_dict(job)}
@@ -85,14 +88,16 @@ def list_mount_fits(s: SessionDep) -> list[dict]:
 
 
 @router.get("/mount-fits/{job_id}", summary="Fit report, plot figure and fitted tables")
-def get_mount_fit(job_id: int, settings: SettingsDep, s: SessionDep) -> dict:
+def get_mount_fit(job_id: IdPath, settings: SettingsDep, s: SessionDep) -> dict:
     return fit_of_job(settings, s, get_or_404(s, Job, job_id, "job"))
 
 
 @router.post("/mount-fits/{job_id}/insert", status_code=201,
              summary="Put the fitted model into a powertrain (new version or new design)")
-def insert_mount_fit(job_id: int, req: InsertRequest, settings: SettingsDep,
+def insert_mount_fit(job_id: IdPath, req: InsertRequest, settings: SettingsDep,
                      s: SessionDep) -> dict:
+    check_text(req.mount, "mount")
+    check_text(req.name, "name")
     row = insert_fitted_mount(settings, s, get_or_404(s, Job, job_id, "job"), req)
     changes = getattr(row, "changes", [])
     s.commit()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
@@ -20,6 +19,7 @@ from backend.services.studies import (
     study_designs,
     study_dict,
 )
+from backend.validation import IdPath, check_nesting, loads_strict_json
 from vmast.errors import ConfigError, InputError
 
 router = APIRouter(prefix="/api/studies", tags=["studies"])
@@ -42,21 +42,23 @@ async def _request(request: Request) -> StudyRequest:
     except UnicodeDecodeError:
         raise ConfigError("study body is not UTF-8 text") from None
     if ctype == "application/json":
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise ConfigError(f"study body is not valid JSON: {e}") from None
+        data = loads_strict_json(text, "study body")
         if not isinstance(data, dict):
             raise ConfigError(f"study JSON must be an object, got {type(data).__name__}")
         from pydantic import ValidationError
 
         try:
-            return StudyRequest.model_validate(data)
+            req = StudyRequest.model_validate(data)
         except ValidationError as e:
             from vmast.config._base import format_validation_error
 
             raise ConfigError(format_validation_error(e, "request", "study request")) from None
+        for field in ("study", "schedule"):  # TOML text carried in a JSON string
+            if isinstance(getattr(req, field), str):
+                check_nesting(getattr(req, field), f"study body field {field!r}", toml=True)
+        return req
     if ctype in TOML_TYPES or not ctype:
+        check_nesting(text, "study body", toml=True)
         return StudyRequest(study=text)
     raise InputError(f"Content-Type {ctype!r}: send application/toml (the study file) or "
                      "application/json ({\"study\": ..., \"powertrain_id\": ..., ...})")
@@ -80,20 +82,20 @@ def list_studies(s: SessionDep,
 
 
 @router.get("/{study_id}", summary="Status and progress of a study")
-def get_study(study_id: int, s: SessionDep) -> dict:
+def get_study(study_id: IdPath, s: SessionDep) -> dict:
     return study_dict(get_or_404(s, Study, study_id, "study"))
 
 
 @router.get("/{study_id}/designs", summary="The designs table (study.json) of a finished "
             "study")
-def designs(study_id: int, settings: SettingsDep, s: SessionDep) -> dict:
+def designs(study_id: IdPath, settings: SettingsDep, s: SessionDep) -> dict:
     return study_designs(settings, get_or_404(s, Study, study_id, "study"))
 
 
 @router.get("/{study_id}/best/{n}.toml", summary="Best design n (from 1) as a powertrain "
             "file", response_class=Response,
             responses={200: {"content": {"application/toml": {}}}})
-def best(study_id: int, n: int, settings: SettingsDep, s: SessionDep) -> Response:
+def best(study_id: IdPath, n: IdPath, settings: SettingsDep, s: SessionDep) -> Response:
     st = get_or_404(s, Study, study_id, "study")
     try:
         text = best_toml(settings, s, st, n)
@@ -105,7 +107,7 @@ def best(study_id: int, n: int, settings: SettingsDep, s: SessionDep) -> Respons
 
 
 @router.post("/{study_id}/cancel", summary="Cancel a queued or running study (and its jobs)")
-def cancel(study_id: int, s: SessionDep) -> dict:
+def cancel(study_id: IdPath, s: SessionDep) -> dict:
     st = cancel_study(s, get_or_404(s, Study, study_id, "study"))
     s.commit()
     return study_dict(st)

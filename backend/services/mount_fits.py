@@ -25,6 +25,7 @@ from backend.models import Batch, Job, MountTest, Setup, as_utc
 from backend.services.events import UploadedFile, safe_filename
 from backend.settings import Settings
 from backend.storage import sha256, write_file
+from backend.validation import BodyId
 from vmast.errors import InputError
 
 __all__ = ["FitRequest", "InsertRequest", "ingest_mount_test", "mount_test_dict",
@@ -36,7 +37,7 @@ MAX_TEST_FILES = 200
 class FitRequest(BaseModel):
     """Body of ``POST /api/mount-tests/{id}/fits`` (the options of ``vmast mount fit``)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     axis: Literal["x", "y", "z"] = Field("z", description="mount-frame axis of the test")
     mount: str = Field("A", min_length=1, max_length=50, description="mount name to write")
     maxwell: int = Field(3, ge=0, le=8, description="Maxwell branches")
@@ -53,7 +54,7 @@ class InsertRequest(BaseModel):
     """Body of ``POST /api/mount-fits/{job_id}/insert``."""
 
     model_config = ConfigDict(extra="forbid")
-    powertrain_id: int = Field(description="powertrain design to start from")
+    powertrain_id: BodyId = Field(description="powertrain design to start from")
     mount: str | None = Field(None, max_length=50,
                               description="mount to put the model in (default: the fit's)")
     mode: Literal["version", "new"] = Field("version", description="a new version of the "

@@ -33,6 +33,7 @@ from backend.services.jobs import load_result_group
 from backend.services.setups import create_setup
 from backend.settings import Settings
 from backend.storage import json_bytes, resolve, write_file
+from backend.validation import BodyId
 from vmast.errors import ConfigError, InputError, VmastError
 
 __all__ = ["StudyRequest", "create_study", "start_study", "run_study_row", "study_dict",
@@ -55,16 +56,16 @@ class StudyRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
     study: dict[str, Any] | str = Field(description="the study file: TOML text or its JSON "
                                         "form (docs/studies.md)")
-    powertrain_id: int | None = Field(None, description="powertrain setup (default: the "
+    powertrain_id: BodyId | None = Field(None, description="powertrain setup (default: the "
                                       "study's powertrain, a setup id or name)")
-    vehicle_id: int | None = Field(None, description="vehicle setup (del objectives)")
-    params_id: int | None = Field(None, description="drive-file parameters (del objectives; "
+    vehicle_id: BodyId | None = Field(None, description="vehicle setup (del objectives)")
+    params_id: BodyId | None = Field(None, description="drive-file parameters (del objectives; "
                                   "default: the study's [shaking] preset)")
     schedule: dict[str, Any] | str | None = Field(None, description="schedule (del "
                                                   "objectives): TOML text or JSON")
-    schedule_id: int | None = Field(None, description="or a stored schedule setup "
+    schedule_id: BodyId | None = Field(None, description="or a stored schedule setup "
                                     "(POST /api/schedules)")
-    events: dict[str, int] = Field(default_factory=dict, description="schedule event name → "
+    events: dict[str, BodyId] = Field(default_factory=dict, description="schedule event name → "
                                    "event id (default: the event of that name, or id)")
 
 
