@@ -79,6 +79,13 @@ class SamplingSpec(StrictModel):
     points: int = Field(20, ge=1, le=1_000_000)
 
 
+def _one_of(value: str, choices, what: str) -> str:
+    """``value`` if it is one of ``choices``, else the validation error naming them."""
+    if value not in choices:
+        raise ValueError(f"unknown {what} (one of {', '.join(choices)})")
+    return value
+
+
 class ObjectiveSpec(StrictModel):
     """One minimised quantity. ``frequency``: |f_mode − target_hz| [Hz]; ``decoupling``:
     100 − kinetic energy [%] of a mode in ``direction`` (the mode most in that direction
@@ -95,16 +102,12 @@ class ObjectiveSpec(StrictModel):
     @field_validator("kind")
     @classmethod
     def _kind(cls, v: str) -> str:
-        if v not in OBJECTIVE_KINDS:
-            raise ValueError(f"unknown objective kind (one of {', '.join(OBJECTIVE_KINDS)})")
-        return v
+        return _one_of(v, OBJECTIVE_KINDS, "objective kind")
 
     @field_validator("direction")
     @classmethod
     def _dir(cls, v: str | None) -> str | None:
-        if v is not None and v not in DIRECTION_ALIASES:
-            raise ValueError(f"unknown direction (one of {', '.join(DIRECTION_ALIASES)})")
-        return v
+        return None if v is None else _one_of(v, DIRECTION_ALIASES, "direction")
 
     @model_validator(mode="after")
     def _needs(self) -> ObjectiveSpec:
@@ -151,16 +154,12 @@ class ConstraintSpec(StrictModel):
     @field_validator("kind")
     @classmethod
     def _kind(cls, v: str) -> str:
-        if v not in CONSTRAINT_KINDS:
-            raise ValueError(f"unknown constraint kind (one of {', '.join(CONSTRAINT_KINDS)})")
-        return v
+        return _one_of(v, CONSTRAINT_KINDS, "constraint kind")
 
     @field_validator("direction")
     @classmethod
     def _dir(cls, v: str | None) -> str | None:
-        if v is not None and v not in DIRECTION_ALIASES:
-            raise ValueError(f"unknown direction (one of {', '.join(DIRECTION_ALIASES)})")
-        return v
+        return None if v is None else _one_of(v, DIRECTION_ALIASES, "direction")
 
     @model_validator(mode="after")
     def _needs(self) -> ConstraintSpec:
