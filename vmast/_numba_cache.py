@@ -19,8 +19,10 @@ If that directory cannot be created or written, numba's default locators apply u
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
+import re
 from pathlib import Path
 
 from numba.core import caching, config
@@ -41,12 +43,31 @@ def cache_root() -> Path:
 _DIGESTS: dict[tuple[str, float, int], str] = {}
 
 
-def _content_digest(path: str) -> str:
+def _file_digest(path: str) -> str:
     st = os.stat(path)
     key = (path, st.st_mtime, st.st_size)
     if key not in _DIGESTS:
         _DIGESTS[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:20]
     return _DIGESTS[key]
+
+
+@functools.cache
+def _kernel_sources() -> tuple[str, ...]:
+    """VMAST's files that define compiled functions (they import from numba)."""
+    pat = re.compile(r"^(from numba[\w.]* import|import numba)", re.M)
+    return tuple(sorted(str(p) for p in _PKG.rglob("*.py")
+                        if pat.search(p.read_text(encoding="utf-8", errors="replace"))))
+
+
+def _content_digest(path: str) -> str:
+    """The file's content hash, combined with that of every other kernel source: numba's
+    cache knows only the file a function is defined in, while a kernel inlines functions and
+    overloads from other files (the dynamic mount elements), so an edit there must not load a
+    stale compiled caller."""
+    h = hashlib.sha256(_file_digest(path).encode())
+    for src in _kernel_sources():
+        h.update(_file_digest(src).encode())
+    return h.hexdigest()[:20]
 
 
 # numba < 0.62 spelt these with a leading underscore

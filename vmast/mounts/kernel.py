@@ -22,11 +22,12 @@ then the start is recorded; every stage's force comes from the states at the sta
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from vmast.mounts.elements import _FM, axis_commit, axis_force_rates, n_states
 
-__all__ = ["dynamic_axis_force", "pack_dynamic", "DynamicPack"]
+__all__ = ["dynamic_axis_force", "dyn_force", "dyn_stage", "pack_dynamic", "DynamicPack"]
 
 STATIC = 0.0
 DYNAMIC = 1.0
@@ -55,6 +56,51 @@ def dynamic_axis_force(dyn, i, a, d, dv, y, dy):
     return axis_force_rates(dp, po, nmx, nsl, nhy, y, so, dx0[i, a], dv0[i, a], d, dv, t, dy)
 
 
+def dyn_force(dyn, i, a, d, dv, y, dy):
+    """Force [N] of the dynamic elements of mount i, axis a, for the shaking kernels: 0 when
+    ``dyn`` is None (a model without dynamic mounts, or the static mode), otherwise
+    :func:`dynamic_axis_force` for a dynamic axis. Compiled code only (see the overload)."""
+    raise TypeError("dyn_force is called from compiled kernels only")
+
+
+def dyn_stage(dyn, t, h_done):
+    """Set the stage offset ``t`` [s] and the completed step ``h_done`` [s] in ``dyn``'s
+    control array before a right-hand-side evaluation (nothing when ``dyn`` is None).
+    Compiled code only."""
+    raise TypeError("dyn_stage is called from compiled kernels only")
+
+
+# Dispatch on the type of ``dyn``: a model without dynamic mounts (and every static-mode call:
+# equilibrium, linearisation, modes) passes None, so its kernels hold no trace of the dynamic
+# elements: no call in the right-hand side, whose array arguments numba's reference-count
+# pruning then clears (a call left in it costs ~80 atomic reference-count operations per
+# evaluation, several times the arithmetic of a three-mount powertrain).
+@overload(dyn_force, inline="always")
+def _ov_dyn_force(dyn, i, a, d, dv, y, dy):
+    if isinstance(dyn, types.NoneType):
+        def impl(dyn, i, a, d, dv, y, dy):
+            return 0.0
+    else:
+        def impl(dyn, i, a, d, dv, y, dy):
+            if dyn[3][i, a] < 0:
+                return 0.0
+            return dynamic_axis_force(dyn, i, a, d, dv, y, dy)
+    return impl
+
+
+@overload(dyn_stage, inline="always")
+def _ov_dyn_stage(dyn, t, h_done):
+    if isinstance(dyn, types.NoneType):
+        def impl(dyn, t, h_done):
+            return None
+    else:
+        def impl(dyn, t, h_done):
+            ctl = dyn[6]
+            ctl[0] = t
+            ctl[1] = h_done
+    return impl
+
+
 class DynamicPack:
     """The packed dynamic elements of a powertrain (see :func:`pack_dynamic`)."""
 
@@ -71,8 +117,12 @@ class DynamicPack:
     def active(self) -> bool:
         return self.n_states > 0
 
-    def kernel_tuple(self, *, dynamic: bool) -> tuple:
-        """``dyn`` for the kernels, with fresh work arrays."""
+    def kernel_tuple(self, *, dynamic: bool) -> tuple | None:
+        """``dyn`` for the kernels, with fresh work arrays; None when there is nothing dynamic
+        to evaluate (no dynamic axis, or the static mode), which the kernels compile
+        without any dynamic code (:func:`dyn_force`)."""
+        if not dynamic or not self.active:
+            return None
         nm = self.dso.shape[0]
         ctl = np.array([0.0, 0.0, DYNAMIC if dynamic else STATIC])
         return (self.dp, self.dpo, self.dcnt, self.dso, np.zeros((nm, 3)), np.zeros((nm, 3)),

@@ -10,7 +10,7 @@ centre-of-mass velocity in G [m/s]; ``ω`` (10:13) angular velocity in P [rad/s]
 Per bushing i (powertrain-side point ``r_i`` from the CM in P, frame-side point ``x_f,i`` in G,
 mount frame ``R_PM,i``): ``δ_M = R_PMᵀ Rᵀ(x_f,i − x − R r_i)``,
 ``u_M = R_PMᵀ Rᵀ(v_f,i − v − R(ω × r_i))``, per mount axis a ``F_M,a = f_K,a(δ_M,a) + c_a u_M,a``
-(:func:`_axis_force`, the place to add per-axis internal states) plus the off-diagonal rates
+(plus the dynamic elements, :func:`vmast.mounts.kernel.dyn_force`) plus the off-diagonal rates
 ``Σ_b≠a K_ab δ_M,b + C_ab u_M,b`` of a coupled mount; ``F_i = R_PM F_M`` in P; optional
 bushing torque ``T_M = −K_r θ_M − C_r ω_M`` about the mount axes, θ the rotation vector of P
 relative to the frame side. Link j (powertrain end ``ρ_j`` in P, chassis end ``x_c,j`` in G):
@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numba import njit
 
-from vmast.mounts.kernel import dynamic_axis_force
+from vmast.mounts.kernel import dyn_force, dyn_stage
 
 # fast-math flags without 'nnan'/'ninf', so that the divergence checks (isfinite) survive
 _FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -125,23 +125,6 @@ def _rotvec3(qw, qa, qb, qc):
     return f * a, f * b, f * c
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
-def _axis_force(i, a, d, dv, klin, cdmp, ctab, tab_off, tab_x, tab_c, y, dy, dyn):
-    """The force law of one mount axis in its mount frame: spring (linear or table) plus
-    viscous damper, for deflection d [m] and deflection rate dv [m/s] along that axis, plus
-    the axis's dynamic elements (Maxwell, slip, hydro; :mod:`vmast.mounts.kernel`), whose
-    internal states live in ``y[13:]`` and whose rates go to ``dy[13:]``."""
-    k = ctab[i, a]
-    if k < 0:
-        fk = klin[i, a] * d
-    else:
-        fk = _table_eval(k, d, tab_off, tab_x, tab_c)
-    f = fk + cdmp[i, a] * dv
-    if dyn[3][i, a] >= 0:   # an axis with dynamic elements
-        f += dynamic_axis_force(dyn, i, a, d, dv, y, dy)
-    return f
-
-
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def rhs(y, xf, vf, mh, mp, dy, wk):
     """Time derivative ``dy`` of the state ``y``; of ``wk = (F, D, T, FG, LO, R)`` fills the
@@ -159,9 +142,10 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
 
     * ``plin[i]`` (an inclined mount that is linear): ``F_P = kp[i] δ_P + cp[i] u_P`` with the
       rates transformed to P once (``R_PM K_M R_PMᵀ``), the cheap path;
-    * otherwise the mount-frame path: ``δ_M = R_PMᵀ δ_P``, per axis :func:`_axis_force` (the
-      place for per-axis laws and internal states), plus the off-diagonal rates
-      ``kcpl[i]``/``ccpl[i]`` (zero diagonal) when ``coupled[i]``, ``F_P = R_PM F_M``. A mount
+    * otherwise the mount-frame path: ``δ_M = R_PMᵀ δ_P``, per axis the spring law (linear or
+      table), the damper and the dynamic elements (:func:`vmast.mounts.kernel.dyn_force`),
+      plus the off-diagonal rates ``kcpl[i]``/``ccpl[i]`` (zero diagonal) when
+      ``coupled[i]``, ``F_P = R_PM F_M``. A mount
       whose axes need their own law (curves, states) must have ``plin[i]`` false.
     """
     (r, rpm, rotated, klin, cdmp, kcpl, ccpl, coupled, plin, kp, cp, krot, crot, rot_on, ctab,
@@ -245,46 +229,61 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
         D[i, 1] = d1
         D[i, 2] = d2
         rotd = rotated[i]
-        q = rpm[i]
         if plin[i]:
             # linear inclined mount: its rates transformed to P once (kp = R_PM K R_PMᵀ)
-            kq = kp[i]
-            cq = cp[i]
-            fx = (kq[0, 0] * d0 + kq[0, 1] * d1 + kq[0, 2] * d2
-                  + cq[0, 0] * v0 + cq[0, 1] * v1 + cq[0, 2] * v2)
-            fy = (kq[1, 0] * d0 + kq[1, 1] * d1 + kq[1, 2] * d2
-                  + cq[1, 0] * v0 + cq[1, 1] * v1 + cq[1, 2] * v2)
-            fz = (kq[2, 0] * d0 + kq[2, 1] * d1 + kq[2, 2] * d2
-                  + cq[2, 0] * v0 + cq[2, 1] * v1 + cq[2, 2] * v2)
+            fx = (kp[i, 0, 0] * d0 + kp[i, 0, 1] * d1 + kp[i, 0, 2] * d2
+                  + cp[i, 0, 0] * v0 + cp[i, 0, 1] * v1 + cp[i, 0, 2] * v2)
+            fy = (kp[i, 1, 0] * d0 + kp[i, 1, 1] * d1 + kp[i, 1, 2] * d2
+                  + cp[i, 1, 0] * v0 + cp[i, 1, 1] * v1 + cp[i, 1, 2] * v2)
+            fz = (kp[i, 2, 0] * d0 + kp[i, 2, 1] * d1 + kp[i, 2, 2] * d2
+                  + cp[i, 2, 0] * v0 + cp[i, 2, 1] * v1 + cp[i, 2, 2] * v2)
         else:
             if rotd:
                 # ... the mount frame: δ_M = R_PMᵀ δ_P
-                e0 = q[0, 0] * d0 + q[1, 0] * d1 + q[2, 0] * d2
-                e1 = q[0, 1] * d0 + q[1, 1] * d1 + q[2, 1] * d2
-                e2 = q[0, 2] * d0 + q[1, 2] * d1 + q[2, 2] * d2
+                e0 = rpm[i, 0, 0] * d0 + rpm[i, 1, 0] * d1 + rpm[i, 2, 0] * d2
+                e1 = rpm[i, 0, 1] * d0 + rpm[i, 1, 1] * d1 + rpm[i, 2, 1] * d2
+                e2 = rpm[i, 0, 2] * d0 + rpm[i, 1, 2] * d1 + rpm[i, 2, 2] * d2
                 d0, d1, d2 = e0, e1, e2
-                e0 = q[0, 0] * v0 + q[1, 0] * v1 + q[2, 0] * v2
-                e1 = q[0, 1] * v0 + q[1, 1] * v1 + q[2, 1] * v2
-                e2 = q[0, 2] * v0 + q[1, 2] * v1 + q[2, 2] * v2
+                e0 = rpm[i, 0, 0] * v0 + rpm[i, 1, 0] * v1 + rpm[i, 2, 0] * v2
+                e1 = rpm[i, 0, 1] * v0 + rpm[i, 1, 1] * v1 + rpm[i, 2, 1] * v2
+                e2 = rpm[i, 0, 2] * v0 + rpm[i, 1, 2] * v1 + rpm[i, 2, 2] * v2
                 v0, v1, v2 = e0, e1, e2
             # per mount axis in the mount frame
-            f0 = _axis_force(i, 0, d0, v0, klin, cdmp, ctab, tab_off, tab_x, tab_c,
-                             y, dy, dyn)
-            f1 = _axis_force(i, 1, d1, v1, klin, cdmp, ctab, tab_off, tab_x, tab_c,
-                             y, dy, dyn)
-            f2 = _axis_force(i, 2, d2, v2, klin, cdmp, ctab, tab_off, tab_x, tab_c,
-                             y, dy, dyn)
+            # (written out, not an inlined helper: the arrays passed to an inlined call keep
+            # numba from pruning their reference counts, ~15x the cost of the arithmetic)
+            k = ctab[i, 0]
+            if k < 0:
+                fk = klin[i, 0] * d0
+            else:
+                fk = _table_eval(k, d0, tab_off, tab_x, tab_c)
+            f0 = fk + cdmp[i, 0] * v0
+            k = ctab[i, 1]
+            if k < 0:
+                fk = klin[i, 1] * d1
+            else:
+                fk = _table_eval(k, d1, tab_off, tab_x, tab_c)
+            f1 = fk + cdmp[i, 1] * v1
+            k = ctab[i, 2]
+            if k < 0:
+                fk = klin[i, 2] * d2
+            else:
+                fk = _table_eval(k, d2, tab_off, tab_x, tab_c)
+            f2 = fk + cdmp[i, 2] * v2
+            # plus the axis's dynamic elements (Maxwell, slip, hydro; :mod:`vmast.mounts.kernel`),
+            # whose internal states live in y[13:] and whose rates go to dy[13:]; compiled
+            # away when the model has none (dyn is None)
+            f0 += dyn_force(dyn, i, 0, d0, v0, y, dy)
+            f1 += dyn_force(dyn, i, 1, d1, v1, y, dy)
+            f2 += dyn_force(dyn, i, 2, d2, v2, y, dy)
             if coupled[i]:
-                kc = kcpl[i]
-                cc = ccpl[i]
-                f0 += kc[0, 1] * d1 + kc[0, 2] * d2 + cc[0, 1] * v1 + cc[0, 2] * v2
-                f1 += kc[1, 0] * d0 + kc[1, 2] * d2 + cc[1, 0] * v0 + cc[1, 2] * v2
-                f2 += kc[2, 0] * d0 + kc[2, 1] * d1 + cc[2, 0] * v0 + cc[2, 1] * v1
+                f0 += kcpl[i, 0, 1] * d1 + kcpl[i, 0, 2] * d2 + ccpl[i, 0, 1] * v1 + ccpl[i, 0, 2] * v2
+                f1 += kcpl[i, 1, 0] * d0 + kcpl[i, 1, 2] * d2 + ccpl[i, 1, 0] * v0 + ccpl[i, 1, 2] * v2
+                f2 += kcpl[i, 2, 0] * d0 + kcpl[i, 2, 1] * d1 + ccpl[i, 2, 0] * v0 + ccpl[i, 2, 1] * v1
             if rotd:
                 # back to P: F_P = R_PM F_M
-                fx = q[0, 0] * f0 + q[0, 1] * f1 + q[0, 2] * f2
-                fy = q[1, 0] * f0 + q[1, 1] * f1 + q[1, 2] * f2
-                fz = q[2, 0] * f0 + q[2, 1] * f1 + q[2, 2] * f2
+                fx = rpm[i, 0, 0] * f0 + rpm[i, 0, 1] * f1 + rpm[i, 0, 2] * f2
+                fy = rpm[i, 1, 0] * f0 + rpm[i, 1, 1] * f1 + rpm[i, 1, 2] * f2
+                fz = rpm[i, 2, 0] * f0 + rpm[i, 2, 1] * f1 + rpm[i, 2, 2] * f2
             else:
                 fx = f0
                 fy = f1
@@ -301,12 +300,12 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
         if has_rot:
             if rotd:
                 # rotational rates act about the mount axes
-                a0 = q[0, 0] * th0 + q[1, 0] * th1 + q[2, 0] * th2
-                a1 = q[0, 1] * th0 + q[1, 1] * th1 + q[2, 1] * th2
-                a2 = q[0, 2] * th0 + q[1, 2] * th1 + q[2, 2] * th2
-                b0 = q[0, 0] * rw0 + q[1, 0] * rw1 + q[2, 0] * rw2
-                b1 = q[0, 1] * rw0 + q[1, 1] * rw1 + q[2, 1] * rw2
-                b2 = q[0, 2] * rw0 + q[1, 2] * rw1 + q[2, 2] * rw2
+                a0 = rpm[i, 0, 0] * th0 + rpm[i, 1, 0] * th1 + rpm[i, 2, 0] * th2
+                a1 = rpm[i, 0, 1] * th0 + rpm[i, 1, 1] * th1 + rpm[i, 2, 1] * th2
+                a2 = rpm[i, 0, 2] * th0 + rpm[i, 1, 2] * th1 + rpm[i, 2, 2] * th2
+                b0 = rpm[i, 0, 0] * rw0 + rpm[i, 1, 0] * rw1 + rpm[i, 2, 0] * rw2
+                b1 = rpm[i, 0, 1] * rw0 + rpm[i, 1, 1] * rw1 + rpm[i, 2, 1] * rw2
+                b2 = rpm[i, 0, 2] * rw0 + rpm[i, 1, 2] * rw1 + rpm[i, 2, 2] * rw2
             else:
                 a0 = th0
                 a1 = th1
@@ -321,9 +320,9 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
             T[i, 1] = t1
             T[i, 2] = t2
             if rotd:
-                mx += q[0, 0] * t0 + q[0, 1] * t1 + q[0, 2] * t2
-                my += q[1, 0] * t0 + q[1, 1] * t1 + q[1, 2] * t2
-                mz += q[2, 0] * t0 + q[2, 1] * t1 + q[2, 2] * t2
+                mx += rpm[i, 0, 0] * t0 + rpm[i, 0, 1] * t1 + rpm[i, 0, 2] * t2
+                my += rpm[i, 1, 0] * t0 + rpm[i, 1, 1] * t1 + rpm[i, 1, 2] * t2
+                mz += rpm[i, 2, 0] * t0 + rpm[i, 2, 1] * t1 + rpm[i, 2, 2] * t2
             else:
                 mx += t0
                 my += t1
@@ -546,7 +545,7 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     nl = mp[18].shape[0]
     y = y0.copy()
     ny = y.shape[0]
-    ctl = mp[-1][6]   # dynamic mounts: stage offset, completed step, mode
+    dyn = mp[-1]   # dynamic mounts (None: none); dyn_stage sets its stage offset, step done
     yp = np.empty(ny)
     k1 = np.empty(ny)
     k2 = np.empty(ny)
@@ -558,8 +557,7 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     R = np.empty((3, 3))
     wk = (F, D, T, FG, LO, R)
     for k in range(n):
-        ctl[0] = 0.0
-        ctl[1] = 0.0 if k == 0 else h
+        dyn_stage(dyn, 0.0, 0.0 if k == 0 else h)
         st = _record(k, y, xf[k], vf[k], mh[k], mp, out, states, k1, wk, max_defl, max_pitch)
         if st != OK:
             return st, k
@@ -568,7 +566,7 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
         # k1 = f(t_k, y) was left by _record
         for j in range(ny):
             yp[j] = y[j] + h * k1[j]
-        ctl[0] = h
+        dyn_stage(dyn, h, h)
         rhs(yp, xf[k + 1], vf[k + 1], mh[k + 1], mp, k2, wk)
         for j in range(ny):
             y[j] = y[j] + 0.5 * h * (k1[j] + k2[j])
@@ -617,7 +615,7 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
     h = dt / nsub
     y = y0.copy()
     ny = y.shape[0]
-    ctl = mp[-1][6]   # dynamic mounts: stage offset, completed step, mode
+    dyn = mp[-1]   # dynamic mounts (None: none); dyn_stage sets its stage offset, step done
     yt = np.empty(ny)
     k1 = np.empty(ny)
     k2 = np.empty(ny)
@@ -639,8 +637,7 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
         else:
             _spline_at(cdrive, nseg - 1, dt, nrow, xf, vf)
             mh = _torque_at(ctorque, nseg - 1, dt)
-        ctl[0] = 0.0
-        ctl[1] = 0.0 if k == 0 else h
+        dyn_stage(dyn, 0.0, 0.0 if k == 0 else h)
         st = _record(k, y, xf, vf, mh, mp, out, states, k1, wk, max_defl, max_pitch)
         if st != OK:
             return st, k
@@ -658,14 +655,15 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
                     for j in range(ny):
                         yt[j] = y[j]
                     kk = k1
-                    ctl[0] = 0.0      # a step's start: the dynamic mounts' history states
-                    ctl[1] = h        # are advanced over the step just completed
+                    # a step's start: the dynamic mounts' history states are advanced over
+                    # the step just completed
+                    dyn_stage(dyn, 0.0, h)
                 elif stage == 1:
                     ts = tau + 0.5 * h
                     for j in range(ny):
                         yt[j] = y[j] + 0.5 * h * k1[j]
                     kk = k2
-                    ctl[0] = 0.5 * h
+                    dyn_stage(dyn, 0.5 * h, h)
                 elif stage == 2:
                     ts = tau + 0.5 * h
                     for j in range(ny):
@@ -676,7 +674,7 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
                     for j in range(ny):
                         yt[j] = y[j] + h * k3[j]
                     kk = k4
-                    ctl[0] = h
+                    dyn_stage(dyn, h, h)
                 if stage != 2:     # stage 2 is at the same time as stage 1
                     _spline_at(cdrive, k, ts, nrow, xf, vf)
                     mh = _torque_at(ctorque, k, ts)
