@@ -78,7 +78,8 @@ class Settings(BaseSettings):
                                "data) instead of recomputing it on demand: faster first plots, "
                                "≈ 30 % more bytes per job.")
     db_busy_timeout_s: float = Field(5.0, gt=0, description="How long an API request waits for "
-                                     "another writer's lock (SQLite) before answering 503 [s].")
+                                     "another writer's lock (SQLite busy timeout, PostgreSQL "
+                                     "lock_timeout) before answering 503 [s].")
     allowed_hosts: Annotated[list[str], NoDecode] = Field(
         default_factory=list,
         description="Host names besides loopback and the bound address that requests may name "

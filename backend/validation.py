@@ -108,11 +108,20 @@ def _no_constant(name: str) -> Any:
     raise InputError(f"{name} is not a JSON number: send finite numbers only")
 
 
+def _finite_float(text: str) -> float:
+    """A JSON number that Python reads as ±inf (``1e999``) is refused like ``Infinity``."""
+    v = float(text)
+    if not math.isfinite(v):
+        raise InputError(f"{text[:40]} is out of the range of a 64-bit float (it reads as "
+                         "infinity): send finite numbers only")
+    return v
+
+
 def loads_strict_json(text: str, what: str) -> Any:
     """``json.loads`` that refuses NaN/Infinity and bodies nested deeper than the limit."""
     check_nesting(text, what)
     try:
-        return json.loads(text, parse_constant=_no_constant)
+        return json.loads(text, parse_constant=_no_constant, parse_float=_finite_float)
     except json.JSONDecodeError as e:
         raise InputError(f"{what} is not valid JSON: {e}") from None
 

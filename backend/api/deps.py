@@ -28,8 +28,13 @@ def get_session(request: Request) -> Iterator[Session]:
     settings = request.app.state.settings
     factory = session_factory(settings)
     with factory() as s:
-        if settings.is_sqlite:  # a stalled writer makes a request wait this long, not 30 s
+        # a stalled writer makes a request wait this long (then 503), not 30 s or for ever
+        if settings.is_sqlite:
             _busy_timeout(s, settings.db_busy_timeout_s)
+        elif s.get_bind().dialect.name == "postgresql":
+            # for this request's transaction only (SET LOCAL ends with it)
+            s.connection().exec_driver_sql(
+                f"SET LOCAL lock_timeout = {int(1000 * settings.db_busy_timeout_s)}")
         try:
             yield s
             s.commit()

@@ -104,7 +104,10 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(OperationalError)
     async def db_busy(request: Request, exc: OperationalError) -> JSONResponse:
-        if "locked" not in str(exc.orig or exc).lower():
+        # SQLite: "database is locked"; PostgreSQL: lock_timeout (SQLSTATE 55P03)
+        text = str(exc.orig or exc).lower()
+        if "locked" not in text and "lock timeout" not in text \
+                and getattr(exc.orig, "sqlstate", None) != "55P03":
             raise exc
         return JSONResponse({"detail": "the database is busy: another writer holds its lock; "
                                        "retry in a moment"}, status_code=503,

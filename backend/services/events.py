@@ -20,7 +20,6 @@ from sqlalchemy.orm import Session
 
 from backend.models import Event, EventChannel
 from backend.settings import Settings
-from backend.storage import sha256
 from vmast.errors import FileFormatError, InputError
 from vmast.io.channel import Channel
 
@@ -176,6 +175,9 @@ def _channels(plan: _Plan, files: list[UploadedFile]
         f = files[0]
         try:
             for c in iter_rpc3(f.data, source=f.filename):
+                # the channel's frames are decoded: their pages can go (a file-backed
+                # mapping faults them in again from the file if read once more)
+                drop_pages(f.data)
                 yield c, c.name, f
         except FileFormatError as e:
             raise _not_expected(f, "rpc3", e) from None
@@ -293,7 +295,7 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
     container, not the whole event as float64 (:class:`_LazyChannels`).
     """
     from backend.services.stored import STORE_META_KEY
-    from backend.services.uploads import drop_pages
+    from backend.services.uploads import drop_pages, sha256_dropping
     from backend.store import ensure_space, write_group
 
     files = [UploadedFile(safe_filename(f.filename, fallback=f"file{i + 1}"), f.data)
@@ -310,7 +312,7 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
     parsed = lazy.parsed
     hashes = {}
     for f in files:
-        hashes[f.filename] = sha256(f.data)
+        hashes[f.filename] = sha256_dropping(f.data)
         drop_pages(f.data)
     ev = Event(name=ev_name, kind=plan.kind, n_samples=first.n, rate_hz=first.fs,
                duration_s=first.n * first.dt, array_path=arr_rel, content_hash=arr_hash)

@@ -178,3 +178,25 @@ def test_duplicate_ids_and_batch_limit(make_client):
                                                "powertrain_ids": p}))
     assert "4 jobs" in d and "VMAST_MAX_BATCH_JOBS" in d
     assert client.get("/api/jobs").json() == []
+
+
+@pytest.mark.parametrize("token", ["1e999", "-1e999", "1E400"])
+def test_overflowing_number_in_json_setup_body(client, pf24, token):
+    """A JSON number beyond float64 reads as ±inf in Python: refused like Infinity, by name."""
+    data = client.get(f"/api/vehicles/{pf24['vehicle_id']}").json()["data"]
+    import re
+
+    raw = re.sub(r'("reference_point_mm"\s*:\s*\[)[-0-9.eE+]+', r"\g<1>" + token,
+                 json.dumps(data), count=1)
+    assert token in raw
+    d = _detail(client.post("/api/vehicles", content=raw,
+                            headers={"Content-Type": "application/json"}))
+    assert token in d and "finite" in d, d
+    assert len(client.get("/api/vehicles").json()) == 1
+
+
+def test_loads_strict_json_keeps_finite_numbers():
+    from backend.validation import loads_strict_json
+
+    assert loads_strict_json('{"a": 1.5e308, "b": -2.5, "c": 3}', "body") == \
+        {"a": 1.5e308, "b": -2.5, "c": 3}

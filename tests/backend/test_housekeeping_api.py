@@ -431,18 +431,24 @@ def test_a_disk_filling_up_while_a_job_writes(make_client, tmp_path, db_url):
 
 
 def test_a_stalled_writer_does_not_hang_every_write(make_client, tmp_path, db_url):
-    """A process holding SQLite's write lock (a stalled writer): writes answer 503 within
-    ``db_busy_timeout_s`` instead of hanging 30 s then 500; reads go on; then all is well."""
-    import sqlite3
-
-    if not db_url.startswith("sqlite"):
-        pytest.skip("SQLite's single write lock")
+    """A connection holding the write lock (a stalled writer: SQLite's single write lock, or a
+    PostgreSQL transaction holding an EXCLUSIVE lock on the setups table): writes answer 503
+    within ``db_busy_timeout_s`` (SQLite busy timeout, PostgreSQL lock_timeout) instead of
+    hanging (30 s then 500 on SQLite, for ever on PostgreSQL); reads go on; then all is well."""
     client = make_client(db_busy_timeout_s=1.0)
     veh, _ = pf24_texts()
     assert client.post("/api/vehicles", content=veh, headers=TOML).status_code == 201
-    path = db_url.removeprefix("sqlite:///")
-    stalled = sqlite3.connect(path, timeout=1.0, isolation_level=None)
-    stalled.execute("BEGIN IMMEDIATE")  # takes the write lock and sits on it
+    if db_url.startswith("sqlite"):
+        import sqlite3
+
+        stalled = sqlite3.connect(db_url.removeprefix("sqlite:///"), timeout=1.0,
+                                  isolation_level=None)
+        stalled.execute("BEGIN IMMEDIATE")  # takes the write lock and sits on it
+    else:
+        import psycopg
+
+        stalled = psycopg.connect(db_url.replace("postgresql+psycopg://", "postgresql://"))
+        stalled.execute("LOCK TABLE setups IN EXCLUSIVE MODE")   # readers pass, writers wait
     try:
         t = time.monotonic()
         r = client.post("/api/vehicles", content=veh.replace("PF 2.4", "PF 2.4 b"),
@@ -452,10 +458,14 @@ def test_a_stalled_writer_does_not_hang_every_write(make_client, tmp_path, db_ur
         assert r.headers["retry-after"] == "2" and took < 10.0
         assert client.get("/api/vehicles").status_code == 200  # readers are not blocked
     finally:
-        stalled.execute("ROLLBACK")
+        if db_url.startswith("sqlite"):
+            stalled.execute("ROLLBACK")
+        else:
+            stalled.rollback()
         stalled.close()
     assert client.post("/api/vehicles", content=veh.replace("PF 2.4", "PF 2.4 c"),
                        headers=TOML).status_code == 201
+    assert len(client.get("/api/vehicles").json()) == 2     # nothing half-stored
 
 
 def test_results_written_by_older_versions_stay_readable_and_checked(client, settings, pf24):

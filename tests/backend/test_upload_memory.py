@@ -108,3 +108,41 @@ def test_200_mb_dac_upload_peaks_below_twice_its_size(api_process, tmp_path):
     t = np.asarray(r.json()["t"])
     expect = np.sin(2 * np.pi * 3 * t).astype(np.float32).astype(np.float64)
     np.testing.assert_allclose(r.json()["y"], expect, rtol=0, atol=2e-7)
+
+
+def test_200_mb_rpc3_upload_peaks_below_twice_its_size(api_process, tmp_path):
+    """The same for one RPC III file of nine float32 channels: the parser's pages of the
+    spooled upload are dropped channel by channel, as for DAC files."""
+    import httpx
+
+    from vmast.io.channel import Channel, ChannelSet
+    from vmast.io.rpc3 import write_rpc3
+
+    proc, url = api_process
+    r = httpx.post(f"{url}/api/events", files=[("files", f) for f in sine_dac_files(n=256)])
+    assert r.status_code == 201, r.text
+    n = 5_830_000
+    t = np.arange(n) / 2048.0
+    path = tmp_path / "big.rsp"
+    write_rpc3(path, ChannelSet([Channel(name=f"ch{k}", units="g", dt=1 / 2048,
+                                         data=np.sin(2 * np.pi * k * t))
+                                 for k in range(1, 10)], name="big"))
+    del t
+    size = path.stat().st_size
+    assert size > 200 * 2**20
+    Path(f"/proc/{proc.pid}/clear_refs").write_text("5")  # reset the peak (VmHWM)
+    base_kib = _kib(proc.pid, "VmRSS")
+    with open(path, "rb") as h:
+        r = httpx.post(f"{url}/api/events", timeout=600,
+                       files=[("files", (path.name, h, "application/octet-stream"))])
+    assert r.status_code == 201, r.text
+    assert r.json()["samples"] == n and len(r.json()["channels"]) == 9
+    peak = (_kib(proc.pid, "VmHWM") - base_kib) * 1024
+    print(f"upload {size / 2**20:.0f} MB RPC III: server peak +{peak / 2**20:.0f} MB "
+          f"({peak / size:.2f}× the upload)")
+    assert peak < 2 * size, (peak / size)
+    ev = r.json()
+    r = httpx.get(f"{url}/api/events/{ev['id']}/channels/ch3?t_start=100&t_end=100.01")
+    tt = np.asarray(r.json()["t"])
+    expect = np.sin(2 * np.pi * 3 * tt).astype(np.float32).astype(np.float64)
+    np.testing.assert_allclose(r.json()["y"], expect, rtol=0, atol=2e-7)

@@ -221,19 +221,48 @@ def iter_rpc3(buf: bytes, *, source: str = "<bytes>") -> Iterator[Channel]:
                     f"{name}: RPC III header misses SCALE.CHAN_{c} (required for "
                     "SHORT_INTEGER data)")
     return _rpc3_channels(raw, header, general, name=name, n=n, dt=dt, t0=t0,
-                          dtype_name=dtype_name, bo=bo)
+                          dtype_name=dtype_name, bo=bo, buf=buf, offset=hsize)
+
+
+def _drop_pages(buf, start: int, length: int) -> None:
+    """Let the kernel drop the pages of ``buf`` (an ``mmap`` of the file) in
+    [start, start + length): decoded groups need not stay resident (they fault in again from
+    the file if read once more). Nothing for other buffers."""
+    import mmap
+
+    if not isinstance(buf, mmap.mmap) or not hasattr(mmap, "MADV_DONTNEED"):
+        return
+    a = start - start % mmap.PAGESIZE
+    try:
+        buf.madvise(mmap.MADV_DONTNEED, a, min(length + start - a, len(buf) - a))
+    except (OSError, ValueError):  # only a hint
+        pass
+
+
+#: groups of file bytes decoded at a time (then their pages are dropped, for an mmap)
+_BLOCK_BYTES = 8 << 20
 
 
 def _rpc3_channels(raw: np.ndarray, header: dict[str, str], general: dict[str, str], *,
-                   name: str, n: int, dt: float, t0: float, dtype_name: str, bo: str
-                   ) -> Iterator[Channel]:
-    nchan = raw.shape[1]
+                   name: str, n: int, dt: float, t0: float, dtype_name: str, bo: str,
+                   buf=None, offset: int = 0) -> Iterator[Channel]:
+    ngroups, nchan, pg = raw.shape
+    gbytes = nchan * pg * raw.itemsize
+    per = max(1, _BLOCK_BYTES // gbytes)       # groups per block
     for i in range(nchan):
         c = i + 1
         key = f"SCALE.CHAN_{c}"
         scale = _float(header, key, name, default=1.0)
+        # block by block of groups: reading one channel's points faults in the neighbouring
+        # channels' pages too (the kernel maps around a fault), so an mmap'ed file would
+        # otherwise become resident whole, once per channel
+        data = np.empty(ngroups * pg)
         with np.errstate(invalid="ignore", over="ignore"):
-            data = raw[:, i, :].reshape(-1)[:n].astype(np.float64)
+            for g in range(0, ngroups, per):
+                h = min(per, ngroups - g)
+                data[g * pg:(g + h) * pg] = raw[g:g + h, i, :].reshape(-1)
+                _drop_pages(buf, offset + g * gbytes, h * gbytes)
+            data = data[:n]
             data *= scale
         k = first_nonfinite(data)
         if k is not None:
