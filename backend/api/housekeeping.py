@@ -74,9 +74,10 @@ def event_usage(event_id: IdPath, settings: SettingsDep, s: SessionDep) -> dict:
 @router.get("/storage", summary="Where results are stored, free space, totals, retention")
 def storage(settings: SettingsDep, s: SessionDep) -> dict:
     store = get_store(settings)
-    total = {"results": [0, 0, 0], "events": [0, 0, 0]}
+    total = {"results": [0, 0, 0], "events": [0, 0, 0], "studies": [0, 0, 0],
+             "mount_tests": [0, 0, 0]}
     for folder in total:
-        for obj in store.list(folder + "/"):
+        for obj in store.list(folder.replace("_", "-") + "/"):
             t = total[folder]
             t[0] += 1
             t[1] += obj.size

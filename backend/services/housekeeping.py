@@ -25,7 +25,7 @@ from typing import Any
 from sqlalchemy import delete, select, update
 from sqlalchemy.orm import Session
 
-from backend.models import Batch, Event, EventChannel, Job, Result, utcnow
+from backend.models import Batch, Event, EventChannel, Job, MountTest, Result, Study, utcnow
 from backend.settings import Settings
 from backend.store import LEASE_PREFIX, TMP_PREFIX, get_store, leased_keys
 from vmast.errors import InputError
@@ -37,7 +37,7 @@ log = logging.getLogger("vmast.housekeeping")
 
 ACTIVE = ("queued", "running")
 #: stored folders the orphan reaper looks at
-STORED_FOLDERS = ("results/", "events/")
+STORED_FOLDERS = ("results/", "events/", "studies/", "mount-tests/")
 
 
 class InUse(InputError):
@@ -54,6 +54,11 @@ def _referenced(s: Session, keys: Iterable[str]) -> set[str]:
         out.update(s.scalars(select(Event.array_path).where(Event.array_path.in_(part))))
         out.update(s.scalars(select(EventChannel.file_path)
                              .where(EventChannel.file_path.in_(part))))
+        out.update(s.scalars(select(Study.result_path).where(Study.result_path.in_(part))))
+    if any(k.startswith("mount-tests/") for k in keys):
+        # the uploaded bushing-test files are listed in the rows' meta (few rows)
+        for meta in s.scalars(select(MountTest.meta)):
+            out.update(f.get("path") for f in (meta or {}).get("files", []))
     return out
 
 

@@ -24,7 +24,8 @@ from sqlalchemy.orm import Session
 from backend.models import Batch, Job, MountTest, Setup, as_utc
 from backend.services.events import UploadedFile, safe_filename
 from backend.settings import Settings
-from backend.storage import sha256, write_file
+from backend.storage import sha256
+from backend.store import put_content
 from backend.validation import BodyId
 from vmast.errors import InputError
 
@@ -80,7 +81,7 @@ def ingest_mount_test(settings: Settings, s: Session, files: list[UploadedFile],
     csv = table.to_csv()
     stored = []
     for f in files:   # everything parsed: now store
-        rel, h = write_file(settings.data_dir, "mount-tests/raw", f.data, ".csv")
+        rel, h = put_content(settings, "mount-tests/raw", f.data, ".csv")
         stored.append({"source": f.filename, "path": rel, "sha256": h})
     meta = {"files": stored, "points": len(table),
             "amplitudes_mm": [float(a) for a in table.amplitudes_mm],

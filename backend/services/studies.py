@@ -32,7 +32,8 @@ from backend.services.batches import JobStateError, enqueue
 from backend.services.jobs import load_result_group
 from backend.services.setups import create_setup
 from backend.settings import Settings
-from backend.storage import json_bytes, resolve, write_file
+from backend.storage import json_bytes
+from backend.store import put_content
 from backend.validation import BodyId
 from vmast.errors import ConfigError, InputError, VmastError
 
@@ -444,7 +445,7 @@ def run_study_row(settings: Settings, study_id: int) -> None:
                               "baseline_powertrain_id": pt_id,
                               "baseline_setup_id": (evaluator.setups.get(-1)
                                                     if evaluator else None)}
-        rel, _ = write_file(settings.data_dir, "studies", json_bytes(doc), ".json")
+        rel, _ = put_content(settings, "studies", json_bytes(doc), ".json")
         summ = dict(doc["summary"], best=result.best, best_setups=best_setups,
                     batch_id=doc["service"]["batch_id"])
         _finish(settings, study_id, status="succeeded", progress=1.0,
@@ -516,7 +517,13 @@ def study_designs(settings: Settings, st: Study) -> dict[str, Any]:
     if st.result_path is None:
         raise NotReady(f"study {st.id} is {st.status} ({100 * st.progress:.0f} %): the designs "
                        "table is stored when it has finished")
-    return json.loads(resolve(settings.data_dir, st.result_path).read_text())
+    from backend.store import CorruptData, get_store
+
+    try:
+        return json.loads(get_store(settings).get(st.result_path))
+    except FileNotFoundError:
+        raise CorruptData(f"study {st.id}: its stored designs table {st.result_path} is "
+                          "missing") from None
 
 
 def best_toml(settings: Settings, s: Session, st: Study, n: int) -> str:

@@ -516,3 +516,53 @@ def test_motion_can_be_stored_as_float32_instead(make_client):
     with session_scope(st) as s:
         ref = _recompute(st, s, s.get(Job, jid), "shake")["motion"]["roll"].data
     assert np.array_equal(y, ref.astype(np.float32).astype(np.float64))
+
+
+def test_study_tables_and_bushing_test_files_are_stored_counted_and_reaped(client, settings,
+                                                                          pf24):
+    """The designs table of a study and the uploaded bushing-test files go through the
+    storage interface like results: counted by /api/storage, kept by the orphan reaper while a
+    row names them, and removed by it once no row does (past the grace period)."""
+    from pathlib import Path
+
+    from backend.models import MountTest, Study
+    from backend.services.housekeeping import remove_orphans
+    from tests.backend.test_studies_api import STUDY, wait_study
+
+    tests_dir = Path(__file__).resolve().parents[2] / "examples" / "mount-tests"
+    r = client.post("/api/mount-tests", files=[("files", ("rubber-z.csv", (
+        tests_dir / "rubber-z.csv").read_bytes(), "text/csv"))])
+    assert r.status_code == 201, r.text
+    r = client.post("/api/studies", content=STUDY, headers=TOML)
+    assert r.status_code == 202, r.text
+    sid = r.json()["id"]
+    assert wait_study(client, sid)["status"] == "succeeded"
+    studies, tests = _files(settings, "studies"), _files(settings, "mount-tests")
+    assert len(studies) == 1 and len(tests) == 1
+    st = client.get("/api/storage").json()
+    assert st["studies"] == {"files": 1, "bytes": _du(studies, "-b"),
+                             "disk_bytes": _du(studies, "-B1")}
+    assert st["mount_tests"]["files"] == 1 and st["mount_tests"]["bytes"] == _du(tests, "-b")
+    # orphans of both kinds (a killed writer's leftovers), all files past the grace period
+    orphans = [settings.data_dir / "studies" / "ab" / ("ab" + "2" * 62 + ".json"),
+               settings.data_dir / "mount-tests" / "raw" / "cd" / ("cd" + "3" * 62 + ".csv")]
+    for p in orphans:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(b"{}")
+    old = time.time() - 2 * settings.orphan_grace_s
+    for p in (*orphans, *studies, *tests):
+        os.utime(p, (old, old))
+    with session_scope(settings) as s:
+        removed = remove_orphans(settings, s)
+    assert sorted(removed) == sorted(str(p.relative_to(settings.data_dir)) for p in orphans)
+    assert all(p.exists() for p in (*studies, *tests))
+    assert client.get(f"/api/studies/{sid}/designs").status_code == 200
+    # once no row names them, they are orphans too
+    with session_scope(settings) as s:
+        s.execute(update(Study).values(result_path=None))
+        for row in s.scalars(select(MountTest)):
+            s.delete(row)
+    with session_scope(settings) as s:
+        removed = remove_orphans(settings, s)
+    assert sorted(removed) == sorted(str(p.relative_to(settings.data_dir))
+                                     for p in (*studies, *tests))
