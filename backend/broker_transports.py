@@ -10,7 +10,8 @@ with the next one. A job whose message was lost this way is re-queued by the rea
 
 The queue contract (:func:`backend.queue.make_queue_app`) selects these classes through
 Celery's ``broker_transport`` setting; the broker URL stays ``filesystem://`` /
-``redis://``.
+``redis://``. The Redis classes live in :mod:`backend.broker_transports_redis`, imported
+only when the broker is Redis.
 """
 
 from __future__ import annotations
@@ -18,9 +19,9 @@ from __future__ import annotations
 import logging
 from typing import Any
 
-from kombu.transport import filesystem, redis
+from kombu.transport import filesystem
 
-__all__ = ["FilesystemTransport", "RedisTransport", "is_kombu_message", "TRANSPORTS"]
+__all__ = ["FilesystemTransport", "is_kombu_message", "TRANSPORTS"]
 
 log = logging.getLogger("vmast.broker")
 
@@ -64,26 +65,8 @@ class FilesystemTransport(_DropMalformed, filesystem.Transport):
     Channel = _FilesystemChannel
 
 
-class _RedisChannel(redis.Channel):
-    def _brpop_read(self, **options: Any) -> Any:
-        try:
-            return super()._brpop_read(**options)
-        except ValueError as e:  # not JSON / not UTF-8: already popped from the list
-            log.error("dropped a malformed message from Redis: %s", e)
-            return True
-
-    def _get(self, queue: str) -> Any:
-        while True:
-            try:
-                return super()._get(queue)
-            except ValueError as e:
-                log.error("dropped a malformed message from Redis queue %r: %s", queue, e)
-
-
-class RedisTransport(_DropMalformed, redis.Transport):
-    Channel = _RedisChannel
-
-
 #: broker URL scheme → ``broker_transport`` value
+#: (the Redis one in its own module: kombu's Redis transport cannot even be imported without
+#: the ``redis`` package, which only the ``scale`` extra installs)
 TRANSPORTS = {"filesystem": f"{__name__}:FilesystemTransport",
-              "redis": f"{__name__}:RedisTransport"}
+              "redis": "backend.broker_transports_redis:RedisTransport"}
