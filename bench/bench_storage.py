@@ -151,7 +151,7 @@ def _envelope_bench(out, repeats: int) -> None:
             for r in rows:
                 s.add(Result(job_id=job.id, **r))
             jid = job.id
-        client = TestClient(app)
+        client = TestClient(app, base_url="http://127.0.0.1")   # an allowed Host
         url = f"/api/jobs/{jid}/channels/loads/{ch.name}"
         cases = {"whole 600 s": {}, "zoom 100 s": {"t_start": 250.0, "t_end": 350.0},
                  "zoom 5 s": {"t_start": 300.0, "t_end": 305.0}}
