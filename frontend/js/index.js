@@ -161,6 +161,7 @@ async function refreshAfterDelete(message, where = "#global-status") {
 }
 
 function renderStorage() {
+  storageSig = storageSignature();
   return renderStorageCard({ events: state.events, jobs: Array.from(state.jobs.values()), onChange: refreshAfterDelete });
 }
 
@@ -181,6 +182,13 @@ async function mapChannels(raw) {
 }
 
 /** Uploads, new setups and mappings from colleagues or the API appear while the page is open. */
+// what the storage card shows depends on: the events, and the jobs that have finished
+let storageSig = "";
+function storageSignature() {
+  const done = Array.from(state.jobs.values()).filter((j) => !["queued", "running"].includes(j.status));
+  return JSON.stringify([state.events.map((e) => e.id), done.map((j) => [j.id, j.status])]);
+}
+
 async function refreshInputs() {
   const sig = (list) => JSON.stringify(list.map((x) => [x.id, x.status ?? x.version ?? "", x.name]));
   try {
@@ -192,6 +200,8 @@ async function refreshInputs() {
       if (sig(items) !== sig(state.setups[kind])) { state.setups[kind] = items; changed = true; }
     }
     if (changed) { refreshSetupOptions(); renderRunLists(); }
+    // uploads and finished jobs (here or elsewhere) change the disk use: the card follows
+    if (storageSignature() !== storageSig) await renderStorage();
   } catch (e) { /* the next poll tries again; pollJobs reports errors */ }
 }
 

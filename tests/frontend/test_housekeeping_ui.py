@@ -67,6 +67,16 @@ def test_disk_use_and_confirmed_deletion(chromium, service, artifacts):
         page.set_viewport_size({"width": w, "height": 900})
         page.evaluate("document.getElementById('storage').scrollIntoView()")
         screenshot(page, artifacts, f"housekeeping-start-{w}")
+    # an upload made elsewhere (a colleague, the API) shows in the storage card by itself
+    files = [("files", (n, d, "application/octet-stream"))
+             for n, d in synthetic_dac_files(name="hk_other", duration_s=4.0, fs_hz=256.0,
+                                             seed=3)]
+    other = c.post("/api/events", files=files).json()
+    page.wait_for_selector(f"#storage-table tr[data-usage-event='{other['id']}']",
+                           timeout=30_000)
+    st = c.get("/api/storage").json()
+    wait_js(page, "document.getElementById('storage-summary').textContent.includes("
+            f"'in {st['events']['files']} · disk')", 30, "the storage totals")
 
     # delete the event from the events table: a confirmation naming the job, dismissed
     messages: list[str] = []
