@@ -10,41 +10,13 @@ reaper's orphan scan (grace period over) must leave exactly the files rows refer
 
 from __future__ import annotations
 
-import os
 import signal
-import socket
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 from tests.backend.factories import sine_dac_files
-from tests.backend.test_upload_memory import _write_dac_event
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _start_api(data: Path, tmp: Path) -> tuple[subprocess.Popen, str]:
-    import httpx
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
-    env.update({"VMAST_DATA_DIR": str(data), "VMAST_MAX_UPLOAD_MB": "1024", "TMPDIR": str(tmp)})
-    proc = subprocess.Popen([sys.executable, "-m", "uvicorn", "backend.app:create_app",
-                             "--factory", "--host", "127.0.0.1", "--port", str(port),
-                             "--log-level", "warning"], cwd=ROOT, env=env)
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
-    while True:
-        try:
-            httpx.get(f"{url}/api/health")
-            return proc, url
-        except httpx.TransportError:
-            assert proc.poll() is None and time.monotonic() < deadline
-            time.sleep(0.1)
+from tests.backend.test_upload_memory import _write_dac_event, start_api
 
 
 def _stored(data: Path) -> set[str]:
@@ -65,7 +37,7 @@ def test_api_killed_while_storing_an_upload_leaves_no_orphan_after_the_reaper(tm
     paths = _write_dac_event(tmp_path / "up", n_channels=9, n=5_830_000)  # 9 × 23.3 MB
     hit = False
     for _attempt in range(3):
-        proc, url = _start_api(data, spool)
+        proc, url = start_api(data, spool)
         try:
             r = httpx.post(f"{url}/api/events",
                            files=[("files", f) for f in sine_dac_files(n=256)])

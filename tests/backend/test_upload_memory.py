@@ -31,16 +31,17 @@ def _kib(pid: int, key: str) -> int:
     raise KeyError(key)
 
 
-@pytest.fixture
-def api_process(tmp_path):
+def start_api(data_dir: Path, tmp_dir: Path) -> tuple[subprocess.Popen, str]:
+    """A real API process (uvicorn, SQLite in ``data_dir``, spooled uploads in ``tmp_dir``)
+    answering on a free port; returns the process and its URL."""
     import httpx
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
-    env.update({"VMAST_DATA_DIR": str(tmp_path / "d"), "VMAST_MAX_UPLOAD_MB": "1024",
-                "TMPDIR": str(tmp_path)})
+    env.update({"VMAST_DATA_DIR": str(data_dir), "VMAST_MAX_UPLOAD_MB": "1024",
+                "TMPDIR": str(tmp_dir)})
     proc = subprocess.Popen([sys.executable, "-m", "uvicorn", "backend.app:create_app",
                              "--factory", "--host", "127.0.0.1", "--port", str(port),
                              "--log-level", "warning"], cwd=ROOT, env=env)
@@ -49,10 +50,15 @@ def api_process(tmp_path):
     while True:
         try:
             httpx.get(f"{url}/api/health")
-            break
+            return proc, url
         except httpx.TransportError:
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.1)
+
+
+@pytest.fixture
+def api_process(tmp_path):
+    proc, url = start_api(tmp_path / "d", tmp_path)
     try:
         yield proc, url
     finally:
@@ -96,15 +102,22 @@ def test_200_mb_dac_upload_peaks_below_twice_its_size(api_process, tmp_path):
     finally:
         for h in handles:
             h.close()
+    _check_upload(proc, url, r, base_kib, size, "3", "")
+
+
+def _check_upload(proc, url: str, r, base_kib: int, size: int, channel: str, what: str) -> None:
+    """The upload of nine 5 830 000-sample sines was stored, the server's peak stayed below
+    twice its size, and channel 3 reads back exactly (float32 samples, as in the files)."""
+    import httpx
+
     assert r.status_code == 201, r.text
     assert r.json()["samples"] == 5_830_000 and len(r.json()["channels"]) == 9
     peak = (_kib(proc.pid, "VmHWM") - base_kib) * 1024
-    print(f"upload {size / 2**20:.0f} MB: server peak +{peak / 2**20:.0f} MB "
+    print(f"upload {size / 2**20:.0f} MB{what}: server peak +{peak / 2**20:.0f} MB "
           f"({peak / size:.2f}× the upload)")
     assert peak < 2 * size, (peak / size)
-    # the stored event reads back exactly (float32 samples, as in the files)
     ev = r.json()
-    r = httpx.get(f"{url}/api/events/{ev['id']}/channels/3?t_start=100&t_end=100.01")
+    r = httpx.get(f"{url}/api/events/{ev['id']}/channels/{channel}?t_start=100&t_end=100.01")
     t = np.asarray(r.json()["t"])
     expect = np.sin(2 * np.pi * 3 * t).astype(np.float32).astype(np.float64)
     np.testing.assert_allclose(r.json()["y"], expect, rtol=0, atol=2e-7)
@@ -135,14 +148,4 @@ def test_200_mb_rpc3_upload_peaks_below_twice_its_size(api_process, tmp_path):
     with open(path, "rb") as h:
         r = httpx.post(f"{url}/api/events", timeout=600,
                        files=[("files", (path.name, h, "application/octet-stream"))])
-    assert r.status_code == 201, r.text
-    assert r.json()["samples"] == n and len(r.json()["channels"]) == 9
-    peak = (_kib(proc.pid, "VmHWM") - base_kib) * 1024
-    print(f"upload {size / 2**20:.0f} MB RPC III: server peak +{peak / 2**20:.0f} MB "
-          f"({peak / size:.2f}× the upload)")
-    assert peak < 2 * size, (peak / size)
-    ev = r.json()
-    r = httpx.get(f"{url}/api/events/{ev['id']}/channels/ch3?t_start=100&t_end=100.01")
-    tt = np.asarray(r.json()["t"])
-    expect = np.sin(2 * np.pi * 3 * tt).astype(np.float32).astype(np.float64)
-    np.testing.assert_allclose(r.json()["y"], expect, rtol=0, atol=2e-7)
+    _check_upload(proc, url, r, base_kib, size, "ch3", " RPC III")
