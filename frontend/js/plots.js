@@ -149,27 +149,60 @@ export async function fetchEnvelope(url, maxPoints) {
 
 const JOB_CHANNEL = /^(\/api\/jobs\/[^/]+\/channels\/[^/?]+)\/([^/?]+)$/;
 
+// Channel reads of one job result group with the same query (points, window), asked for in
+// the same turn of the event loop — the plots of a page as they start, the panels of a linked
+// zoom — go out as one request, `/api/jobs/{id}/channels/{group}?names=a,b,…&<query>`.
+// If that request fails (a channel a plot asks for does not exist), each channel is asked
+// for on its own, so that only the missing one fails.
+const pendingReads = new Map();   // base + "?" + query -> {base, query, names: Map(name -> callbacks)}
+
+function flushReads(key) {
+  const p = pendingReads.get(key);
+  pendingReads.delete(key);
+  const settle = (name, cbs, pr) => pr.then((c) => cbs.forEach(([res]) => res(c)), (e) => cbs.forEach(([, rej]) => rej(e)));
+  const names = [...p.names.keys()];
+  const one = (n) => api(`${p.base}/${encodeURIComponent(n)}?${p.query}`).then(normalizeSeries);
+  if (names.length === 1) { settle(names[0], p.names.get(names[0]), one(names[0])); return; }
+  api(`${p.base}?names=${encodeURIComponent(names.join(","))}&${p.query}`).then((r) => {
+    const got = new Map(r.channels.map((c) => [c.name, c]));
+    for (const [n, cbs] of p.names) {
+      settle(n, cbs, got.has(n) ? Promise.resolve(normalizeSeries(got.get(n))) : one(n));
+    }
+  }, () => { for (const [n, cbs] of p.names) settle(n, cbs, one(n)); });
+}
+
+/** One channel of a job result group, read together with the others asked for now. */
+function groupRead(base, name, query) {
+  const key = `${base}?${query}`;
+  let p = pendingReads.get(key);
+  if (!p) {
+    p = { base, query, names: new Map() };
+    pendingReads.set(key, p);
+    setTimeout(() => flushReads(key), 0);
+  }
+  return new Promise((resolve, reject) => {
+    if (!p.names.has(name)) p.names.set(name, []);
+    p.names.get(name).push([resolve, reject]);
+  });
+}
+
+/** A channel at `url` with the query `params`: through {@link groupRead} when it is a job
+ * result channel, else on its own. */
+function readChannel(url, params) {
+  const m = JOB_CHANNEL.exec(url);
+  const name = m ? decodeURIComponent(m[2]) : "";
+  const query = new URLSearchParams(params).toString();
+  if (!m || name.includes(",")) return api(`${url}${url.includes("?") ? "&" : "?"}${query}`).then(normalizeSeries);
+  return groupRead(m[1], name, query);
+}
+
 /**
  * Envelopes of a plot's channels, one promise per spec: the channels of one job result group
- * come in one request (`/api/jobs/{id}/channels/{group}?names=…`), anything else one by one.
+ * come in one request (`/api/jobs/{id}/channels/{group}?names=…`, shared with the other plots
+ * asking at the same time), anything else one by one.
  */
 export function fetchEnvelopes(specs, maxPoints) {
-  const groups = new Map();            // group URL -> [[spec index, channel name]]
-  const out = specs.map((s, i) => {
-    const m = JOB_CHANNEL.exec(s.url);
-    const name = m ? decodeURIComponent(m[2]) : "";
-    if (!m || name.includes(",")) return fetchEnvelope(s.url, maxPoints);
-    if (!groups.has(m[1])) groups.set(m[1], []);
-    groups.get(m[1]).push([i, name]);
-    return null;
-  });
-  for (const [base, items] of groups) {
-    const names = [...new Set(items.map(([, n]) => n))].join(",");
-    const got = api(`${base}?names=${encodeURIComponent(names)}&max_points=${maxPoints}`)
-      .then((r) => new Map(r.channels.map((c) => [c.name, normalizeSeries(c)])));
-    for (const [i, n] of items) out[i] = got.then((m) => m.get(n));
-  }
-  return out;
+  return specs.map((s) => readChannel(s.url, { max_points: maxPoints }));
 }
 
 /** Every sample of a channel (cached: used for rainflow counting in the page). */
@@ -306,8 +339,8 @@ function makeZoomController(div, kept, maxPts, sharedX) {
       if (!r) return { t: series.t, y: series.y };
       if (!series.envelope) return envelope(series.t, series.y, r[0], r[1], maxPts);
       // the server cuts the window and returns every sample, or an envelope if still too many
-      const url = withParam(withParam(withParam(spec.url, "max_points", maxPts), "t_start", r[0]), "t_end", r[1]);
-      return scaled(normalizeSeries(await api(url)), spec.scale);
+      // (the channels of all plots zoomed together come in one request per group)
+      return scaled(await readChannel(spec.url, { max_points: maxPts, t_start: r[0], t_end: r[1] }), spec.scale);
     }));
     if (my !== seq) return;
     const x = updates.map((u) => u.t), y = updates.map((u) => u.y);
