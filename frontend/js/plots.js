@@ -139,14 +139,6 @@ export function normalizeSeries(p) {
   };
 }
 
-function withParam(url, key, value) {
-  return url + (url.includes("?") ? "&" : "?") + `${key}=${encodeURIComponent(value)}`;
-}
-
-export async function fetchEnvelope(url, maxPoints) {
-  return normalizeSeries(await api(withParam(url, "max_points", maxPoints)));
-}
-
 const JOB_CHANNEL = /^(\/api\/jobs\/[^/]+\/channels\/[^/?]+)\/([^/?]+)$/;
 
 // Channel reads of one job result group with the same query (points, window), asked for in
@@ -159,16 +151,16 @@ const pendingReads = new Map();   // base + "?" + query -> {base, query, names: 
 function flushReads(key) {
   const p = pendingReads.get(key);
   pendingReads.delete(key);
-  const settle = (name, cbs, pr) => pr.then((c) => cbs.forEach(([res]) => res(c)), (e) => cbs.forEach(([, rej]) => rej(e)));
+  const settle = (cbs, pr) => pr.then((c) => cbs.forEach(([res]) => res(c)), (e) => cbs.forEach(([, rej]) => rej(e)));
   const names = [...p.names.keys()];
   const one = (n) => api(`${p.base}/${encodeURIComponent(n)}?${p.query}`).then(normalizeSeries);
-  if (names.length === 1) { settle(names[0], p.names.get(names[0]), one(names[0])); return; }
+  if (names.length === 1) { settle(p.names.get(names[0]), one(names[0])); return; }
   api(`${p.base}?names=${encodeURIComponent(names.join(","))}&${p.query}`).then((r) => {
     const got = new Map(r.channels.map((c) => [c.name, c]));
     for (const [n, cbs] of p.names) {
-      settle(n, cbs, got.has(n) ? Promise.resolve(normalizeSeries(got.get(n))) : one(n));
+      settle(cbs, got.has(n) ? Promise.resolve(normalizeSeries(got.get(n))) : one(n));
     }
-  }, () => { for (const [n, cbs] of p.names) settle(n, cbs, one(n)); });
+  }, () => { for (const [n, cbs] of p.names) settle(cbs, one(n)); });
 }
 
 /** One channel of a job result group, read together with the others asked for now. */
