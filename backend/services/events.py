@@ -174,10 +174,8 @@ def _channels(plan: _Plan, files: list[UploadedFile]
     if plan.kind == "rpc3":
         f = files[0]
         try:
+            # (the parser drops the mapped pages of each block of groups it has decoded)
             for c in iter_rpc3(f.data, source=f.filename):
-                # the channel's frames are decoded: their pages can go (a file-backed
-                # mapping faults them in again from the file if read once more)
-                drop_pages(f.data)
                 yield c, c.name, f
         except FileFormatError as e:
             raise _not_expected(f, "rpc3", e) from None
@@ -295,7 +293,7 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
     container, not the whole event as float64 (:class:`_LazyChannels`).
     """
     from backend.services.stored import STORE_META_KEY
-    from backend.services.uploads import drop_pages, sha256_dropping
+    from backend.services.uploads import sha256_dropping
     from backend.store import ensure_space, write_group
 
     files = [UploadedFile(safe_filename(f.filename, fallback=f"file{i + 1}"), f.data)
@@ -312,8 +310,7 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
     parsed = lazy.parsed
     hashes = {}
     for f in files:
-        hashes[f.filename] = sha256_dropping(f.data)
-        drop_pages(f.data)
+        hashes[f.filename] = sha256_dropping(f.data)   # its pages dropped as it goes
     ev = Event(name=ev_name, kind=plan.kind, n_samples=first.n, rate_hz=first.fs,
                duration_s=first.n * first.dt, array_path=arr_rel, content_hash=arr_hash)
     for i, p in enumerate(parsed):

@@ -22,6 +22,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from vmast.io._util import drop_pages
+
 __all__ = ["file_buffer", "NpzStreamWriter", "release", "drop_pages", "sha256_dropping"]
 
 _HASH_BLOCK = 1 << 20
@@ -42,31 +44,15 @@ def file_buffer(f: IO[bytes] | Any) -> bytes | mmap.mmap:
     return f.read()
 
 
-def drop_pages(buf: Any) -> None:
-    """Let the kernel drop the pages of an uploaded file's ``mmap`` that were read so far
-    (they count in the process's resident memory until then; a later read faults them in
-    again from the file), so a parsed upload does not stay resident file by file."""
-    if isinstance(buf, mmap.mmap) and hasattr(mmap, "MADV_DONTNEED"):
-        try:
-            buf.madvise(mmap.MADV_DONTNEED)
-        except (OSError, ValueError):  # closed, or not supported here: only a hint
-            pass
-
-
 def sha256_dropping(buf: Any, *, block: int = 16 << 20) -> str:
     """SHA-256 (hex) of an uploaded file, read a block at a time; of an ``mmap``, each block's
     pages are dropped once hashed (:func:`drop_pages`), so hashing a 200 MB RPC III file does
     not make the whole file resident at once."""
     h = hashlib.sha256()
-    n = len(buf)
     with memoryview(buf) as mv:
-        for off in range(0, n, block):
+        for off in range(0, len(buf), block):
             h.update(mv[off:off + block])
-            if isinstance(buf, mmap.mmap) and hasattr(mmap, "MADV_DONTNEED"):
-                try:
-                    buf.madvise(mmap.MADV_DONTNEED, off, min(block, n - off))
-                except (OSError, ValueError):  # only a hint
-                    pass
+            drop_pages(buf, off, block)
     return h.hexdigest()
 
 

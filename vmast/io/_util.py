@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import mmap
 import os
 import tempfile
 from collections.abc import Iterable, Iterator
@@ -101,3 +102,21 @@ def encode_text(text: str, size: int) -> bytes:
     truncated to ``size`` bytes."""
     raw = text.encode("latin-1", errors="replace")[:size]
     return raw.ljust(size, b" ")
+
+
+def drop_pages(buf, start: int = 0, length: int | None = None) -> None:
+    """Let the kernel drop the pages of ``buf`` in [start, start + length) (default: all of
+    it) when it is an ``mmap`` of a file: they count in the process's resident memory once
+    read, and a later read faults them in again from the file. Nothing for other buffers;
+    only a hint (errors are ignored)."""
+    if not isinstance(buf, mmap.mmap) or not hasattr(mmap, "MADV_DONTNEED"):
+        return
+    try:
+        if start == 0 and length is None:
+            buf.madvise(mmap.MADV_DONTNEED)
+            return
+        a = start - start % mmap.PAGESIZE
+        end = len(buf) if length is None else min(start + length, len(buf))
+        buf.madvise(mmap.MADV_DONTNEED, a, end - a)
+    except (OSError, ValueError):  # closed, or not supported here
+        pass

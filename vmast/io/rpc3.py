@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from vmast.errors import FileFormatError, InputError
-from vmast.io._util import atomic_write_bytes, channel_list, first_nonfinite
+from vmast.io._util import atomic_write_bytes, channel_list, drop_pages, first_nonfinite
 from vmast.io.channel import Channel, ChannelSet
 
 __all__ = ["read_rpc3", "parse_rpc3", "iter_rpc3", "write_rpc3", "rpc3_bytes", "TIME_TYPES",
@@ -224,21 +224,6 @@ def iter_rpc3(buf: bytes, *, source: str = "<bytes>") -> Iterator[Channel]:
                           dtype_name=dtype_name, bo=bo, buf=buf, offset=hsize)
 
 
-def _drop_pages(buf, start: int, length: int) -> None:
-    """Let the kernel drop the pages of ``buf`` (an ``mmap`` of the file) in
-    [start, start + length): decoded groups need not stay resident (they fault in again from
-    the file if read once more). Nothing for other buffers."""
-    import mmap
-
-    if not isinstance(buf, mmap.mmap) or not hasattr(mmap, "MADV_DONTNEED"):
-        return
-    a = start - start % mmap.PAGESIZE
-    try:
-        buf.madvise(mmap.MADV_DONTNEED, a, min(length + start - a, len(buf) - a))
-    except (OSError, ValueError):  # only a hint
-        pass
-
-
 #: groups of file bytes decoded at a time (then their pages are dropped, for an mmap)
 _BLOCK_BYTES = 8 << 20
 
@@ -261,7 +246,7 @@ def _rpc3_channels(raw: np.ndarray, header: dict[str, str], general: dict[str, s
             for g in range(0, ngroups, per):
                 h = min(per, ngroups - g)
                 data[g * pg:(g + h) * pg] = raw[g:g + h, i, :].reshape(-1)
-                _drop_pages(buf, offset + g * gbytes, h * gbytes)
+                drop_pages(buf, offset + g * gbytes, h * gbytes)
             data = data[:n]
             data *= scale
         k = first_nonfinite(data)
