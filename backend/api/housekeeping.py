@@ -18,6 +18,7 @@ from sqlalchemy.exc import OperationalError
 from backend.api.deps import SessionDep, SettingsDep, get_or_404
 from backend.models import Batch, Event, Job
 from backend.services.housekeeping import (
+    STORED_FOLDERS,
     InUse,
     delete_batch,
     delete_jobs,
@@ -74,11 +75,10 @@ def event_usage(event_id: IdPath, settings: SettingsDep, s: SessionDep) -> dict:
 @router.get("/storage", summary="Where results are stored, free space, totals, retention")
 def storage(settings: SettingsDep, s: SessionDep) -> dict:
     store = get_store(settings)
-    total = {"results": [0, 0, 0], "events": [0, 0, 0], "studies": [0, 0, 0],
-             "mount_tests": [0, 0, 0]}
-    for folder in total:
-        for obj in store.list(folder.replace("_", "-") + "/"):
-            t = total[folder]
+    total = {name: [0, 0, 0] for name in STORED_FOLDERS}
+    for name, prefix in STORED_FOLDERS.items():
+        for obj in store.list(prefix):
+            t = total[name]
             t[0] += 1
             t[1] += obj.size
             t[2] += obj.disk_size

@@ -36,8 +36,9 @@ __all__ = ["InUse", "remove_unreferenced_keys", "usage", "delete_jobs", "delete_
 log = logging.getLogger("vmast.housekeeping")
 
 ACTIVE = ("queued", "running")
-#: stored folders the orphan reaper looks at
-STORED_FOLDERS = ("results/", "events/", "studies/", "mount-tests/")
+#: the stored folders (name in ``GET /api/storage`` → key prefix) the orphan reaper looks at
+STORED_FOLDERS = {"results": "results/", "events": "events/", "studies": "studies/",
+                  "mount_tests": "mount-tests/"}
 
 
 class InUse(InputError):
@@ -268,7 +269,7 @@ def remove_orphans(settings: Settings, s: Session) -> list[str]:
     store = get_store(settings)
     limit = time.time() - settings.orphan_grace_s
     old: list[str] = []
-    for prefix in STORED_FOLDERS:
+    for prefix in STORED_FOLDERS.values():
         for obj in store.list(prefix):
             if obj.mtime < limit:
                 old.append(obj.key)

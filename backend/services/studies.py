@@ -33,7 +33,7 @@ from backend.services.jobs import load_result_group
 from backend.services.setups import create_setup
 from backend.settings import Settings
 from backend.storage import json_bytes
-from backend.store import put_content
+from backend.store import CorruptData, get_store, put_content
 from backend.validation import BodyId
 from vmast.errors import ConfigError, InputError, VmastError
 
@@ -517,8 +517,6 @@ def study_designs(settings: Settings, st: Study) -> dict[str, Any]:
     if st.result_path is None:
         raise NotReady(f"study {st.id} is {st.status} ({100 * st.progress:.0f} %): the designs "
                        "table is stored when it has finished")
-    from backend.store import CorruptData, get_store
-
     try:
         return json.loads(get_store(settings).get(st.result_path))
     except FileNotFoundError:

@@ -124,7 +124,7 @@ class DynamicPack:
         if not dynamic or not self.active:
             return None
         nm = self.dso.shape[0]
-        ctl = np.array([0.0, 0.0, DYNAMIC if dynamic else STATIC])
+        ctl = np.array([0.0, 0.0, DYNAMIC])
         return (self.dp, self.dpo, self.dcnt, self.dso, np.zeros((nm, 3)), np.zeros((nm, 3)),
                 ctl)
 
