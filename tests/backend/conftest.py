@@ -47,6 +47,11 @@ def db_url(request, tmp_path):
     eng = create_engine(url)
     Base.metadata.create_all(eng)
     with eng.begin() as c:
+        # connections a previous test left behind (a server thread still polling, a stream
+        # closed late) would make the TRUNCATE wait or deadlock (seen in CI): end them first;
+        # the service's pools ping before use and reconnect
+        c.execute(text("SELECT pg_terminate_backend(pid) FROM pg_stat_activity "
+                       "WHERE datname = current_database() AND pid <> pg_backend_pid()"))
         names = ", ".join(f'"{t.name}"' for t in Base.metadata.sorted_tables)
         c.execute(text(f"TRUNCATE {names} RESTART IDENTITY CASCADE"))
     eng.dispose()
