@@ -41,50 +41,120 @@ def _explicit_defaults(pt_dict):
     return d
 
 
+#: main before mount frames, coupled rates and links existed: "today's model" of issue 10
+PRE_FRAMES = "38c5b70"
+_CASES = [(f, m) for f in ("powertrain", "powertrain-nonlinear") for m in ("accurate", "heun")]
+#: the golden `accurate` outputs were recorded with the automatic step of the time (|λ|h ≤ 0.07
+#: until issue 16: 16 and 21 RK4 steps per sample)
+_SUBSTEPS = {"powertrain": 16, "powertrain-nonlinear": 21}
+
+_RECORD = """
+import sys, tomllib
+from pathlib import Path
+import numpy as np
+from vmast.config import load_powertrain
+from vmast.io import ChannelSet
+from vmast.shaking import shake
+drive, ex, out = np.load(sys.argv[1]), Path(sys.argv[2]), {}
+names = [f"{m}_{a}" for m in "ABC" for a in "xyz"]
+drv = ChannelSet.from_array(drive["drive"], names, "mm", 1 / 512.0, name="golden")
+for f, method, sub in [%s]:
+    r = shake(drv, load_powertrain(ex / f"{f}.toml"), method=method, substeps=sub)
+    for cs in (r.loads, r.motion):
+        for ch in cs.channels:
+            out[f"{f}|{method}|{ch.name}"] = ch.data
+    out[f"{f}|{method}|states"] = r.states
+np.savez(sys.argv[3], **out)
+"""
+
+
+def _outputs(res) -> dict[str, np.ndarray]:
+    return {**{c.name: c.data for c in res.loads.channels},
+            **{c.name: c.data for c in res.motion.channels}, "states": res.states}
+
+
+@pytest.fixture(scope="module")
+def pre_frames_outputs(tmp_path_factory):
+    """The outputs and states of the pre-frames model, computed now, on this machine.
+
+    Bit-for-bit comparisons of compiled floating point only hold within one build: numba
+    compiles for the host CPU, and LLVM's choice of fused multiply-adds and vector code
+    differs between CPU models (the stored golden below was recorded on another host; its
+    curve-table outputs differ from 38c5b70's own outputs here by 3e-14). So the reference is
+    the pre-frames code itself (``git archive``), run in a subprocess with its own kernel
+    cache in this environment."""
+    import subprocess
+    import sys
+    root = Path(__file__).resolve().parents[2]
+    ok = subprocess.run(["git", "-C", str(root), "cat-file", "-e", f"{PRE_FRAMES}^{{commit}}"],
+                        capture_output=True)
+    if ok.returncode != 0:
+        pytest.skip(f"the pre-frames model (commit {PRE_FRAMES}) is not in this checkout's git "
+                    "history (a shallow clone or a source archive); the stored golden test "
+                    "still runs")
+    tmp = tmp_path_factory.mktemp("pre_frames")
+    src = tmp / "src"
+    src.mkdir()
+    arch = subprocess.run(["git", "-C", str(root), "archive", PRE_FRAMES, "vmast"],
+                          capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(src)], input=arch, check=True)
+    script = tmp / "record.py"
+    script.write_text(_RECORD % ", ".join(
+        f"({f!r}, {m!r}, {_SUBSTEPS[f] if m == 'accurate' else None})" for f, m in _CASES))
+    out = tmp / "pre.npz"
+    env = {**__import__("os").environ, "PYTHONPATH": str(src),
+           "NUMBA_CACHE_DIR": str(tmp / "numba")}
+    subprocess.run([sys.executable, str(script), str(DATA / "golden_diagonal.npz"), str(EX),
+                    str(out)], env=env, check=True, cwd=tmp, timeout=600)
+    return np.load(out)
+
+
 @pytest.mark.parametrize("file", ["powertrain", "powertrain-nonlinear"])
 @pytest.mark.parametrize("method", ["accurate", "heun"])
 @pytest.mark.parametrize("explicit", [False, True])
-def test_axis_aligned_diagonal_mounts_give_todays_outputs_bit_for_bit(file, method, explicit):
-    """``data/golden_diagonal.npz`` was recorded by the model before mount frames, matrices and
-    links existed (see ``data/make_golden.py``): bit for bit for linear mounts; for curve
-    tables to 1e-12 of it and bit for bit between the written-out and the default frame."""
+def test_axis_aligned_diagonal_mounts_give_todays_outputs_bit_for_bit(
+        file, method, explicit, pre_frames_outputs):
+    """Axis-aligned diagonal mounts, by default or written out (``axes_deg = [0, 0, 0]``,
+    diagonal matrices), give exactly the pre-frames model's outputs and states: every channel
+    and every sample, linear mounts and curve tables, both integrators."""
     gold = np.load(DATA / "golden_diagonal.npz")
     import tomllib
     d = tomllib.loads((EX / f"{file}.toml").read_text())
     pt = load_powertrain(_explicit_defaults(d) if explicit else d)
-    # the golden `accurate` outputs were recorded with the automatic step of the time
-    # (|λ|h ≤ 0.07 until issue 16: 16 and 21 RK4 steps per sample); the model must reproduce them exactly
-    # with those steps, and today's automatic step must stay within 1e-4 of them
-    substeps = {"powertrain": 16, "powertrain-nonlinear": 21}[file] if method == "accurate" \
-        else None
-    res = shake(_golden_drive(gold["drive"]), pt, method=method, substeps=substeps)
-    keys = [k for k in gold.files if k.startswith(f"{file}|{method}|")]
-    got = {**{c.name: c.data for c in res.loads.channels},
-           **{c.name: c.data for c in res.motion.channels}}
+    sub = _SUBSTEPS[file] if method == "accurate" else None
+    got = _outputs(shake(_golden_drive(gold["drive"]), pt, method=method, substeps=sub))
+    keys = [k for k in pre_frames_outputs.files if k.startswith(f"{file}|{method}|")]
     assert sorted(k.split("|")[2] for k in keys) == sorted(got)   # no new channels either
-    if file == "powertrain":
-        for k in keys:
-            np.testing.assert_array_equal(got[k.split("|")[2]], gold[k], err_msg=k)
-    else:
-        # the curve tables: the same operations as the golden's, but since the kernel lost its
-        # reference-count calls (14x faster), LLVM's fast-math reassociation (flag
-        # `reassoc`) orders the spline polynomial and the damper sum differently: the last
-        # bits move (5.7e-14 relative seen). Within this one build, the written-out frame
-        # (explicit = True) still gives exactly the default's outputs (below).
-        for k in keys:
-            g = gold[k]
-            np.testing.assert_allclose(got[k.split("|")[2]], g, rtol=1e-12,
+    for k in keys:
+        np.testing.assert_array_equal(got[k.split("|")[2]], pre_frames_outputs[k], err_msg=k)
+
+
+@pytest.mark.parametrize("file", ["powertrain", "powertrain-nonlinear"])
+@pytest.mark.parametrize("method", ["accurate", "heun"])
+def test_axis_aligned_diagonal_mounts_match_the_stored_golden(file, method):
+    """``data/golden_diagonal.npz`` (``data/make_golden.py``) holds the pre-frames model's
+    outputs as recorded on the host where it was written, for checkouts without git history.
+    Linear mounts reproduce it bit for bit on every host seen so far; curve tables (spline
+    polynomials, more room for the compiler's fused multiply-adds) to 1e-12 of the channel's
+    peak, the host-to-host spread (3e-14 measured between two AMD EPYC hosts)."""
+    gold = np.load(DATA / "golden_diagonal.npz")
+    pt = load_powertrain(EX / f"{file}.toml")
+    sub = _SUBSTEPS[file] if method == "accurate" else None
+    got = _outputs(shake(_golden_drive(gold["drive"]), pt, method=method, substeps=sub))
+    keys = [k for k in gold.files if k.startswith(f"{file}|{method}|")]
+    assert sorted(k.split("|")[2] for k in keys) == sorted(set(got) - {"states"})
+    for k in keys:
+        g = gold[k]
+        if file == "powertrain":
+            np.testing.assert_array_equal(got[k.split("|")[2]], g, err_msg=k)
+        else:
+            np.testing.assert_allclose(got[k.split("|")[2]], g, rtol=0,
                                        atol=1e-12 * float(np.max(np.abs(g))), err_msg=k)
-        if explicit:
-            ref = shake(_golden_drive(gold["drive"]), load_powertrain(d), method=method,
-                        substeps=substeps)
-            for c in (*ref.loads.channels, *ref.motion.channels):
-                np.testing.assert_array_equal(got[c.name], c.data, err_msg=c.name)
     if method == "accurate":
+        # today's automatic step stays within 1e-4 of the AC RMS of the recorded outputs
         auto = shake(_golden_drive(gold["drive"]), pt)
-        assert auto.summary["settings"]["substeps_per_sample"] < substeps
-        now = {**{c.name: c.data for c in auto.loads.channels},
-               **{c.name: c.data for c in auto.motion.channels}}
+        assert auto.summary["settings"]["substeps_per_sample"] < sub
+        now = _outputs(auto)
         for k in keys:
             g = gold[k]
             ac = np.sqrt(np.mean((g - g.mean()) ** 2))

@@ -2,7 +2,10 @@
 
 ``golden_diagonal.npz`` was written by the model as it was before mount frames, coupled rates
 and links existed (main at 38c5b70), to prove that axis-aligned, diagonal mounts still give
-exactly today's results:
+exactly today's results. Compiled floating point is reproducible bit for bit only on one CPU
+model: the test ``test_axis_aligned_diagonal_mounts_give_todays_outputs_bit_for_bit`` therefore
+runs the pre-frames code itself (from the git history) on the test machine; this file is the
+fallback for checkouts without history (linear mounts exact, curve tables to 1e-12):
 
     git archive 38c5b70 vmast | tar -x -C /tmp/old
     PYTHONPATH=/tmp/old .venv/bin/python tests/shaking/data/make_golden.py OUT.npz
