@@ -83,8 +83,10 @@ def kernels_cached() -> bool:
 
 
 def warm_up() -> WarmUp:
-    """Run every kernel once on a 2 s synthetic event (drive file, both shaking methods,
-    rainflow and damage); returns what it did."""
+    """Run the default path's kernels once on a 2 s synthetic event (drive file, the
+    ``accurate`` (ETDRK4) and ``heun`` shakes, rainflow and damage); returns what it did.
+    ``rk4`` — also the integrator of dynamic mounts, whose kernels are a specialisation of
+    their own anyway — compiles at its first use."""
     t0 = time.perf_counter()
     compiled = not kernels_cached()
     import numpy as np

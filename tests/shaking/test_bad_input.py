@@ -116,10 +116,15 @@ def test_divergence_unstable_heun_is_a_model_error_not_nan():
     pt = variant(all_mounts={"stiffness_n_per_mm": [2e6, 2e6, 2e6]})
     with pytest.raises(ModelError, match="diverged"):
         shake(random_drive(1.0, rms_mm=0.01), pt, method="heun")
-    # the accurate integrator adapts its step to the stiffness and stays stable
-    res = shake(random_drive(0.3, rms_mm=0.01), pt)
-    assert res.summary["settings"]["substeps_per_sample"] > 100
-    assert all(np.all(np.isfinite(c.data)) for c in res.loads.channels)
+    # the accurate integrators adapt their step to the stiffness and stay stable: RK4 to
+    # the fastest rate (stability), ETDRK4 (exact linear part) to the fastest mode it must
+    # follow in the nonlinear remainder
+    drive = random_drive(0.3, rms_mm=0.01)
+    base = shake(drive, load_powertrain(PF24)).summary["settings"]["substeps_per_sample"]
+    for method, more in (("rk4", 100), ("accurate", 6 * base)):
+        res = shake(drive, pt, method=method)
+        assert res.summary["settings"]["substeps_per_sample"] > more, method
+        assert all(np.all(np.isfinite(c.data)) for c in res.loads.channels)
 
 
 def test_no_stiffness_no_equilibrium():
@@ -148,5 +153,6 @@ def test_absurd_stiffness_is_refused_not_run_for_hours():
     """Stiffness in N/m typed as N/mm (×1e3 too stiff, here 2e9 N/mm): the automatic RK4 step
     would need tens of thousands of steps per sample; a clear ModelError instead."""
     pt = variant(all_mounts={"stiffness_n_per_mm": [2e9, 2e9, 2e9]})
-    with pytest.raises(ModelError, match=r"RK4 steps per sample.*more than 4096.*units"):
-        shake(zero_drive(0.1), pt)
+    for method in ("accurate", "rk4"):      # ETDRK4 would manage, but the units are wrong
+        with pytest.raises(ModelError, match=r"RK4 steps per sample.*more than 4096.*units"):
+            shake(zero_drive(0.1), pt, method=method)

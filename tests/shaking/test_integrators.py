@@ -1,4 +1,5 @@
-"""The two integrators: convergence of ``accurate``, ``heun`` close to it, chunking exact."""
+"""The integrators: convergence of ``accurate`` (ETDRK4) and ``rk4``, ``heun`` close to them,
+chunking exact."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from shaking_helpers import EX, random_drive, zero_drive
 from vmast.config import load_powertrain
 from vmast.shaking import build_model, shake, simulate
 from vmast.shaking.model import state_from_pose, static_equilibrium
-from vmast.shaking.simulate import auto_substeps
+from vmast.shaking.simulate import _drive_frame, auto_etd_substeps, auto_substeps
 
 
 def _max_change(a, b):
@@ -32,16 +33,51 @@ def _max_change(a, b):
 def test_accurate_converges_halving_the_step_changes_outputs_below_1e4(file, band):
     pt = load_powertrain(EX / file)
     drive = random_drive(3.0, rms_mm=2.0, band_hz=band, seed=11)
-    a = shake(drive, pt)
-    n = a.summary["settings"]["substeps_per_sample"]
-    assert n == auto_substeps(build_model(pt), drive.dt)
-    b = shake(drive, pt, substeps=2 * n)
-    worst = _max_change(a, b)
-    bad = {k: v for k, v in worst.items() if not v <= 1e-4}
-    assert not bad, bad
-    # and the check is sensitive: two steps per sample are visibly worse
-    c = shake(drive, pt, substeps=2)
+    model = build_model(pt)
+    for method in ("accurate", "rk4"):
+        a = shake(drive, pt, method=method)
+        n = a.summary["settings"]["substeps_per_sample"]
+        if method == "accurate":
+            assert a.summary["settings"]["integrator"].startswith("ETDRK4")
+            assert n == auto_etd_substeps(model, drive.dt, _drive_frame(drive, model))
+        else:
+            assert n == auto_substeps(model, drive.dt)
+        b = shake(drive, pt, method=method, substeps=2 * n)
+        worst = _max_change(a, b)
+        bad = {k: v for k, v in worst.items() if not v <= 1e-4}
+        assert not bad, (method, bad)
+    # and the check is sensitive: RK4 at two steps per sample is visibly worse
+    c = shake(drive, pt, method="rk4", substeps=2)
     assert max(_max_change(c, b).values()) > 1e-4
+
+
+def test_etd_integrates_the_linear_dynamics_exactly_at_any_step(pf24):
+    """At a drive of 1 µm the mount system is linear to ~1e-9: ETDRK4 at one step per sample
+    (|λ|h = 1.08 for the fastest, overdamped mode) equals RK4 at 64 steps to 1e-7 of the
+    outputs' AC RMS; the nonlinear remainder is what the automatic step is for."""
+    drive = random_drive(1.0, rms_mm=1e-3, band_hz=30.0, seed=11)
+    ref = shake(drive, pf24, method="rk4", substeps=64)
+    one = shake(drive, pf24, substeps=1)
+    worst = _max_change(one, ref)
+    assert max(worst.values()) < 1e-7, max(worst.items(), key=lambda kv: kv[1])
+    # at 2 mm the remainder matters: one step is not 1e-7 any more, and the error falls as h⁴
+    drive = random_drive(1.0, rms_mm=2.0, band_hz=30.0, seed=11)
+    ref = shake(drive, pf24, method="rk4", substeps=64)
+    e1 = max(_max_change(shake(drive, pf24, substeps=1), ref).values())
+    e2 = max(_max_change(shake(drive, pf24, substeps=2), ref).values())
+    assert e1 > 1e-6 and 10 < e1 / e2 < 24, (e1, e2)
+
+
+def test_phi_functions_match_their_series():
+    from math import factorial
+
+    from vmast.shaking.etd import phi_functions
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(5, 5)) * 0.7 - 1.5 * np.eye(5)
+    got = phi_functions(X, 4)
+    for j in range(5):
+        ser = sum(np.linalg.matrix_power(X, k) / factorial(k + j) for k in range(60))
+        np.testing.assert_allclose(got[j], ser, rtol=1e-12, atol=1e-14)
 
 
 def test_heun_close_to_accurate_on_a_realistic_drive(pf24):
@@ -64,7 +100,7 @@ def test_chunked_time_loop_is_bitwise_identical(pf24):
     eq = static_equilibrium(model)
     y0 = state_from_pose(model, eq.x, eq.rotvec)
     frame = model.frame0[None] + 1e-3 * drive.to_array().reshape(drive.n, 3, 3)
-    for method in ("heun", "accurate"):
+    for method in ("heun", "accurate", "rk4"):
         one = simulate(model, frame, y0, drive.dt, method=method, substeps=4)
         calls: list[float] = []
 

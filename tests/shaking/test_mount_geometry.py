@@ -47,6 +47,8 @@ _CASES = [(f, m) for f in ("powertrain", "powertrain-nonlinear") for m in ("accu
 #: the golden `accurate` outputs were recorded with the automatic step of the time (|λ|h ≤ 0.07
 #: until issue 16: 16 and 21 RK4 steps per sample)
 _SUBSTEPS = {"powertrain": 16, "powertrain-nonlinear": 21}
+#: the method of today that is the pre-frames one
+_NOW = {"accurate": "rk4", "heun": "heun"}
 
 _RECORD = """
 import sys, tomllib
@@ -122,7 +124,9 @@ def test_axis_aligned_diagonal_mounts_give_todays_outputs_bit_for_bit(
     d = tomllib.loads((EX / f"{file}.toml").read_text())
     pt = load_powertrain(_explicit_defaults(d) if explicit else d)
     sub = _SUBSTEPS[file] if method == "accurate" else None
-    got = _outputs(shake(_golden_drive(gold["drive"]), pt, method=method, substeps=sub))
+    # the pre-frames `accurate` was RK4 (today's method "rk4"; `accurate` is ETDRK4 since
+    # issue 16, held to its convergence and reference tests instead)
+    got = _outputs(shake(_golden_drive(gold["drive"]), pt, method=_NOW[method], substeps=sub))
     keys = [k for k in pre_frames_outputs.files if k.startswith(f"{file}|{method}|")]
     assert sorted(k.split("|")[2] for k in keys) == sorted(got)   # no new channels either
     for k in keys:
@@ -140,7 +144,7 @@ def test_axis_aligned_diagonal_mounts_match_the_stored_golden(file, method):
     gold = np.load(DATA / "golden_diagonal.npz")
     pt = load_powertrain(EX / f"{file}.toml")
     sub = _SUBSTEPS[file] if method == "accurate" else None
-    got = _outputs(shake(_golden_drive(gold["drive"]), pt, method=method, substeps=sub))
+    got = _outputs(shake(_golden_drive(gold["drive"]), pt, method=_NOW[method], substeps=sub))
     keys = [k for k in gold.files if k.startswith(f"{file}|{method}|")]
     assert sorted(k.split("|")[2] for k in keys) == sorted(set(got) - {"states"})
     for k in keys:
@@ -151,7 +155,8 @@ def test_axis_aligned_diagonal_mounts_match_the_stored_golden(file, method):
             np.testing.assert_allclose(got[k.split("|")[2]], g, rtol=0,
                                        atol=1e-12 * float(np.max(np.abs(g))), err_msg=k)
     if method == "accurate":
-        # today's automatic step stays within 1e-4 of the AC RMS of the recorded outputs
+        # today's `accurate` (ETDRK4, automatic step) stays within 1e-4 of the AC RMS of the
+        # recorded outputs
         auto = shake(_golden_drive(gold["drive"]), pt)
         assert auto.summary["settings"]["substeps_per_sample"] < sub
         now = _outputs(auto)

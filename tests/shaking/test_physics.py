@@ -301,6 +301,34 @@ def test_chassis_rotation_is_recovered_from_the_drive(pf24):
     np.testing.assert_allclose(chassis_rotation(model, frame), rv, atol=1e-12)
 
 
+@pytest.mark.parametrize("m", [3, 4, 6])
+def test_best_rotation_equals_the_svd_kabsch_solution(m):
+    """The vectorised quaternion (QCP) fit gives the SVD's least-squares rotation on deformed,
+    noisy point sets, large rotations included (up to 170°), coplanar and spatial sets."""
+    from vmast.shaking.simulate import _best_rotation
+
+    rng = np.random.default_rng(m)
+    p = rng.normal(0.0, 0.3, (m, 3))
+    if m == 3:
+        p[:, 2] = 0.0                      # three points are always coplanar
+    p0 = p - p.mean(axis=0)
+    n = 2000
+    rv = rng.normal(0.0, 1.0, (n, 3))
+    rv *= (rng.uniform(0.0, np.radians(170.0), n) / np.linalg.norm(rv, axis=1))[:, None]
+    q = Rotation.from_rotvec(rv).as_matrix() @ p0.T               # (n, 3, m)
+    q = np.transpose(q, (0, 2, 1)) + rng.normal(0.0, 0.02, (n, m, 3))
+    q -= q.mean(axis=1, keepdims=True)
+    H = np.einsum("ia,nib->nab", p0, q)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(U @ Vt))
+    Dm = np.zeros((n, 3, 3))
+    Dm[:, 0, 0] = Dm[:, 1, 1] = 1.0
+    Dm[:, 2, 2] = d
+    R_svd = np.transpose(Vt, (0, 2, 1)) @ Dm @ np.transpose(U, (0, 2, 1))
+    R_qcp = Rotation.from_rotvec(_best_rotation(p0, q)).as_matrix()
+    np.testing.assert_allclose(R_qcp, R_svd, atol=1e-10)
+
+
 def test_rotational_bushings_against_the_chassis_or_fixed():
     """A slowly rotating chassis (up to 1° at 0.5 Hz), no gravity: with the chassis as reference
     the powertrain turns with it and the rotational bushings barely twist; with the thesis's

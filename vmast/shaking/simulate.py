@@ -19,6 +19,8 @@ from vmast.config.powertrain import PowertrainConfig
 from vmast.errors import InputError, ModelError
 from vmast.io.channel import Channel, ChannelSet
 from vmast.shaking import _kernels as kern
+from vmast.shaking._etd import run_etd4
+from vmast.shaking.etd import etd_setup
 from vmast.shaking.model import (
     AXES,
     DEG,
@@ -34,7 +36,7 @@ from vmast.shaking.model import (
 __all__ = ["shake", "ShakeResult", "simulate", "Simulation", "METHODS", "INITS",
            "half_shaft_torque"]
 
-METHODS = ("accurate", "heun")
+METHODS = ("accurate", "heun", "rk4")
 INITS = ("static", "undeflected")
 
 #: sanity bounds beyond which a simulation counts as diverged
@@ -45,6 +47,15 @@ MAX_PITCH_RAD = 60.0 * DEG
 #: energy loss per unit time grows as h⁵: the undamped check (tests/shaking/test_physics.py,
 #: < 1e-6 of the swing) is what bounds it, not the 1e-4 convergence (met at twice this step)
 RK4_LAMBDA_H = 0.09
+#: accuracy target of the automatic ETDRK4 step of ``accurate`` (:mod:`vmast.shaking._etd`):
+#: ω·h ≤ this, ω the fastest oscillating mode or the drive's rate (:func:`auto_etd_substeps`);
+#: for stiffness curves ω·h ≤ this / ``ETD_NONLINEAR_FACTOR``. Calibrated for ten times the
+#: margin of the convergence test (tests/shaking/test_integrators.py: halving the step changes
+#: no output by more than 1e-4 of its AC RMS): PF 2.4 basic, 2 steps per sample on 30 and
+#: 60 Hz drives (3e-6; one step gives 5e-5) and 4 on white displacement noise; PF 2.4
+#: nonlinear 5 (3 steps give 6e-5 at 30 Hz, 1e-4 at 60 Hz) and 12 on white noise
+ETD_OMEGA_H = 0.45
+ETD_NONLINEAR_FACTOR = 3.0
 #: more automatic RK4 steps per sample than this means stiffness or damping far beyond a
 #: powertrain mount's (PF 2.4: 13); refused rather than run for hours (``substeps=`` overrides)
 MAX_AUTO_SUBSTEPS = 4096
@@ -198,6 +209,61 @@ def auto_substeps(model: ShakingModel, dt: float, *, lin=None) -> int:
     return n
 
 
+def integration_scheme(model: ShakingModel, method: str) -> str:
+    """The time integrator behind ``method``: ``accurate`` is ETDRK4 (:mod:`._etd`) for
+    models without dynamic mount states and RK4 for those (their history states follow the
+    RK4 stages); ``rk4`` is always RK4, ``heun`` the thesis's scheme."""
+    if method == "accurate":
+        return "rk4" if model.dyn.active else "etdrk4"
+    return method
+
+
+def drive_rate(frame: np.ndarray, dt: float) -> float:
+    """The drive's characteristic rate [1/s]: ``sqrt(Σ ẍ² / Σ ẋ²)`` over the driven points'
+    positions ``frame`` (n, rows, 3) by finite differences (the velocity spectrum's RMS
+    frequency × 2π; a 30 Hz band-limited drive ≈ 140/s, white displacement ≈ 900/s at 512 Hz)."""
+    x = np.asarray(frame, float).reshape(frame.shape[0], -1)
+    if x.shape[0] < 3:
+        return 0.0
+    v = np.diff(x, axis=0)
+    a = np.diff(v, axis=0)
+    sv = float(np.sum(v * v))
+    return 0.0 if sv == 0.0 else math.sqrt(float(np.sum(a * a)) / sv) / dt
+
+
+def auto_etd_substeps(model: ShakingModel, dt: float, frame: np.ndarray | None = None, *,
+                      lin=None) -> int:
+    """ETDRK4 steps per sample interval: ``ω h ≤ ETD_OMEGA_H`` (a third of that for models
+    with stiffness curves) with ω the larger of the fastest oscillating mode's |λ| and the
+    drive's rate (:func:`drive_rate`); at least 1. The linear dynamics are exact at any
+    step (the overdamped fast modes cost nothing): the step only has to follow the nonlinear
+    remainder, which moves at the response's and the drive's frequencies."""
+    lin = lin or linearise(model)
+    # the same sanity bound as RK4's: rates that would need thousands of RK4 steps per
+    # sample are a unit error (N/m typed as N/mm), refused rather than simulated
+    auto_substeps(model, dt, lin=lin)
+    Minv = np.linalg.inv(lin.M)
+    A = np.zeros((12, 12))
+    A[:6, 6:] = np.eye(6)
+    A[6:, :6] = -Minv @ lin.K
+    A[6:, 6:] = -Minv @ lin.C
+    lam = np.linalg.eigvals(A)
+    osc = lam[np.abs(lam.imag) > 1e-9 * np.abs(lam)]
+    omega = float(np.max(np.abs(osc))) if osc.size else 0.0
+    if frame is not None:
+        omega = max(omega, drive_rate(frame, dt))
+    c = ETD_OMEGA_H / (ETD_NONLINEAR_FACTOR if model.nonlinear else 1.0)
+    n = max(1, int(math.ceil(omega * dt / c)))
+    if n > MAX_AUTO_SUBSTEPS:
+        raise ModelError(
+            f"powertrain{' ' + repr(model.name) if model.name else ''}: the fastest mode of the "
+            f"mount system ({omega / (2 * math.pi):.3g} Hz) would need {n} ETDRK4 steps per "
+            f"sample at {1 / dt:g} Hz (more than {MAX_AUTO_SUBSTEPS}): the stiffness is far "
+            "beyond a mount's for this mass and inertia; check the units (N/mm, N·s/mm, kg, "
+            "kg·mm²) or pass substeps explicitly")
+    return n
+
+
 def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, *,
              method: str = "accurate", torque: np.ndarray | None = None,
              substeps: int | None = None, progress: Callable[[float, str], None] | None = None,
@@ -265,13 +331,21 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     if method == "heun":
         vf = np.ascontiguousarray(np.gradient(frame, dt, axis=0, edge_order=2))
         nsub = 1
-    elif method == "accurate":
+    elif method in ("accurate", "rk4"):
         t = np.arange(n) * dt
         cd = np.ascontiguousarray(CubicSpline(t, frame.reshape(n, 3 * (npts + 1)), axis=0).c)
         ct = np.ascontiguousarray(CubicSpline(t, mh).c)
-        nsub = int(substeps) if substeps is not None else auto_substeps(model, dt)
+        scheme = integration_scheme(model, method)
+        nsub = int(substeps) if substeps is not None else (
+            auto_etd_substeps(model, dt, frame) if scheme == "etdrk4" else auto_substeps(model, dt))
         if nsub < 1:
             raise InputError(f"substeps must be at least 1, got {substeps!r}")
+        if scheme == "etdrk4":
+            # linearised about the initial state and the drive's first sample (cd[3, 0] is
+            # the spline's value, cd[2, 0] its slope there)
+            etd = etd_setup(model, y0, cd[3, 0].reshape(npts + 1, 3),
+                            cd[2, 0].reshape(npts + 1, 3), float(ct[3, 0]), dt / nsub)
+            forcing = etd.forcing(cd, ct, nsub)
     else:
         raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     t_start = _time.perf_counter()
@@ -283,6 +357,12 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         if method == "heun":
             status, k = kern.run_heun(y, frame[a:b + 1], vf[a:b + 1], mh[a:b + 1], float(dt),
                                       args, MAX_DEFLECTION_M, MAX_PITCH_RAD, o, st)
+        elif scheme == "etdrk4":
+            cda = np.ascontiguousarray(cd[:, a:b, :])
+            cta = np.ascontiguousarray(ct[:, a:b])
+            status, k = run_etd4(y, etd.yref, cda, cta, float(dt), nsub, args, etd.m2, etd.qm,
+                                 etd.m4, etd.am, forcing.rows(a, b),
+                                 MAX_DEFLECTION_M, MAX_PITCH_RAD, o, st)
         else:
             status, k = kern.run_rk4(y, np.ascontiguousarray(cd[:, a:b, :]),
                                      np.ascontiguousarray(ct[:, a:b]), float(dt), nsub, args,
@@ -346,15 +426,69 @@ def chassis_rotation(model: ShakingModel, frame: np.ndarray) -> np.ndarray:
             f"determine the frame-side rotation; the powertrain has {p0.shape[0]}")
     frame = frame[:, :model.n_mounts]
     q = frame - frame.mean(axis=1, keepdims=True)
-    H = np.einsum("ia,nib->nab", p0, q)              # Σ p0 qᵀ
-    U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(np.einsum("nab,nbc->nac", U, Vt)))
-    Dm = np.zeros((frame.shape[0], 3, 3))
-    Dm[:, 0, 0] = 1.0
-    Dm[:, 1, 1] = 1.0
-    Dm[:, 2, 2] = d
-    Rc = np.einsum("nba,nbc,ndc->nad", Vt, Dm, U)   # V D Uᵀ
-    return Rotation.from_matrix(Rc).as_rotvec()
+    return _best_rotation(p0, q)
+
+
+def _best_rotation(p0: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Rotation vectors (n, 3) of the proper rotations R minimising Σ |R p0_i − q_n,i|² for
+    centred point sets ``p0`` (m, 3) and ``q`` (n, m, 3): Horn's quaternion method with the
+    largest eigenvalue of his symmetric 4×4 matrix N found by Newton's method on its
+    characteristic polynomial and the eigenvector from the adjugate of N − λI (Theobald's QCP,
+    2005), vectorised over the samples: the same optimum as the SVD (Kabsch) to round-off,
+    about ten times faster than numpy's batched SVD of 3×3 matrices."""
+    S = np.matmul(p0.T, q)                      # (n, 3, 3): S_ab = Σ_i p0_ia q_ib
+    (sxx, sxy, sxz), (syx, syy, syz), (szx, szy, szz) = (
+        [S[:, a, b] for b in range(3)] for a in range(3))
+    N = np.empty((4, 4, S.shape[0]))
+    N[0, 0] = sxx + syy + szz
+    N[0, 1] = N[1, 0] = syz - szy
+    N[0, 2] = N[2, 0] = szx - sxz
+    N[0, 3] = N[3, 0] = sxy - syx
+    N[1, 1] = sxx - syy - szz
+    N[1, 2] = N[2, 1] = sxy + syx
+    N[1, 3] = N[3, 1] = szx + sxz
+    N[2, 2] = -sxx + syy - szz
+    N[2, 3] = N[3, 2] = syz + szy
+    N[3, 3] = -sxx - syy + szz
+    # characteristic polynomial λ⁴ + c2 λ² + c1 λ + c0 (N is traceless)
+    c2 = -2.0 * np.einsum("nab,nab->n", S, S)
+    c1 = -8.0 * (sxx * (syy * szz - syz * szy) - sxy * (syx * szz - syz * szx)
+                 + sxz * (syx * szy - syy * szx))
+
+    def m2(a, b, r0=0, r1=1):
+        return N[r0, a] * N[r1, b] - N[r0, b] * N[r1, a]
+    c0 = (m2(0, 1) * m2(2, 3, 2, 3) - m2(0, 2) * m2(1, 3, 2, 3) + m2(0, 3) * m2(1, 2, 2, 3)
+          + m2(1, 2) * m2(0, 3, 2, 3) - m2(1, 3) * m2(0, 2, 2, 3) + m2(2, 3) * m2(0, 1, 2, 3))
+    # Newton from above: λmax ≤ (Σ|p0|² + Σ|q|²) / 2
+    lam = 0.5 * (float(np.sum(p0 * p0)) + np.einsum("nia,nia->n", q, q))
+    for _ in range(60):
+        x2 = lam * lam
+        b = (x2 + c2) * lam
+        a = b + c1
+        delta = (a * lam + c0) / (2.0 * x2 * lam + b + a)
+        lam = lam - delta
+        if np.all(np.abs(delta) <= 1e-14 * np.abs(lam)):
+            break
+    M = N - lam * np.eye(4)[:, :, None]
+
+    def det3(rows, cols):
+        (a, b, c), (d, e, f), (g, h, i) = ([M[r, k] for k in cols] for r in rows)
+        return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    # the adjugate of the rank-3 matrix M is ∝ v vᵀ: its best-conditioned row is v
+    best, norm = None, None
+    for i in range(4):
+        rows = [r for r in range(4) if r != i]
+        v = np.stack([(-1) ** (i + j) * det3(rows, [k for k in range(4) if k != j])
+                      for j in range(4)])
+        nv = np.einsum("jn,jn->n", v, v)
+        if best is None:
+            best, norm = v, nv
+        else:
+            pick = nv > norm
+            best = np.where(pick, v, best)
+            norm = np.where(pick, nv, norm)
+    quat = best / np.sqrt(norm)                 # (w, x, y, z) × n
+    return Rotation.from_quat(np.stack([quat[1], quat[2], quat[3], quat[0]], axis=1)).as_rotvec()
 
 
 def _drive_frame(drive: ChannelSet, model: ShakingModel) -> np.ndarray:
@@ -478,9 +612,12 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
         y0 = state_from_pose(model, model.cm0 + (frame[0, :nm] - model.frame0).mean(axis=0),
                              np.zeros(3))
     substeps_used = None
-    if method == "accurate":
+    if method in ("accurate", "rk4"):
         lin = linearise(model, eq, frame=frame[0], torque=m0, chassis_rotation=c0)
-        substeps_used = substeps or auto_substeps(model, dt, lin=lin)
+        substeps_used = substeps or (
+            auto_etd_substeps(model, dt, frame, lin=lin)
+            if integration_scheme(model, method) == "etdrk4"
+            else auto_substeps(model, dt, lin=lin))
     prog(0.05, f"integrating ({method})")
     sim = simulate(model, frame, y0, dt, method=method, torque=mh, substeps=substeps_used,
                    progress=lambda f, msg: prog(0.05 + 0.85 * f, msg),
@@ -489,6 +626,13 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
     return _package(drive, model, sim, eq, method=method, init=init, torque=torque,
                     progress=prog, chassis0=c0,
                     reference=powertrain.rotational_reference, frame_rot_peak=frame_rot_peak)
+
+
+_INTEGRATORS = {
+    "etdrk4": "ETDRK4 (exponential, exact linear part) on cubic-spline drive interpolation",
+    "rk4": "RK4 on cubic-spline drive interpolation",
+    "heun": "Heun (ODE2) at the sample step, 3-point velocities",
+}
 
 
 def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
@@ -587,8 +731,7 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
         "static_equilibrium": static,
         "settings": {
             "method": method, "init": init,
-            "integrator": ("RK4 on cubic-spline drive interpolation" if method == "accurate"
-                           else "Heun (ODE2) at the sample step, 3-point velocities"),
+            "integrator": _INTEGRATORS[integration_scheme(model, method)],
             "substeps_per_sample": sim.substeps,
             "step_s": dt / sim.substeps,
             "fs_hz": 1.0 / dt, "n_samples": drive.n, "duration_s": drive.n * dt,

@@ -1,0 +1,190 @@
+"""Exponential time differencing (ETDRK4, Cox & Matthews 2002) for the `accurate` shake.
+
+The mount system is weakly nonlinear: small rotations, smooth stiffness curves. Split the
+equations of motion ``ẏ = f(y, u(t))`` about a reference state ``y_r`` and drive ``u_r``
+(the static equilibrium and the drive's first sample) into
+
+    ż = A z + b(t) + g(z, t),        z = y − y_r,
+
+with ``A = ∂f/∂y`` and ``b(t) = f(y_r, u_r) + B_x (x_f(t) − x_r) + B_v (v_f(t) − v_r) +
+B_m (M_H(t) − M_r)`` the linearised forcing. Within a sample interval the drive is the cubic
+spline of :func:`vmast.shaking._kernels.run_rk4`, so ``b`` is a cubic polynomial of the local
+time and its part of the variation-of-constants integral is exact (``φ``-functions of ``hA``);
+the stiff linear dynamics are exact too (``e^{hA}``); only the nonlinear remainder ``g``
+(``f`` minus its linearisation, evaluated with the full right-hand side) is integrated by the
+fourth-order ETD Runge–Kutta stages. A purely linear model is therefore integrated exactly up
+to round-off, whatever the step.
+
+The matrices (:func:`vmast.shaking.etd.etd_matrices`) depend on the design and the step
+only. Stages per step (``N`` is ``g``; ``I₁``, ``I₂`` the exact forcing integrals over the two
+half steps, ``I`` over the whole step):
+
+    a = E₂ z + I₁ + Q N(z, t)
+    b = E₂ z + I₁ + Q N(a, t + h/2)
+    c = E₂ a + I₂ + Q (2 N(b, t + h/2) − N(z, t))
+    z⁺ = E z + I + F₁ N(z, t) + 2 F₂ (N(a) + N(b)) + F₃ N(c, t + h)
+
+with ``E = e^{hA}``, ``E₂ = e^{hA/2}``, ``Q = (h/2) φ₁(hA/2)``, ``F₁ = h(φ₁ − 3φ₂ + 4φ₃)``,
+``F₂ = h(φ₂ − 2φ₃)``, ``F₃ = h(4φ₃ − φ₂)`` (``φ`` of ``hA``). Only for models without
+dynamic mount states (their internal states follow the RK4 loop).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from vmast.shaking._kernels import (
+    _FM,
+    NONFINITE,
+    OK,
+    _normalise,
+    _record,
+    _rhs_inline,
+    _spline_at,
+    _torque_at,
+)
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_defl,
+             max_pitch, out, states):
+    """ETDRK4 with ``nsub`` steps per sample interval ``dt`` on the drive's cubic splines
+    (``cdrive`` (4, n-1, 3 nrow), ``ctorque`` (4, n-1), as :func:`run_rk4`).
+
+    Matrices (:func:`vmast.shaking.etd.etd_setup`): ``m2`` (ny, 2 ny) ``[E₂ Q]``, ``qm`` = Q,
+    ``m4`` (ny, 4 ny) ``[E F₁ 2F₂ F₃]``, ``am`` = A. ``pre`` (n-1, nsub, 6, ny): per step the
+    exact forcing integrals ``I₁``, ``I₂``, ``I`` and the forcing ``b`` at the step's start,
+    middle and end (:func:`vmast.shaking.etd.forcing_terms`). Returns (status, sample index
+    of the failure or n)."""
+    nseg = cdrive.shape[1]
+    n = nseg + 1
+    nm = mp[0].shape[0]
+    nl = mp[18].shape[0]
+    nrow = nm + nl + 1
+    ny = y0.shape[0]
+    h = dt / nsub
+    hh = 0.5 * h
+    y = y0.copy()
+    # operands: w2 = [z, N(z)] for a, [a, 2 N(b) − N(z)] for c; w4 = [z, N(z), N(a) + N(b),
+    # N(c)] for the step
+    w2 = np.empty(2 * ny)
+    w4 = np.empty(4 * ny)
+    va = np.empty(ny)           # stage states a, b, c (relative to yref)
+    vb = np.empty(ny)
+    vc = np.empty(ny)
+    na = np.empty(ny)           # N(a)
+    yt = np.empty(ny)
+    k1 = np.empty(ny)
+    kk = np.empty(ny)
+    F = np.empty((nm, 3))
+    D = np.empty((nm, 3))
+    T = np.empty((nm, 3))
+    FG = np.empty((nm, 3))
+    LO = np.empty((nl, 2))
+    R = np.empty((3, 3))
+    wk = (F, D, T, FG, LO, R)
+    xf = np.empty((nrow, 3))
+    vf = np.empty((nrow, 3))
+    for k in range(n):
+        if k < nseg:
+            _spline_at(cdrive, k, 0.0, nrow, xf, vf)
+            mh = _torque_at(ctorque, k, 0.0)
+        else:
+            _spline_at(cdrive, nseg - 1, dt, nrow, xf, vf)
+            mh = _torque_at(ctorque, nseg - 1, dt)
+        st = _record(k, y, xf, vf, mh, mp, out, states, k1, wk, max_defl, max_pitch)
+        if st != OK:
+            return st, k
+        if k == n - 1:
+            break
+        for s in range(nsub):
+            tau = s * h
+            for r in range(ny):
+                z = y[r] - yref[r]
+                w2[r] = z
+                w4[r] = z
+            # four right-hand sides per step through one inlined copy: stage 0 is f at the
+            # step's start (the k1 of _record at a sample), then a, b, c
+            for stage in range(4):
+                if stage == 0:
+                    if s == 0:
+                        for j in range(ny):
+                            kk[j] = k1[j]
+                    else:
+                        _spline_at(cdrive, k, tau, nrow, xf, vf)
+                        mh = _torque_at(ctorque, k, tau)
+                        _rhs_inline(y, xf, vf, mh, mp, kk, wk)
+                else:
+                    if stage == 1:
+                        # a = E₂ z + Q N(z) + I₁
+                        for r in range(ny):
+                            acc = pre[k, s, 0, r]
+                            for c in range(2 * ny):
+                                acc += m2[r, c] * w2[c]
+                            va[r] = acc
+                            yt[r] = yref[r] + acc
+                        _spline_at(cdrive, k, tau + hh, nrow, xf, vf)
+                        mh = _torque_at(ctorque, k, tau + hh)
+                    elif stage == 2:
+                        # b = E₂ z + Q N(a) + I₁ = a + Q (N(a) − N(z))
+                        for r in range(ny):
+                            acc = va[r]
+                            for c in range(ny):
+                                acc += qm[r, c] * (na[c] - w2[ny + c])
+                            vb[r] = acc
+                            yt[r] = yref[r] + acc
+                    else:
+                        # c = E₂ a + Q (2 N(b) − N(z)) + I₂
+                        for r in range(ny):
+                            w2[r] = va[r]
+                            w2[ny + r] = 2.0 * w4[2 * ny + r] - w4[ny + r]
+                        for r in range(ny):
+                            acc = pre[k, s, 1, r]
+                            for c in range(2 * ny):
+                                acc += m2[r, c] * w2[c]
+                            vc[r] = acc
+                            yt[r] = yref[r] + acc
+                        _spline_at(cdrive, k, tau + h, nrow, xf, vf)
+                        mh = _torque_at(ctorque, k, tau + h)
+                    _rhs_inline(yt, xf, vf, mh, mp, kk, wk)
+                # N = f − A (stage state) − b (stage time)
+                for r in range(ny):
+                    acc = kk[r]
+                    if stage == 0:
+                        acc -= pre[k, s, 3, r]
+                        for c in range(ny):
+                            acc -= am[r, c] * w4[c]
+                        w2[ny + r] = acc
+                        w4[ny + r] = acc
+                    elif stage == 1:
+                        acc -= pre[k, s, 4, r]
+                        for c in range(ny):
+                            acc -= am[r, c] * va[c]
+                        na[r] = acc
+                    elif stage == 2:
+                        acc -= pre[k, s, 4, r]
+                        for c in range(ny):
+                            acc -= am[r, c] * vb[c]
+                        w4[2 * ny + r] = acc        # N(b) for now; N(a) + N(b) below
+                    else:
+                        acc -= pre[k, s, 5, r]
+                        for c in range(ny):
+                            acc -= am[r, c] * vc[c]
+                        w4[3 * ny + r] = acc
+                if stage == 3:
+                    for r in range(ny):
+                        w4[2 * ny + r] += na[r]
+            # z⁺ = E z + F₁ N(z) + 2 F₂ (N(a) + N(b)) + F₃ N(c) + I
+            for r in range(ny):
+                acc = pre[k, s, 2, r]
+                for c in range(4 * ny):
+                    acc += m4[r, c] * w4[c]
+                y[r] = yref[r] + acc
+            _normalise(y)
+            for j in range(ny):
+                if not math.isfinite(y[j]):
+                    return NONFINITE, k
+    return OK, n

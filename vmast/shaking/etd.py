@@ -1,0 +1,200 @@
+"""The matrices of the exponential integrator of ``method="accurate"`` (:mod:`._etd`).
+
+Everything here depends on the design, the reference state and the step only, not on the
+drive's history: the Jacobians of the right-hand side (central differences of the compiled
+:func:`vmast.shaking._kernels.rhs`) and the ``φ``-functions of ``hA`` (one matrix exponential
+of an augmented matrix, Al-Mohy & Higham's block form). The split is exact whatever the
+Jacobians' accuracy: the nonlinear remainder is the full right-hand side minus the very
+linearisation used here, so a less accurate ``A`` only makes the remainder larger.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import expm
+
+from vmast.shaking import _kernels as kern
+
+__all__ = ["EtdSetup", "Forcing", "etd_setup", "phi_functions"]
+
+
+def phi_functions(X: np.ndarray, p: int) -> list[np.ndarray]:
+    """``[φ₀(X), …, φ_p(X)]`` with ``φ₀ = e^X``, ``φ_j(X) = Σ_k X^k / (k + j)!``, from the
+    exponential of the block matrix ``[[X, I, 0…], [0, 0, I…], …]`` (its first block row)."""
+    n = X.shape[0]
+    big = np.zeros((n * (p + 1), n * (p + 1)))
+    big[:n, :n] = X
+    for j in range(p):
+        big[n * j:n * (j + 1), n * (j + 1):n * (j + 2)] = np.eye(n)
+    ex = expm(big)
+    return [ex[:n, :n]] + [ex[:n, n * j:n * (j + 1)] for j in range(1, p + 1)]
+
+
+@dataclass(frozen=True, eq=False)
+class EtdSetup:
+    """The ETDRK4 matrices of one design, reference state and step ``h`` (see
+    :func:`vmast.shaking._etd.run_etd4`): ``m2 = [E₂ Q]``, ``qm = Q``, ``m4 = [E F₁ 2F₂ F₃]``,
+    ``am = A``; the forcing ``b = b0 + B_x x_f + B_v v_f + b_m M_H`` and the exact-integral
+    matrices ``W`` (half step) and ``V`` (whole step) of its polynomial terms."""
+
+    h: float
+    yref: np.ndarray
+    m2: np.ndarray
+    qm: np.ndarray
+    m4: np.ndarray
+    am: np.ndarray
+    bx: np.ndarray
+    bv: np.ndarray
+    bm: np.ndarray
+    b0: np.ndarray
+    W: np.ndarray     # (4, ny, ny): j! (h/2)^{j+1} φ_{j+1}(hA/2)
+    V: np.ndarray     # (4, ny, ny): j! h^{j+1} φ_{j+1}(hA)
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    def forcing_terms(self, cd: np.ndarray, ct: np.ndarray, nsub: int) -> np.ndarray:
+        """Per step of the segments ``cd`` (4, nseg, nc) / ``ct`` (4, nseg) (spline
+        coefficients, highest power first): ``(nseg, nsub, 6, ny)`` = the exact forcing
+        integrals over the first half step, the second half and the whole step, and the
+        forcing at the step's start, middle and end. They are affine in a segment's 4 nc + 4
+        coefficients: one matrix product with the map :meth:`_forcing_map` builds once."""
+        G, g0 = self._forcing_map(nsub)
+        nseg = cd.shape[1]
+        S = np.empty((nseg, G.shape[0]))
+        nc = cd.shape[2]
+        for j in range(4):
+            S[:, j * nc:(j + 1) * nc] = cd[j]
+        S[:, 4 * nc:] = ct.T
+        pre = S @ G
+        pre += g0
+        return pre.reshape(nseg, nsub, 6, self.yref.shape[0])
+
+    def forcing(self, cd: np.ndarray, ct: np.ndarray, nsub: int) -> Forcing:
+        """The forcing terms of the whole drive (``cd`` (4, n-1, nc), ``ct`` (4, n-1)),
+        computed on demand in fixed blocks of segments (so that chunking the time loop cannot
+        change a bit: a matrix product's rounding may depend on how many rows it has)."""
+        return Forcing(self, cd, ct, nsub)
+
+    def _forcing_map(self, nsub: int) -> tuple[np.ndarray, np.ndarray]:
+        key = ("map", nsub)
+        if key not in self._cache:
+            nc = self.bx.shape[1]
+            m = 4 * nc + 4
+            basis = np.eye(m)
+            cd = np.stack([basis[:, j * nc:(j + 1) * nc] for j in range(4)])
+            ct = basis[:, 4 * nc:].T
+            zero = self._terms(np.zeros((4, 1, nc)), np.zeros((4, 1)), nsub).reshape(1, -1)
+            G = self._terms(cd, ct, nsub).reshape(m, -1) - zero
+            self._cache[key] = (np.ascontiguousarray(G), zero[0])
+        return self._cache[key]
+
+    def _terms(self, cd: np.ndarray, ct: np.ndarray, nsub: int) -> np.ndarray:
+        ny = self.yref.shape[0]
+        # β_j: b(τ) = Σ β_j τ^j in each segment (x = c0 τ³ + c1 τ² + c2 τ + c3, v = x')
+        c0, c1, c2, c3 = cd
+        bxt, bvt = self.bx.T, self.bv.T
+        beta = np.empty((4, cd.shape[1], ny))
+        beta[3] = c0 @ bxt + np.outer(ct[0], self.bm)
+        beta[2] = c1 @ bxt + 3.0 * (c0 @ bvt) + np.outer(ct[1], self.bm)
+        beta[1] = c2 @ bxt + 2.0 * (c1 @ bvt) + np.outer(ct[2], self.bm)
+        beta[0] = c3 @ bxt + c2 @ bvt + np.outer(ct[3], self.bm) + self.b0
+        h = self.h
+        pre = np.empty((cd.shape[1], nsub, 6, ny))
+        for s in range(nsub):
+            g = _shift(beta, s * h)
+            gm = _shift(beta, (s + 0.5) * h)
+            pre[:, s, 0] = sum(g[j] @ self.W[j].T for j in range(4))
+            pre[:, s, 1] = sum(gm[j] @ self.W[j].T for j in range(4))
+            pre[:, s, 2] = sum(g[j] @ self.V[j].T for j in range(4))
+            pre[:, s, 3] = g[0]
+            pre[:, s, 4] = gm[0]
+            hh = 0.5 * h
+            pre[:, s, 5] = ((gm[3] * hh + gm[2]) * hh + gm[1]) * hh + gm[0]
+        return pre
+
+
+class Forcing:
+    """:meth:`EtdSetup.forcing_terms` of a drive, by blocks of ``BLOCK`` segments."""
+
+    BLOCK = 4096
+
+    def __init__(self, setup: EtdSetup, cd: np.ndarray, ct: np.ndarray, nsub: int):
+        self.setup, self.cd, self.ct, self.nsub = setup, cd, ct, nsub
+        self._blocks: dict[int, np.ndarray] = {}
+
+    def rows(self, a: int, b: int) -> np.ndarray:
+        """``(b − a, nsub, 6, ny)`` for the segments a..b-1."""
+        B = self.BLOCK
+        parts = []
+        for k in range(a // B, (b - 1) // B + 1):
+            if k not in self._blocks:
+                self._blocks = {j: v for j, v in self._blocks.items() if j >= k - 1}
+                lo, hi = k * B, min((k + 1) * B, self.cd.shape[1])
+                self._blocks[k] = self.setup.forcing_terms(
+                    np.ascontiguousarray(self.cd[:, lo:hi]),
+                    np.ascontiguousarray(self.ct[:, lo:hi]), self.nsub)
+            blk = self._blocks[k]
+            parts.append(blk[max(a, k * B) - k * B:min(b, (k + 1) * B) - k * B])
+        return np.ascontiguousarray(parts[0] if len(parts) == 1 else np.concatenate(parts))
+
+
+def _shift(beta: np.ndarray, t: float) -> np.ndarray:
+    """Coefficients of ``Σ β_j (t + σ)^j`` in powers of σ."""
+    b0, b1, b2, b3 = beta
+    return np.stack([((b3 * t + b2) * t + b1) * t + b0, (3.0 * b3 * t + 2.0 * b2) * t + b1,
+                     3.0 * b3 * t + b2, b3])
+
+
+def _f(model, args, y, xf, vf, mh):
+    dy, wk = model.work_arrays()
+    kern.rhs(y, xf, vf, float(mh), args, dy, wk)
+    return dy
+
+
+def etd_setup(model, yref: np.ndarray, xref: np.ndarray, vref: np.ndarray, mref: float,
+              h: float) -> EtdSetup:
+    """Linearise ``f`` about ``(yref, xref, vref, mref)`` (``xref``/``vref`` (nrow, 3), the
+    kernel's driven-point rows including the frame side's rotation) and build the ETDRK4
+    matrices for the step ``h`` [s]."""
+    args = model.kernel_args()
+    yref = np.ascontiguousarray(yref, float)
+    xref = np.ascontiguousarray(xref, float)
+    vref = np.ascontiguousarray(vref, float)
+    ny = yref.shape[0]
+    nc = xref.size
+    fref = _f(model, args, yref, xref, vref, mref).copy()
+    # central differences; steps ~ 1e-6 of the variables' scales (m, rad, m/s, rad/s)
+    A = np.empty((ny, ny))
+    for j in range(ny):
+        e = 1e-6 if j < 7 else 1e-4
+        yp, ym = yref.copy(), yref.copy()
+        yp[j] += e
+        ym[j] -= e
+        A[:, j] = (_f(model, args, yp, xref, vref, mref)
+                   - _f(model, args, ym, xref, vref, mref)) / (2 * e)
+    bx = np.empty((ny, nc))
+    bv = np.empty((ny, nc))
+    for c in range(nc):
+        for B, e, which in ((bx, 1e-6, 0), (bv, 1e-4, 1)):
+            p = [xref.copy(), vref.copy()]
+            m = [xref.copy(), vref.copy()]
+            p[which].flat[c] += e
+            m[which].flat[c] -= e
+            B[:, c] = (_f(model, args, yref, p[0], p[1], mref)
+                       - _f(model, args, yref, m[0], m[1], mref)) / (2 * e)
+    em = 1.0
+    bm = (_f(model, args, yref, xref, vref, mref + em)
+          - _f(model, args, yref, xref, vref, mref - em)) / (2 * em)
+    full = phi_functions(h * A, 4)
+    half = phi_functions(0.5 * h * A, 4)
+    q = 0.5 * h * half[1]
+    m4 = np.hstack([full[0], h * (full[1] - 3 * full[2] + 4 * full[3]),
+                    2 * h * (full[2] - 2 * full[3]), h * (4 * full[3] - full[2])])
+    W = np.stack([math.factorial(j) * (0.5 * h) ** (j + 1) * half[j + 1] for j in range(4)])
+    V = np.stack([math.factorial(j) * h ** (j + 1) * full[j + 1] for j in range(4)])
+    b0 = fref - bx @ xref.ravel() - bv @ vref.ravel() - bm * mref
+    c = np.ascontiguousarray
+    return EtdSetup(h=h, yref=yref, m2=c(np.hstack([half[0], q])), qm=c(q), m4=c(m4), am=c(A),
+                    bx=c(bx), bv=c(bv), bm=c(bm), b0=c(b0), W=W, V=V)
