@@ -62,12 +62,15 @@ class EtdSetup:
         coefficients: one matrix product with the map :meth:`_forcing_map` builds once."""
         G, g0 = self._forcing_map(nsub)
         nseg = cd.shape[1]
-        S = np.empty((nseg, G.shape[0]))
         nc = cd.shape[2]
+        S = np.empty((nseg, G.shape[0]))
         for j in range(4):
             S[:, j * nc:(j + 1) * nc] = cd[j]
         S[:, 4 * nc:] = ct.T
-        pre = S @ G
+        # coefficients that are zero throughout (no torque, a frame side that does not
+        # rotate, a constant coordinate) take no part in the product
+        used = np.flatnonzero(np.any(S != 0.0, axis=0))
+        pre = S[:, used] @ G[used] if used.size < S.shape[1] else S @ G
         pre += g0
         return pre.reshape(nseg, nsub, 6, self.yref.shape[0])
 

@@ -334,7 +334,9 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     elif method in ("accurate", "rk4"):
         t = np.arange(n) * dt
         cd = np.ascontiguousarray(CubicSpline(t, frame.reshape(n, 3 * (npts + 1)), axis=0).c)
-        ct = np.ascontiguousarray(CubicSpline(t, mh).c)
+        # no torque: its spline is zero (skipping scipy's solve for a column of zeros)
+        ct = (np.ascontiguousarray(CubicSpline(t, mh).c) if np.any(mh)
+              else np.zeros((4, n - 1)))
         scheme = integration_scheme(model, method)
         nsub = int(substeps) if substeps is not None else (
             auto_etd_substeps(model, dt, frame) if scheme == "etdrk4" else auto_substeps(model, dt))
