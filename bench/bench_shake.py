@@ -6,7 +6,7 @@ Target (issue 4): a 200 s drive file at 512 Hz, linear bushings (PF 2.4 basic): 
 Target (issue 10, mount geometry): a 200 s ``accurate`` shake with inclined mounts, a coupled
 mount and a torque rod takes at most 1.3× the time of the diagonal model (PF 2.4 basic) on the
 same drive; ``--geometry`` measures both in one run and prints the ratio (wall time of the time
-loop, and per RK4 step since the two mount systems may need different sub-step counts).
+loop, and per integrator step since the two mount systems may need different sub-step counts).
 
 Run: ``.venv/bin/python bench/bench_shake.py [--seconds 200] [--repeat 5]``. Prints the first-call
 time (numba compilation or cache load), then the median and spread of the time-loop wall time
@@ -74,7 +74,8 @@ def compare(seconds: float, powertrain: str) -> None:
     rms_d = ", ".join(f"{c.name} {c.stats()['rms']:.2f}" for c in drv.channels)
     print(f"drive: vmast.synthetic truth drive, {seconds:g} s at {drv.fs:g} Hz, seed 0 "
           f"(RMS mm: {rms_d}); powertrain {pt.name}; accurate with "
-          f"{a.summary['settings']['substeps_per_sample']} RK4 steps per sample\n")
+          f"{a.summary['settings']['substeps_per_sample']} steps per sample "
+          f"({a.summary['settings']['integrator'].split(' (')[0]})\n")
     print("| channel | units | RMS accurate | RMS heun | RMS ratio heun/accurate | "
           "NRMS difference [%] | peak accurate | peak heun |")
     print("|---|---|---:|---:|---:|---:|---:|---:|")
@@ -170,10 +171,10 @@ def geometry(seconds: float, repeat: int) -> None:
         med[label] = (w, c, sub[label])
         print(f"{label:28s} accurate substeps {sub[label]:3d}  time loop median {w:6.3f} s "
               f"[{min(loop[label]):.3f}–{max(loop[label]):.3f}]  shake() CPU median {c:6.3f} s"
-              f"  per RK4 step (wall) {1e9 * w / (sub[label] * (dr.n - 1)):6.1f} ns")
+              f"  per step (wall) {1e9 * w / (sub[label] * (dr.n - 1)):6.1f} ns")
     (w0, c0, s0), (w1, c1, s1) = med.values()
     print(f"ratio inclined+coupled+rod / diagonal: time loop {w1 / w0:.3f}, shake() CPU "
-          f"{c1 / c0:.3f}, per RK4 step {(w1 / s1) / (w0 / s0):.3f}  (target ≤ 1.3)")
+          f"{c1 / c0:.3f}, per step {(w1 / s1) / (w0 / s0):.3f}  (target ≤ 1.3)")
 
 
 def main() -> None:
