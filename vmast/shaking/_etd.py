@@ -42,9 +42,9 @@ from vmast.shaking._kernels import (
     OK,
     _normalise,
     _record,
-    _rhs_inline,
     _spline_at,
     _torque_at,
+    rhs,
 )
 
 
@@ -116,7 +116,7 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                     else:
                         _spline_at(cdrive, k, tau, nrow, xf, vf)
                         mh = _torque_at(ctorque, k, tau)
-                        _rhs_inline(y, xf, vf, mh, mp, kk, wk)
+                        rhs(y, xf, vf, mh, mp, kk, wk)
                 else:
                     if stage == 1:
                         # a = E₂ z + Q N(z) + I₁
@@ -149,7 +149,7 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                             yt[r] = yref[r] + acc
                         _spline_at(cdrive, k, tau + h, nrow, xf, vf)
                         mh = _torque_at(ctorque, k, tau + h)
-                    _rhs_inline(yt, xf, vf, mh, mp, kk, wk)
+                    rhs(yt, xf, vf, mh, mp, kk, wk)
                 # N = f − A (stage state) − b (stage time)
                 for r in range(ny):
                     acc = kk[r]
