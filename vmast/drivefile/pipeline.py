@@ -25,7 +25,7 @@ from vmast.drivefile.kinematics import (
     rotate,
     rotation_matrices,
 )
-from vmast.drivefile.rigid import centripetal, rigid_fit
+from vmast.drivefile.rigid import centripetal, project, rigid_fit
 from vmast.errors import ConfigError, InputError, ModelError
 from vmast.io.channel import Channel, ChannelSet
 
@@ -414,11 +414,11 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         report_progress(0.2 + 0.3 * k / max(1, p.centripetal_iterations),
                         f"centripetal refit {k + 1}")
         cent = centripetal(omega, r)
-        a_g, alpha = fit.solve(a_meas - cent)
+        a_g, alpha = fit.solve(a_meas, minus=cent)
         if gyro is None:
             w_base = orient.base_rate(alpha, gyro)
         euler, omega = orient.euler(w_base, warm=True)
-    a_rigid = fit.regenerate(a_g, alpha) + cent
+    a_rigid = fit.regenerate(a_g, alpha, plus=cent)
     if np.max(np.abs(euler[:, 1])) > np.deg2rad(80.0):
         raise ModelError(
             f"event {ev_name!r}: the pitch angle reaches "
@@ -453,14 +453,14 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     resid = a_meas - a_rigid
     if p.flexibility:
         Q = _residual_basis(fit)
-        z = resid @ Q
-        u = _flex(p, z, dt, flex_window) @ Q.T
+        z = project(resid, Q)
+        u = project(_flex(p, z, dt, flex_window), Q.T)
         pos = positions(u)
         rel = relative(pos)
         if p.flex_window_auto and p.integration == "running_mean":
             while np.max(np.abs(rel)) * 1e3 > p.relative_limit_mm and flex_window > 3:
                 flex_window = max(3, (flex_window // 2) | 1)
-                u = _flex(p, z, dt, flex_window) @ Q.T
+                u = project(_flex(p, z, dt, flex_window), Q.T)
                 pos = positions(u)
                 rel = relative(pos)
     else:

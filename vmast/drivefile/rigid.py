@@ -5,8 +5,9 @@ For accelerometer i at ``r_i`` from the reference point G (chassis frame)::
     a_i = a_G + α × r_i (+ ω × (ω × r_i))  =  [I, −[r_i]×] · [a_G; α] (+ c_i)
 
 Stacking the N accelerometers gives a constant (3N × 6) matrix ``M``; its pseudo-inverse
-is computed once and applied to all samples in one matrix product. ``M`` has rank 6 only
-if the accelerometers are not collinear.
+is computed once and applied to all samples in one compiled pass (no BLAS call: a
+(n × 3N) · (3N × 6) product is memory-bound, and OpenBLAS's threads only compete with the
+caller for the cores). ``M`` has rank 6 only if the accelerometers are not collinear.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 from vmast.drivefile.kinematics import skew
 from vmast.errors import InputError
 
-__all__ = ["RigidFit", "rigid_matrix", "rigid_fit", "centripetal"]
+__all__ = ["RigidFit", "rigid_matrix", "rigid_fit", "centripetal", "project"]
 
 
 def rigid_matrix(r: np.ndarray) -> np.ndarray:
@@ -47,14 +48,89 @@ class RigidFit:
     rank: int
     condition: float
 
-    def solve(self, accel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``a_G`` [m/s²] and ``α`` [rad/s²], each (n, 3), from (n, 3N) accelerations."""
-        q = accel @ self.pinv.T
-        return q[:, :3], q[:, 3:]
+    def solve(self, accel: np.ndarray, minus: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """``a_G`` [m/s²] and ``α`` [rad/s²], each (n, 3), from (n, 3N) accelerations.
 
-    def regenerate(self, a_g: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-        """Rigid accelerations (n, 3N) [m/s²] (tangential terms only) from ``a_G``, ``α``."""
-        return np.hstack([a_g, alpha]) @ self.matrix.T
+        With ``minus`` (n, 3N) the fit is that of ``accel − minus`` (e.g. the centripetal
+        terms), without making the difference as an array.
+        """
+        a = _as2d(accel)
+        c = a[:0] if minus is None else _as2d(minus)
+        a_g = np.empty((a.shape[0], 3))
+        alpha = np.empty((a.shape[0], 3))
+        _solve(a, c, minus is not None, np.ascontiguousarray(self.pinv), a_g, alpha)
+        return a_g, alpha
+
+    def regenerate(self, a_g: np.ndarray, alpha: np.ndarray, plus: np.ndarray | None = None
+                   ) -> np.ndarray:
+        """Rigid accelerations (n, 3N) [m/s²] (tangential terms only) from ``a_G``, ``α``;
+        with ``plus`` (n, 3N) added (e.g. the centripetal terms)."""
+        g, al = _as2d(a_g), _as2d(alpha)
+        c = g[:0, :0] if plus is None else _as2d(plus)
+        out = np.empty((g.shape[0], self.matrix.shape[0]))
+        _regenerate(g, al, c, plus is not None, np.ascontiguousarray(self.matrix), out)
+        return out
+
+
+def _as2d(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=np.float64)
+    return x if x.ndim == 2 else x.reshape(x.shape[0], -1)
+
+
+def project(x: np.ndarray, W: np.ndarray, minus: np.ndarray | None = None) -> np.ndarray:
+    """``(x − minus) @ W`` for a tall (n, m) ``x`` and a small (m, p) ``W``, in one compiled
+    pass (see the module docstring: no BLAS threads, no difference array)."""
+    a = _as2d(x)
+    c = a[:0] if minus is None else _as2d(minus)
+    Wt = np.ascontiguousarray(np.asarray(W, dtype=np.float64).T)
+    out = np.empty((a.shape[0], Wt.shape[0]))
+    _project(a, c, minus is not None, Wt, out)
+    return out
+
+
+@numba.njit(cache=True)
+def _solve(a, c, sub, P, a_g, alpha):  # pragma: no cover - compiled
+    n, m = a.shape
+    row = np.empty(m)
+    for k in range(n):
+        for j in range(m):
+            row[j] = a[k, j] - c[k, j] if sub else a[k, j]
+        for i in range(6):
+            acc = 0.0
+            for j in range(m):
+                acc += row[j] * P[i, j]
+            if i < 3:
+                a_g[k, i] = acc
+            else:
+                alpha[k, i - 3] = acc
+
+
+@numba.njit(cache=True)
+def _regenerate(g, al, c, add, M, out):  # pragma: no cover - compiled
+    n = g.shape[0]
+    m = M.shape[0]
+    for k in range(n):
+        g0, g1, g2, a0, a1, a2 = g[k, 0], g[k, 1], g[k, 2], al[k, 0], al[k, 1], al[k, 2]
+        for j in range(m):
+            v = (g0 * M[j, 0] + g1 * M[j, 1] + g2 * M[j, 2] + a0 * M[j, 3] + a1 * M[j, 4]
+                 + a2 * M[j, 5])
+            out[k, j] = v + c[k, j] if add else v
+
+
+@numba.njit(cache=True)
+def _project(a, c, sub, Wt, out):  # pragma: no cover - compiled
+    n, m = a.shape
+    p = Wt.shape[0]
+    row = np.empty(m)
+    for k in range(n):
+        for j in range(m):
+            row[j] = a[k, j] - c[k, j] if sub else a[k, j]
+        for i in range(p):
+            acc = 0.0
+            for j in range(m):
+                acc += row[j] * Wt[i, j]
+            out[k, i] = acc
 
 
 def rigid_fit(r: np.ndarray, *, names: list[str] | None = None) -> RigidFit:
