@@ -22,6 +22,7 @@ __all__ = ["KERNEL_MODULES", "WarmUp", "kernels_cached", "warm_up", "cache_dir"]
 
 #: the modules holding compiled kernels
 KERNEL_MODULES = ("vmast.drivefile.kinematics", "vmast.drivefile.rigid", "vmast.drivefile.signal",
+                  "vmast.quality.faults",
                   "vmast.shaking._kernels", "vmast.fatigue._kernels")
 
 #: the PF 2.4 powertrain on its basic bushings (thesis Table 6.1); curves, rotational

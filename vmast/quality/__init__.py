@@ -4,6 +4,7 @@ channels can make a drive file, with a suggested channel map (:mod:`vmast.qualit
 See ``docs/quality.md``.
 """
 
+import vmast._numba_cache  # noqa: F401  (before the kernels: their persistent cache)
 from vmast.quality.faults import (
     FAULT_KINDS,
     QA_MODES,

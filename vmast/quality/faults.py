@@ -19,8 +19,8 @@ from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
+import numba
 import numpy as np
-from scipy.ndimage import median_filter
 
 from vmast.errors import InputError
 from vmast.io.channel import Channel, ChannelSet
@@ -358,10 +358,32 @@ def _dropouts_and_clipping(ch: Channel, x: np.ndarray, sigma: float, s: QualityS
 
 def _residual(x: np.ndarray, i: int, j: int) -> np.ndarray:
     """``(x - median_filter(x, size=5, mode="nearest"))[i:j]`` from ``x[i-2:j+2]`` alone
-    (the same five samples give the same median; the ends of ``x`` are extended alike)."""
-    a, b = max(0, i - 2), min(x.size, j + 2)
-    med = median_filter(x[a:b], size=5, mode="nearest")[i - a:j - a]
-    return x[i:j] - med
+    (the same five samples give the same median; the ends of ``x`` are extended alike).
+
+    A compiled five-sample selection network: the median is one of the five samples, so
+    the numbers are those of ``scipy.ndimage.median_filter``, at a fraction of its cost."""
+    i, j = max(0, int(i)), min(x.size, int(j))
+    out = np.empty(max(0, j - i))
+    if out.size:
+        _median5_residual(np.ascontiguousarray(x, dtype=np.float64), i, j, out)
+    return out
+
+
+@numba.njit(cache=True)
+def _median5_residual(x, i, j, out):  # pragma: no cover - compiled
+    n = x.size
+    for k in range(i, j):
+        a = x[max(k - 2, 0)]
+        b = x[max(k - 1, 0)]
+        c = x[k]
+        d = x[min(k + 1, n - 1)]
+        e = x[min(k + 2, n - 1)]
+        # without the smallest and the largest of the four neighbours a, b, d, e, the
+        # median of the five is the median of the centre c and the two values left
+        # (min/max only: no branches to mispredict)
+        f = max(min(a, b), min(d, e))
+        g = min(max(a, b), max(d, e))
+        out[k - i] = c - max(min(c, f), min(max(c, f), g))
 
 
 def _spikes(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: QualitySettings
