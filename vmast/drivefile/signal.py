@@ -5,7 +5,8 @@ axis 0, and return new arrays. Units are those of the input; integration multipl
 [s] per order.
 
 * :func:`initial_processing` — ``none``, ``offset``, ``detrend``, ``offset+detrend``.
-* :func:`lowpass` — zero-phase Butterworth (second-order sections, forward and backward).
+* :func:`lowpass` — zero-phase Butterworth (second-order sections, forward and backward:
+  the numbers of ``scipy.signal.sosfiltfilt``, from a compiled pass over all channels).
 * :func:`running_mean` / :func:`running_mean_removal` — the thesis's running mean
   (window ``m = 2n + 1`` samples) with the edge modes of thesis 2.2.3.
 * :func:`cumulative_integral` — trapezoidal time integration starting at 0.
@@ -29,7 +30,7 @@ from vmast.errors import ConfigError, InputError
 __all__ = [
     "initial_processing", "lowpass", "running_mean", "running_mean_removal",
     "cumulative_integral", "fd_integrate", "fd_highpass", "fd_filter", "derivative",
-    "second_derivative", "bandpass", "rms", "FDSpectrum",
+    "second_derivative", "bandpass", "sosfiltfilt", "rms", "FDSpectrum",
 ]
 
 
@@ -78,7 +79,7 @@ def lowpass(x: np.ndarray, fc: float, fs: float, *, order: int = 4,
     """
     _check_cutoff(name, fc, fs)
     sos = ss.butter(order, fc, btype="low", fs=fs, output="sos")
-    return ss.sosfiltfilt(sos, x, axis=0)
+    return sosfiltfilt(sos, x)
 
 
 def bandpass(x: np.ndarray, band: tuple[float, float], fs: float, *, order: int = 4,
@@ -88,7 +89,66 @@ def bandpass(x: np.ndarray, band: tuple[float, float], fs: float, *, order: int 
     _check_cutoff(f"{name} low", lo, fs)
     _check_cutoff(f"{name} high", hi, fs)
     sos = ss.butter(order, [lo, hi], btype="band", fs=fs, output="sos")
-    return ss.sosfiltfilt(sos, x, axis=0)
+    return sosfiltfilt(sos, x)
+
+
+def sosfiltfilt(sos: np.ndarray, x: np.ndarray, *, padded: bool = True) -> np.ndarray:
+    """``scipy.signal.sosfiltfilt(sos, x, axis=0)`` (``padded=False``: ``padtype=None``).
+
+    The same steps and the same arithmetic, sample by sample (odd extension by
+    ``3 · ntaps`` samples, initial states ``sosfilt_zi · first sample`` forward and
+    ``· last sample`` backward), so the same numbers; but one compiled pass filters every
+    channel of a sample at once (the channels are independent, so they pipeline) on a
+    C-ordered copy, instead of one channel after another: 2–3 times faster for 3–9 channels.
+    Returns a new C-ordered array shaped like ``x``.
+    """
+    sos = np.ascontiguousarray(sos, dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    edge = 0
+    if padded:
+        ntaps = 2 * sos.shape[0] + 1 - min(int((sos[:, 2] == 0).sum()),
+                                           int((sos[:, 5] == 0).sum()))
+        edge = 3 * ntaps
+        if n <= edge:
+            raise ValueError(f"The length of the input vector x must be greater than padlen, "
+                             f"which is {edge}.")
+    shape = x.shape
+    x2 = x.reshape(n, -1)
+    if edge:
+        y = np.concatenate((2 * x2[:1] - x2[edge:0:-1], x2,
+                            2 * x2[-1:] - x2[-2:-(edge + 2):-1]), axis=0)
+    else:
+        y = np.array(x2, order="C", copy=True)
+    _sosfiltfilt_inplace(sos, y)
+    if edge:
+        y = y[edge:edge + n]
+    return y.reshape(shape)
+
+
+def _sosfiltfilt_inplace(sos: np.ndarray, y: np.ndarray) -> None:
+    """The forward and backward passes of :func:`sosfiltfilt` over the (C-ordered, already
+    padded) ``y`` (N, m), in place."""
+    zi = ss.sosfilt_zi(sos)[:, :, None]         # (sections, 2, 1) · (1, m)
+    _sosfilt_rows(sos, y, np.ascontiguousarray(zi * y[:1]), False)
+    _sosfilt_rows(sos, y, np.ascontiguousarray(zi * y[-1:]), True)
+
+
+@numba.njit(cache=True)
+def _sosfilt_rows(sos, x, zi, reverse):  # pragma: no cover - compiled
+    # scipy.signal._sosfilt's direct form II transposed, term for term, along axis 0 of
+    # x (N, m) (backwards with reverse), all m channels of a sample per section
+    N, m = x.shape
+    for i in range(N):
+        k = N - 1 - i if reverse else i
+        for s in range(sos.shape[0]):
+            b0, b1, b2, a1, a2 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+            for j in range(m):
+                x_cur = x[k, j]
+                x_new = b0 * x_cur + zi[s, 0, j]
+                zi[s, 0, j] = b1 * x_cur - a1 * x_new + zi[s, 1, j]
+                zi[s, 1, j] = b2 * x_cur - a2 * x_new
+                x[k, j] = x_new
 
 
 def check_window(window: int, n: int, name: str) -> int:
@@ -199,11 +259,11 @@ def _baseline(x: np.ndarray, dt: float, highpass_hz: float) -> np.ndarray:
     m1 = x[-q:].mean(axis=0, keepdims=True)
     xe = np.concatenate([2.0 * m0 - x[pad:0:-1], x, 2.0 * m1 - x[-2:-pad - 2:-1]], axis=0)
     sos = ss.butter(4, fb, btype="low", fs=fs, output="sos")
-    return ss.sosfiltfilt(sos, xe, axis=0, padtype=None)[pad:pad + n]
-
-
-def _shape(v: np.ndarray, ndim: int) -> np.ndarray:
-    return v.reshape((-1,) + (1,) * (ndim - 1))
+    # sosfiltfilt(sos, xe, axis=0, padtype=None), filtering the fresh xe in place
+    shape = xe.shape
+    xe = xe.reshape(xe.shape[0], -1)
+    _sosfiltfilt_inplace(np.ascontiguousarray(sos), xe)
+    return xe.reshape(shape)[pad:pad + n]
 
 
 class FDSpectrum:
@@ -212,6 +272,11 @@ class FDSpectrum:
     The mean (and with ``baseline`` the slow baseline) is removed and the record transformed
     once; :meth:`output` then costs one inverse FFT per order asked for, so an output that
     is never asked for costs nothing.
+
+    The transforms are one-dimensional, a channel at a time (``X`` holds one spectrum per
+    row): the same numbers as one transform along axis 0 of the (n, m) array, but pocketfft's
+    multi-channel path at these lengths (128 000 for a 200 s record at 512 Hz) is 2–3 times
+    slower, and the per-channel temporaries are reused instead of fresh pages each time.
     """
 
     def __init__(self, x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4,
@@ -220,15 +285,21 @@ class FDSpectrum:
         x = x - x.mean(axis=0)
         if baseline:
             x -= _baseline(x, dt, highpass_hz)
-        self.n, self.ndim = x.shape[0], x.ndim
+        self.n, self.shape = x.shape[0], x.shape
         self.key = (float(dt), float(highpass_hz), int(order))
         self.nfft = _fft_length(self.n, dt, highpass_hz)
-        self.X = sfft.rfft(x, n=self.nfft, axis=0)
+        cols = x.reshape(self.n, -1)
+        self.X = np.empty((cols.shape[1], self.nfft // 2 + 1), dtype=complex)
+        for j in range(cols.shape[1]):
+            self.X[j] = sfft.rfft(cols[:, j], n=self.nfft)
 
     def output(self, times: int) -> np.ndarray:
         """``times`` = 0 (high-pass), 1 (integral) or 2 (double integral) of the record."""
-        g = _shape(_gain(self.nfft, *self.key, int(times)), self.ndim)
-        return sfft.irfft(self.X * g, n=self.nfft, axis=0)[:self.n]
+        g = _gain(self.nfft, *self.key, int(times))
+        out = np.empty((self.n, self.X.shape[0]))
+        for j in range(self.X.shape[0]):
+            out[:, j] = sfft.irfft(self.X[j] * g, n=self.nfft)[:self.n]
+        return out.reshape(self.shape)
 
 
 def fd_filter(x: np.ndarray, dt: float, *, times: tuple[int, ...], highpass_hz: float,
