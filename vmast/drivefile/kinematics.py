@@ -24,6 +24,7 @@ import numpy as np
 
 __all__ = [
     "rotation_matrices", "euler_rates", "body_rates", "heun_euler", "skew", "rotate",
+    "rotate_blocks", "place",
 ]
 
 
@@ -79,6 +80,71 @@ def _rotate(R, v, out, transpose):  # pragma: no cover - compiled
             for j in range(3):
                 acc += (R[k, j, i] if transpose else R[k, i, j]) * v[k, j]
             out[k, i] = acc
+
+
+def rotate_blocks(R: np.ndarray, v: np.ndarray, *, transpose: bool = False) -> np.ndarray:
+    """:func:`rotate` of every 3-column block of ``v`` (n, 3k) at once: (n, 3k).
+
+    The same numbers as ``np.hstack([rotate(R, v[:, 3i:3i + 3]) for i in range(k)])``.
+    """
+    R = np.ascontiguousarray(R, dtype=np.float64)
+    v = np.ascontiguousarray(v, dtype=np.float64).reshape(R.shape[0], -1)
+    out = np.empty(v.shape)
+    for b in range(v.shape[1] // 3):
+        _rotate(R, v[:, 3 * b:3 * b + 3], out[:, 3 * b:3 * b + 3], bool(transpose))
+    return out
+
+
+def place(R: np.ndarray, origin: np.ndarray, r: np.ndarray, u: np.ndarray | None = None,
+          blocks: list[int] | None = None, *, relative: bool = False) -> np.ndarray:
+    """Global positions ``origin + R (r_i + u_i)`` of k body points, (n, k, 3).
+
+    Parameters
+    ----------
+    R : (n, 3, 3) array
+        Body-to-global rotations.
+    origin : (n, 3) array
+        Global position of the body frame's origin.
+    r : (k, 3) array
+        The points in the body frame.
+    u : (n, 3m) array, optional
+        Body-frame offsets; point i takes the 3-column block ``blocks[i]`` (default i).
+    relative : bool
+        Subtract ``r_i`` afterwards: the displacement from the initial position when
+        ``R`` and ``origin`` start at I and 0.
+
+    The same numbers as ``origin + rotate(R, r_i + u_i)`` (``− r_i``), in one pass.
+    """
+    R = np.ascontiguousarray(R, dtype=np.float64)
+    o = np.ascontiguousarray(origin, dtype=np.float64)
+    rr = np.ascontiguousarray(np.asarray(r, dtype=np.float64).reshape(-1, 3))
+    k = rr.shape[0]
+    if u is None:
+        uu, idx = np.zeros((1, 3)), np.zeros(k, dtype=np.int64)
+        has_u = False
+    else:
+        uu = np.ascontiguousarray(u, dtype=np.float64)
+        idx = np.asarray(range(k) if blocks is None else blocks, dtype=np.int64)
+        has_u = True
+    out = np.empty((R.shape[0], k, 3))
+    _place(R, o, rr, uu, idx, has_u, bool(relative), out)
+    return out
+
+
+@numba.njit(cache=True)
+def _place(R, o, r, u, idx, has_u, relative, out):  # pragma: no cover - compiled
+    v = np.empty(3)
+    for k in range(R.shape[0]):
+        for p in range(r.shape[0]):
+            c = 3 * idx[p]
+            for j in range(3):
+                v[j] = r[p, j] + u[k, c + j] if has_u else r[p, j]
+            for i in range(3):
+                acc = 0.0
+                for j in range(3):
+                    acc += R[k, i, j] * v[j]
+                x = o[k, i] + acc
+                out[k, p, i] = x - r[p, i] if relative else x
 
 
 def euler_rates(euler: np.ndarray, omega: np.ndarray) -> np.ndarray:

@@ -22,7 +22,9 @@ from vmast.drivefile.kinematics import (
     body_rates,
     euler_rates,
     heun_euler,
+    place,
     rotate,
+    rotate_blocks,
     rotation_matrices,
 )
 from vmast.drivefile.rigid import centripetal, project, rigid_fit
@@ -167,7 +169,8 @@ def _hash(ch: Channel) -> str:
     h = ch.meta.get("sha256")
     if h:
         return str(h)
-    return hashlib.sha256(np.ascontiguousarray(ch.data, dtype="<f8").tobytes()).hexdigest()
+    # the array's buffer itself (no bytes copy); the same digest as of .tobytes()
+    return hashlib.sha256(np.ascontiguousarray(ch.data, dtype="<f8")).hexdigest()
 
 
 # --------------------------------------------------------------------------- steps
@@ -442,8 +445,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     pair_names = [acc_names[i] + acc_names[j] for i, j in pair_idx]
 
     def positions(u: np.ndarray) -> np.ndarray:  # (n, n_acc, 3) [m], relative to G0
-        return np.stack([x_g + _rotate(R, r[i] + u[:, 3 * i:3 * i + 3]) for i in range(n_acc)],
-                        axis=1)
+        return place(R, x_g, r, u)
 
     def relative(pos: np.ndarray) -> np.ndarray:  # change of distance [m] (n, n_pairs)
         return np.column_stack([
@@ -470,10 +472,12 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
 
     # the drive file: mounts carried with their accelerometers --------------------------
     drive_cols: list[Channel] = []
-    for m_name, m in vehicle.mounts.items():
-        i = acc_names.index(m.accelerometer)
-        rm = np.asarray(m.location_mm) * 1e-3 - ref
-        d = x_g + _rotate(R, rm + u[:, 3 * i:3 * i + 3]) - rm
+    mounts = list(vehicle.mounts.items())
+    # x_g + R (r_m + u_i) − r_m for every mount at once, (n, mounts, 3)
+    d_all = place(R, x_g, [np.asarray(m.location_mm) * 1e-3 - ref for _, m in mounts], u,
+                  [acc_names.index(m.accelerometer) for _, m in mounts], relative=True)
+    for q, (m_name, _m) in enumerate(mounts):
+        d = d_all[:, q]
         for k, axis in enumerate("xyz"):
             drive_cols.append(Channel(name=f"{m_name}_{axis}", units="mm", dt=dt,
                                       data=d[:, k] * 1e3, t0=acc_ch[0].t0,
@@ -490,7 +494,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         for a_name, ratio in loc.flex_ratios.items():
             i = acc_names.index(a_name)
             ul += ratio * u[:, 3 * i:3 * i + 3]
-        d = x_g + _rotate(R, rl + ul) - rl
+        d = place(R, x_g, rl, ul, relative=True)[:, 0]
         for k, axis in enumerate("xyz"):
             loc_cols.append(Channel(name=f"{l_name}_{axis}", units="mm", dt=dt,
                                     data=d[:, k] * 1e3, t0=acc_ch[0].t0))
@@ -498,7 +502,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     # step 6: quality -----------------------------------------------------------------------
     report_progress(0.85, "diagnostics")
     acc_pos = sg.second_derivative(pos.reshape(n, 3 * n_acc), dt).reshape(n, n_acc, 3)
-    a_rep = np.hstack([rotate(R, acc_pos[:, i], transpose=True) for i in range(n_acc)])
+    a_rep = rotate_blocks(R, acc_pos.reshape(n, 3 * n_acc), transpose=True)
     if gravity:
         a_rep += np.tile(G0 * R[:, 2, :], (1, n_acc))
     rms_m = sg.rms(a_meas)
@@ -524,10 +528,10 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
                             if sm[k] > 0 and sr[k] > 0 else float("nan")),
             "reproduced_rms_ratio": float(rms_rep[k] / rms_m[k]) if ok else float("nan"),
         }
-    euler_deg = np.rad2deg(euler)
+    euler_deg = np.rad2deg(euler.T).T       # channel-major, as the plot arrays take it
     max_euler = {nm: float(np.max(np.abs(euler_deg[:, k])))
                  for k, nm in enumerate(("roll", "pitch", "yaw"))}
-    rel_mm = rel * 1e3
+    rel_mm = np.multiply(rel.T, 1e3).T
     rel_max = {nm: float(np.max(np.abs(rel_mm[:, k]))) for k, nm in enumerate(pair_names)}
     max_rel = max(rel_max.values()) if rel_max else 0.0
     warnings: list[str] = []
@@ -599,13 +603,23 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     def cs(data: np.ndarray, names: list[str], units: str, name: str) -> ChannelSet:
         return ChannelSet.from_array(data, names, units, dt, t0=t0, name=name)
 
+    def by_channel(ufunc: np.ufunc, x: np.ndarray, c: float) -> np.ndarray:
+        # ufunc(x, c) written channel-major, (n, m) view of an (m, n) array: each channel's
+        # column is contiguous, so the channels take it without a strided copy each
+        out = np.empty((x.shape[1], x.shape[0]))
+        ufunc(x.T, c, out=out)
+        return out.T
+
     arrays = {
-        "accel_measured": cs(a_meas / G0, ch_names, "g", "accel_measured"),
-        "accel_rigid": cs(a_rigid / G0, ch_names, "g", "accel_rigid"),
-        "accel_reproduced": cs(a_rep / G0, ch_names, "g", "accel_reproduced"),
-        "accel_residual": cs((a_meas - a_rigid) / G0, ch_names, "g", "accel_residual"),
+        "accel_measured": cs(by_channel(np.divide, a_meas, G0), ch_names, "g",
+                             "accel_measured"),
+        "accel_rigid": cs(by_channel(np.divide, a_rigid, G0), ch_names, "g", "accel_rigid"),
+        "accel_reproduced": cs(by_channel(np.divide, a_rep, G0), ch_names, "g",
+                               "accel_reproduced"),
+        "accel_residual": cs(by_channel(np.divide, resid, G0), ch_names, "g",
+                             "accel_residual"),
         "euler": cs(euler_deg, ["roll", "pitch", "yaw"], "deg", "euler"),
-        "flex": cs(u * 1e3, ch_names, "mm", "flex"),
+        "flex": cs(by_channel(np.multiply, u, 1e3), ch_names, "mm", "flex"),
         "relative": cs(rel_mm, pair_names, "mm", "relative"),
     }
     if loc_cols:
