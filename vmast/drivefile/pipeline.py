@@ -512,8 +512,8 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         thesis_error = float(np.sqrt(np.sum((rms_m / rms_rep - 1.0) ** 2)))
     ch_names = [f"{a}_{ax}" for a in acc_names for ax in "xyz"]
     # per channel, all columns at once: Pearson correlation and residual RMS of the fit
-    dm = a_meas - a_meas.mean(axis=0)
-    dr = a_rigid - a_rigid.mean(axis=0)
+    dm = a_meas - sg.mean0(a_meas)
+    dr = a_rigid - sg.mean0(a_rigid)
     sm = np.sqrt(np.einsum("ij,ij->j", dm, dm))
     sr = np.sqrt(np.einsum("ij,ij->j", dr, dr))
     cov = np.einsum("ij,ij->j", dm, dr)

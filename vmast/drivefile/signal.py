@@ -30,7 +30,7 @@ from vmast.errors import ConfigError, InputError
 __all__ = [
     "initial_processing", "lowpass", "running_mean", "running_mean_removal",
     "cumulative_integral", "fd_integrate", "fd_highpass", "fd_filter", "derivative",
-    "second_derivative", "bandpass", "sosfiltfilt", "rms", "FDSpectrum",
+    "second_derivative", "bandpass", "sosfiltfilt", "rms", "mean0", "FDSpectrum",
 ]
 
 
@@ -40,6 +40,29 @@ def rms(x: np.ndarray, axis: int = 0) -> np.ndarray:
     if x.ndim == 2 and axis == 0:      # no squared copy of the record
         return np.sqrt(np.einsum("ij,ij->j", x, x) / x.shape[0])
     return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+def mean0(x: np.ndarray) -> np.ndarray:
+    """``x.mean(axis=0)``, the same numbers.
+
+    For a C-ordered (n, m ≥ 2) array numpy sums row after row (the reduced axis is not the
+    contiguous one), at some 10 ns a sample with so few columns; the compiled loop adds in
+    the same order, ten times faster. Anything else goes to numpy.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] < 2 or x.shape[0] == 0 or not x.flags.c_contiguous:
+        return x.mean(axis=0)
+    return _column_sums(x) / x.shape[0]
+
+
+@numba.njit(cache=True)
+def _column_sums(x):  # pragma: no cover - compiled
+    n, m = x.shape
+    s = np.zeros(m)
+    for i in range(n):
+        for j in range(m):
+            s[j] += x[i, j]
+    return s
 
 
 def initial_processing(x: np.ndarray, mode: str) -> np.ndarray:
@@ -282,7 +305,7 @@ class FDSpectrum:
     def __init__(self, x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4,
                  baseline: bool = False) -> None:
         x = np.asarray(x, dtype=np.float64)
-        x = x - x.mean(axis=0)
+        x = x - mean0(x)
         if baseline:
             x -= _baseline(x, dt, highpass_hz)
         self.n, self.shape = x.shape[0], x.shape
