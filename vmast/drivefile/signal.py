@@ -297,24 +297,33 @@ class FDSpectrum:
     is never asked for costs nothing.
 
     The transforms are one-dimensional, a channel at a time (``X`` holds one spectrum per
-    row): the same numbers as one transform along axis 0 of the (n, m) array, but pocketfft's
-    multi-channel path at these lengths (128 000 for a 200 s record at 512 Hz) is 2–3 times
-    slower, and the per-channel temporaries are reused instead of fresh pages each time.
+    row), of rows already zero-padded to ``nfft``: the same numbers as one transform along
+    axis 0 of the (n, m) array with ``n=nfft``, but pocketfft's multi-channel path at these
+    lengths (128 000 for a 200 s record at 512 Hz) is 2–3 times slower, and scipy's own
+    zero padding costs half a transform more.
     """
 
     def __init__(self, x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4,
                  baseline: bool = False) -> None:
         x = np.asarray(x, dtype=np.float64)
-        x = x - mean0(x)
-        if baseline:
-            x -= _baseline(x, dt, highpass_hz)
         self.n, self.shape = x.shape[0], x.shape
         self.key = (float(dt), float(highpass_hz), int(order))
         self.nfft = _fft_length(self.n, dt, highpass_hz)
-        cols = x.reshape(self.n, -1)
-        self.X = np.empty((cols.shape[1], self.nfft // 2 + 1), dtype=complex)
-        for j in range(cols.shape[1]):
-            self.X[j] = sfft.rfft(cols[:, j], n=self.nfft)
+        mu = mean0(x)
+        # the record, channel by channel, zero-padded: rows of (m, nfft)
+        n = self.n
+        buf = np.zeros((x.reshape(n, -1).shape[1], self.nfft))
+        head = buf[:, :n]                # a view: (x − mean).T is written into it
+        if baseline:
+            xc = x - mu
+            np.subtract(xc.reshape(n, -1).T, _baseline(xc, dt, highpass_hz).reshape(n, -1).T,
+                        out=head)
+            del xc
+        else:
+            np.subtract(x.reshape(n, -1).T, np.reshape(mu, (-1, 1)), out=head)
+        self.X = np.empty((buf.shape[0], self.nfft // 2 + 1), dtype=complex)
+        for j in range(buf.shape[0]):
+            self.X[j] = sfft.rfft(buf[j])
 
     def output(self, times: int) -> np.ndarray:
         """``times`` = 0 (high-pass), 1 (integral) or 2 (double integral) of the record."""
