@@ -51,16 +51,23 @@ def rotation_matrices(euler: np.ndarray) -> np.ndarray:
     ct, st = np.cos(e[:, 1]), np.sin(e[:, 1])
     cp, sp = np.cos(e[:, 2]), np.sin(e[:, 2])
     R = np.empty((e.shape[0], 3, 3))
-    R[:, 0, 0] = cp * ct
-    R[:, 0, 1] = cp * st * sf - sp * cf
-    R[:, 0, 2] = cp * st * cf + sp * sf
-    R[:, 1, 0] = sp * ct
-    R[:, 1, 1] = sp * st * sf + cp * cf
-    R[:, 1, 2] = sp * st * cf - cp * sf
-    R[:, 2, 0] = -st
-    R[:, 2, 1] = ct * sf
-    R[:, 2, 2] = ct * cf
+    # numpy's sines and cosines, the products in one compiled pass (no temporaries)
+    _rotation_matrices(cf, sf, ct, st, cp, sp, R)
     return R
+
+
+@numba.njit(cache=True)
+def _rotation_matrices(cf, sf, ct, st, cp, sp, R):  # pragma: no cover - compiled
+    for k in range(R.shape[0]):
+        R[k, 0, 0] = cp[k] * ct[k]
+        R[k, 0, 1] = cp[k] * st[k] * sf[k] - sp[k] * cf[k]
+        R[k, 0, 2] = cp[k] * st[k] * cf[k] + sp[k] * sf[k]
+        R[k, 1, 0] = sp[k] * ct[k]
+        R[k, 1, 1] = sp[k] * st[k] * sf[k] + cp[k] * cf[k]
+        R[k, 1, 2] = sp[k] * st[k] * cf[k] - cp[k] * sf[k]
+        R[k, 2, 0] = -st[k]
+        R[k, 2, 1] = ct[k] * sf[k]
+        R[k, 2, 2] = ct[k] * cf[k]
 
 
 def rotate(R: np.ndarray, v: np.ndarray, *, transpose: bool = False) -> np.ndarray:
@@ -85,14 +92,26 @@ def _rotate(R, v, out, transpose):  # pragma: no cover - compiled
 def rotate_blocks(R: np.ndarray, v: np.ndarray, *, transpose: bool = False) -> np.ndarray:
     """:func:`rotate` of every 3-column block of ``v`` (n, 3k) at once: (n, 3k).
 
-    The same numbers as ``np.hstack([rotate(R, v[:, 3i:3i + 3]) for i in range(k)])``.
+    The same numbers as ``np.hstack([rotate(R, v[:, 3i:3i + 3]) for i in range(k)])``, with
+    each sample's matrix read once for all blocks.
     """
     R = np.ascontiguousarray(R, dtype=np.float64)
     v = np.ascontiguousarray(v, dtype=np.float64).reshape(R.shape[0], -1)
     out = np.empty(v.shape)
-    for b in range(v.shape[1] // 3):
-        _rotate(R, v[:, 3 * b:3 * b + 3], out[:, 3 * b:3 * b + 3], bool(transpose))
+    _rotate_blocks(R, v, out, bool(transpose))
     return out
+
+
+@numba.njit(cache=True)
+def _rotate_blocks(R, v, out, transpose):  # pragma: no cover - compiled
+    for k in range(R.shape[0]):
+        for b in range(v.shape[1] // 3):
+            c = 3 * b
+            for i in range(3):
+                acc = 0.0
+                for j in range(3):
+                    acc += (R[k, j, i] if transpose else R[k, i, j]) * v[k, c + j]
+                out[k, c + i] = acc
 
 
 def place(R: np.ndarray, origin: np.ndarray, r: np.ndarray, u: np.ndarray | None = None,

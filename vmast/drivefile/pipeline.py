@@ -476,11 +476,11 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     # x_g + R (r_m + u_i) − r_m for every mount at once, (n, mounts, 3)
     d_all = place(R, x_g, [np.asarray(m.location_mm) * 1e-3 - ref for _, m in mounts], u,
                   [acc_names.index(m.accelerometer) for _, m in mounts], relative=True)
+    d_mm = sg.channel_major(d_all, 1e3)           # (n, 3 · mounts) [mm]
     for q, (m_name, _m) in enumerate(mounts):
-        d = d_all[:, q]
         for k, axis in enumerate("xyz"):
             drive_cols.append(Channel(name=f"{m_name}_{axis}", units="mm", dt=dt,
-                                      data=d[:, k] * 1e3, t0=acc_ch[0].t0,
+                                      data=d_mm[:, 3 * q + k], t0=acc_ch[0].t0,
                                       meta={"title": f"{m_name}_{axis}",
                                             "description": f"mount {m_name} global {axis} "
                                                            f"displacement"}))
@@ -531,7 +531,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     euler_deg = np.rad2deg(euler.T).T       # channel-major, as the plot arrays take it
     max_euler = {nm: float(np.max(np.abs(euler_deg[:, k])))
                  for k, nm in enumerate(("roll", "pitch", "yaw"))}
-    rel_mm = np.multiply(rel.T, 1e3).T
+    rel_mm = sg.channel_major(rel, 1e3)
     rel_max = {nm: float(np.max(np.abs(rel_mm[:, k]))) for k, nm in enumerate(pair_names)}
     max_rel = max(rel_max.values()) if rel_max else 0.0
     warnings: list[str] = []
@@ -603,23 +603,17 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     def cs(data: np.ndarray, names: list[str], units: str, name: str) -> ChannelSet:
         return ChannelSet.from_array(data, names, units, dt, t0=t0, name=name)
 
-    def by_channel(ufunc: np.ufunc, x: np.ndarray, c: float) -> np.ndarray:
-        # ufunc(x, c) written channel-major, (n, m) view of an (m, n) array: each channel's
-        # column is contiguous, so the channels take it without a strided copy each
-        out = np.empty((x.shape[1], x.shape[0]))
-        ufunc(x.T, c, out=out)
-        return out.T
-
     arrays = {
-        "accel_measured": cs(by_channel(np.divide, a_meas, G0), ch_names, "g",
+        "accel_measured": cs(sg.channel_major(a_meas, G0, divide=True), ch_names, "g",
                              "accel_measured"),
-        "accel_rigid": cs(by_channel(np.divide, a_rigid, G0), ch_names, "g", "accel_rigid"),
-        "accel_reproduced": cs(by_channel(np.divide, a_rep, G0), ch_names, "g",
+        "accel_rigid": cs(sg.channel_major(a_rigid, G0, divide=True), ch_names, "g",
+                          "accel_rigid"),
+        "accel_reproduced": cs(sg.channel_major(a_rep, G0, divide=True), ch_names, "g",
                                "accel_reproduced"),
-        "accel_residual": cs(by_channel(np.divide, resid, G0), ch_names, "g",
+        "accel_residual": cs(sg.channel_major(resid, G0, divide=True), ch_names, "g",
                              "accel_residual"),
         "euler": cs(euler_deg, ["roll", "pitch", "yaw"], "deg", "euler"),
-        "flex": cs(by_channel(np.multiply, u, 1e3), ch_names, "mm", "flex"),
+        "flex": cs(sg.channel_major(u, 1e3), ch_names, "mm", "flex"),
         "relative": cs(rel_mm, pair_names, "mm", "relative"),
     }
     if loc_cols:

@@ -30,7 +30,7 @@ from vmast.errors import ConfigError, InputError
 __all__ = [
     "initial_processing", "lowpass", "running_mean", "running_mean_removal",
     "cumulative_integral", "fd_integrate", "fd_highpass", "fd_filter", "derivative",
-    "second_derivative", "bandpass", "sosfiltfilt", "rms", "mean0", "FDSpectrum",
+    "second_derivative", "bandpass", "sosfiltfilt", "rms", "mean0", "channel_major", "FDSpectrum",
 ]
 
 
@@ -63,6 +63,25 @@ def _column_sums(x):  # pragma: no cover - compiled
         for j in range(m):
             s[j] += x[i, j]
     return s
+
+
+def channel_major(x: np.ndarray, c: float = 1.0, *, divide: bool = False) -> np.ndarray:
+    """``x * c`` (``x / c`` with ``divide``) for an (n, m) ``x``, as an (n, m) view of a
+    C-ordered (m, n) array: each channel's column contiguous, ready for :class:`Channel`
+    without a strided copy each. One compiled pass that reads ``x`` in its own order."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    x2 = x.reshape(x.shape[0], -1)
+    out = np.empty((x2.shape[1], x2.shape[0]))
+    _scaled_transpose(x2, float(c), bool(divide), out)
+    return out.T
+
+
+@numba.njit(cache=True)
+def _scaled_transpose(x, c, divide, out):  # pragma: no cover - compiled
+    n, m = x.shape
+    for i in range(n):
+        for j in range(m):
+            out[j, i] = x[i, j] / c if divide else x[i, j] * c
 
 
 def initial_processing(x: np.ndarray, mode: str) -> np.ndarray:
