@@ -27,7 +27,7 @@ from vmast.drivefile.kinematics import (
     rotate_blocks,
     rotation_matrices,
 )
-from vmast.drivefile.rigid import centripetal, project, rigid_fit
+from vmast.drivefile.rigid import centripetal, distance_changes, project, rigid_fit
 from vmast.errors import ConfigError, InputError, ModelError
 from vmast.io.channel import Channel, ChannelSet
 
@@ -384,11 +384,11 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     # step 1: preprocessing ---------------------------------------------------------
     raw = np.column_stack([c.data for c in acc_ch])
     pol = np.array([s for a in acc_names for s in vehicle.accelerometers[a].polarity], float)
-    a_meas = sg.initial_processing(raw, p.initial_processing)
+    a_meas = sg.initial_processing(raw, p.initial_processing)     # a new array
     to_si = np.array([_UNIT_SCALE[u] for a in acc_names
                       for u in (vehicle.accelerometers[a].units
                                 or (vehicle.input.acceleration_units,) * 3)])
-    a_meas = a_meas * (to_si * pol)
+    a_meas *= to_si * pol
     if gravity and p.initial_processing != "none":
         # the chassis frame equals G at t = 0, so a DC-coupled accelerometer then read
         # +1 g on its z axis; offset/detrend removed that static gravity: put it back so
@@ -448,9 +448,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         return place(R, x_g, r, u)
 
     def relative(pos: np.ndarray) -> np.ndarray:  # change of distance [m] (n, n_pairs)
-        return np.column_stack([
-            np.linalg.norm(pos[:, i] - pos[:, j], axis=1) - np.linalg.norm(r[i] - r[j])
-            for i, j in pair_idx])
+        return distance_changes(pos, r, pair_idx)
 
     resid = a_meas - a_rigid
     if p.flexibility:

@@ -20,7 +20,7 @@ import numpy as np
 from vmast.drivefile.kinematics import skew
 from vmast.errors import InputError
 
-__all__ = ["RigidFit", "rigid_matrix", "rigid_fit", "centripetal", "project"]
+__all__ = ["RigidFit", "rigid_matrix", "rigid_fit", "centripetal", "project", "distance_changes"]
 
 
 def rigid_matrix(r: np.ndarray) -> np.ndarray:
@@ -179,3 +179,31 @@ def _centripetal(w, r, out):  # pragma: no cover - compiled
             out[k, 3 * i] = wx * wr - r[i, 0] * ww
             out[k, 3 * i + 1] = wy * wr - r[i, 1] * ww
             out[k, 3 * i + 2] = wz * wr - r[i, 2] * ww
+
+
+def distance_changes(pos: np.ndarray, r: np.ndarray, pairs: list[tuple[int, int]]
+                     ) -> np.ndarray:
+    """Change of the distance between points i and j, ``|p_i − p_j| − |r_i − r_j|``, for
+    each pair: (n, pairs), from positions ``pos`` (n, k, 3) and initial points ``r`` (k, 3).
+
+    The numbers of ``np.linalg.norm(pos[:, i] - pos[:, j], axis=1) - np.linalg.norm(r[i] -
+    r[j])`` (the squares summed in the same order), in one pass.
+    """
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    rr = np.asarray(r, dtype=np.float64)
+    ij = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+    c = np.array([np.linalg.norm(rr[i] - rr[j]) for i, j in ij])
+    out = np.empty((pos.shape[0], ij.shape[0]))
+    _distance_changes(pos, ij, c, out)
+    return out
+
+
+@numba.njit(cache=True)
+def _distance_changes(pos, ij, c, out):  # pragma: no cover - compiled
+    for k in range(pos.shape[0]):
+        for q in range(ij.shape[0]):
+            i, j = ij[q, 0], ij[q, 1]
+            d0 = pos[k, i, 0] - pos[k, j, 0]
+            d1 = pos[k, i, 1] - pos[k, j, 1]
+            d2 = pos[k, i, 2] - pos[k, j, 2]
+            out[k, q] = np.sqrt((d0 * d0 + d1 * d1) + d2 * d2) - c[q]

@@ -428,10 +428,11 @@ def _second_derivative(x, dt, d):  # pragma: no cover - compiled
     n, m = x.shape
     c = 1.0 / (12.0 * dt * dt)
     e = 1.0 / (dt * dt)
-    for j in range(m):
-        for k in range(2, n - 2):
+    for k in range(2, n - 2):          # row after row: one pass over the C-ordered arrays
+        for j in range(m):
             d[k, j] = (-x[k - 2, j] + 16.0 * x[k - 1, j] - 30.0 * x[k, j] + 16.0 * x[k + 1, j]
                        - x[k + 2, j]) * c
+    for j in range(m):
         d[1, j] = (x[0, j] - 2.0 * x[1, j] + x[2, j]) * e
         d[n - 2, j] = (x[n - 3, j] - 2.0 * x[n - 2, j] + x[n - 1, j]) * e
         d[0, j] = d[1, j]
