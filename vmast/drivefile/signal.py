@@ -331,15 +331,18 @@ class FDSpectrum:
         mu = mean0(x)
         # the record, channel by channel, zero-padded: rows of (m, nfft)
         n = self.n
-        buf = np.zeros((x.reshape(n, -1).shape[1], self.nfft))
-        head = buf[:, :n]                # a view: (x − mean).T is written into it
+        x2 = np.ascontiguousarray(x).reshape(n, -1)
+        buf = np.empty((x2.shape[1], self.nfft))
+        buf[:, n:] = 0.0
+        # (x − mean).T (less the baseline) written into buf[:, :n] in one pass over x
         if baseline:
             xc = x - mu
-            np.subtract(xc.reshape(n, -1).T, _baseline(xc, dt, highpass_hz).reshape(n, -1).T,
-                        out=head)
-            del xc
+            b2 = np.ascontiguousarray(_baseline(xc, dt, highpass_hz)).reshape(n, -1)
+            _centre_rows(np.ascontiguousarray(xc).reshape(n, -1), np.zeros(0), b2, buf)
+            del xc, b2
         else:
-            np.subtract(x.reshape(n, -1).T, np.reshape(mu, (-1, 1)), out=head)
+            _centre_rows(x2, np.ascontiguousarray(np.reshape(mu, -1), dtype=np.float64),
+                         np.zeros((0, 0)), buf)
         self.X = np.empty((buf.shape[0], self.nfft // 2 + 1), dtype=complex)
         for j in range(buf.shape[0]):
             self.X[j] = sfft.rfft(buf[j])
@@ -351,6 +354,16 @@ class FDSpectrum:
         for j in range(self.X.shape[0]):
             out[:, j] = sfft.irfft(self.X[j] * g, n=self.nfft)[:self.n]
         return out.reshape(self.shape)
+
+
+@numba.njit(cache=True)
+def _centre_rows(x, mu, base, out):  # pragma: no cover - compiled
+    # out[j, i] = x[i, j] − mu[j] (mu given) or x[i, j] − base[i, j], reading x row by row
+    n, m = x.shape
+    by_base = base.shape[0] > 0
+    for i in range(n):
+        for j in range(m):
+            out[j, i] = x[i, j] - base[i, j] if by_base else x[i, j] - mu[j]
 
 
 def fd_filter(x: np.ndarray, dt: float, *, times: tuple[int, ...], highpass_hz: float,
