@@ -22,10 +22,12 @@ from vmast.drivefile.kinematics import (
     body_rates,
     euler_rates,
     heun_euler,
+    place,
     rotate,
+    rotate_blocks,
     rotation_matrices,
 )
-from vmast.drivefile.rigid import centripetal, rigid_fit
+from vmast.drivefile.rigid import centripetal, distance_changes, project, rigid_fit
 from vmast.errors import ConfigError, InputError, ModelError
 from vmast.io.channel import Channel, ChannelSet
 
@@ -167,7 +169,8 @@ def _hash(ch: Channel) -> str:
     h = ch.meta.get("sha256")
     if h:
         return str(h)
-    return hashlib.sha256(np.ascontiguousarray(ch.data, dtype="<f8").tobytes()).hexdigest()
+    # the array's buffer itself (no bytes copy); the same digest as of .tobytes()
+    return hashlib.sha256(np.ascontiguousarray(ch.data, dtype="<f8")).hexdigest()
 
 
 # --------------------------------------------------------------------------- steps
@@ -381,11 +384,11 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     # step 1: preprocessing ---------------------------------------------------------
     raw = np.column_stack([c.data for c in acc_ch])
     pol = np.array([s for a in acc_names for s in vehicle.accelerometers[a].polarity], float)
-    a_meas = sg.initial_processing(raw, p.initial_processing)
+    a_meas = sg.initial_processing(raw, p.initial_processing)     # a new array
     to_si = np.array([_UNIT_SCALE[u] for a in acc_names
                       for u in (vehicle.accelerometers[a].units
                                 or (vehicle.input.acceleration_units,) * 3)])
-    a_meas = a_meas * (to_si * pol)
+    a_meas *= to_si * pol
     if gravity and p.initial_processing != "none":
         # the chassis frame equals G at t = 0, so a DC-coupled accelerometer then read
         # +1 g on its z axis; offset/detrend removed that static gravity: put it back so
@@ -414,11 +417,11 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         report_progress(0.2 + 0.3 * k / max(1, p.centripetal_iterations),
                         f"centripetal refit {k + 1}")
         cent = centripetal(omega, r)
-        a_g, alpha = fit.solve(a_meas - cent)
+        a_g, alpha = fit.solve(a_meas, minus=cent)
         if gyro is None:
             w_base = orient.base_rate(alpha, gyro)
         euler, omega = orient.euler(w_base, warm=True)
-    a_rigid = fit.regenerate(a_g, alpha) + cent
+    a_rigid = fit.regenerate(a_g, alpha, plus=cent)
     if np.max(np.abs(euler[:, 1])) > np.deg2rad(80.0):
         raise ModelError(
             f"event {ev_name!r}: the pitch angle reaches "
@@ -442,25 +445,22 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     pair_names = [acc_names[i] + acc_names[j] for i, j in pair_idx]
 
     def positions(u: np.ndarray) -> np.ndarray:  # (n, n_acc, 3) [m], relative to G0
-        return np.stack([x_g + _rotate(R, r[i] + u[:, 3 * i:3 * i + 3]) for i in range(n_acc)],
-                        axis=1)
+        return place(R, x_g, r, u)
 
     def relative(pos: np.ndarray) -> np.ndarray:  # change of distance [m] (n, n_pairs)
-        return np.column_stack([
-            np.linalg.norm(pos[:, i] - pos[:, j], axis=1) - np.linalg.norm(r[i] - r[j])
-            for i, j in pair_idx])
+        return distance_changes(pos, r, pair_idx)
 
     resid = a_meas - a_rigid
     if p.flexibility:
         Q = _residual_basis(fit)
-        z = resid @ Q
-        u = _flex(p, z, dt, flex_window) @ Q.T
+        z = project(resid, Q)
+        u = project(_flex(p, z, dt, flex_window), Q.T)
         pos = positions(u)
         rel = relative(pos)
         if p.flex_window_auto and p.integration == "running_mean":
             while np.max(np.abs(rel)) * 1e3 > p.relative_limit_mm and flex_window > 3:
                 flex_window = max(3, (flex_window // 2) | 1)
-                u = _flex(p, z, dt, flex_window) @ Q.T
+                u = project(_flex(p, z, dt, flex_window), Q.T)
                 pos = positions(u)
                 rel = relative(pos)
     else:
@@ -470,13 +470,15 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
 
     # the drive file: mounts carried with their accelerometers --------------------------
     drive_cols: list[Channel] = []
-    for m_name, m in vehicle.mounts.items():
-        i = acc_names.index(m.accelerometer)
-        rm = np.asarray(m.location_mm) * 1e-3 - ref
-        d = x_g + _rotate(R, rm + u[:, 3 * i:3 * i + 3]) - rm
+    mounts = list(vehicle.mounts.items())
+    # x_g + R (r_m + u_i) − r_m for every mount at once, (n, mounts, 3)
+    d_all = place(R, x_g, [np.asarray(m.location_mm) * 1e-3 - ref for _, m in mounts], u,
+                  [acc_names.index(m.accelerometer) for _, m in mounts], relative=True)
+    d_mm = sg.channel_major(d_all, 1e3)           # (n, 3 · mounts) [mm]
+    for q, (m_name, _m) in enumerate(mounts):
         for k, axis in enumerate("xyz"):
             drive_cols.append(Channel(name=f"{m_name}_{axis}", units="mm", dt=dt,
-                                      data=d[:, k] * 1e3, t0=acc_ch[0].t0,
+                                      data=d_mm[:, 3 * q + k], t0=acc_ch[0].t0,
                                       meta={"title": f"{m_name}_{axis}",
                                             "description": f"mount {m_name} global {axis} "
                                                            f"displacement"}))
@@ -490,7 +492,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         for a_name, ratio in loc.flex_ratios.items():
             i = acc_names.index(a_name)
             ul += ratio * u[:, 3 * i:3 * i + 3]
-        d = x_g + _rotate(R, rl + ul) - rl
+        d = place(R, x_g, rl, ul, relative=True)[:, 0]
         for k, axis in enumerate("xyz"):
             loc_cols.append(Channel(name=f"{l_name}_{axis}", units="mm", dt=dt,
                                     data=d[:, k] * 1e3, t0=acc_ch[0].t0))
@@ -498,7 +500,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     # step 6: quality -----------------------------------------------------------------------
     report_progress(0.85, "diagnostics")
     acc_pos = sg.second_derivative(pos.reshape(n, 3 * n_acc), dt).reshape(n, n_acc, 3)
-    a_rep = np.hstack([rotate(R, acc_pos[:, i], transpose=True) for i in range(n_acc)])
+    a_rep = rotate_blocks(R, acc_pos.reshape(n, 3 * n_acc), transpose=True)
     if gravity:
         a_rep += np.tile(G0 * R[:, 2, :], (1, n_acc))
     rms_m = sg.rms(a_meas)
@@ -508,8 +510,8 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         thesis_error = float(np.sqrt(np.sum((rms_m / rms_rep - 1.0) ** 2)))
     ch_names = [f"{a}_{ax}" for a in acc_names for ax in "xyz"]
     # per channel, all columns at once: Pearson correlation and residual RMS of the fit
-    dm = a_meas - a_meas.mean(axis=0)
-    dr = a_rigid - a_rigid.mean(axis=0)
+    dm = a_meas - sg.mean0(a_meas)
+    dr = a_rigid - sg.mean0(a_rigid)
     sm = np.sqrt(np.einsum("ij,ij->j", dm, dm))
     sr = np.sqrt(np.einsum("ij,ij->j", dr, dr))
     cov = np.einsum("ij,ij->j", dm, dr)
@@ -524,10 +526,10 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
                             if sm[k] > 0 and sr[k] > 0 else float("nan")),
             "reproduced_rms_ratio": float(rms_rep[k] / rms_m[k]) if ok else float("nan"),
         }
-    euler_deg = np.rad2deg(euler)
+    euler_deg = np.rad2deg(euler.T).T       # channel-major, as the plot arrays take it
     max_euler = {nm: float(np.max(np.abs(euler_deg[:, k])))
                  for k, nm in enumerate(("roll", "pitch", "yaw"))}
-    rel_mm = rel * 1e3
+    rel_mm = sg.channel_major(rel, 1e3)
     rel_max = {nm: float(np.max(np.abs(rel_mm[:, k]))) for k, nm in enumerate(pair_names)}
     max_rel = max(rel_max.values()) if rel_max else 0.0
     warnings: list[str] = []
@@ -600,12 +602,16 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         return ChannelSet.from_array(data, names, units, dt, t0=t0, name=name)
 
     arrays = {
-        "accel_measured": cs(a_meas / G0, ch_names, "g", "accel_measured"),
-        "accel_rigid": cs(a_rigid / G0, ch_names, "g", "accel_rigid"),
-        "accel_reproduced": cs(a_rep / G0, ch_names, "g", "accel_reproduced"),
-        "accel_residual": cs((a_meas - a_rigid) / G0, ch_names, "g", "accel_residual"),
+        "accel_measured": cs(sg.channel_major(a_meas, G0, divide=True), ch_names, "g",
+                             "accel_measured"),
+        "accel_rigid": cs(sg.channel_major(a_rigid, G0, divide=True), ch_names, "g",
+                          "accel_rigid"),
+        "accel_reproduced": cs(sg.channel_major(a_rep, G0, divide=True), ch_names, "g",
+                               "accel_reproduced"),
+        "accel_residual": cs(sg.channel_major(resid, G0, divide=True), ch_names, "g",
+                             "accel_residual"),
         "euler": cs(euler_deg, ["roll", "pitch", "yaw"], "deg", "euler"),
-        "flex": cs(u * 1e3, ch_names, "mm", "flex"),
+        "flex": cs(sg.channel_major(u, 1e3), ch_names, "mm", "flex"),
         "relative": cs(rel_mm, pair_names, "mm", "relative"),
     }
     if loc_cols:

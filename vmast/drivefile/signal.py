@@ -5,7 +5,8 @@ axis 0, and return new arrays. Units are those of the input; integration multipl
 [s] per order.
 
 * :func:`initial_processing` — ``none``, ``offset``, ``detrend``, ``offset+detrend``.
-* :func:`lowpass` — zero-phase Butterworth (second-order sections, forward and backward).
+* :func:`lowpass` — zero-phase Butterworth (second-order sections, forward and backward:
+  the numbers of ``scipy.signal.sosfiltfilt``, from a compiled pass over all channels).
 * :func:`running_mean` / :func:`running_mean_removal` — the thesis's running mean
   (window ``m = 2n + 1`` samples) with the edge modes of thesis 2.2.3.
 * :func:`cumulative_integral` — trapezoidal time integration starting at 0.
@@ -29,7 +30,7 @@ from vmast.errors import ConfigError, InputError
 __all__ = [
     "initial_processing", "lowpass", "running_mean", "running_mean_removal",
     "cumulative_integral", "fd_integrate", "fd_highpass", "fd_filter", "derivative",
-    "second_derivative", "bandpass", "rms", "FDSpectrum",
+    "second_derivative", "bandpass", "sosfiltfilt", "rms", "mean0", "channel_major", "FDSpectrum",
 ]
 
 
@@ -39,6 +40,48 @@ def rms(x: np.ndarray, axis: int = 0) -> np.ndarray:
     if x.ndim == 2 and axis == 0:      # no squared copy of the record
         return np.sqrt(np.einsum("ij,ij->j", x, x) / x.shape[0])
     return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+def mean0(x: np.ndarray) -> np.ndarray:
+    """``x.mean(axis=0)``, the same numbers.
+
+    For a C-ordered (n, m ≥ 2) array numpy sums row after row (the reduced axis is not the
+    contiguous one), at some 10 ns a sample with so few columns; the compiled loop adds in
+    the same order, ten times faster. Anything else goes to numpy.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] < 2 or x.shape[0] == 0 or not x.flags.c_contiguous:
+        return x.mean(axis=0)
+    return _column_sums(x) / x.shape[0]
+
+
+@numba.njit(cache=True)
+def _column_sums(x):  # pragma: no cover - compiled
+    n, m = x.shape
+    s = np.zeros(m)
+    for i in range(n):
+        for j in range(m):
+            s[j] += x[i, j]
+    return s
+
+
+def channel_major(x: np.ndarray, c: float = 1.0, *, divide: bool = False) -> np.ndarray:
+    """``x * c`` (``x / c`` with ``divide``) for an (n, m) ``x``, as an (n, m) view of a
+    C-ordered (m, n) array: each channel's column contiguous, ready for :class:`Channel`
+    without a strided copy each. One compiled pass that reads ``x`` in its own order."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    x2 = x.reshape(x.shape[0], -1)
+    out = np.empty((x2.shape[1], x2.shape[0]))
+    _scaled_transpose(x2, float(c), bool(divide), out)
+    return out.T
+
+
+@numba.njit(cache=True)
+def _scaled_transpose(x, c, divide, out):  # pragma: no cover - compiled
+    n, m = x.shape
+    for i in range(n):
+        for j in range(m):
+            out[j, i] = x[i, j] / c if divide else x[i, j] * c
 
 
 def initial_processing(x: np.ndarray, mode: str) -> np.ndarray:
@@ -78,7 +121,7 @@ def lowpass(x: np.ndarray, fc: float, fs: float, *, order: int = 4,
     """
     _check_cutoff(name, fc, fs)
     sos = ss.butter(order, fc, btype="low", fs=fs, output="sos")
-    return ss.sosfiltfilt(sos, x, axis=0)
+    return sosfiltfilt(sos, x)
 
 
 def bandpass(x: np.ndarray, band: tuple[float, float], fs: float, *, order: int = 4,
@@ -88,7 +131,66 @@ def bandpass(x: np.ndarray, band: tuple[float, float], fs: float, *, order: int 
     _check_cutoff(f"{name} low", lo, fs)
     _check_cutoff(f"{name} high", hi, fs)
     sos = ss.butter(order, [lo, hi], btype="band", fs=fs, output="sos")
-    return ss.sosfiltfilt(sos, x, axis=0)
+    return sosfiltfilt(sos, x)
+
+
+def sosfiltfilt(sos: np.ndarray, x: np.ndarray, *, padded: bool = True) -> np.ndarray:
+    """``scipy.signal.sosfiltfilt(sos, x, axis=0)`` (``padded=False``: ``padtype=None``).
+
+    The same steps and the same arithmetic, sample by sample (odd extension by
+    ``3 · ntaps`` samples, initial states ``sosfilt_zi · first sample`` forward and
+    ``· last sample`` backward), so the same numbers; but one compiled pass filters every
+    channel of a sample at once (the channels are independent, so they pipeline) on a
+    C-ordered copy, instead of one channel after another: 2–3 times faster for 3–9 channels.
+    Returns a new C-ordered array shaped like ``x``.
+    """
+    sos = np.ascontiguousarray(sos, dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    edge = 0
+    if padded:
+        ntaps = 2 * sos.shape[0] + 1 - min(int((sos[:, 2] == 0).sum()),
+                                           int((sos[:, 5] == 0).sum()))
+        edge = 3 * ntaps
+        if n <= edge:
+            raise ValueError(f"The length of the input vector x must be greater than padlen, "
+                             f"which is {edge}.")
+    shape = x.shape
+    x2 = x.reshape(n, -1)
+    if edge:
+        y = np.concatenate((2 * x2[:1] - x2[edge:0:-1], x2,
+                            2 * x2[-1:] - x2[-2:-(edge + 2):-1]), axis=0)
+    else:
+        y = np.array(x2, order="C", copy=True)
+    _sosfiltfilt_inplace(sos, y)
+    if edge:
+        y = y[edge:edge + n]
+    return y.reshape(shape)
+
+
+def _sosfiltfilt_inplace(sos: np.ndarray, y: np.ndarray) -> None:
+    """The forward and backward passes of :func:`sosfiltfilt` over the (C-ordered, already
+    padded) ``y`` (N, m), in place."""
+    zi = ss.sosfilt_zi(sos)[:, :, None]         # (sections, 2, 1) · (1, m)
+    _sosfilt_rows(sos, y, np.ascontiguousarray(zi * y[:1]), False)
+    _sosfilt_rows(sos, y, np.ascontiguousarray(zi * y[-1:]), True)
+
+
+@numba.njit(cache=True)
+def _sosfilt_rows(sos, x, zi, reverse):  # pragma: no cover - compiled
+    # scipy.signal._sosfilt's direct form II transposed, term for term, along axis 0 of
+    # x (N, m) (backwards with reverse), all m channels of a sample per section
+    N, m = x.shape
+    for i in range(N):
+        k = N - 1 - i if reverse else i
+        for s in range(sos.shape[0]):
+            b0, b1, b2, a1, a2 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+            for j in range(m):
+                x_cur = x[k, j]
+                x_new = b0 * x_cur + zi[s, 0, j]
+                zi[s, 0, j] = b1 * x_cur - a1 * x_new + zi[s, 1, j]
+                zi[s, 1, j] = b2 * x_cur - a2 * x_new
+                x[k, j] = x_new
 
 
 def check_window(window: int, n: int, name: str) -> int:
@@ -199,11 +301,11 @@ def _baseline(x: np.ndarray, dt: float, highpass_hz: float) -> np.ndarray:
     m1 = x[-q:].mean(axis=0, keepdims=True)
     xe = np.concatenate([2.0 * m0 - x[pad:0:-1], x, 2.0 * m1 - x[-2:-pad - 2:-1]], axis=0)
     sos = ss.butter(4, fb, btype="low", fs=fs, output="sos")
-    return ss.sosfiltfilt(sos, xe, axis=0, padtype=None)[pad:pad + n]
-
-
-def _shape(v: np.ndarray, ndim: int) -> np.ndarray:
-    return v.reshape((-1,) + (1,) * (ndim - 1))
+    # sosfiltfilt(sos, xe, axis=0, padtype=None), filtering the fresh xe in place
+    shape = xe.shape
+    xe = xe.reshape(xe.shape[0], -1)
+    _sosfiltfilt_inplace(np.ascontiguousarray(sos), xe)
+    return xe.reshape(shape)[pad:pad + n]
 
 
 class FDSpectrum:
@@ -212,23 +314,56 @@ class FDSpectrum:
     The mean (and with ``baseline`` the slow baseline) is removed and the record transformed
     once; :meth:`output` then costs one inverse FFT per order asked for, so an output that
     is never asked for costs nothing.
+
+    The transforms are one-dimensional, a channel at a time (``X`` holds one spectrum per
+    row), of rows already zero-padded to ``nfft``: the same numbers as one transform along
+    axis 0 of the (n, m) array with ``n=nfft``, but pocketfft's multi-channel path at these
+    lengths (128 000 for a 200 s record at 512 Hz) is 2–3 times slower, and scipy's own
+    zero padding costs half a transform more.
     """
 
     def __init__(self, x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4,
                  baseline: bool = False) -> None:
         x = np.asarray(x, dtype=np.float64)
-        x = x - x.mean(axis=0)
-        if baseline:
-            x -= _baseline(x, dt, highpass_hz)
-        self.n, self.ndim = x.shape[0], x.ndim
+        self.n, self.shape = x.shape[0], x.shape
         self.key = (float(dt), float(highpass_hz), int(order))
         self.nfft = _fft_length(self.n, dt, highpass_hz)
-        self.X = sfft.rfft(x, n=self.nfft, axis=0)
+        mu = mean0(x)
+        # the record, channel by channel, zero-padded: rows of (m, nfft)
+        n = self.n
+        x2 = np.ascontiguousarray(x).reshape(n, -1)
+        buf = np.empty((x2.shape[1], self.nfft))
+        buf[:, n:] = 0.0
+        # (x − mean).T (less the baseline) written into buf[:, :n] in one pass over x
+        if baseline:
+            xc = x - mu
+            b2 = np.ascontiguousarray(_baseline(xc, dt, highpass_hz)).reshape(n, -1)
+            _centre_rows(np.ascontiguousarray(xc).reshape(n, -1), np.zeros(0), b2, buf)
+            del xc, b2
+        else:
+            _centre_rows(x2, np.ascontiguousarray(np.reshape(mu, -1), dtype=np.float64),
+                         np.zeros((0, 0)), buf)
+        self.X = np.empty((buf.shape[0], self.nfft // 2 + 1), dtype=complex)
+        for j in range(buf.shape[0]):
+            self.X[j] = sfft.rfft(buf[j])
 
     def output(self, times: int) -> np.ndarray:
         """``times`` = 0 (high-pass), 1 (integral) or 2 (double integral) of the record."""
-        g = _shape(_gain(self.nfft, *self.key, int(times)), self.ndim)
-        return sfft.irfft(self.X * g, n=self.nfft, axis=0)[:self.n]
+        g = _gain(self.nfft, *self.key, int(times))
+        out = np.empty((self.n, self.X.shape[0]))
+        for j in range(self.X.shape[0]):
+            out[:, j] = sfft.irfft(self.X[j] * g, n=self.nfft)[:self.n]
+        return out.reshape(self.shape)
+
+
+@numba.njit(cache=True)
+def _centre_rows(x, mu, base, out):  # pragma: no cover - compiled
+    # out[j, i] = x[i, j] − mu[j] (mu given) or x[i, j] − base[i, j], reading x row by row
+    n, m = x.shape
+    by_base = base.shape[0] > 0
+    for i in range(n):
+        for j in range(m):
+            out[j, i] = x[i, j] - base[i, j] if by_base else x[i, j] - mu[j]
 
 
 def fd_filter(x: np.ndarray, dt: float, *, times: tuple[int, ...], highpass_hz: float,
@@ -306,10 +441,11 @@ def _second_derivative(x, dt, d):  # pragma: no cover - compiled
     n, m = x.shape
     c = 1.0 / (12.0 * dt * dt)
     e = 1.0 / (dt * dt)
-    for j in range(m):
-        for k in range(2, n - 2):
+    for k in range(2, n - 2):          # row after row: one pass over the C-ordered arrays
+        for j in range(m):
             d[k, j] = (-x[k - 2, j] + 16.0 * x[k - 1, j] - 30.0 * x[k, j] + 16.0 * x[k + 1, j]
                        - x[k + 2, j]) * c
+    for j in range(m):
         d[1, j] = (x[0, j] - 2.0 * x[1, j] + x[2, j]) * e
         d[n - 2, j] = (x[n - 3, j] - 2.0 * x[n - 2, j] + x[n - 1, j]) * e
         d[0, j] = d[1, j]
