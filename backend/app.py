@@ -259,8 +259,9 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
             if not p.is_file():
                 raise NotFound(f"page {name} is missing: the dashboard is not installed in "
                                f"{frontend}")
-            html = p.read_text(encoding="utf-8").replace('src="/static/vendor/plotly.min.js"',
-                                                         f'src="{plotly_url()}"')
+            # the script tag (src=) or the preload link (href=, the results page)
+            html = p.read_text(encoding="utf-8").replace('="/static/vendor/plotly.min.js"',
+                                                         f'="{plotly_url()}"')
             return Response(html, media_type="text/html", headers={"Cache-Control": "no-cache"})
         return serve
 

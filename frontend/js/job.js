@@ -180,23 +180,28 @@ async function correlationGrid() {
       x: 0.01, y: 1.0, xanchor: "left", yanchor: "bottom", showarrow: false, font: { size: 11 } });
   }));
   try {
+    // opens on 2 s around the largest measured peak, so the three lines can be told apart:
+    // the window's samples are read before the first draw (one draw, not the whole record
+    // and then the window); double-click shows the whole record
     const p = await timePlot(div, specs, { layout: { ...layout, margin: { l: 60, r: 10, t: 30, b: 95 } }, height: 740,
-      pointsFraction: 1 / 3, id: "plot-correlation", sharedX: true });
+      pointsFraction: 1 / 3, id: "plot-correlation", sharedX: true, openOn: peakWindow });
     sec.appendChild(el("div", { class: "table-scroll wide" }, fitTable(p)));
-    // default zoom: 2 s around the largest measured peak, so the three lines can be told apart
-    let best = null;
-    for (const { spec, series } of p.series) {
-      if (spec.group !== "accel_measured") continue;
-      series.y.forEach((v, i) => { if (best == null || Math.abs(v) > best[0]) best = [Math.abs(v), series.t[i]]; });
-    }
-    const t = p.series[0]?.series.t ?? [];
-    if (best && t.length && t[t.length - 1] - t[0] > 4) {
-      const lo = Math.max(t[0], Math.min(best[1] - 1, t[t.length - 1] - 2));
-      // as a user's zoom: the plot's relayout handler refetches every panel (sharedX)
-      await Plotly.relayout(div, { "xaxis.range[0]": lo, "xaxis.range[1]": lo + 2 });
-      div.dataset.window = `${lo.toFixed(3)},${(lo + 2).toFixed(3)}`;
-    }
+    if (p.range) div.dataset.window = `${p.range[0].toFixed(3)},${p.range[1].toFixed(3)}`;
   } catch (e) { plotError(div, `Could not draw the correlation plot: ${e.message}`); }
+}
+
+/** 2 s around the largest |measured| value of the whole record, or null for a short record
+ * (known as soon as the measured group is in, before the other groups). */
+async function peakWindow(specs, reads) {
+  const measured = await Promise.all(reads.filter((_, i) => specs[i].group === "accel_measured"));
+  let best = null;
+  for (const series of measured) {
+    series.y.forEach((v, i) => { if (best == null || Math.abs(v) > best[0]) best = [Math.abs(v), series.t[i]]; });
+  }
+  const t = measured[0]?.t ?? [];
+  if (!best || !t.length || t[t.length - 1] - t[0] <= 4) return null;
+  const lo = Math.max(t[0], Math.min(best[1] - 1, t[t.length - 1] - 2));
+  return [lo, lo + 2];
 }
 
 function fitTable(p) {

@@ -16,8 +16,14 @@ const fullCache = new Map();          // url -> Promise<series>
 
 let plotlyPromise = null;
 /**
- * Plotly is loaded by a deferred script placed after the page's module, so that the API calls
- * start while plotly.min.js is still being parsed; everything that draws awaits this first.
+ * Plotly, once plotly.min.js has run; everything that draws awaits this first.
+ *
+ * A page names the script with id "plotly-js", either as a deferred `<script>` placed after
+ * the page's module (it runs once the document is parsed), or as a `<link rel="preload">`
+ * (the results page): the file downloads at once, but runs only when the first caller asks,
+ * one task later, so that the API requests the page's sections issued in the same turn of
+ * the event loop are on the wire before the ~1.5 s of evaluating plotly.min.js holds the
+ * main thread (their answers arrive meanwhile).
  */
 export function plotlyReady() {
   if (window.Plotly) return Promise.resolve(window.Plotly);
@@ -25,9 +31,20 @@ export function plotlyReady() {
     plotlyPromise = new Promise((resolve, reject) => {
       const tag = document.getElementById("plotly-js");
       const done = () => (window.Plotly ? resolve(window.Plotly) : reject(new Error("plotly.min.js did not load")));
+      const failed = () => reject(new Error("plotly.min.js could not be loaded from /static/vendor/"));
+      if (tag && tag.tagName === "LINK") {
+        setTimeout(() => {   // after the channel reads' flush (also a 0 ms timer, queued earlier)
+          const s = document.createElement("script");
+          s.src = tag.href;
+          s.addEventListener("load", done, { once: true });
+          s.addEventListener("error", failed, { once: true });
+          document.head.appendChild(s);
+        }, 0);
+        return;
+      }
       if (!tag) { window.addEventListener("load", done, { once: true }); return; }
       tag.addEventListener("load", done, { once: true });
-      tag.addEventListener("error", () => reject(new Error("plotly.min.js could not be loaded from /static/vendor/")), { once: true });
+      tag.addEventListener("error", failed, { once: true });
       window.addEventListener("load", done, { once: true });
     });
   }
@@ -163,14 +180,17 @@ function flushReads(key) {
   }, () => { for (const [n, cbs] of p.names) settle(cbs, one(n)); });
 }
 
-/** One channel of a job result group, read together with the others asked for now. */
-function groupRead(base, name, query) {
+/** One channel of a job result group, read together with the others asked for now (in this
+ * turn of the event loop; `soon`: in this task, before tasks already queued — such as other
+ * plots' drawing — run). */
+function groupRead(base, name, query, soon = false) {
   const key = `${base}?${query}`;
   let p = pendingReads.get(key);
   if (!p) {
     p = { base, query, names: new Map() };
     pendingReads.set(key, p);
-    setTimeout(() => flushReads(key), 0);
+    if (soon) queueMicrotask(() => flushReads(key));
+    else setTimeout(() => flushReads(key), 0);
   }
   return new Promise((resolve, reject) => {
     if (!p.names.has(name)) p.names.set(name, []);
@@ -180,12 +200,12 @@ function groupRead(base, name, query) {
 
 /** A channel at `url` with the query `params`: through {@link groupRead} when it is a job
  * result channel, else on its own. */
-function readChannel(url, params) {
+function readChannel(url, params, soon = false) {
   const m = JOB_CHANNEL.exec(url);
   const name = m ? decodeURIComponent(m[2]) : "";
   const query = new URLSearchParams(params).toString();
   if (!m || name.includes(",")) return api(`${url}${url.includes("?") ? "&" : "?"}${query}`).then(normalizeSeries);
-  return groupRead(m[1], name, query);
+  return groupRead(m[1], name, query, soon);
 }
 
 /**
@@ -274,32 +294,46 @@ export function registerPlot(id, div) {
 /**
  * A time-series plot of several channels sharing one x axis (or several y axes / subplots).
  * specs: [{url, label, color, yaxis?, xaxis?, dash?, units?}]
- * Returns {div, series, setRange(range), onRange(cb)}.
+ * `openOn(specs, reads)`, given the specs and the promises of their whole-record series, may
+ * resolve to a window [t0, t1] to open on: the window's samples are read for every trace as
+ * soon as it is known, ahead of other queued work, and the plot is drawn once, already
+ * zoomed (double-click: the whole record, from the series kept).
+ * Returns {div, series, failures, range, setRange(range), onRange(cb)}.
  */
 export async function timePlot(div, specs, { title = "", ytitle = "", layout = {}, id, pointsFraction = 1,
-  height = 320, sharedX = false } = {}) {
+  height = 320, sharedX = false, openOn = null } = {}) {
   div.classList.add("plot");
+  // measure the width after the caller's synchronous work (a page building all its sections
+  // at once): one layout for every plot, not one forced per plot as the DOM grows
+  await null;
   const maxPts = pointsFor(div, pointsFraction);
-  const results = await Promise.all(fetchEnvelopes(specs, maxPts).map((p, i) => p
-    .then((r) => scaled(r, specs[i].scale)).catch((e) => ({ error: e, spec: specs[i] }))));
+  const settled = (p) => p.then((r) => r, (e) => ({ error: e }));
+  const reads = fetchEnvelopes(specs, maxPts).map((p, i) => p.then((r) => scaled(r, specs[i].scale)));
+  const windowed = openOn ? settled(Promise.resolve(openOn(specs, reads)).then((range) => range && {
+    range, reads: specs.map((s) => settled(readChannel(s.url, { max_points: maxPts, t_start: range[0], t_end: range[1] }, true)
+      .then((r) => scaled(r, s.scale)))) })) : null;
+  const results = await Promise.all(reads.map((p, i) => settled(p).then((r) => (r.error ? { ...r, spec: specs[i] } : r))));
   const failures = results.filter((r) => r.error);
   if (failures.length === results.length) throw failures[0].error;
-  const traces = [];
   const kept = [];
-  results.forEach((r, i) => {
-    if (r.error) return;
-    const s = specs[i];
-    kept.push({ spec: s, series: r });
-    traces.push({
-      type: r.y.length > GL_THRESHOLD && hasWebGL() ? "scattergl" : "scatter",
-      mode: "lines", x: r.t, y: r.y, name: plotText(s.label),
-      line: { width: s.width ?? 1, color: s.color, dash: s.dash },
-      opacity: s.opacity,
-      xaxis: s.xaxis, yaxis: s.yaxis,
-      legendgroup: s.legendgroup, showlegend: s.showlegend,
-      hovertemplate: `${plotText(s.label)}: %{y:.4g} ${plotText(r.units || s.units || "")}<extra></extra>`,
-    });
-  });
+  const keptAt = [];
+  results.forEach((r, i) => { if (!r.error) { kept.push({ spec: specs[i], series: r }); keptAt.push(i); } });
+  let range = null;
+  let shown = kept.map((k) => k.series);
+  const w = windowed ? await windowed : null;
+  if (w && !w.error) {
+    const got = await Promise.all(w.reads);
+    if (keptAt.every((i) => !got[i].error)) { range = w.range; shown = keptAt.map((i) => got[i]); }
+  }
+  const traces = kept.map(({ spec: s, series: r }, i) => ({
+    type: shown[i].y.length > GL_THRESHOLD && hasWebGL() ? "scattergl" : "scatter",
+    mode: "lines", x: shown[i].t, y: shown[i].y, name: plotText(s.label),
+    line: { width: s.width ?? 1, color: s.color, dash: s.dash },
+    opacity: s.opacity,
+    xaxis: s.xaxis, yaxis: s.yaxis,
+    legendgroup: s.legendgroup, showlegend: s.showlegend,
+    hovertemplate: `${plotText(s.label)}: %{y:.4g} ${plotText(r.units || s.units || "")}<extra></extra>`,
+  }));
   const lay = baseLayout({
     title: title ? { text: title, x: 0, font: { size: 13 } } : undefined,
     height,
@@ -307,32 +341,46 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
     yaxis: { title: { text: ytitle }, zeroline: true },
     ...layout,
   });
+  const ranges = {};   // x axis name -> the window it opens on
+  if (range) {
+    for (const ax of new Set(kept.map(({ spec }) => xAxisName(spec)))) {
+      lay[ax] = { ...(lay[ax] || {}), range: [...range], autorange: false };
+      ranges[ax] = [...range];
+    }
+  }
   await plotlyReady();
   div.querySelectorAll(".loading").forEach((n) => n.remove());
   const t0 = performance.now();
   await Plotly.newPlot(div, traces, lay, PLOT_CONFIG);
   registerPlot(id || div.id, div);
   plotRegistry().plots[id || div.id].drawMs = performance.now() - t0;
-  const ctl = makeZoomController(div, kept, maxPts, sharedX);
-  return { div, series: kept, failures, ...ctl };
+  div.dataset.zoomed = range ? "true" : "false";
+  const ctl = makeZoomController(div, kept, maxPts, sharedX, ranges);
+  return { div, series: kept, failures, range, ...ctl };
+}
+
+const xAxisName = (spec) => (spec.xaxis || "x").replace(/^x/, "xaxis");
+
+/** The samples of one kept trace within [t0, t1]: read again when the series is an envelope
+ * (every sample, or an envelope if the window still holds too many), else cut here. */
+async function windowOf({ spec, series }, [t0, t1], maxPts) {
+  if (!series.envelope) return envelope(series.t, series.y, t0, t1, maxPts);
+  return scaled(await readChannel(spec.url, { max_points: maxPts, t_start: t0, t_end: t1 }), spec.scale);
 }
 
 /** Re-fetch the full channel on zoom; keep a list of linked plots in step. */
-function makeZoomController(div, kept, maxPts, sharedX) {
+function makeZoomController(div, kept, maxPts, sharedX, ranges = {}) {
   const listeners = [];
   let busy = false;
   let seq = 0;
-  const ranges = {};   // axis name ("xaxis", "xaxis2") -> [t0, t1] or null
+  // ranges: axis name ("xaxis", "xaxis2") -> [t0, t1] or null (the whole record)
   async function refine() {
     const my = ++seq;
-    const updates = await Promise.all(kept.map(async ({ spec, series }) => {
-      const axis = (spec.xaxis || "x").replace(/^x/, "xaxis");
-      const r = ranges[axis];
-      if (!r) return { t: series.t, y: series.y };
-      if (!series.envelope) return envelope(series.t, series.y, r[0], r[1], maxPts);
-      // the server cuts the window and returns every sample, or an envelope if still too many
-      // (the channels of all plots zoomed together come in one request per group)
-      return scaled(await readChannel(spec.url, { max_points: maxPts, t_start: r[0], t_end: r[1] }), spec.scale);
+    const updates = await Promise.all(kept.map(async (k) => {
+      const r = ranges[xAxisName(k.spec)];
+      if (!r) return { t: k.series.t, y: k.series.y };
+      // the channels of all plots zoomed together come in one request per group
+      return windowOf(k, r, maxPts);
     }));
     if (my !== seq) return;
     const x = updates.map((u) => u.t), y = updates.map((u) => u.y);
@@ -344,7 +392,7 @@ function makeZoomController(div, kept, maxPts, sharedX) {
   }
   div.on("plotly_relayout", (ev) => {
     if (busy) return;
-    let changed = false;
+    let changed = null;   // the first x axis this event sets
     for (const k of Object.keys(ev)) {
       const m = /^(xaxis\d*)\.(range\[0\]|range|autorange)$/.exec(k);
       if (!m) continue;
@@ -352,12 +400,12 @@ function makeZoomController(div, kept, maxPts, sharedX) {
       if (m[2] === "autorange") ranges[ax] = null;
       else if (m[2] === "range") ranges[ax] = ev[k];
       else ranges[ax] = [ev[`${ax}.range[0]`], ev[`${ax}.range[1]`]];
-      changed = true;
+      changed = changed ?? ax;
     }
     if (!changed) return;
-    if (sharedX) {
-      const r = Object.values(ranges).find((v) => v !== undefined) ?? null;
-      for (const { spec } of kept) ranges[(spec.xaxis || "x").replace(/^x/, "xaxis")] = r;
+    if (sharedX) {   // (not another axis's range: a plot opened on a window has them all set)
+      const r = ranges[changed] ?? null;
+      for (const { spec } of kept) ranges[xAxisName(spec)] = r;
       ranges.xaxis = r;
     }
     refine().catch((e) => console.warn("zoom refetch failed", e));

@@ -47,11 +47,13 @@ def test_a_plot_group_comes_in_one_request(client, settings, pf24):
 
 
 def test_plotly_at_an_immutable_content_url(client):
+    # the results page preloads it (and runs it once its API requests are out, plots.js)
     page = client.get("/jobs/1").text
-    urls = re.findall(r'src="(/static/vendor/plotly-[0-9a-f]+\.min\.js)"', page)
+    urls = re.findall(r'<link id="plotly-js" rel="preload" as="script" '
+                      r'href="(/static/vendor/plotly-[0-9a-f]+\.min\.js)">', page)
     assert len(urls) == 1 and "/static/vendor/plotly.min.js" not in page
-    for path in ("/", "/compare"):
-        assert urls[0] in client.get(path).text
+    for path in ("/", "/compare"):   # the other pages: a deferred script tag
+        assert f'<script id="plotly-js" src="{urls[0]}" defer>' in client.get(path).text
     js = client.get(urls[0])
     assert js.status_code == 200
     assert js.headers["cache-control"] == "public, max-age=31536000, immutable"
@@ -61,3 +63,28 @@ def test_plotly_at_an_immutable_content_url(client):
     assert client.get("/static/vendor/plotly-0123456789abcdef.min.js").status_code == 404
     # the plain URL keeps working (bookmarks, other tools)
     assert client.get("/static/vendor/plotly.min.js").content == data
+
+
+def _imports(js: Path, seen: set[str]) -> set[str]:
+    """The modules a page script imports, transitively (static ``import … from "./x.js"``)."""
+    for name in re.findall(r'^import\s[^;]*?from\s+"\./([\w.]+\.js)"', js.read_text(),
+                           flags=re.M | re.S):
+        if name not in seen:
+            seen.add(name)
+            _imports(js.parent / name, seen)
+    return seen
+
+
+def test_results_page_preloads_every_module_it_imports(client):
+    """All of job.js's module graph is fetched at once (modulepreload), not one import level
+    per round trip: the page's API requests (and so its plots) wait for the whole graph."""
+    frontend = Path(__file__).resolve().parents[2] / "frontend"
+    page = client.get("/jobs/1").text
+    preloaded = set(re.findall(r'<link rel="modulepreload" href="/static/js/([\w.]+\.js)">',
+                               page))
+    graph = _imports(frontend / "js" / "job.js", set())
+    assert {"plots.js", "api.js", "quality.js"} <= graph    # two and three levels down
+    assert preloaded == graph, (f"not preloaded: {sorted(graph - preloaded)}; "
+                                f"preloaded but not imported: {sorted(preloaded - graph)}")
+    for name in preloaded:
+        assert client.get(f"/static/js/{name}").status_code == 200

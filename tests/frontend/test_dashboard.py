@@ -246,6 +246,27 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
         job_page.inner_text("#sections")
     for plot_id, n in JOB_PLOTS.items():
         assert_plot(job_page, plot_id, n)
+    # the correlation plot was drawn once, already on its 2 s window: its traces hold the
+    # window's samples when the page is ready, and each group was read twice (the whole
+    # record for the numbers and double-click, the window), not three times
+    win = job_page.evaluate("document.getElementById('plot-correlation').dataset.window")
+    assert win, "the correlation plot has no default window"
+    lo, hi = (float(x) for x in win.split(","))
+    assert hi - lo == pytest.approx(2.0, abs=1e-3)
+    span = job_page.evaluate("""(() => { const xs = document.getElementById('plot-correlation')
+        .data.flatMap(t => [t.x[0], t.x[t.x.length - 1]]); return [Math.min(...xs),
+        Math.max(...xs)]; })()""")
+    assert lo - 2 / FS_HZ <= span[0] and span[1] <= hi + 2 / FS_HZ, (span, win)
+    corr_reads = [u for u in watch_job.requests if "/channels/accel_measured" in u]
+    assert len(corr_reads) == 2 and sum("t_start=" in u for u in corr_reads) == 1, corr_reads
+    # double-click (autorange): the whole record again, from the series kept
+    job_page.evaluate("Plotly.relayout('plot-correlation', {'xaxis.autorange': true})")
+    wait_js(job_page, "document.getElementById('plot-correlation').dataset.zoomed === 'false'",
+            20, "the whole record in the correlation plot")
+    span = job_page.evaluate("""(() => { const xs = document.getElementById('plot-correlation')
+        .data.flatMap(t => [t.x[0], t.x[t.x.length - 1]]); return [Math.min(...xs),
+        Math.max(...xs)]; })()""")
+    assert span[0] < 0.1 and span[1] > EVENT_S - 0.1, span
     # long traces come as envelopes sized to the plot, not as every sample
     drive = plot_facts(job_page, "plot-drive")
     assert max(drive["points"]) < EVENT_S * FS_HZ
