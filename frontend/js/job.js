@@ -183,7 +183,7 @@ async function correlationGrid() {
     // opens on 2 s around the largest measured peak, so the three lines can be told apart:
     // the window's samples are read before the first draw (one draw, not the whole record
     // and then the window); double-click shows the whole record
-    const p = await timePlot(div, specs, { layout: { ...layout, margin: { l: 60, r: 10, t: 30, b: 95 } }, height: 740,
+    const p = await timePlot(div, specs, { layout: { ...layout, margin: { l: 64, r: 16, t: 30, b: 110 } }, height: 740,
       pointsFraction: 1 / 3, id: "plot-correlation", sharedX: true, openOn: peakWindow });
     sec.appendChild(el("div", { class: "table-scroll wide" }, fitTable(p)));
     if (p.range) div.dataset.window = `${p.range[0].toFixed(3)},${p.range[1].toFixed(3)}`;

@@ -82,7 +82,10 @@ export function baseLayout(extra = {}) {
     extra = { ...extra, title: { ...extra.title, text: plotText(extra.title.text) } };
   }
   return readableAxes({
-    margin: { l: 60, r: 16, t: 40, b: 44 },
+    // wide enough for the usual tick labels and axis titles (and the last x tick label, which
+    // overhangs the right edge): automargin then has nothing to push and Plotly draws once,
+    // not a second time with grown margins (a quarter of the drawing time of the results page)
+    margin: { l: 72, r: 24, t: 44, b: 48 },
     font: { family: "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", size: 12 },
     paper_bgcolor: "#fff", plot_bgcolor: "#fff",
     legend: { orientation: "h", x: 1, xanchor: "right", y: 1.0, yanchor: "bottom" },
@@ -94,18 +97,21 @@ export function baseLayout(extra = {}) {
 /**
  * Every axis grows its margin to fit its tick labels and title (no clipped axis titles), and
  * log axes label their ticks as numbers (1, 10, 100, 10⁻⁵), not SI letters such as "100μ".
+ * Tick labels are not checked one by one for overflowing the plot's box ("allow": with the
+ * margins fitting them, none does; the check measures every label, a forced layout each).
  */
 export function readableAxes(layout) {
   for (const [k, ax] of Object.entries(layout)) {
     if (!/^[xy]axis\d*$/.test(k) || !ax || typeof ax !== "object") continue;
     if (ax.automargin === undefined) ax.automargin = true;
+    if (ax.ticklabeloverflow === undefined) ax.ticklabeloverflow = "allow";
     if (ax.type === "log" && ax.exponentformat === undefined) {
       ax.exponentformat = "power";
       ax.showexponent = "all";
     }
   }
-  if (!layout.xaxis) layout.xaxis = { automargin: true };
-  if (!layout.yaxis) layout.yaxis = { automargin: true };
+  if (!layout.xaxis) layout.xaxis = { automargin: true, ticklabeloverflow: "allow" };
+  if (!layout.yaxis) layout.yaxis = { automargin: true, ticklabeloverflow: "allow" };
   return layout;
 }
 
@@ -328,7 +334,9 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
   const traces = kept.map(({ spec: s, series: r }, i) => ({
     type: shown[i].y.length > GL_THRESHOLD && hasWebGL() ? "scattergl" : "scatter",
     mode: "lines", x: shown[i].t, y: shown[i].y, name: plotText(s.label),
-    line: { width: s.width ?? 1, color: s.color, dash: s.dash },
+    // simplify: Plotly's removal of nearly collinear points costs more than it saves on
+    // samples that are already about one per pixel (an envelope zigzags: nothing to remove)
+    line: { width: s.width ?? 1, color: s.color, dash: s.dash, simplify: false },
     opacity: s.opacity,
     xaxis: s.xaxis, yaxis: s.yaxis,
     legendgroup: s.legendgroup, showlegend: s.showlegend,

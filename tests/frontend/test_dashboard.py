@@ -246,6 +246,13 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
         job_page.inner_text("#sections")
     for plot_id, n in JOB_PLOTS.items():
         assert_plot(job_page, plot_id, n)
+    # each plot drawn once: its margins already fit the labels, so automargin grew none of
+    # them (a grown margin means Plotly drew the plot a second time)
+    grown = job_page.evaluate("""Array.from(document.querySelectorAll('#sections .js-plotly-plot'))
+        .map(d => [d.id, ['l', 'r', 't', 'b'].filter(k => Math.abs(d._fullLayout._size[k]
+                                                               - d._fullLayout.margin[k]) > 0.5)])
+        .filter(([, ks]) => ks.length)""")
+    assert grown == [], f"automargin grew margins (a second draw): {grown}"
     # the correlation plot was drawn once, already on its 2 s window: its traces hold the
     # window's samples when the page is ready, and each group was read twice (the whole
     # record for the numbers and double-click, the window), not three times
