@@ -131,6 +131,14 @@ def test_axis_aligned_diagonal_mounts_give_todays_outputs_bit_for_bit(
     assert sorted(k.split("|")[2] for k in keys) == sorted(got)   # no new channels either
     for k in keys:
         np.testing.assert_array_equal(got[k.split("|")[2]], pre_frames_outputs[k], err_msg=k)
+    if explicit and method == "accurate":
+        # today's `accurate` (ETDRK4): the written-out frame gives the default's outputs exactly
+        drv = _golden_drive(gold["drive"])
+        a = _outputs(shake(drv, pt))
+        b = _outputs(shake(drv, load_powertrain(d)))
+        assert sorted(a) == sorted(b)
+        for name in a:
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
 
 
 @pytest.mark.parametrize("file", ["powertrain", "powertrain-nonlinear"])
