@@ -140,3 +140,17 @@ def test_progress_reports_monotonic_fractions(pf24):
     fr = [f for f, _ in seen]
     assert fr[0] == 0.0 and fr[-1] == 1.0 and fr == sorted(fr)
     assert any("integrating" in m for _, m in seen)
+
+
+def test_etd_undeflected_start_on_curves_takes_twice_the_steps():
+    """From an undeflected start the settling sweeps the nonlinear example's curves far into
+    their nonlinear range: `accurate` doubles its automatic step count there and stays well
+    within 1e-4 of RK4 at 64 steps per sample."""
+    pt = load_powertrain(EX / "powertrain-nonlinear.toml")
+    drive = random_drive(2.0, rms_mm=2.0, seed=3)
+    static = shake(drive, pt).summary["settings"]["substeps_per_sample"]
+    a = shake(drive, pt, init="undeflected")
+    assert a.summary["settings"]["substeps_per_sample"] == 2 * static
+    ref = shake(drive, pt, method="rk4", substeps=64, init="undeflected")
+    worst = _max_change(a, ref)
+    assert max(worst.values()) < 2e-5, max(worst.items(), key=lambda kv: kv[1])

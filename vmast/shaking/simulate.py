@@ -232,12 +232,16 @@ def drive_rate(frame: np.ndarray, dt: float) -> float:
 
 
 def auto_etd_substeps(model: ShakingModel, dt: float, frame: np.ndarray | None = None, *,
-                      lin=None) -> int:
+                      lin=None, transient: bool = False) -> int:
     """ETDRK4 steps per sample interval: ``ω h ≤ ETD_OMEGA_H`` (a third of that for models
     with stiffness curves) with ω the larger of the fastest oscillating mode's |λ| and the
     drive's rate (:func:`drive_rate`); at least 1. The linear dynamics are exact at any
     step (the overdamped fast modes cost nothing): the step only has to follow the nonlinear
-    remainder, which moves at the response's and the drive's frequencies."""
+    remainder, which moves at the response's and the drive's frequencies. ``transient``: the
+    motion starts away from the static equilibrium (``init="undeflected"``); its settling
+    sweeps stiffness curves far into their nonlinear range, and curve models take twice the
+    steps (PF 2.4 nonlinear, 30 Hz drive: 1e-4 of the AC RMS against RK4 at 64 steps with
+    the static start's 6 steps, 6e-6 with 12)."""
     lin = lin or linearise(model)
     # the same sanity bound as RK4's: rates that would need thousands of RK4 steps per
     # sample are a unit error (N/m typed as N/mm), refused rather than simulated
@@ -254,6 +258,8 @@ def auto_etd_substeps(model: ShakingModel, dt: float, frame: np.ndarray | None =
         omega = max(omega, drive_rate(frame, dt))
     c = ETD_OMEGA_H / (ETD_NONLINEAR_FACTOR if model.nonlinear else 1.0)
     n = max(1, int(math.ceil(omega * dt / c)))
+    if transient and model.nonlinear:
+        n *= 2
     if n > MAX_AUTO_SUBSTEPS:
         raise ModelError(
             f"powertrain{' ' + repr(model.name) if model.name else ''}: the fastest mode of the "
@@ -617,7 +623,7 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
     if method in ("accurate", "rk4"):
         lin = linearise(model, eq, frame=frame[0], torque=m0, chassis_rotation=c0)
         substeps_used = substeps or (
-            auto_etd_substeps(model, dt, frame, lin=lin)
+            auto_etd_substeps(model, dt, frame, lin=lin, transient=init != "static")
             if integration_scheme(model, method) == "etdrk4"
             else auto_substeps(model, dt, lin=lin))
     prog(0.05, f"integrating ({method})")
