@@ -41,7 +41,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="event (folder of DAC files or an RPC III file) holding the half-shaft "
                         "torque channels named in the powertrain file's [half_shaft]")
     p.add_argument("--method", choices=METHODS, default="accurate",
-                   help="integrator (default: accurate)")
+                   help="integrator: accurate (ETDRK4, exact linear part; RK4 with dynamic "
+                        "mounts), rk4 (classical RK4, automatic sub-steps), heun (the thesis's "
+                        "ODE2 at the sample step); default: accurate")
     p.add_argument("--init", choices=INITS, default="static",
                    help="initial state (default: static equilibrium)")
     p.add_argument("--out", required=True, metavar="OUT_DIR", help="output folder")

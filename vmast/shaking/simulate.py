@@ -288,7 +288,7 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         Initial state (see :mod:`vmast.shaking._kernels`).
     dt : float [s]
         Sample interval.
-    method : {"accurate", "heun"}
+    method : {"accurate", "heun", "rk4"}
     torque : (n_samples,) array [N·m], optional
         Half-shaft torque about P's y axis.
     substeps : int, optional
@@ -547,9 +547,11 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
     drive : ChannelSet
         Frame-side displacements ``<mount>_x/y/z`` [mm], global, from the initial positions.
     powertrain : PowertrainConfig
-    method : {"accurate", "heun"}
-        ``accurate`` (default): RK4 on cubic-spline interpolants of the drive, automatic
-        sub-steps; ``heun``: the thesis's ODE2 at the sample step.
+    method : {"accurate", "heun", "rk4"}
+        ``accurate`` (default): ETDRK4 on cubic-spline interpolants of the drive (exact linear
+        part, automatic steps; RK4 for models with dynamic mounts); ``rk4``: classical RK4 on
+        the same interpolants, automatic sub-steps; ``heun``: the thesis's ODE2 at the sample
+        step.
     init : {"static", "undeflected"}
         ``static`` (default): at rest at the static equilibrium for the drive's first sample;
         ``undeflected``: at rest with all bushings undeflected (the thesis).
@@ -557,7 +559,7 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
         Half-shaft torque about P's y axis [N·mm, or N·m if its units say so], sampled like
         the drive.
     substeps : int, optional
-        Override of the automatic RK4 sub-step count (``accurate`` only).
+        Override of the automatic step count (``accurate`` and ``rk4``).
     progress : callable(fraction, message), optional
 
     Returns
