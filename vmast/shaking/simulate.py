@@ -292,7 +292,8 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     torque : (n_samples,) array [N·m], optional
         Half-shaft torque about P's y axis.
     substeps : int, optional
-        RK4 steps per sample interval (``accurate``; default :func:`auto_substeps`).
+        Steps per sample interval (``accurate``: ETDRK4, default :func:`auto_etd_substeps`;
+        ``rk4``: default :func:`auto_substeps`).
     progress : callable(fraction, message), optional
         Called between compiled chunks of ``chunk_samples`` samples.
     chassis_rotation : (n_samples, 3) array [rad], optional
