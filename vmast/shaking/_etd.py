@@ -44,7 +44,9 @@ from vmast.shaking._kernels import (
     _record,
     _spline_at,
     _torque_at,
+    drive_at_sample,
     rhs,
+    work_arrays,
 )
 
 
@@ -72,29 +74,16 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
     # N(c)] for the step
     w2 = np.empty(2 * ny)
     w4 = np.empty(4 * ny)
-    va = np.empty(ny)           # stage states a, b, c (relative to yref)
-    vb = np.empty(ny)
-    vc = np.empty(ny)
+    vs = np.empty((3, ny))      # stage states a, b, c (relative to yref)
     na = np.empty(ny)           # N(a)
     yt = np.empty(ny)
     k1 = np.empty(ny)
     kk = np.empty(ny)
-    F = np.empty((nm, 3))
-    D = np.empty((nm, 3))
-    T = np.empty((nm, 3))
-    FG = np.empty((nm, 3))
-    LO = np.empty((nl, 2))
-    R = np.empty((3, 3))
-    wk = (F, D, T, FG, LO, R)
+    wk = work_arrays(nm, nl)
     xf = np.empty((nrow, 3))
     vf = np.empty((nrow, 3))
     for k in range(n):
-        if k < nseg:
-            _spline_at(cdrive, k, 0.0, nrow, xf, vf)
-            mh = _torque_at(ctorque, k, 0.0)
-        else:
-            _spline_at(cdrive, nseg - 1, dt, nrow, xf, vf)
-            mh = _torque_at(ctorque, nseg - 1, dt)
+        mh = drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf)
         st = _record(k, y, xf, vf, mh, mp, out, states, k1, wk, max_defl, max_pitch)
         if st != OK:
             return st, k
@@ -106,8 +95,9 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                 z = y[r] - yref[r]
                 w2[r] = z
                 w4[r] = z
-            # four right-hand sides per step through one inlined copy: stage 0 is f at the
-            # step's start (the k1 of _record at a sample), then a, b, c
+            # four right-hand sides per step through one call site (a call, not inlined: a
+            # third of the compile time for 12 % of the speed): stage 0 is f at the step's
+            # start (the k1 of _record at a sample), then a, b, c
             for stage in range(4):
                 if stage == 0:
                     if s == 0:
@@ -118,37 +108,31 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                         mh = _torque_at(ctorque, k, tau)
                         rhs(y, xf, vf, mh, mp, kk, wk)
                 else:
-                    if stage == 1:
-                        # a = E₂ z + Q N(z) + I₁
+                    if stage == 3:
+                        # operands of c: a and 2 N(b) − N(z)
                         for r in range(ny):
-                            acc = pre[k, s, 0, r]
-                            for c in range(2 * ny):
-                                acc += m2[r, c] * w2[c]
-                            va[r] = acc
-                            yt[r] = yref[r] + acc
-                        _spline_at(cdrive, k, tau + hh, nrow, xf, vf)
-                        mh = _torque_at(ctorque, k, tau + hh)
-                    elif stage == 2:
+                            w2[r] = vs[0, r]
+                            w2[ny + r] = 2.0 * w4[2 * ny + r] - w4[ny + r]
+                    if stage == 2:
                         # b = E₂ z + Q N(a) + I₁ = a + Q (N(a) − N(z))
                         for r in range(ny):
-                            acc = va[r]
+                            acc = vs[0, r]
                             for c in range(ny):
                                 acc += qm[r, c] * (na[c] - w2[ny + c])
-                            vb[r] = acc
+                            vs[1, r] = acc
                             yt[r] = yref[r] + acc
                     else:
-                        # c = E₂ a + Q (2 N(b) − N(z)) + I₂
+                        # a = E₂ z + Q N(z) + I₁ (stage 1), c = E₂ a + Q (2 N(b) − N(z)) + I₂
+                        # (stage 3), at the step's middle and end
                         for r in range(ny):
-                            w2[r] = va[r]
-                            w2[ny + r] = 2.0 * w4[2 * ny + r] - w4[ny + r]
-                        for r in range(ny):
-                            acc = pre[k, s, 1, r]
+                            acc = pre[k, s, stage // 2, r]
                             for c in range(2 * ny):
                                 acc += m2[r, c] * w2[c]
-                            vc[r] = acc
+                            vs[stage - 1, r] = acc
                             yt[r] = yref[r] + acc
-                        _spline_at(cdrive, k, tau + h, nrow, xf, vf)
-                        mh = _torque_at(ctorque, k, tau + h)
+                        ts = tau + hh if stage == 1 else tau + h
+                        _spline_at(cdrive, k, ts, nrow, xf, vf)
+                        mh = _torque_at(ctorque, k, ts)
                     rhs(yt, xf, vf, mh, mp, kk, wk)
                 # N = f − A (stage state) − b (stage time)
                 for r in range(ny):
@@ -159,21 +143,14 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                             acc -= am[r, c] * w4[c]
                         w2[ny + r] = acc
                         w4[ny + r] = acc
-                    elif stage == 1:
-                        acc -= pre[k, s, 4, r]
-                        for c in range(ny):
-                            acc -= am[r, c] * va[c]
-                        na[r] = acc
-                    elif stage == 2:
-                        acc -= pre[k, s, 4, r]
-                        for c in range(ny):
-                            acc -= am[r, c] * vb[c]
-                        w4[2 * ny + r] = acc        # N(b) for now; N(a) + N(b) below
                     else:
-                        acc -= pre[k, s, 5, r]
+                        acc -= pre[k, s, 5 if stage == 3 else 4, r]
                         for c in range(ny):
-                            acc -= am[r, c] * vc[c]
-                        w4[3 * ny + r] = acc
+                            acc -= am[r, c] * vs[stage - 1, c]
+                        if stage == 1:
+                            na[r] = acc
+                        else:       # N(b) for now (N(a) + N(b) below), N(c)
+                            w4[(2 if stage == 2 else 3) * ny + r] = acc
                 if stage == 3:
                     for r in range(ny):
                         w4[2 * ny + r] += na[r]

@@ -524,6 +524,14 @@ def n_outputs(nm, nl):
     return 15 * nm + 9 + 2 * nl
 
 
+@njit(cache=True)
+def work_arrays(nm, nl):
+    """Fresh work arrays ``wk = (F, D, T, FG, LO, R)`` of :func:`rhs` for nm mounts and nl
+    links (the time loops' and the Python callers' alike)."""
+    return (np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)),
+            np.empty((nl, 2)), np.empty((3, 3)))
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _normalise(y):
     nq = math.sqrt(y[3] * y[3] + y[4] * y[4] + y[5] * y[5] + y[6] * y[6])
@@ -549,13 +557,7 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     yp = np.empty(ny)
     k1 = np.empty(ny)
     k2 = np.empty(ny)
-    F = np.empty((nm, 3))
-    D = np.empty((nm, 3))
-    T = np.empty((nm, 3))
-    FG = np.empty((nm, 3))
-    LO = np.empty((nl, 2))
-    R = np.empty((3, 3))
-    wk = (F, D, T, FG, LO, R)
+    wk = work_arrays(nm, nl)
     for k in range(n):
         dyn_stage(dyn, 0.0, 0.0 if k == 0 else h)
         st = _record(k, y, xf[k], vf[k], mh[k], mp, out, states, k1, wk, max_defl, max_pitch)
@@ -593,6 +595,18 @@ def _torque_at(ct, seg, tau):
     return ((ct[0, seg] * tau + ct[1, seg]) * tau + ct[2, seg]) * tau + ct[3, seg]
 
 
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf):
+    """The drive rows ``xf``/``vf`` at sample k from its splines (the last sample: the end
+    of the last segment); returns the half-shaft torque there."""
+    nseg = cdrive.shape[1]
+    if k < nseg:
+        _spline_at(cdrive, k, 0.0, nrow, xf, vf)
+        return _torque_at(ctorque, k, 0.0)
+    _spline_at(cdrive, nseg - 1, dt, nrow, xf, vf)
+    return _torque_at(ctorque, nseg - 1, dt)
+
+
 #: the right-hand side inlined into the RK4 time loop (one call site for the four stages); about
 #: 1.5× faster there than a call
 _rhs_inline = njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")(rhs.py_func)
@@ -621,22 +635,11 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
     k2 = np.empty(ny)
     k3 = np.empty(ny)
     k4 = np.empty(ny)
-    F = np.empty((nm, 3))
-    D = np.empty((nm, 3))
-    T = np.empty((nm, 3))
-    FG = np.empty((nm, 3))
-    LO = np.empty((nl, 2))
-    R = np.empty((3, 3))
-    wk = (F, D, T, FG, LO, R)
+    wk = work_arrays(nm, nl)
     xf = np.empty((nrow, 3))
     vf = np.empty((nrow, 3))
     for k in range(n):
-        if k < nseg:
-            _spline_at(cdrive, k, 0.0, nrow, xf, vf)
-            mh = _torque_at(ctorque, k, 0.0)
-        else:
-            _spline_at(cdrive, nseg - 1, dt, nrow, xf, vf)
-            mh = _torque_at(ctorque, nseg - 1, dt)
+        mh = drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf)
         dyn_stage(dyn, 0.0, 0.0 if k == 0 else h)
         st = _record(k, y, xf, vf, mh, mp, out, states, k1, wk, max_defl, max_pitch)
         if st != OK:

@@ -170,10 +170,7 @@ class ShakingModel:
     def work_arrays(self) -> tuple:
         """Fresh kernel outputs ``dy`` (13,) and ``wk = (F, D, T, FG, LO, R)`` (see
         :func:`vmast.shaking._kernels.rhs`)."""
-        nm = self.n_mounts
-        return np.empty(self.n_states), (np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)),
-                              np.empty((nm, 3)), np.empty((self.n_links, 2)),
-                              np.empty((3, 3)))
+        return np.empty(self.n_states), kern.work_arrays(self.n_mounts, self.n_links)
 
 
 def build_model(powertrain: PowertrainConfig, *, gravity: float | None = None) -> ShakingModel:
