@@ -11,7 +11,7 @@ linearisation used here, so a less accurate ``A`` only makes the remainder large
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
@@ -35,32 +35,29 @@ def phi_functions(X: np.ndarray, p: int) -> list[np.ndarray]:
 
 @dataclass(frozen=True, eq=False)
 class EtdSetup:
-    """The ETDRK4 matrices of one design, reference state and step ``h`` (see
+    """The ETDRK4 matrices of one design, reference state and step ``h = dt / nsub`` (see
     :func:`vmast.shaking._etd.run_etd4`): ``m2 = [E₂ Q]``, ``qm = Q``, ``m4 = [E F₁ 2F₂ F₃]``,
-    ``am = A``; the forcing ``b = b0 + B_x x_f + B_v v_f + b_m M_H`` and the exact-integral
-    matrices ``W`` (half step) and ``V`` (whole step) of its polynomial terms."""
+    ``am = A``; and the forcing map: a segment's spline coefficients ``S`` (4 nc + 4:
+    drive, then torque, highest power first) give its steps' forcing terms ``S G + g0``
+    (:meth:`forcing_terms`)."""
 
+    nsub: int
     h: float
     yref: np.ndarray
     m2: np.ndarray
     qm: np.ndarray
     m4: np.ndarray
     am: np.ndarray
-    bx: np.ndarray
-    bv: np.ndarray
-    bm: np.ndarray
-    b0: np.ndarray
-    W: np.ndarray     # (4, ny, ny): j! (h/2)^{j+1} φ_{j+1}(hA/2)
-    V: np.ndarray     # (4, ny, ny): j! h^{j+1} φ_{j+1}(hA)
-    _cache: dict = field(default_factory=dict, repr=False)
+    G: np.ndarray
+    g0: np.ndarray
 
-    def forcing_terms(self, cd: np.ndarray, ct: np.ndarray, nsub: int) -> np.ndarray:
+    def forcing_terms(self, cd: np.ndarray, ct: np.ndarray) -> np.ndarray:
         """Per step of the segments ``cd`` (4, nseg, nc) / ``ct`` (4, nseg) (spline
         coefficients, highest power first): ``(nseg, nsub, 6, ny)`` = the exact forcing
         integrals over the first half step, the second half and the whole step, and the
         forcing at the step's start, middle and end. They are affine in a segment's 4 nc + 4
-        coefficients: one matrix product with the map :meth:`_forcing_map` builds once."""
-        G, g0 = self._forcing_map(nsub)
+        coefficients: one matrix product with the map."""
+        G = self.G
         nseg = cd.shape[1]
         nc = cd.shape[2]
         S = np.empty((nseg, G.shape[0]))
@@ -71,51 +68,41 @@ class EtdSetup:
         # rotate, a constant coordinate) take no part in the product
         used = np.flatnonzero(np.any(S != 0.0, axis=0))
         pre = S[:, used] @ G[used] if used.size < S.shape[1] else S @ G
-        pre += g0
-        return pre.reshape(nseg, nsub, 6, self.yref.shape[0])
+        pre += self.g0
+        return pre.reshape(nseg, self.nsub, 6, self.yref.shape[0])
 
-    def forcing(self, cd: np.ndarray, ct: np.ndarray, nsub: int) -> Forcing:
+    def forcing(self, cd: np.ndarray, ct: np.ndarray) -> Forcing:
         """The forcing terms of the whole drive (``cd`` (4, n-1, nc), ``ct`` (4, n-1)),
         computed on demand in fixed blocks of segments (so that chunking the time loop cannot
         change a bit: a matrix product's rounding may depend on how many rows it has)."""
-        return Forcing(self, cd, ct, nsub)
+        return Forcing(self, cd, ct)
 
-    def _forcing_map(self, nsub: int) -> tuple[np.ndarray, np.ndarray]:
-        key = ("map", nsub)
-        if key not in self._cache:
-            nc = self.bx.shape[1]
-            m = 4 * nc + 4
-            basis = np.eye(m)
-            cd = np.stack([basis[:, j * nc:(j + 1) * nc] for j in range(4)])
-            ct = basis[:, 4 * nc:].T
-            zero = self._terms(np.zeros((4, 1, nc)), np.zeros((4, 1)), nsub).reshape(1, -1)
-            G = self._terms(cd, ct, nsub).reshape(m, -1) - zero
-            self._cache[key] = (np.ascontiguousarray(G), zero[0])
-        return self._cache[key]
 
-    def _terms(self, cd: np.ndarray, ct: np.ndarray, nsub: int) -> np.ndarray:
-        ny = self.yref.shape[0]
-        # β_j: b(τ) = Σ β_j τ^j in each segment (x = c0 τ³ + c1 τ² + c2 τ + c3, v = x')
-        c0, c1, c2, c3 = cd
-        bxt, bvt = self.bx.T, self.bv.T
-        beta = np.empty((4, cd.shape[1], ny))
-        beta[3] = c0 @ bxt + np.outer(ct[0], self.bm)
-        beta[2] = c1 @ bxt + 3.0 * (c0 @ bvt) + np.outer(ct[1], self.bm)
-        beta[1] = c2 @ bxt + 2.0 * (c1 @ bvt) + np.outer(ct[2], self.bm)
-        beta[0] = c3 @ bxt + c2 @ bvt + np.outer(ct[3], self.bm) + self.b0
-        h = self.h
-        pre = np.empty((cd.shape[1], nsub, 6, ny))
-        for s in range(nsub):
-            g = _shift(beta, s * h)
-            gm = _shift(beta, (s + 0.5) * h)
-            pre[:, s, 0] = sum(g[j] @ self.W[j].T for j in range(4))
-            pre[:, s, 1] = sum(gm[j] @ self.W[j].T for j in range(4))
-            pre[:, s, 2] = sum(g[j] @ self.V[j].T for j in range(4))
-            pre[:, s, 3] = g[0]
-            pre[:, s, 4] = gm[0]
-            hh = 0.5 * h
-            pre[:, s, 5] = ((gm[3] * hh + gm[2]) * hh + gm[1]) * hh + gm[0]
-        return pre
+def _forcing_terms(bx, bv, bm, b0, W, V, h, nsub, cd, ct) -> np.ndarray:
+    """:meth:`EtdSetup.forcing_terms` from the linearised forcing ``b = b0 + B_x x_f +
+    B_v v_f + b_m M_H`` and the exact-integral matrices ``W`` (half step) and ``V`` (whole
+    step) of its polynomial terms, directly (it builds the map from unit segments)."""
+    ny = b0.shape[0]
+    # β_j: b(τ) = Σ β_j τ^j in each segment (x = c0 τ³ + c1 τ² + c2 τ + c3, v = x')
+    c0, c1, c2, c3 = cd
+    bxt, bvt = bx.T, bv.T
+    beta = np.empty((4, cd.shape[1], ny))
+    beta[3] = c0 @ bxt + np.outer(ct[0], bm)
+    beta[2] = c1 @ bxt + 3.0 * (c0 @ bvt) + np.outer(ct[1], bm)
+    beta[1] = c2 @ bxt + 2.0 * (c1 @ bvt) + np.outer(ct[2], bm)
+    beta[0] = c3 @ bxt + c2 @ bvt + np.outer(ct[3], bm) + b0
+    pre = np.empty((cd.shape[1], nsub, 6, ny))
+    hh = 0.5 * h
+    for s in range(nsub):
+        g = _shift(beta, s * h)
+        gm = _shift(beta, (s + 0.5) * h)
+        pre[:, s, 0] = sum(g[j] @ W[j].T for j in range(4))
+        pre[:, s, 1] = sum(gm[j] @ W[j].T for j in range(4))
+        pre[:, s, 2] = sum(g[j] @ V[j].T for j in range(4))
+        pre[:, s, 3] = g[0]
+        pre[:, s, 4] = gm[0]
+        pre[:, s, 5] = ((gm[3] * hh + gm[2]) * hh + gm[1]) * hh + gm[0]
+    return pre
 
 
 class Forcing:
@@ -123,8 +110,8 @@ class Forcing:
 
     BLOCK = 4096
 
-    def __init__(self, setup: EtdSetup, cd: np.ndarray, ct: np.ndarray, nsub: int):
-        self.setup, self.cd, self.ct, self.nsub = setup, cd, ct, nsub
+    def __init__(self, setup: EtdSetup, cd: np.ndarray, ct: np.ndarray):
+        self.setup, self.cd, self.ct = setup, cd, ct
         self._blocks: dict[int, np.ndarray] = {}
 
     def rows(self, a: int, b: int) -> np.ndarray:
@@ -137,7 +124,7 @@ class Forcing:
                 lo, hi = k * B, min((k + 1) * B, self.cd.shape[1])
                 self._blocks[k] = self.setup.forcing_terms(
                     np.ascontiguousarray(self.cd[:, lo:hi]),
-                    np.ascontiguousarray(self.ct[:, lo:hi]), self.nsub)
+                    np.ascontiguousarray(self.ct[:, lo:hi]))
             blk = self._blocks[k]
             parts.append(blk[max(a, k * B) - k * B:min(b, (k + 1) * B) - k * B])
         return np.ascontiguousarray(parts[0] if len(parts) == 1 else np.concatenate(parts))
@@ -157,10 +144,11 @@ def _f(model, args, y, xf, vf, mh):
 
 
 def etd_setup(model, yref: np.ndarray, xref: np.ndarray, vref: np.ndarray, mref: float,
-              h: float) -> EtdSetup:
+              dt: float, nsub: int) -> EtdSetup:
     """Linearise ``f`` about ``(yref, xref, vref, mref)`` (``xref``/``vref`` (nrow, 3), the
     kernel's driven-point rows including the frame side's rotation) and build the ETDRK4
-    matrices for the step ``h`` [s]."""
+    matrices for ``nsub`` steps per sample interval ``dt`` [s]."""
+    h = dt / nsub
     args = model.kernel_args()
     yref = np.ascontiguousarray(yref, float)
     xref = np.ascontiguousarray(xref, float)
@@ -198,6 +186,13 @@ def etd_setup(model, yref: np.ndarray, xref: np.ndarray, vref: np.ndarray, mref:
     W = np.stack([math.factorial(j) * (0.5 * h) ** (j + 1) * half[j + 1] for j in range(4)])
     V = np.stack([math.factorial(j) * h ** (j + 1) * full[j + 1] for j in range(4)])
     b0 = fref - bx @ xref.ravel() - bv @ vref.ravel() - bm * mref
+    # the forcing map, from the terms of unit segments (and of a zero one: the affine part)
+    m = 4 * nc + 4
+    basis = np.eye(m)
+    ucd = np.stack([basis[:, j * nc:(j + 1) * nc] for j in range(4)])
+    g0 = _forcing_terms(bx, bv, bm, b0, W, V, h, nsub, np.zeros((4, 1, nc)),
+                        np.zeros((4, 1))).reshape(1, -1)
+    G = _forcing_terms(bx, bv, bm, b0, W, V, h, nsub, ucd, basis[:, 4 * nc:].T).reshape(m, -1) - g0
     c = np.ascontiguousarray
-    return EtdSetup(h=h, yref=yref, m2=c(np.hstack([half[0], q])), qm=c(q), m4=c(m4), am=c(A),
-                    bx=c(bx), bv=c(bv), bm=c(bm), b0=c(b0), W=W, V=V)
+    return EtdSetup(nsub=nsub, h=h, yref=yref, m2=c(np.hstack([half[0], q])), qm=c(q),
+                    m4=c(m4), am=c(A), G=c(G), g0=g0[0])

@@ -403,6 +403,15 @@ class LinearModel:
     BC: np.ndarray
     equilibrium: Equilibrium
 
+    def state_eigenvalues(self) -> np.ndarray:
+        """Eigenvalues [1/s] of the first-order state matrix ``[[0, I], [−M⁻¹K, −M⁻¹C]]``."""
+        Minv = np.linalg.inv(self.M)
+        A = np.zeros((12, 12))
+        A[:6, 6:] = np.eye(6)
+        A[6:, :6] = -Minv @ self.K
+        A[6:, 6:] = -Minv @ self.C
+        return np.linalg.eigvals(A)
+
 
 def linearise(model: ShakingModel, equilibrium: Equilibrium | None = None, *,
               frame: np.ndarray | None = None, torque: float = 0.0,

@@ -189,12 +189,13 @@ def auto_substeps(model: ShakingModel, dt: float, *, lin=None) -> int:
         # the fastest mode, not the static ones; the fluid columns have their own rates
         lin = linearise(_high_frequency_model(model), lin.equilibrium)
         lam_fluid = _fluid_rate(model)
-    Minv = np.linalg.inv(lin.M)
-    A = np.zeros((12, 12))
-    A[:6, 6:] = np.eye(6)
-    A[6:, :6] = -Minv @ lin.K
-    A[6:, 6:] = -Minv @ lin.C
-    lam = max(float(np.max(np.abs(np.linalg.eigvals(A)))), lam_fluid)
+    lam = max(float(np.max(np.abs(lin.state_eigenvalues()))), lam_fluid)
+    return _rk4_steps(model, lam, dt)
+
+
+def _rk4_steps(model: ShakingModel, lam: float, dt: float) -> int:
+    """RK4 steps per sample for the fastest rate ``lam`` [1/s]; refused beyond
+    ``MAX_AUTO_SUBSTEPS`` (a unit error)."""
     # a nonlinear curve may stiffen: allow a factor two on the stiffest rate
     if model.nonlinear:
         lam *= 2.0
@@ -243,15 +244,10 @@ def auto_etd_substeps(model: ShakingModel, dt: float, frame: np.ndarray | None =
     steps (PF 2.4 nonlinear, 30 Hz drive: 1e-4 of the AC RMS against RK4 at 64 steps with
     the static start's 6 steps, 6e-6 with 12)."""
     lin = lin or linearise(model)
+    lam = lin.state_eigenvalues()
     # the same sanity bound as RK4's: rates that would need thousands of RK4 steps per
     # sample are a unit error (N/m typed as N/mm), refused rather than simulated
-    auto_substeps(model, dt, lin=lin)
-    Minv = np.linalg.inv(lin.M)
-    A = np.zeros((12, 12))
-    A[:6, 6:] = np.eye(6)
-    A[6:, :6] = -Minv @ lin.K
-    A[6:, 6:] = -Minv @ lin.C
-    lam = np.linalg.eigvals(A)
+    _rk4_steps(model, float(np.max(np.abs(lam))), dt)
     osc = lam[np.abs(lam.imag) > 1e-9 * np.abs(lam)]
     omega = float(np.max(np.abs(osc))) if osc.size else 0.0
     if frame is not None:
@@ -346,15 +342,17 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
               else np.zeros((4, n - 1)))
         scheme = integration_scheme(model, method)
         nsub = int(substeps) if substeps is not None else (
-            auto_etd_substeps(model, dt, frame) if scheme == "etdrk4" else auto_substeps(model, dt))
+            # the driven points only (frame's last row is now the rotation), as shake() does
+            auto_etd_substeps(model, dt, frame[:, :npts]) if scheme == "etdrk4"
+            else auto_substeps(model, dt))
         if nsub < 1:
             raise InputError(f"substeps must be at least 1, got {substeps!r}")
         if scheme == "etdrk4":
             # linearised about the initial state and the drive's first sample (cd[3, 0] is
             # the spline's value, cd[2, 0] its slope there)
             etd = etd_setup(model, y0, cd[3, 0].reshape(npts + 1, 3),
-                            cd[2, 0].reshape(npts + 1, 3), float(ct[3, 0]), dt / nsub)
-            forcing = etd.forcing(cd, ct, nsub)
+                            cd[2, 0].reshape(npts + 1, 3), float(ct[3, 0]), dt, nsub)
+            forcing = etd.forcing(cd, ct)
     else:
         raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     t_start = _time.perf_counter()
