@@ -55,12 +55,9 @@ class RigidFit:
         With ``minus`` (n, 3N) the fit is that of ``accel − minus`` (e.g. the centripetal
         terms), without making the difference as an array.
         """
-        a = _as2d(accel)
-        c = a[:0] if minus is None else _as2d(minus)
-        a_g = np.empty((a.shape[0], 3))
-        alpha = np.empty((a.shape[0], 3))
-        _solve(a, c, minus is not None, np.ascontiguousarray(self.pinv), a_g, alpha)
-        return a_g, alpha
+        q = project(accel, self.pinv.T, minus)
+        # C-ordered halves: the compiled passes they go on to are specialised for those
+        return np.ascontiguousarray(q[:, :3]), np.ascontiguousarray(q[:, 3:])
 
     def regenerate(self, a_g: np.ndarray, alpha: np.ndarray, plus: np.ndarray | None = None
                    ) -> np.ndarray:
@@ -87,23 +84,6 @@ def project(x: np.ndarray, W: np.ndarray, minus: np.ndarray | None = None) -> np
     out = np.empty((a.shape[0], Wt.shape[0]))
     _project(a, c, minus is not None, Wt, out)
     return out
-
-
-@numba.njit(cache=True)
-def _solve(a, c, sub, P, a_g, alpha):  # pragma: no cover - compiled
-    n, m = a.shape
-    row = np.empty(m)
-    for k in range(n):
-        for j in range(m):
-            row[j] = a[k, j] - c[k, j] if sub else a[k, j]
-        for i in range(6):
-            acc = 0.0
-            for j in range(m):
-                acc += row[j] * P[i, j]
-            if i < 3:
-                a_g[k, i] = acc
-            else:
-                alpha[k, i - 3] = acc
 
 
 @numba.njit(cache=True)
