@@ -40,8 +40,9 @@ from vmast.shaking._kernels import (
     _FM,
     NONFINITE,
     OK,
+    _finite,
     _normalise,
-    _record,
+    _outputs,
     _spline_at,
     _torque_at,
     drive_at_sample,
@@ -82,9 +83,15 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
     wk = work_arrays(nm, nl)
     xf = np.empty((nrow, 3))
     vf = np.empty((nrow, 3))
+    F, D, T, FG, LO, R = wk
+    rpt, rpm, rotated = mp[0], mp[1], mp[2]
     for k in range(n):
         mh = drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf)
-        st = _record(k, y, xf, vf, mh, mp, out, states, k1, wk, max_defl, max_pitch)
+        if not _finite(y):
+            return NONFINITE, k
+        rhs(y, xf, vf, mh, mp, k1, wk)
+        st = _outputs(k, y, rpt, rpm, rotated, out, states, k1, F, D, T, FG, LO, R, max_defl,
+                      max_pitch)
         if st != OK:
             return st, k
         if k == n - 1:
@@ -97,7 +104,7 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                 w4[r] = z
             # four right-hand sides per step through one call site (a call, not inlined: a
             # third of the compile time for 12 % of the speed): stage 0 is f at the step's
-            # start (the k1 of _record at a sample), then a, b, c
+            # start (at a sample, the k1 computed for the outputs), then a, b, c
             for stage in range(4):
                 if stage == 0:
                     if s == 0:

@@ -398,7 +398,8 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def mount_frames(rpm, rotated, FG, D, F):
-    """Mount-frame outputs after :func:`rhs`: ``F = R_PMᵀ FG`` and D (in P) → ``R_PMᵀ D``
+    """Mount-frame outputs after :func:`rhs` (for the Python callers; the time loops do this in
+    :func:`_outputs`): ``F = R_PMᵀ FG`` and D (in P) → ``R_PMᵀ D``
     in place (copies for axis-aligned mounts)."""
     for i in range(FG.shape[0]):
         if rotated[i]:
@@ -426,45 +427,70 @@ def mount_frames(rpm, rotated, FG, D, F):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
-def _record(k, y, xf, vf, mh, mp, out, states, dy, wk, max_defl, max_pitch):
-    """Evaluate and store the outputs of sample k; return a status code."""
-    for j in range(y.shape[0]):
-        if not math.isfinite(y[j]):
-            return NONFINITE
-    rhs(y, xf, vf, mh, mp, dy, wk)
-    F, D, T, FG, LO, R = wk
-    mount_frames(mp[1], mp[2], FG, D, F)
-    r = mp[0]
+def _outputs(k, y, r, rpm, rotated, out, states, dy, F, D, T, FG, LO, R, max_defl, max_pitch):
+    """Store state and outputs of sample k from the state y, its derivative dy and the work
+    arrays ``wk = (F, D, T, FG, LO, R)`` that :func:`rhs` left there; return a status code.
+
+    Called once per sample by the time loops, after their own call of :func:`rhs`. Written
+    for numba's reference-count pruning, which costs here what the arithmetic does: the
+    arrays come one by one (a tuple unpacked here would be counted on every call), nothing
+    is called, the loops are flat and there is one exit. The pruning failed for the former
+    ``_record`` (tuples, the call of rhs, early returns): ~70 atomic count updates per sample,
+    four fifths of its 0.56 µs."""
     nm = r.shape[0]
-    nl = mp[18].shape[0]
+    nl = LO.shape[0]
+    # mount-frame outputs: F = R_PMᵀ FG and D (in P) → R_PMᵀ D in place (copies for
+    # axis-aligned mounts)
+    for i in range(nm):
+        if rotated[i]:
+            x0 = FG[i, 0]
+            x1 = FG[i, 1]
+            x2 = FG[i, 2]
+            F[i, 0] = rpm[i, 0, 0] * x0 + rpm[i, 1, 0] * x1 + rpm[i, 2, 0] * x2
+            F[i, 1] = rpm[i, 0, 1] * x0 + rpm[i, 1, 1] * x1 + rpm[i, 2, 1] * x2
+            F[i, 2] = rpm[i, 0, 2] * x0 + rpm[i, 1, 2] * x1 + rpm[i, 2, 2] * x2
+            x0 = D[i, 0]
+            x1 = D[i, 1]
+            x2 = D[i, 2]
+            D[i, 0] = rpm[i, 0, 0] * x0 + rpm[i, 1, 0] * x1 + rpm[i, 2, 0] * x2
+            D[i, 1] = rpm[i, 0, 1] * x0 + rpm[i, 1, 1] * x1 + rpm[i, 2, 1] * x2
+            D[i, 2] = rpm[i, 0, 2] * x0 + rpm[i, 1, 2] * x1 + rpm[i, 2, 2] * x2
+        else:
+            F[i, 0] = FG[i, 0]
+            F[i, 1] = FG[i, 1]
+            F[i, 2] = FG[i, 2]
+    status = OK
     for j in range(y.shape[0]):
         states[k, j] = y[j]
     col = 0
     for i in range(nm):
-        for a in range(3):
-            out[k, col] = F[i, a]
-            col += 1
+        out[k, col] = F[i, 0]
+        out[k, col + 1] = F[i, 1]
+        out[k, col + 2] = F[i, 2]
+        col += 3
+    for c in range(3 * nm):
+        d = D[c // 3, c % 3]
+        if not math.isfinite(d):
+            if status == OK:
+                status = NONFINITE
+        elif abs(d) > max_defl:
+            if status == OK:
+                status = DEFLECTION
+        out[k, col + c] = d
+    col += 3 * nm
     for i in range(nm):
-        for a in range(3):
-            d = D[i, a]
-            if not math.isfinite(d):
-                return NONFINITE
-            if abs(d) > max_defl:
-                return DEFLECTION
-            out[k, col] = d
-            col += 1
-    for i in range(nm):
-        for a in range(3):
-            out[k, col] = T[i, a]
-            col += 1
+        out[k, col] = T[i, 0]
+        out[k, col + 1] = T[i, 1]
+        out[k, col + 2] = T[i, 2]
+        col += 3
     s = -R[2, 0]
     if s > 1.0:
         s = 1.0
     elif s < -1.0:
         s = -1.0
     pitch = math.asin(s)
-    if abs(pitch) > max_pitch:
-        return ROTATION
+    if abs(pitch) > max_pitch and status == OK:
+        status = ROTATION
     out[k, col] = math.atan2(R[2, 1], R[2, 2])
     out[k, col + 1] = pitch
     out[k, col + 2] = math.atan2(R[1, 0], R[0, 0])
@@ -499,22 +525,24 @@ def _record(k, y, xf, vf, mh, mp, out, states, dy, wk, max_defl, max_pitch):
         out[k, col + 2] = az + (al0 * ry - al1 * rx) + (wx * cy - wy * cx)
         col += 3
     for i in range(nm):
-        for a in range(3):
-            out[k, col] = FG[i, a]
-            col += 1
+        out[k, col] = FG[i, 0]
+        out[k, col + 1] = FG[i, 1]
+        out[k, col + 2] = FG[i, 2]
+        col += 3
     for j in range(nl):
         out[k, col] = LO[j, 0]
         col += 1
     for j in range(nl):
         dl = LO[j, 1]
-        if abs(dl) > max_defl:
-            return DEFLECTION
+        if abs(dl) > max_defl and status == OK:
+            status = DEFLECTION
         out[k, col] = dl
         col += 1
-    for j in range(out.shape[1]):
-        if not math.isfinite(out[k, j]):
-            return NONFINITE
-    return OK
+    if status == OK:
+        for j in range(out.shape[1]):
+            if not math.isfinite(out[k, j]):
+                status = NONFINITE
+    return status
 
 
 def n_outputs(nm, nl):
@@ -530,6 +558,15 @@ def work_arrays(nm, nl):
     links (the time loops' and the Python callers' alike)."""
     return (np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)),
             np.empty((nl, 2)), np.empty((3, 3)))
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy")
+def _finite(y):
+    """Whether every element of y is finite."""
+    for j in range(y.shape[0]):
+        if not math.isfinite(y[j]):
+            return False
+    return True
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
@@ -558,14 +595,20 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     k1 = np.empty(ny)
     k2 = np.empty(ny)
     wk = work_arrays(nm, nl)
+    F, D, T, FG, LO, R = wk
+    rpt, rpm, rotated = mp[0], mp[1], mp[2]
     for k in range(n):
         dyn_stage(dyn, 0.0, 0.0 if k == 0 else h)
-        st = _record(k, y, xf[k], vf[k], mh[k], mp, out, states, k1, wk, max_defl, max_pitch)
+        if not _finite(y):
+            return NONFINITE, k
+        rhs(y, xf[k], vf[k], mh[k], mp, k1, wk)
+        st = _outputs(k, y, rpt, rpm, rotated, out, states, k1, F, D, T, FG, LO, R, max_defl,
+                      max_pitch)
         if st != OK:
             return st, k
         if k == n - 1:
             break
-        # k1 = f(t_k, y) was left by _record
+        # k1 = f(t_k, y) was computed for the sample's outputs
         for j in range(ny):
             yp[j] = y[j] + h * k1[j]
         dyn_stage(dyn, h, h)
@@ -638,10 +681,16 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
     wk = work_arrays(nm, nl)
     xf = np.empty((nrow, 3))
     vf = np.empty((nrow, 3))
+    F, D, T, FG, LO, R = wk
+    rpt, rpm, rotated = mp[0], mp[1], mp[2]
     for k in range(n):
         mh = drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf)
         dyn_stage(dyn, 0.0, 0.0 if k == 0 else h)
-        st = _record(k, y, xf, vf, mh, mp, out, states, k1, wk, max_defl, max_pitch)
+        if not _finite(y):
+            return NONFINITE, k
+        rhs(y, xf, vf, mh, mp, k1, wk)
+        st = _outputs(k, y, rpt, rpm, rotated, out, states, k1, F, D, T, FG, LO, R, max_defl,
+                      max_pitch)
         if st != OK:
             return st, k
         if k == n - 1:
@@ -649,7 +698,7 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
         for s in range(nsub):
             tau = s * h
             # the four stages through one inlined right-hand side (one copy to compile, not
-            # four); stage 0 of the first sub-step is the k1 that _record computed
+            # four); stage 0 of the first sub-step is the k1 computed for the outputs
             for stage in range(4):
                 if stage == 0:
                     if s == 0:
