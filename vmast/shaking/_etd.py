@@ -51,14 +51,20 @@ from vmast.shaking._kernels import (
 )
 
 
+#: the state's position rows (x, 0:3): their remainder N is zero, since ẋ = v exactly
+NP0 = 3
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_defl,
              max_pitch, out, states):
     """ETDRK4 with ``nsub`` steps per sample interval ``dt`` on the drive's cubic splines
     (``cdrive`` (4, n-1, 3 nrow), ``ctorque`` (4, n-1), as :func:`run_rk4`).
 
-    Matrices (:func:`vmast.shaking.etd.etd_setup`): ``m2`` (ny, 2 ny) ``[E₂ Q]``, ``qm`` = Q,
-    ``m4`` (ny, 4 ny) ``[E F₁ 2F₂ F₃]``, ``am`` = A. ``pre`` (n-1, nsub, 6, ny): per step the
+    Matrices (:func:`vmast.shaking.etd.etd_setup`), with N's zero position rows left out
+    (``nn = ny − NP0`` rows of N, the columns ``NP0:`` of the matrices that multiply it):
+    ``m2`` (ny, ny + nn) ``[E₂ Q]``, ``qm`` (ny, nn) = Q, ``m4`` (ny, ny + 3 nn)
+    ``[E F₁ 2F₂ F₃]``, ``am`` (nn, ny) = A's rows ``NP0:``. ``pre`` (n-1, nsub, 6, ny): per step the
     exact forcing integrals ``I₁``, ``I₂``, ``I`` and the forcing ``b`` at the step's start,
     middle and end (:func:`vmast.shaking.etd.forcing_terms`). Returns (status, sample index
     of the failure or n)."""
@@ -68,15 +74,18 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
     nl = mp[18].shape[0]
     nrow = nm + nl + 1
     ny = y0.shape[0]
+    # the remainder N of the position rows is zero (ẋ = v is linear): only its rows
+    # NP0..ny-1 are kept, and the matrices take N's columns from those rows only
+    nn = ny - NP0
     h = dt / nsub
     hh = 0.5 * h
     y = y0.copy()
     # operands: w2 = [z, N(z)] for a, [a, 2 N(b) − N(z)] for c; w4 = [z, N(z), N(a) + N(b),
-    # N(c)] for the step
-    w2 = np.empty(2 * ny)
-    w4 = np.empty(4 * ny)
+    # N(c)] for the step (N compact: nn rows)
+    w2 = np.empty(ny + nn)
+    w4 = np.empty(ny + 3 * nn)
     vs = np.empty((3, ny))      # stage states a, b, c (relative to yref)
-    na = np.empty(ny)           # N(a)
+    na = np.empty(nn)           # N(a)
     yt = np.empty(ny)
     k1 = np.empty(ny)
     kk = np.empty(ny)
@@ -119,12 +128,13 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                         # operands of c: a and 2 N(b) − N(z)
                         for r in range(ny):
                             w2[r] = vs[0, r]
-                            w2[ny + r] = 2.0 * w4[2 * ny + r] - w4[ny + r]
+                        for r in range(nn):
+                            w2[ny + r] = 2.0 * w4[ny + nn + r] - w4[ny + r]
                     if stage == 2:
                         # b = E₂ z + Q N(a) + I₁ = a + Q (N(a) − N(z))
                         for r in range(ny):
                             acc = vs[0, r]
-                            for c in range(ny):
+                            for c in range(nn):
                                 acc += qm[r, c] * (na[c] - w2[ny + c])
                             vs[1, r] = acc
                             yt[r] = yref[r] + acc
@@ -133,7 +143,7 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                         # (stage 3), at the step's middle and end
                         for r in range(ny):
                             acc = pre[k, s, stage // 2, r]
-                            for c in range(2 * ny):
+                            for c in range(ny + nn):
                                 acc += m2[r, c] * w2[c]
                             vs[stage - 1, r] = acc
                             yt[r] = yref[r] + acc
@@ -141,30 +151,30 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                         _spline_at(cdrive, k, ts, nrow, xf, vf)
                         mh = _torque_at(ctorque, k, ts)
                     rhs(yt, xf, vf, mh, mp, kk, wk)
-                # N = f − A (stage state) − b (stage time)
-                for r in range(ny):
-                    acc = kk[r]
+                # N = f − A (stage state) − b (stage time), rows NP0..ny-1
+                for r in range(nn):
+                    acc = kk[NP0 + r]
                     if stage == 0:
-                        acc -= pre[k, s, 3, r]
+                        acc -= pre[k, s, 3, NP0 + r]
                         for c in range(ny):
                             acc -= am[r, c] * w4[c]
                         w2[ny + r] = acc
                         w4[ny + r] = acc
                     else:
-                        acc -= pre[k, s, 5 if stage == 3 else 4, r]
+                        acc -= pre[k, s, 5 if stage == 3 else 4, NP0 + r]
                         for c in range(ny):
                             acc -= am[r, c] * vs[stage - 1, c]
                         if stage == 1:
                             na[r] = acc
                         else:       # N(b) for now (N(a) + N(b) below), N(c)
-                            w4[(2 if stage == 2 else 3) * ny + r] = acc
+                            w4[ny + (1 if stage == 2 else 2) * nn + r] = acc
                 if stage == 3:
-                    for r in range(ny):
-                        w4[2 * ny + r] += na[r]
+                    for r in range(nn):
+                        w4[ny + nn + r] += na[r]
             # z⁺ = E z + F₁ N(z) + 2 F₂ (N(a) + N(b)) + F₃ N(c) + I
             for r in range(ny):
                 acc = pre[k, s, 2, r]
-                for c in range(4 * ny):
+                for c in range(ny + 3 * nn):
                     acc += m4[r, c] * w4[c]
                 y[r] = yref[r] + acc
             _normalise(y)

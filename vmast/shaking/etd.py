@@ -17,6 +17,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from vmast.shaking import _kernels as kern
+from vmast.shaking._etd import NP0
 
 __all__ = ["EtdSetup", "Forcing", "etd_setup", "phi_functions"]
 
@@ -37,7 +38,8 @@ def phi_functions(X: np.ndarray, p: int) -> list[np.ndarray]:
 class EtdSetup:
     """The ETDRK4 matrices of one design, reference state and step ``h = dt / nsub`` (see
     :func:`vmast.shaking._etd.run_etd4`): ``m2 = [E₂ Q]``, ``qm = Q``, ``m4 = [E F₁ 2F₂ F₃]``,
-    ``am = A``; and the forcing map: a segment's spline coefficients ``S`` (4 nc + 4:
+    ``am = A``, with the columns multiplying the remainder's zero position rows (and A's
+    rows there) left out; and the forcing map: a segment's spline coefficients ``S`` (4 nc + 4:
     drive, then torque, highest power first) give its steps' forcing terms ``S G + g0``
     (:meth:`forcing_terms`)."""
 
@@ -194,5 +196,9 @@ def etd_setup(model, yref: np.ndarray, xref: np.ndarray, vref: np.ndarray, mref:
                         np.zeros((4, 1))).reshape(1, -1)
     G = _forcing_terms(bx, bv, bm, b0, W, V, h, nsub, ucd, basis[:, 4 * nc:].T).reshape(m, -1) - g0
     c = np.ascontiguousarray
-    return EtdSetup(nsub=nsub, h=h, yref=yref, m2=c(np.hstack([half[0], q])), qm=c(q),
-                    m4=c(m4), am=c(A), G=c(G), g0=g0[0])
+    # N's position rows are zero (ẋ = v is linear): the kernel keeps its rows NP0: only,
+    # and the matrices multiplying N their columns NP0:
+    p0 = NP0
+    m4 = np.hstack([m4[:, :ny]] + [m4[:, ny * j + p0:ny * (j + 1)] for j in (1, 2, 3)])
+    return EtdSetup(nsub=nsub, h=h, yref=yref, m2=c(np.hstack([half[0], q[:, p0:]])),
+                    qm=c(q[:, p0:]), m4=c(m4), am=c(A[p0:]), G=c(G), g0=g0[0])
