@@ -53,25 +53,45 @@ class EtdSetup:
     G: np.ndarray
     g0: np.ndarray
 
-    def forcing_terms(self, cd: np.ndarray, ct: np.ndarray) -> np.ndarray:
+    def forcing_terms(self, cd: np.ndarray, ct: np.ndarray,
+                      out: np.ndarray | None = None) -> np.ndarray:
         """Per step of the segments ``cd`` (4, nseg, nc) / ``ct`` (4, nseg) (spline
         coefficients, highest power first): ``(nseg, nsub, 6, ny)`` = the exact forcing
         integrals over the first half step, the second half and the whole step, and the
         forcing at the step's start, middle and end. They are affine in a segment's 4 nc + 4
-        coefficients: one matrix product with the map."""
+        coefficients: one matrix product with the map, its affine part a column of ones
+        (written into ``out`` when given, a C-contiguous array of that shape)."""
         G = self.G
         nseg = cd.shape[1]
         nc = cd.shape[2]
-        S = np.empty((nseg, G.shape[0]))
+        m = G.shape[0]
+        S = np.empty((nseg, m + 1))
         for j in range(4):
             S[:, j * nc:(j + 1) * nc] = cd[j]
-        S[:, 4 * nc:] = ct.T
+        S[:, 4 * nc:m] = ct.T
+        S[:, m] = 1.0
         # coefficients that are zero throughout (no torque, a frame side that does not
         # rotate, a constant coordinate) take no part in the product
         used = np.flatnonzero(np.any(S != 0.0, axis=0))
-        pre = S[:, used] @ G[used] if used.size < S.shape[1] else S @ G
-        pre += self.g0
-        return pre.reshape(nseg, self.nsub, 6, self.yref.shape[0])
+        if used.size < S.shape[1]:
+            S = S[:, used]
+            Gu = self._gaug[used]
+        else:
+            Gu = self._gaug
+        shape = (nseg, self.nsub, 6, self.yref.shape[0])
+        if out is None:
+            out = np.empty(shape)
+        np.matmul(S, Gu, out=out.reshape(nseg, -1))
+        return out
+
+    @property
+    def _gaug(self) -> np.ndarray:
+        """The forcing map with the affine part ``g0`` as its last row."""
+        g = self.__dict__.get("_gaug_")
+        if g is None:
+            g = np.ascontiguousarray(np.vstack([self.G, self.g0[None, :]]))
+            object.__setattr__(self, "_gaug_", g)
+        return g
 
     def forcing(self, cd: np.ndarray, ct: np.ndarray) -> Forcing:
         """The forcing terms of the whole drive (``cd`` (4, n-1, nc), ``ct`` (4, n-1)),
@@ -117,19 +137,25 @@ class Forcing:
         self._blocks: dict[int, np.ndarray] = {}
 
     def rows(self, a: int, b: int) -> np.ndarray:
-        """``(b − a, nsub, 6, ny)`` for the segments a..b-1."""
+        """``(b − a, nsub, 6, ny)`` for the segments a..b-1: the blocks that lie wholly in
+        a..b-1 are computed straight into the result (the time loop's chunks are whole
+        blocks), the others once, kept for the next chunk, and copied in part."""
         B = self.BLOCK
-        parts = []
+        st = self.setup
+        res = np.empty((b - a, st.nsub, 6, st.yref.shape[0]))
+        nseg = self.cd.shape[1]
         for k in range(a // B, (b - 1) // B + 1):
+            lo, hi = k * B, min((k + 1) * B, nseg)
+            if a <= lo and hi <= b:
+                st.forcing_terms(self.cd[:, lo:hi], self.ct[:, lo:hi], out=res[lo - a:hi - a])
+                continue
             if k not in self._blocks:
                 self._blocks = {j: v for j, v in self._blocks.items() if j >= k - 1}
-                lo, hi = k * B, min((k + 1) * B, self.cd.shape[1])
-                self._blocks[k] = self.setup.forcing_terms(
-                    np.ascontiguousarray(self.cd[:, lo:hi]),
-                    np.ascontiguousarray(self.ct[:, lo:hi]))
+                self._blocks[k] = st.forcing_terms(self.cd[:, lo:hi], self.ct[:, lo:hi])
             blk = self._blocks[k]
-            parts.append(blk[max(a, k * B) - k * B:min(b, (k + 1) * B) - k * B])
-        return np.ascontiguousarray(parts[0] if len(parts) == 1 else np.concatenate(parts))
+            i0, i1 = max(a, lo), min(b, hi)
+            res[i0 - a:i1 - a] = blk[i0 - lo:i1 - lo]
+        return res
 
 
 def _shift(beta: np.ndarray, t: float) -> np.ndarray:

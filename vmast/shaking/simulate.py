@@ -646,56 +646,57 @@ _INTEGRATORS = {
 
 def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
              reference, frame_rot_peak=None) -> ShakeResult:
-    out = sim.outputs
+    # one transposing pass: each channel is then a contiguous row of ``out`` (the Channels
+    # are views of it, no further copies), unit conversions are in place, by block
+    out = np.ascontiguousarray(sim.outputs.T)
     dt, t0 = drive.dt, drive.t0
     names = model.mounts
+    nm = len(names)
     has_rot = bool(np.any(model.krot) or np.any(model.crot))
+    # column blocks of the kernel's output row (vmast.shaking._kernels): F, δ, T (3 nm each),
+    # roll/pitch/yaw, CM acceleration, angular acceleration (3 each), mount-point
+    # accelerations, forces in P (3 nm each), link forces, link length changes (nl each)
+    c_defl, c_torque, c_euler = 3 * nm, 6 * nm, 9 * nm
+    c_acc = c_euler + 9
+    c_fg = c_acc + 3 * nm
+    c_link = c_fg + 3 * nm
+    nl = len(model.links)
+    for lo, hi, scale in ((c_defl, c_defl + 3 * nm, MM), (c_torque, c_euler, MM),
+                          (c_euler, c_euler + 3, DEG), (c_euler + 3, c_euler + 6, MM),
+                          (c_euler + 6, c_acc, DEG), (c_acc, c_fg, MM),
+                          (c_link + nl, c_link + 2 * nl, MM)):
+        np.divide(out[lo:hi], scale, out=out[lo:hi])
     cols = {}
-    c = 0
-    for m in names:
-        for a in AXES:
-            cols[f"F_{m}_{a}"] = (out[:, c], "N")
-            c += 1
-    for m in names:
-        for a in AXES:
-            cols[f"defl_{m}_{a}"] = (out[:, c] / MM, "mm")
-            c += 1
-    for m in names:
-        for a in AXES:
-            if has_rot:
-                cols[f"M_{m}_{a}"] = (out[:, c] / MM, "N·mm")
-            c += 1
+    mount_axes = [(m, a) for m in names for a in AXES]
+    for j, (m, a) in enumerate(mount_axes):
+        cols[f"F_{m}_{a}"] = (out[j], "N")
+    for j, (m, a) in enumerate(mount_axes):
+        cols[f"defl_{m}_{a}"] = (out[c_defl + j], "mm")
+    if has_rot:
+        for j, (m, a) in enumerate(mount_axes):
+            cols[f"M_{m}_{a}"] = (out[c_torque + j], "N·mm")
     mot = {}
     for j, k in enumerate(("roll", "pitch", "yaw")):
-        mot[k] = (out[:, c + j] / DEG, "deg")
-    c += 3
+        mot[k] = (out[c_euler + j], "deg")
     for j, a in enumerate(AXES):
-        mot[f"cm_a_{a}"] = (out[:, c + j] / MM, "mm/s²")
-    c += 3
+        mot[f"cm_a_{a}"] = (out[c_euler + 3 + j], "mm/s²")
     for j, a in enumerate(AXES):
-        mot[f"cm_alpha_{a}"] = (out[:, c + j] / DEG, "deg/s²")
-    c += 3
-    for m in names:
-        for a in AXES:
-            mot[f"acc_{m}_{a}"] = (out[:, c] / MM, "mm/s²")
-            c += 1
+        mot[f"cm_alpha_{a}"] = (out[c_euler + 6 + j], "deg/s²")
+    for j, (m, a) in enumerate(mount_axes):
+        mot[f"acc_{m}_{a}"] = (out[c_acc + j], "mm/s²")
     # forces in P: only when a mount frame is inclined (otherwise they equal F_<m>_<axis>)
     inclined = bool(np.any(model.rotated))
-    for m in names:
-        for a in AXES:
-            if inclined:
-                cols[f"Fg_{m}_{a}"] = (out[:, c], "N")
-            c += 1
-    for lk in model.links:
-        cols[f"F_{lk}"] = (out[:, c], "N")
-        c += 1
-    for lk in model.links:
-        cols[f"L_{lk}"] = (out[:, c] / MM, "mm")
-        c += 1
+    if inclined:
+        for j, (m, a) in enumerate(mount_axes):
+            cols[f"Fg_{m}_{a}"] = (out[c_fg + j], "N")
+    for j, lk in enumerate(model.links):
+        cols[f"F_{lk}"] = (out[c_link + j], "N")
+    for j, lk in enumerate(model.links):
+        cols[f"L_{lk}"] = (out[c_link + nl + j], "mm")
     base = drive.name or "drive"
-    loads = ChannelSet([Channel(name=k, units=u, dt=dt, data=d.copy(), t0=t0)
+    loads = ChannelSet([Channel(name=k, units=u, dt=dt, data=d, t0=t0)
                         for k, (d, u) in cols.items()], name=f"{base}_loads")
-    motion = ChannelSet([Channel(name=k, units=u, dt=dt, data=d.copy(), t0=t0)
+    motion = ChannelSet([Channel(name=k, units=u, dt=dt, data=d, t0=t0)
                          for k, (d, u) in mot.items()], name=f"{base}_motion")
     chan_stats = {}
     for cs in (loads, motion):
