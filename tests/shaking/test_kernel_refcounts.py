@@ -51,3 +51,39 @@ def test_static_models_rhs_has_no_reference_counting():
         assert not model.dyn.active
         assert model.kernel_args(dynamic=True)[-1] is None     # compiled without dynamic code
         assert _refops(model) == (0, 0), f
+
+
+def test_per_sample_outputs_have_no_reference_counting():
+    """The time loops store every sample through ``_outputs``: with the call of the
+    right-hand side in it, a tuple unpacked there or early returns (the former ``_record``)
+    numba kept ~70 atomic count updates per sample, four fifths of its cost; it must stay at
+    none. The check is sensitive: the former shape (the right-hand side called first, in the
+    same function) has them."""
+    model = build_model(load_powertrain(EX / "powertrain-torque-rod.toml"))
+    nm, nl = model.n_mounts, model.n_links
+    dy, wk = model.work_arrays()
+    y = np.zeros(model.n_states)
+    y[3] = 1.0
+    out = np.zeros((kern.n_outputs(nm, nl), 4))
+    states = np.zeros((4, model.n_states))
+    fresh = njit(fastmath=kern._FM, error_model="numpy")(kern._outputs.py_func)
+    fresh(1, y, model.r, model.rpm, model.rotated, out, states, dy, *wk, 0.1, 1.0)
+    (ir,) = fresh.inspect_llvm().values()
+    body = _own_body(ir, "8_outputs")
+    assert (body.count("@NRT_incref("), body.count("@NRT_decref(")) == (0, 0)
+    assert np.all(np.isfinite(out[:, 1])) and np.array_equal(states[1], y)
+
+    inner = njit(fastmath=kern._FM, error_model="numpy", inline="always")(kern._outputs.py_func)
+    rhs = kern.rhs
+
+    def former(k, y, xf, vf, mh, mp, out, states, dy, wk, max_defl, max_pitch):
+        rhs(y, xf, vf, mh, mp, dy, wk)
+        F, D, T, FG, LO, R = wk
+        return inner(k, y, mp[0], mp[1], mp[2], out, states, dy, F, D, T, FG, LO, R, max_defl,
+                     max_pitch)
+    bad = njit(fastmath=kern._FM, error_model="numpy")(former)
+    npts = nm + nl
+    bad(1, y, np.zeros((npts + 1, 3)), np.zeros((npts + 1, 3)), 0.0,
+        model.kernel_args(dynamic=True), out, states, dy, wk, 0.1, 1.0)
+    (ir,) = bad.inspect_llvm().values()
+    assert _own_body(ir, "6former").count("@NRT_incref(") > 0

@@ -18,7 +18,8 @@ relative to the frame side. Link j (powertrain end ``ρ_j`` in P, chassis end ``
 ``m v̇ = R (ΣF_i + Σ Rᵀ F_j n_j) + m g``,
 ``I ω̇ = Σ r_i × F_i + Σ ρ_j × Rᵀ F_j n_j + Σ R_PM T_M + M_H e_y − ω × I ω``.
 
-Output row layout (:func:`n_outputs`, ``15 nm + 9 + 2 nl``): forces F_M (3 nm) [N],
+Output layout (:func:`n_outputs`, ``15 nm + 9 + 2 nl`` rows of ``out`` (n_outputs, n), a sample per
+column, a channel per row): forces F_M (3 nm) [N],
 deflections δ_M (3 nm) [m], bushing torques T_M (3 nm) [N·m], roll/pitch/yaw (3) [rad], CM
 acceleration in P without gravity (3) [m/s²], angular acceleration in P (3) [rad/s²],
 mount-point accelerations in P (3 nm) [m/s²], mount forces in P (3 nm) [N], link axial forces
@@ -248,33 +249,39 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
                 e1 = rpm[i, 0, 1] * v0 + rpm[i, 1, 1] * v1 + rpm[i, 2, 1] * v2
                 e2 = rpm[i, 0, 2] * v0 + rpm[i, 1, 2] * v1 + rpm[i, 2, 2] * v2
                 v0, v1, v2 = e0, e1, e2
-            # per mount axis in the mount frame
+            # per mount axis in the mount frame, one axis per pass (one copy of the table
+            # lookup and the dynamic elements to compile instead of three)
             # (written out, not an inlined helper: the arrays passed to an inlined call keep
             # numba from pruning their reference counts, ~15x the cost of the arithmetic)
-            k = ctab[i, 0]
-            if k < 0:
-                fk = klin[i, 0] * d0
-            else:
-                fk = _table_eval(k, d0, tab_off, tab_x, tab_c)
-            f0 = fk + cdmp[i, 0] * v0
-            k = ctab[i, 1]
-            if k < 0:
-                fk = klin[i, 1] * d1
-            else:
-                fk = _table_eval(k, d1, tab_off, tab_x, tab_c)
-            f1 = fk + cdmp[i, 1] * v1
-            k = ctab[i, 2]
-            if k < 0:
-                fk = klin[i, 2] * d2
-            else:
-                fk = _table_eval(k, d2, tab_off, tab_x, tab_c)
-            f2 = fk + cdmp[i, 2] * v2
-            # plus the axis's dynamic elements (Maxwell, slip, hydro; :mod:`vmast.mounts.kernel`),
-            # whose internal states live in y[13:] and whose rates go to dy[13:]; compiled
-            # away when the model has none (dyn is None)
-            f0 += dyn_force(dyn, i, 0, d0, v0, y, dy)
-            f1 += dyn_force(dyn, i, 1, d1, v1, y, dy)
-            f2 += dyn_force(dyn, i, 2, d2, v2, y, dy)
+            f0 = 0.0
+            f1 = 0.0
+            f2 = 0.0
+            for a in range(3):
+                if a == 0:
+                    da = d0
+                    va = v0
+                elif a == 1:
+                    da = d1
+                    va = v1
+                else:
+                    da = d2
+                    va = v2
+                k = ctab[i, a]
+                if k < 0:
+                    fk = klin[i, a] * da
+                else:
+                    fk = _table_eval(k, da, tab_off, tab_x, tab_c)
+                fa = fk + cdmp[i, a] * va
+                # plus the axis's dynamic elements (Maxwell, slip, hydro;
+                # :mod:`vmast.mounts.kernel`), whose internal states live in y[13:] and whose
+                # rates go to dy[13:]; compiled away when the model has none (dyn is None)
+                fa += dyn_force(dyn, i, a, da, va, y, dy)
+                if a == 0:
+                    f0 = fa
+                elif a == 1:
+                    f1 = fa
+                else:
+                    f2 = fa
             if coupled[i]:
                 f0 += kcpl[i, 0, 1] * d1 + kcpl[i, 0, 2] * d2 + ccpl[i, 0, 1] * v1 + ccpl[i, 0, 2] * v2
                 f1 += kcpl[i, 1, 0] * d0 + kcpl[i, 1, 2] * d2 + ccpl[i, 1, 0] * v0 + ccpl[i, 1, 2] * v2
@@ -429,7 +436,9 @@ def mount_frames(rpm, rotated, FG, D, F):
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def _outputs(k, y, r, rpm, rotated, out, states, dy, F, D, T, FG, LO, R, max_defl, max_pitch):
     """Store state and outputs of sample k from the state y, its derivative dy and the work
-    arrays ``wk = (F, D, T, FG, LO, R)`` that :func:`rhs` left there; return a status code.
+    arrays ``wk = (F, D, T, FG, LO, R)`` that :func:`rhs` left there into ``states[k]`` and
+    the column ``out[:, k]`` (``out`` (n_outputs, n): a channel per row, as the results are
+    packaged); return a status code.
 
     Called once per sample by the time loops, after their own call of :func:`rhs`. Written
     for numba's reference-count pruning, which costs here what the arithmetic does: the
@@ -464,9 +473,9 @@ def _outputs(k, y, r, rpm, rotated, out, states, dy, F, D, T, FG, LO, R, max_def
         states[k, j] = y[j]
     col = 0
     for i in range(nm):
-        out[k, col] = F[i, 0]
-        out[k, col + 1] = F[i, 1]
-        out[k, col + 2] = F[i, 2]
+        out[col, k] = F[i, 0]
+        out[col + 1, k] = F[i, 1]
+        out[col + 2, k] = F[i, 2]
         col += 3
     for c in range(3 * nm):
         d = D[c // 3, c % 3]
@@ -476,12 +485,12 @@ def _outputs(k, y, r, rpm, rotated, out, states, dy, F, D, T, FG, LO, R, max_def
         elif abs(d) > max_defl:
             if status == OK:
                 status = DEFLECTION
-        out[k, col + c] = d
+        out[col + c, k] = d
     col += 3 * nm
     for i in range(nm):
-        out[k, col] = T[i, 0]
-        out[k, col + 1] = T[i, 1]
-        out[k, col + 2] = T[i, 2]
+        out[col, k] = T[i, 0]
+        out[col + 1, k] = T[i, 1]
+        out[col + 2, k] = T[i, 2]
         col += 3
     s = -R[2, 0]
     if s > 1.0:
@@ -491,23 +500,23 @@ def _outputs(k, y, r, rpm, rotated, out, states, dy, F, D, T, FG, LO, R, max_def
     pitch = math.asin(s)
     if abs(pitch) > max_pitch and status == OK:
         status = ROTATION
-    out[k, col] = math.atan2(R[2, 1], R[2, 2])
-    out[k, col + 1] = pitch
-    out[k, col + 2] = math.atan2(R[1, 0], R[0, 0])
+    out[col, k] = math.atan2(R[2, 1], R[2, 2])
+    out[col + 1, k] = pitch
+    out[col + 2, k] = math.atan2(R[1, 0], R[0, 0])
     col += 3
     # CM acceleration in P (kinematic, without gravity): Rᵀ v̇
     ax = R[0, 0] * dy[7] + R[1, 0] * dy[8] + R[2, 0] * dy[9]
     ay = R[0, 1] * dy[7] + R[1, 1] * dy[8] + R[2, 1] * dy[9]
     az = R[0, 2] * dy[7] + R[1, 2] * dy[8] + R[2, 2] * dy[9]
-    out[k, col] = ax
-    out[k, col + 1] = ay
-    out[k, col + 2] = az
+    out[col, k] = ax
+    out[col + 1, k] = ay
+    out[col + 2, k] = az
     al0 = dy[10]
     al1 = dy[11]
     al2 = dy[12]
-    out[k, col + 3] = al0
-    out[k, col + 4] = al1
-    out[k, col + 5] = al2
+    out[col + 3, k] = al0
+    out[col + 4, k] = al1
+    out[col + 5, k] = al2
     col += 6
     wx = y[10]
     wy = y[11]
@@ -520,28 +529,33 @@ def _outputs(k, y, r, rpm, rotated, out, states, dy, F, D, T, FG, LO, R, max_def
         cx = wy * rz - wz * ry
         cy = wz * rx - wx * rz
         cz = wx * ry - wy * rx
-        out[k, col] = ax + (al1 * rz - al2 * ry) + (wy * cz - wz * cy)
-        out[k, col + 1] = ay + (al2 * rx - al0 * rz) + (wz * cx - wx * cz)
-        out[k, col + 2] = az + (al0 * ry - al1 * rx) + (wx * cy - wy * cx)
+        out[col, k] = ax + (al1 * rz - al2 * ry) + (wy * cz - wz * cy)
+        out[col + 1, k] = ay + (al2 * rx - al0 * rz) + (wz * cx - wx * cz)
+        out[col + 2, k] = az + (al0 * ry - al1 * rx) + (wx * cy - wy * cx)
         col += 3
     for i in range(nm):
-        out[k, col] = FG[i, 0]
-        out[k, col + 1] = FG[i, 1]
-        out[k, col + 2] = FG[i, 2]
+        out[col, k] = FG[i, 0]
+        out[col + 1, k] = FG[i, 1]
+        out[col + 2, k] = FG[i, 2]
         col += 3
     for j in range(nl):
-        out[k, col] = LO[j, 0]
+        out[col, k] = LO[j, 0]
         col += 1
     for j in range(nl):
         dl = LO[j, 1]
         if abs(dl) > max_defl and status == OK:
             status = DEFLECTION
-        out[k, col] = dl
+        out[col, k] = dl
         col += 1
     if status == OK:
-        for j in range(out.shape[1]):
-            if not math.isfinite(out[k, j]):
+        for j in range(out.shape[0]):
+            if not math.isfinite(out[j, k]):
                 status = NONFINITE
+    # every array's last use in the exit block (numba releases a variable after its last
+    # use: releases spread over the loops' exits keep the pruning from pairing them with
+    # the increments at the entry)
+    if r.shape[0] + FG.shape[0] + LO.shape[0] + out.shape[1] < 0:
+        status = NONFINITE
     return status
 
 

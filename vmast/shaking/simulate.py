@@ -65,7 +65,8 @@ MAX_AUTO_SUBSTEPS = 4096
 class Simulation:
     """Raw result of :func:`simulate` (SI).
 
-    ``outputs`` (n, n_out) in the layout of :mod:`vmast.shaking._kernels`, ``states`` (n, 13),
+    ``outputs`` (n, n_out) in the layout of :mod:`vmast.shaking._kernels` (a transposed view
+    of the kernels' (n_out, n) array, a channel per row; :func:`shake` converts it in place), ``states`` (n, 13),
     ``substeps`` RK4 steps per sample (1 for Heun), ``seconds`` wall time of the time loop.
     """
 
@@ -314,7 +315,11 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         chassis_rotation, float).reshape(n, 1, 3)
     frame = np.ascontiguousarray(np.concatenate([frame, rot], axis=1))  # (n, npts + 1, 3)
     n_out = kern.n_outputs(nm, model.n_links)
-    out = np.empty((n, n_out))
+    # a channel per row (the kernels write a sample's outputs as a column): packaging the
+    # results takes the rows as they are. Rows n_out apart in memory by a multiple of 4 KiB
+    # would put a sample's writes into one L1 cache set: the row stride is 512 k + 8 doubles
+    ld = n + (-n) % 512 + 8
+    out = np.empty((n_out, ld))[:, :n]
     y0 = np.ascontiguousarray(y0, float)
     if y0.shape[0] == 13 and model.dyn.active:
         y0 = np.concatenate([y0, relaxed_internal_states(
@@ -359,7 +364,7 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     y = y0
     status, k = kern.OK, 0
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        o = out[a:b + 1]
+        o = out[:, a:b + 1]
         st = states[a:b + 1]
         if method == "heun":
             status, k = kern.run_heun(y, frame[a:b + 1], vf[a:b + 1], mh[a:b + 1], float(dt),
@@ -385,7 +390,7 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
             f"the shaking simulation diverged at t = {k * dt:.4f} s (sample {k}): "
             f"{_STATUS.get(status, 'unknown failure')} (method {method!r}); check the "
             "powertrain's stiffness, damping and mass, and the drive file's amplitude")
-    return Simulation(outputs=out, states=states, substeps=nsub, seconds=seconds)
+    return Simulation(outputs=out.T, states=states, substeps=nsub, seconds=seconds)
 
 
 @dataclass(frozen=True, eq=False)
@@ -646,9 +651,9 @@ _INTEGRATORS = {
 
 def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
              reference, frame_rot_peak=None) -> ShakeResult:
-    # one transposing pass: each channel is then a contiguous row of ``out`` (the Channels
-    # are views of it, no further copies), unit conversions are in place, by block
-    out = np.ascontiguousarray(sim.outputs.T)
+    # each channel is a contiguous row of the kernels' (n_out, n) array (sim.outputs is its
+    # transposed view): the Channels are views of the rows, converted in place, by block
+    out = sim.outputs.T
     dt, t0 = drive.dt, drive.t0
     names = model.mounts
     nm = len(names)
