@@ -315,11 +315,13 @@ class FDSpectrum:
     once; :meth:`output` then costs one inverse FFT per order asked for, so an output that
     is never asked for costs nothing.
 
-    The transforms are one-dimensional, a channel at a time (``X`` holds one spectrum per
-    row), of rows already zero-padded to ``nfft``: the same numbers as one transform along
-    axis 0 of the (n, m) array with ``n=nfft``, but pocketfft's multi-channel path at these
-    lengths (128 000 for a 200 s record at 512 Hz) is 2–3 times slower, and scipy's own
-    zero padding costs half a transform more.
+    The record is transformed as the rows of one C-ordered (m, nfft) array, already
+    zero-padded to ``nfft``, in one call along its last axis (``X`` holds one spectrum per
+    row), and the outputs likewise: the same numbers as one transform per channel (pocketfft
+    does each row alike; it only runs several rows side by side, some 30 % faster than a
+    Python loop of one-row calls at these lengths, 128 000 for a 200 s record at 512 Hz),
+    while pocketfft's path along axis 0 of the (n, m) array is 2–3 times slower, and
+    scipy's own zero padding costs half a transform more.
     """
 
     def __init__(self, x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4,
@@ -343,17 +345,25 @@ class FDSpectrum:
         else:
             _centre_rows(x2, np.ascontiguousarray(np.reshape(mu, -1), dtype=np.float64),
                          np.zeros((0, 0)), buf)
-        self.X = np.empty((buf.shape[0], self.nfft // 2 + 1), dtype=complex)
-        for j in range(buf.shape[0]):
-            self.X[j] = sfft.rfft(buf[j])
+        self.X = sfft.rfft(buf, axis=1)
 
     def output(self, times: int) -> np.ndarray:
         """``times`` = 0 (high-pass), 1 (integral) or 2 (double integral) of the record."""
         g = _gain(self.nfft, *self.key, int(times))
+        # the product is a temporary: the inverse may overwrite it
+        y = sfft.irfft(self.X * g, n=self.nfft, axis=1, overwrite_x=True)
         out = np.empty((self.n, self.X.shape[0]))
-        for j in range(self.X.shape[0]):
-            out[:, j] = sfft.irfft(self.X[j] * g, n=self.nfft)[:self.n]
+        _transpose_head(y, out)
         return out.reshape(self.shape)
+
+
+@numba.njit(cache=True)
+def _transpose_head(y, out):  # pragma: no cover - compiled
+    # out[i, j] = y[j, i] for the first n = out.shape[0] samples of each row of y (m, nfft)
+    n, m = out.shape
+    for i in range(n):
+        for j in range(m):
+            out[i, j] = y[j, i]
 
 
 @numba.njit(cache=True)
