@@ -216,15 +216,36 @@ def _any_nan(a: np.ndarray) -> bool:
     return any(np.isnan(flat[i:i + _BLOCK]).any() for i in range(0, flat.size, _BLOCK))
 
 
+def _sorted_median(s: np.ndarray) -> np.ndarray:
+    """``np.median(·, axis=-1)`` of rows already sorted along the last axis (no NaN): the
+    middle value, or the mean ``(a + b) / 2`` of the two middle values, as numpy takes it."""
+    k = s.shape[-1]
+    h = k // 2
+    if k % 2:
+        return s[..., h].copy()
+    return (s[..., h - 1] + s[..., h]) / 2.0
+
+
+def _median_rows(a: np.ndarray) -> np.ndarray:
+    """``np.median(a, axis=-1)`` (no NaN in ``a``), the same numbers, from a sort.
+
+    numpy's median partitions a copy with two k-th values, which for float64 takes the
+    generic introselect; its sort has the vectorised (AVX-512 / AVX2) path and is two to
+    seven times faster at the row lengths of these detectors (4 … 10⁵ samples)."""
+    if a.shape[-1] == 0:
+        return np.median(a, axis=-1)
+    return _sorted_median(np.sort(a, axis=-1))
+
+
 def _nanmedian_rows(a: np.ndarray) -> np.ndarray:
-    """``np.nanmedian(a, axis=1)``; without NaN the same numbers from ``np.median`` (numpy's
-    nanmedian loops over the rows in Python). Rows are taken a block at a time, so the
-    copy a median makes is one block, not the whole array (row medians are independent)."""
-    fn = np.nanmedian if _any_nan(a) else np.median
+    """``np.nanmedian(a, axis=1)``; without NaN the same numbers from :func:`_median_rows`
+    (numpy's nanmedian loops over the rows in Python). Rows are taken a block at a time, so
+    the copy a median makes is one block, not the whole array (row medians are independent)."""
+    fn = (lambda b: np.nanmedian(b, axis=1)) if _any_nan(a) else _median_rows
     rows = max(1, _BLOCK // max(1, a.shape[1]))
     if a.shape[0] <= rows:
-        return fn(a, axis=1)
-    return np.concatenate([fn(a[i:i + rows], axis=1) for i in range(0, a.shape[0], rows)])
+        return fn(a)
+    return np.concatenate([fn(a[i:i + rows]) for i in range(0, a.shape[0], rows)])
 
 
 def _robust_std(x: np.ndarray) -> float:
@@ -235,13 +256,43 @@ def _robust_std(x: np.ndarray) -> float:
 
 
 def _robust_std_inplace(x: np.ndarray) -> float:
-    """:func:`_robust_std` overwriting ``x`` (a median does not depend on the order)."""
+    """:func:`_robust_std` overwriting ``x`` (sorting it; ``x`` holds no NaN).
+
+    One sort: the median is its middle, and the deviations ``|x − median|`` of the sorted
+    values fall towards the median and rise after it, so their median is found by merging
+    those two sorted runs up to the middle (a compiled walk over half the samples), not by
+    a second selection. The same numbers as ``np.median(np.abs(x − np.median(x)))``."""
     if x.size == 0:
         return 0.0
-    med = np.median(x, overwrite_input=True)
-    np.subtract(x, med, out=x)
-    np.abs(x, out=x)
-    return float(1.4826 * np.median(x, overwrite_input=True))
+    x = x.reshape(-1)
+    x.sort()
+    med = float(_sorted_median(x))
+    return float(1.4826 * _mad_sorted(x, med))
+
+
+@numba.njit(cache=True)
+def _mad_sorted(s, med):  # pragma: no cover - compiled
+    # median of |s - med| for ascending s: below index p the deviations rise walking left,
+    # from p on they rise walking right; merge the two walks to the middle of n
+    n = s.size
+    p = np.searchsorted(s, med)
+    i = p - 1
+    j = p
+    h = n // 2
+    prev = 0.0
+    cur = 0.0
+    for _ in range(h + 1):
+        if j >= n or (i >= 0 and abs(s[i] - med) <= abs(s[j] - med)):
+            v = abs(s[i] - med)
+            i -= 1
+        else:
+            v = abs(s[j] - med)
+            j += 1
+        prev = cur
+        cur = v
+    if n % 2:
+        return cur
+    return (prev + cur) / 2.0
 
 
 def _quantum_sorted(u: np.ndarray, n: int) -> float:
