@@ -23,8 +23,8 @@ import numba
 import numpy as np
 
 __all__ = [
-    "rotation_matrices", "euler_rates", "body_rates", "heun_euler", "skew", "rotate",
-    "rotate_blocks", "place",
+    "rotation_matrices", "euler_rates", "body_rates", "angle_terms", "heun_euler", "skew",
+    "rotate", "rotate_blocks", "place",
 ]
 
 
@@ -166,44 +166,75 @@ def _place(R, o, r, u, idx, has_u, relative, out):  # pragma: no cover - compile
                 out[k, p, i] = x - r[p, i] if relative else x
 
 
-def euler_rates(euler: np.ndarray, omega: np.ndarray) -> np.ndarray:
-    """Euler-angle rates [rad/s] from body angular velocity ``omega`` [rad/s] (Eq. 4.8)."""
+def angle_terms(euler: np.ndarray) -> np.ndarray:
+    """The functions of the angles that :func:`euler_rates` and :func:`body_rates` use,
+    ``(sin φ, cos φ, sin θ, cos θ, tan θ)`` per sample, (n, 5): computed once, they serve
+    both for the same angles (five transcendental calls a sample instead of eight; the
+    same numbers)."""
     e = np.ascontiguousarray(euler, dtype=np.float64)
+    out = np.empty((e.shape[0], 5))
+    _angle_terms(e, out)
+    return out
+
+
+def euler_rates(euler: np.ndarray, omega: np.ndarray, *, terms: np.ndarray | None = None
+                ) -> np.ndarray:
+    """Euler-angle rates [rad/s] from body angular velocity ``omega`` [rad/s] (Eq. 4.8).
+
+    ``terms``: :func:`angle_terms` of ``euler``, if already at hand."""
     w = np.ascontiguousarray(omega, dtype=np.float64)
     out = np.empty_like(w)
-    _euler_rates(e, w, out)
+    _euler_rates(_terms(euler, terms), w, out)
     return out
 
 
-def body_rates(euler: np.ndarray, rates: np.ndarray) -> np.ndarray:
-    """Body angular velocity [rad/s] from Euler angles [rad] and their rates [rad/s]."""
-    e = np.ascontiguousarray(euler, dtype=np.float64)
+def body_rates(euler: np.ndarray, rates: np.ndarray, *, terms: np.ndarray | None = None
+               ) -> np.ndarray:
+    """Body angular velocity [rad/s] from Euler angles [rad] and their rates [rad/s].
+
+    ``terms``: :func:`angle_terms` of ``euler``, if already at hand."""
     r = np.ascontiguousarray(rates, dtype=np.float64)
     out = np.empty_like(r)
-    _body_rates(e, r, out)
+    _body_rates(_terms(euler, terms), r, out)
     return out
+
+
+def _terms(euler: np.ndarray, terms: np.ndarray | None) -> np.ndarray:
+    if terms is None:
+        return angle_terms(euler)
+    return np.ascontiguousarray(terms, dtype=np.float64)
 
 
 # one fused pass per sample instead of a dozen numpy temporaries over the record
 @numba.njit(cache=True)
-def _euler_rates(e, w, out):  # pragma: no cover - compiled
+def _angle_terms(e, out):  # pragma: no cover - compiled
     for k in range(e.shape[0]):
-        sf = np.sin(e[k, 0])
-        cf = np.cos(e[k, 0])
         t = e[k, 1]
-        a = w[k, 1] * sf + w[k, 2] * cf
-        out[k, 0] = w[k, 0] + a * np.tan(t)
-        out[k, 1] = w[k, 1] * cf - w[k, 2] * sf
-        out[k, 2] = a / np.cos(t)
+        out[k, 0] = np.sin(e[k, 0])
+        out[k, 1] = np.cos(e[k, 0])
+        out[k, 2] = np.sin(t)
+        out[k, 3] = np.cos(t)
+        out[k, 4] = np.tan(t)
 
 
 @numba.njit(cache=True)
-def _body_rates(e, r, out):  # pragma: no cover - compiled
-    for k in range(e.shape[0]):
-        sf = np.sin(e[k, 0])
-        cf = np.cos(e[k, 0])
-        st = np.sin(e[k, 1])
-        ct = np.cos(e[k, 1])
+def _euler_rates(c, w, out):  # pragma: no cover - compiled
+    for k in range(c.shape[0]):
+        sf = c[k, 0]
+        cf = c[k, 1]
+        a = w[k, 1] * sf + w[k, 2] * cf
+        out[k, 0] = w[k, 0] + a * c[k, 4]
+        out[k, 1] = w[k, 1] * cf - w[k, 2] * sf
+        out[k, 2] = a / c[k, 3]
+
+
+@numba.njit(cache=True)
+def _body_rates(c, r, out):  # pragma: no cover - compiled
+    for k in range(c.shape[0]):
+        sf = c[k, 0]
+        cf = c[k, 1]
+        st = c[k, 2]
+        ct = c[k, 3]
         df, dt_, dp = r[k, 0], r[k, 1], r[k, 2]
         out[k, 0] = df - dp * st
         out[k, 1] = dt_ * cf + dp * ct * sf

@@ -19,6 +19,7 @@ from vmast.config.params import DriveFileParams, params_for_preset
 from vmast.config.vehicle import VehicleConfig
 from vmast.drivefile import signal as sg
 from vmast.drivefile.kinematics import (
+    angle_terms,
     body_rates,
     euler_rates,
     heun_euler,
@@ -239,17 +240,19 @@ class _Orientation:
             E = np.zeros_like(w_base)
             edot = E.copy
         for k in range(start, max(p.kinematic_iterations, start + 1)):
+            # sin, cos, tan of these angles, once for both the body and the Euler rates
+            terms = angle_terms(E) if k > 0 else None
             if p.restore_dc_rate and k > 0:
                 # the slow part of ω that the kinematics of the (zero-mean) angles produce:
                 # ωx ⊃ −ψ̇ sin θ, ... ; high-passing ω removed it, put it back.
-                w_kin = body_rates(E, edot())
+                w_kin = body_rates(E, edot(), terms=terms)
                 w = w_base + (w_kin - self._hp(w_kin))
             if p.euler_integrator == "heun":
                 E = self._hp(heun_euler(w, dt))
                 edot = _Value(sg.derivative(E, dt))
             else:
                 # at E = 0 (the cold start) the Euler rates are ω itself
-                rates = w if k == 0 else euler_rates(E, w)
+                rates = w if k == 0 else euler_rates(E, w, terms=terms)
                 spec = sg.FDSpectrum(rates, dt, highpass_hz=p.highpass_hz,
                                      order=p.highpass_order)
                 E = spec.output(1)
