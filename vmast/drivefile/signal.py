@@ -57,11 +57,38 @@ def mean0(x: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _column_sums(x):  # pragma: no cover - compiled
+    # each column summed row after row, as numpy does; four columns at a time in scalar
+    # accumulators (the additions of one column form one chain: kept in registers, not
+    # stored and reloaded every row)
     n, m = x.shape
     s = np.zeros(m)
-    for i in range(n):
-        for j in range(m):
-            s[j] += x[i, j]
+    for j0 in range(0, m - 3, 4):
+        a0 = a1 = a2 = a3 = 0.0
+        for i in range(n):
+            a0 += x[i, j0]
+            a1 += x[i, j0 + 1]
+            a2 += x[i, j0 + 2]
+            a3 += x[i, j0 + 3]
+        s[j0], s[j0 + 1], s[j0 + 2], s[j0 + 3] = a0, a1, a2, a3
+    j0 = m - m % 4
+    if m - j0 == 3:
+        a0 = a1 = a2 = 0.0
+        for i in range(n):
+            a0 += x[i, j0]
+            a1 += x[i, j0 + 1]
+            a2 += x[i, j0 + 2]
+        s[j0], s[j0 + 1], s[j0 + 2] = a0, a1, a2
+    elif m - j0 == 2:
+        a0 = a1 = 0.0
+        for i in range(n):
+            a0 += x[i, j0]
+            a1 += x[i, j0 + 1]
+        s[j0], s[j0 + 1] = a0, a1
+    elif m - j0 == 1:
+        a0 = 0.0
+        for i in range(n):
+            a0 += x[i, j0]
+        s[j0] = a0
     return s
 
 
