@@ -298,17 +298,36 @@ def _mad_sorted(s, med):  # pragma: no cover - compiled
 def _quantum_sorted(u: np.ndarray, n: int) -> float:
     """:func:`_quantum` of data already sorted (``u``, ``n`` values): the distinct values
     are those where the sorted data changes, their steps the non-zero steps of it."""
-    count = 1 if u.size else 0
-    step = math.inf
-    for i in range(0, max(u.size - 1, 0), _BLOCK):
-        d = np.diff(u[i:i + _BLOCK + 1])
-        d = d[d != 0]
-        count += d.size
-        if d.size:
-            step = min(step, float(d.min()))
+    count, step = _distinct_steps(np.ascontiguousarray(u, dtype=np.float64))
     if count < 2 or count > 0.5 * n:
         return 0.0
     return step
+
+
+@numba.njit(cache=True)
+def _distinct_steps(u):  # pragma: no cover - compiled
+    # the number of distinct values of the sorted u and its smallest non-zero step, in one
+    # pass (no difference array)
+    count = 1 if u.size else 0
+    step = np.inf
+    for i in range(u.size - 1):
+        d = u[i + 1] - u[i]
+        if d != 0:
+            count += 1
+            if d < step:
+                step = d
+    return count, step
+
+
+@numba.njit(cache=True)
+def _at_extreme(s, level, tol, from_end):  # pragma: no cover - compiled
+    # how many of the sorted s lie within tol of level (their largest or smallest value):
+    # |s − level| only grows away from that end, so they are a run there
+    n = s.size
+    c = 0
+    while c < n and abs(s[n - 1 - c if from_end else c] - level) <= tol:
+        c += 1
+    return c
 
 
 def _quantum(x: np.ndarray) -> float:
@@ -372,12 +391,18 @@ def _dropouts_and_clipping(ch: Channel, x: np.ndarray, sigma: float, s: QualityS
         return flags, covered
     xf.sort()
     q = _quantum_sorted(xf, xf.size)
-    del xf
     tol = max(0.5 * q, 1e-9 * span)
+    # how many samples are at either extreme, from the sorted values: fewer than two can
+    # make no clipping flag, and then the mask over the channel is not needed
+    at_level = {"upper": _at_extreme(xf, hi, tol, True),
+                "lower": _at_extreme(xf, lo, tol, False)}
+    del xf
     # clipping: samples at the channel's extreme value, in runs of >= 2
     for side, level in (("upper", hi), ("lower", lo)):
         if level == 0.0:
             continue   # exact zeros at an extreme: a drop-out (below), not saturation
+        if at_level[side] < 2:
+            continue   # no run of >= 2 samples there, and fewer than 2 samples in all
         at = np.empty(x.size, dtype=bool)
         for i in range(0, x.size, _BLOCK):
             at[i:i + _BLOCK] = np.abs(x[i:i + _BLOCK] - level) <= tol
@@ -445,11 +470,17 @@ def _spikes(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: Quali
     # that set the robust scale are held at once, not the residual beside them
     n = x.size
     keep = ~skip
+    # the first block's residual is kept for the second pass (a record of one block, as
+    # most are, has its residual computed once)
+    first = _residual(x, 0, min(n, _BLOCK))
+
+    def block(i: int) -> np.ndarray:
+        return first if i == 0 else _residual(x, i, min(n, i + _BLOCK))
+
     sel = np.empty(int(keep.sum()))
     o = 0
     for i in range(0, n, _BLOCK):
-        ri = _residual(x, i, min(n, i + _BLOCK))
-        ri = ri[keep[i:i + _BLOCK]]
+        ri = block(i)[keep[i:i + _BLOCK]]
         sel[o:o + ri.size] = ri
         o += ri.size
     scale = _robust_std_inplace(sel)
@@ -457,7 +488,8 @@ def _spikes(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: Quali
     thr = max(s.spike_threshold * scale, s.spike_min_sigma * sigma)
     out = np.empty(n, dtype=bool)
     for i in range(0, n, _BLOCK):
-        out[i:i + _BLOCK] = np.abs(_residual(x, i, min(n, i + _BLOCK))) > thr
+        out[i:i + _BLOCK] = np.abs(block(i)) > thr
+    del first
     out &= keep
     flags = []
     for a, b in _runs(out):
