@@ -55,9 +55,13 @@ class RigidFit:
         With ``minus`` (n, 3N) the fit is that of ``accel − minus`` (e.g. the centripetal
         terms), without making the difference as an array.
         """
-        q = project(accel, self.pinv.T, minus)
-        # C-ordered halves: the compiled passes they go on to are specialised for those
-        return np.ascontiguousarray(q[:, :3]), np.ascontiguousarray(q[:, 3:])
+        a = _as2d(accel)
+        c = a[:0] if minus is None else _as2d(minus)
+        # project()'s product, its two halves written to C-ordered arrays of their own (the
+        # compiled passes they go on to are specialised for those): no (n, 6) array to split
+        a_g, alpha = np.empty((a.shape[0], 3)), np.empty((a.shape[0], 3))
+        _project_split(a, c, minus is not None, np.ascontiguousarray(self.pinv), a_g, alpha)
+        return a_g, alpha
 
     def regenerate(self, a_g: np.ndarray, alpha: np.ndarray, plus: np.ndarray | None = None
                    ) -> np.ndarray:
@@ -111,6 +115,27 @@ def _project(a, c, sub, Wt, out):  # pragma: no cover - compiled
             for j in range(m):
                 acc += row[j] * Wt[i, j]
             out[k, i] = acc
+
+
+@numba.njit(cache=True)
+def _project_split(a, c, sub, Wt, out_a, out_b):  # pragma: no cover - compiled
+    # _project's loop, term for term, with columns [0, k) of the product in out_a and the
+    # rest in out_b
+    n, m = a.shape
+    p = Wt.shape[0]
+    k = out_a.shape[1]
+    row = np.empty(m)
+    for r in range(n):
+        for j in range(m):
+            row[j] = a[r, j] - c[r, j] if sub else a[r, j]
+        for i in range(p):
+            acc = 0.0
+            for j in range(m):
+                acc += row[j] * Wt[i, j]
+            if i < k:
+                out_a[r, i] = acc
+            else:
+                out_b[r, i - k] = acc
 
 
 def rigid_fit(r: np.ndarray, *, names: list[str] | None = None) -> RigidFit:
