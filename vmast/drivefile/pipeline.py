@@ -506,19 +506,18 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     a_rep = rotate_blocks(R, acc_pos.reshape(n, 3 * n_acc), transpose=True)
     if gravity:
         a_rep += np.tile(G0 * R[:, 2, :], (1, n_acc))
-    rms_m = sg.rms(a_meas)
-    rms_rep = sg.rms(a_rep)
-    rms_rig = sg.rms(a_rigid)
+    # per channel, all columns at once, in one pass: the RMS values, and the Pearson
+    # correlation of the fit (the numbers of sg.rms and of einsum over the centred arrays)
+    ss_m, ss_rig, ss_rep, ss_res, ss_dm, ss_dr, cov = sg.fit_sums(a_meas, a_rigid, a_rep, resid)
+    rms_m = np.sqrt(ss_m / n)
+    rms_rep = np.sqrt(ss_rep / n)
+    rms_rig = np.sqrt(ss_rig / n)
     with np.errstate(divide="ignore", invalid="ignore"):
         thesis_error = float(np.sqrt(np.sum((rms_m / rms_rep - 1.0) ** 2)))
     ch_names = [f"{a}_{ax}" for a in acc_names for ax in "xyz"]
-    # per channel, all columns at once: Pearson correlation and residual RMS of the fit
-    dm = a_meas - sg.mean0(a_meas)
-    dr = a_rigid - sg.mean0(a_rigid)
-    sm = np.sqrt(np.einsum("ij,ij->j", dm, dm))
-    sr = np.sqrt(np.einsum("ij,ij->j", dr, dr))
-    cov = np.einsum("ij,ij->j", dm, dr)
-    res_rms = sg.rms(resid)
+    sm = np.sqrt(ss_dm)
+    sr = np.sqrt(ss_dr)
+    res_rms = np.sqrt(ss_res / n)
     fit_rows: dict[str, dict[str, float]] = {}
     for k, nm in enumerate(ch_names):
         ok = rms_m[k] > 0

@@ -31,6 +31,7 @@ __all__ = [
     "initial_processing", "lowpass", "running_mean", "running_mean_removal",
     "cumulative_integral", "fd_integrate", "fd_highpass", "fd_filter", "derivative",
     "second_derivative", "bandpass", "sosfiltfilt", "rms", "mean0", "channel_major", "FDSpectrum",
+    "fit_sums",
 ]
 
 
@@ -90,6 +91,38 @@ def _column_sums(x):  # pragma: no cover - compiled
             a0 += x[i, j0]
         s[j0] = a0
     return s
+
+
+def fit_sums(meas: np.ndarray, rigid: np.ndarray, rep: np.ndarray, resid: np.ndarray
+             ) -> tuple[np.ndarray, ...]:
+    """Column sums of the drive file's fit statistics over four (n, m) arrays, in one pass.
+
+    Returns ``(Σ meas², Σ rigid², Σ rep², Σ resid², Σ dm², Σ dr², Σ dm·dr)`` per column,
+    with ``dm = meas − mean0(meas)``, ``dr = rigid − mean0(rigid)``: the numbers of
+    ``np.einsum("ij,ij->j", ·, ·)`` of those arrays (which adds row after row, as this
+    loop does), without making ``dm``, ``dr`` or reading each array once per sum.
+    """
+    arrs = [np.ascontiguousarray(a, dtype=np.float64).reshape(np.shape(a)[0], -1)
+            for a in (meas, rigid, rep, resid)]
+    out = np.zeros((7, arrs[0].shape[1]))
+    _fit_sums(*arrs, mean0(arrs[0]), mean0(arrs[1]), out)
+    return tuple(out)
+
+
+@numba.njit(cache=True)
+def _fit_sums(a, b, r, e, ma, mb, out):  # pragma: no cover - compiled
+    n, m = a.shape
+    for i in range(n):
+        for j in range(m):
+            da = a[i, j] - ma[j]
+            db = b[i, j] - mb[j]
+            out[0, j] += a[i, j] * a[i, j]
+            out[1, j] += b[i, j] * b[i, j]
+            out[2, j] += r[i, j] * r[i, j]
+            out[3, j] += e[i, j] * e[i, j]
+            out[4, j] += da * da
+            out[5, j] += db * db
+            out[6, j] += da * db
 
 
 def channel_major(x: np.ndarray, c: float = 1.0, *, divide: bool = False) -> np.ndarray:
