@@ -131,9 +131,32 @@ def channel_major(x: np.ndarray, c: float = 1.0, *, divide: bool = False) -> np.
     without a strided copy each. One compiled pass that reads ``x`` in its own order."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     x2 = x.reshape(x.shape[0], -1)
-    out = np.empty((x2.shape[1], x2.shape[0]))
-    _scaled_transpose(x2, float(c), bool(divide), out)
+    n, m = x2.shape
+    out = np.empty((m, n))
+    if not divide:
+        _scaled_transpose(x2, float(c), False, out)
+        return out.T
+    # a division is four to eight times dearer than a product unless vectorised: numpy's
+    # divide over contiguous blocks of rows (the same quotients), then the transpose
+    rows = max(1, _CM_BLOCK // max(1, m))
+    buf = np.empty((min(rows, n), m))
+    for i in range(0, n, rows):
+        blk = buf[:min(rows, n - i)]
+        np.divide(x2[i:i + rows], float(c), out=blk)
+        _transpose_into(blk, out, i)
     return out.T
+
+
+#: elements per block of channel_major's divisions (half a megabyte: in the L2 cache)
+_CM_BLOCK = 1 << 16
+
+
+@numba.njit(cache=True)
+def _transpose_into(b, out, i0):  # pragma: no cover - compiled
+    n, m = b.shape
+    for i in range(n):
+        for j in range(m):
+            out[j, i0 + i] = b[i, j]
 
 
 @numba.njit(cache=True)
