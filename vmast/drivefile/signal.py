@@ -255,8 +255,17 @@ def _sosfiltfilt_inplace(sos: np.ndarray, y: np.ndarray) -> None:
     """The forward and backward passes of :func:`sosfiltfilt` over the (C-ordered, already
     padded) ``y`` (N, m), in place."""
     zi = ss.sosfilt_zi(sos)[:, :, None]         # (sections, 2, 1) · (1, m)
-    _sosfilt_rows(sos, y, np.ascontiguousarray(zi * y[:1]), False)
-    _sosfilt_rows(sos, y, np.ascontiguousarray(zi * y[-1:]), True)
+    for reverse, edge in ((False, y[:1]), (True, y[-1:])):
+        z = np.ascontiguousarray(zi * edge)
+        if sos.shape[0] == 2:
+            # two sections (the order-4 baselines): three channels at a time, their states
+            # in registers -- the same arithmetic, twice as fast as the general loop for
+            # the few channels those have
+            m = y.shape[1]
+            for j0 in range(0, m, 3):
+                _sos2_lanes3(sos, y, z, reverse, j0, min(j0 + 1, m - 1), min(j0 + 2, m - 1))
+        else:
+            _sosfilt_rows(sos, y, z, reverse)
 
 
 @numba.njit(cache=True)
@@ -274,6 +283,46 @@ def _sosfilt_rows(sos, x, zi, reverse):  # pragma: no cover - compiled
                 zi[s, 0, j] = b1 * x_cur - a1 * x_new + zi[s, 1, j]
                 zi[s, 1, j] = b2 * x_cur - a2 * x_new
                 x[k, j] = x_new
+
+
+@numba.njit(cache=True)
+def _sos2_lanes3(sos, x, zi, reverse, j0, j1, j2):  # pragma: no cover - compiled
+    # _sosfilt_rows for two sections on the channels j0, j1, j2 (a channel may repeat: each
+    # sample's three inputs are read before any is written, and a repeated lane computes
+    # the same numbers), every state a local scalar; zi is read, not updated
+    N = x.shape[0]
+    b00, b01, b02, a01, a02 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
+    b10, b11, b12, a11, a12 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
+    p0, q0, r0 = zi[0, 0, j0], zi[0, 0, j1], zi[0, 0, j2]
+    p1, q1, r1 = zi[0, 1, j0], zi[0, 1, j1], zi[0, 1, j2]
+    u0, v0, w0 = zi[1, 0, j0], zi[1, 0, j1], zi[1, 0, j2]
+    u1, v1, w1 = zi[1, 1, j0], zi[1, 1, j1], zi[1, 1, j2]
+    for i in range(N):
+        k = N - 1 - i if reverse else i
+        xa, xb, xc = x[k, j0], x[k, j1], x[k, j2]
+        # section 0
+        ya = b00 * xa + p0
+        p0 = b01 * xa - a01 * ya + p1
+        p1 = b02 * xa - a02 * ya
+        yb = b00 * xb + q0
+        q0 = b01 * xb - a01 * yb + q1
+        q1 = b02 * xb - a02 * yb
+        yc = b00 * xc + r0
+        r0 = b01 * xc - a01 * yc + r1
+        r1 = b02 * xc - a02 * yc
+        # section 1
+        za = b10 * ya + u0
+        u0 = b11 * ya - a11 * za + u1
+        u1 = b12 * ya - a12 * za
+        zb = b10 * yb + v0
+        v0 = b11 * yb - a11 * zb + v1
+        v1 = b12 * yb - a12 * zb
+        zc = b10 * yc + w0
+        w0 = b11 * yc - a11 * zc + w1
+        w1 = b12 * yc - a12 * zc
+        x[k, j0] = za
+        x[k, j1] = zb
+        x[k, j2] = zc
 
 
 def check_window(window: int, n: int, name: str) -> int:
