@@ -222,6 +222,10 @@ class _Orientation:
             return w * self.scale
         return self._int(alpha, baseline=True)
 
+    def release(self) -> None:
+        """Drop the last call's angles and spectrum (kept for a warm start)."""
+        self._state = None
+
     def euler(self, w_base: np.ndarray, *, warm: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Euler angles [rad] (n, 3) and the body rate ω [rad/s] actually used.
 
@@ -388,6 +392,9 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     raw = np.column_stack([c.data for c in acc_ch])
     pol = np.array([s for a in acc_names for s in vehicle.accelerometers[a].polarity], float)
     a_meas = sg.initial_processing(raw, p.initial_processing)     # a new array
+    # large intermediates are released once used: the plot arrays made at the end then
+    # reuse their memory instead of the process taking (and faulting in) fresh pages
+    del raw
     to_si = np.array([_UNIT_SCALE[u] for a in acc_names
                       for u in (vehicle.accelerometers[a].units
                                 or (vehicle.input.acceleration_units,) * 3)])
@@ -425,6 +432,8 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
             w_base = orient.base_rate(alpha, gyro)
         euler, omega = orient.euler(w_base, warm=True)
     a_rigid = fit.regenerate(a_g, alpha, plus=cent)
+    del cent, alpha, w_base, omega
+    orient.release()
     if np.max(np.abs(euler[:, 1])) > np.deg2rad(80.0):
         raise ModelError(
             f"event {ev_name!r}: the pitch angle reaches "
@@ -440,6 +449,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         a_glob[:, 2] -= G0
     x_g, s_trans = _translation(p, a_glob, dt)
     x_g = x_g - x_g[:1]
+    del a_glob, a_g
 
     # step 5: flexibility ------------------------------------------------------------------
     report_progress(0.7, "flexibility")
@@ -478,6 +488,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     d_all = place(R, x_g, [np.asarray(m.location_mm) * 1e-3 - ref for _, m in mounts], u,
                   [acc_names.index(m.accelerometer) for _, m in mounts], relative=True)
     d_mm = sg.channel_major(d_all, 1e3)           # (n, 3 · mounts) [mm]
+    del d_all
     for q, (m_name, _m) in enumerate(mounts):
         for k, axis in enumerate("xyz"):
             drive_cols.append(Channel(name=f"{m_name}_{axis}", units="mm", dt=dt,
@@ -504,6 +515,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     report_progress(0.85, "diagnostics")
     acc_pos = sg.second_derivative(pos.reshape(n, 3 * n_acc), dt).reshape(n, n_acc, 3)
     a_rep = rotate_blocks(R, acc_pos.reshape(n, 3 * n_acc), transpose=True)
+    del acc_pos
     if gravity:
         a_rep += np.tile(G0 * R[:, 2, :], (1, n_acc))
     # per channel, all columns at once, in one pass: the RMS values, and the Pearson
