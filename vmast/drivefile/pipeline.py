@@ -391,7 +391,8 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     # step 1: preprocessing ---------------------------------------------------------
     raw = np.column_stack([c.data for c in acc_ch])
     pol = np.array([s for a in acc_names for s in vehicle.accelerometers[a].polarity], float)
-    a_meas = sg.initial_processing(raw, p.initial_processing)     # a new array
+    # raw is a new array of our own: processed in place, not copied once more
+    a_meas = sg.initial_processing(raw, p.initial_processing, copy=False)
     # large intermediates are released once used: the plot arrays made at the end then
     # reuse their memory instead of the process taking (and faulting in) fresh pages
     del raw

@@ -167,13 +167,15 @@ def _scaled_transpose(x, c, divide, out):  # pragma: no cover - compiled
             out[j, i] = x[i, j] / c if divide else x[i, j] * c
 
 
-def initial_processing(x: np.ndarray, mode: str) -> np.ndarray:
+def initial_processing(x: np.ndarray, mode: str, *, copy: bool = True) -> np.ndarray:
     """Thesis 4.5 initial processing of raw channels (time on axis 0).
 
     ``none``; ``offset`` subtracts the first sample; ``detrend`` removes the
     least-squares straight line over the whole record; ``offset+detrend`` does both.
+    Returns a new array; with ``copy=False`` a float64 ``x`` the caller owns is worked on
+    (and, for ``none`` and ``offset``, returned) in place.
     """
-    x = np.array(x, dtype=np.float64, copy=True)
+    x = np.array(x, dtype=np.float64, copy=True) if copy else np.asarray(x, dtype=np.float64)
     if mode in ("offset", "offset+detrend"):
         x -= x[:1]
     if mode in ("detrend", "offset+detrend"):
