@@ -46,28 +46,29 @@ def rotation_matrices(euler: np.ndarray) -> np.ndarray:
     -------
     (n, 3, 3) array
     """
-    e = np.asarray(euler, dtype=np.float64)
-    cf, sf = np.cos(e[:, 0]), np.sin(e[:, 0])
-    ct, st = np.cos(e[:, 1]), np.sin(e[:, 1])
-    cp, sp = np.cos(e[:, 2]), np.sin(e[:, 2])
+    e = np.ascontiguousarray(euler, dtype=np.float64)
     R = np.empty((e.shape[0], 3, 3))
-    # numpy's sines and cosines, the products in one compiled pass (no temporaries)
-    _rotation_matrices(cf, sf, ct, st, cp, sp, R)
+    # the sines, cosines and products in one compiled pass (no temporaries); the sine and
+    # cosine of one angle become one sincos call (the libm numbers of np.sin, np.cos)
+    _rotation_matrices(e, R)
     return R
 
 
 @numba.njit(cache=True)
-def _rotation_matrices(cf, sf, ct, st, cp, sp, R):  # pragma: no cover - compiled
+def _rotation_matrices(e, R):  # pragma: no cover - compiled
     for k in range(R.shape[0]):
-        R[k, 0, 0] = cp[k] * ct[k]
-        R[k, 0, 1] = cp[k] * st[k] * sf[k] - sp[k] * cf[k]
-        R[k, 0, 2] = cp[k] * st[k] * cf[k] + sp[k] * sf[k]
-        R[k, 1, 0] = sp[k] * ct[k]
-        R[k, 1, 1] = sp[k] * st[k] * sf[k] + cp[k] * cf[k]
-        R[k, 1, 2] = sp[k] * st[k] * cf[k] - cp[k] * sf[k]
-        R[k, 2, 0] = -st[k]
-        R[k, 2, 1] = ct[k] * sf[k]
-        R[k, 2, 2] = ct[k] * cf[k]
+        cf, sf = np.cos(e[k, 0]), np.sin(e[k, 0])
+        ct, st = np.cos(e[k, 1]), np.sin(e[k, 1])
+        cp, sp = np.cos(e[k, 2]), np.sin(e[k, 2])
+        R[k, 0, 0] = cp * ct
+        R[k, 0, 1] = cp * st * sf - sp * cf
+        R[k, 0, 2] = cp * st * cf + sp * sf
+        R[k, 1, 0] = sp * ct
+        R[k, 1, 1] = sp * st * sf + cp * cf
+        R[k, 1, 2] = sp * st * cf - cp * sf
+        R[k, 2, 0] = -st
+        R[k, 2, 1] = ct * sf
+        R[k, 2, 2] = ct * cf
 
 
 def rotate(R: np.ndarray, v: np.ndarray, *, transpose: bool = False) -> np.ndarray:
