@@ -192,6 +192,23 @@ def _check_cutoff(name: str, fc: float, fs: float) -> None:
                           f"frequency {fs / 2.0:g} Hz (sample rate {fs:g} Hz)")
 
 
+def _butter_sos(order: int, wn: float | tuple[float, float], btype: str, fs: float
+                ) -> np.ndarray:
+    """``scipy.signal.butter(order, wn, btype, fs=fs, output="sos")``, designed once per
+    set of arguments (a design costs a quarter to half a millisecond, six of them a drive
+    file); a fresh, writable copy each call (the compiled passes take writable arrays)."""
+    return _butter_design(order, wn, btype, fs).copy()
+
+
+@lru_cache(maxsize=64)
+def _butter_design(order: int, wn: float | tuple[float, float], btype: str, fs: float
+                   ) -> np.ndarray:
+    sos = ss.butter(order, list(wn) if isinstance(wn, tuple) else wn, btype=btype, fs=fs,
+                    output="sos")
+    sos.setflags(write=False)
+    return sos
+
+
 def lowpass(x: np.ndarray, fc: float, fs: float, *, order: int = 4,
             name: str = "lowpass_hz") -> np.ndarray:
     """Zero-phase Butterworth low-pass, ``sosfiltfilt`` along axis 0.
@@ -205,7 +222,7 @@ def lowpass(x: np.ndarray, fc: float, fs: float, *, order: int = 4,
         Sample rate [Hz].
     """
     _check_cutoff(name, fc, fs)
-    sos = ss.butter(order, fc, btype="low", fs=fs, output="sos")
+    sos = _butter_sos(int(order), float(fc), "low", float(fs))
     return sosfiltfilt(sos, x)
 
 
@@ -215,7 +232,7 @@ def bandpass(x: np.ndarray, band: tuple[float, float], fs: float, *, order: int 
     lo, hi = band
     _check_cutoff(f"{name} low", lo, fs)
     _check_cutoff(f"{name} high", hi, fs)
-    sos = ss.butter(order, [lo, hi], btype="band", fs=fs, output="sos")
+    sos = _butter_sos(int(order), (float(lo), float(hi)), "band", float(fs))
     return sosfiltfilt(sos, x)
 
 
@@ -434,7 +451,7 @@ def _baseline(x: np.ndarray, dt: float, highpass_hz: float) -> np.ndarray:
     m0 = x[:q].mean(axis=0, keepdims=True)
     m1 = x[-q:].mean(axis=0, keepdims=True)
     xe = np.concatenate([2.0 * m0 - x[pad:0:-1], x, 2.0 * m1 - x[-2:-pad - 2:-1]], axis=0)
-    sos = ss.butter(4, fb, btype="low", fs=fs, output="sos")
+    sos = _butter_sos(4, float(fb), "low", float(fs))
     # sosfiltfilt(sos, xe, axis=0, padtype=None), filtering the fresh xe in place
     shape = xe.shape
     xe = xe.reshape(xe.shape[0], -1)
