@@ -275,7 +275,14 @@ def _mad_sorted(s, med):  # pragma: no cover - compiled
     # median of |s - med| for ascending s: below index p the deviations rise walking left,
     # from p on they rise walking right; merge the two walks to the middle of n
     n = s.size
-    p = np.searchsorted(s, med)
+    lo, hi = 0, n                  # p = np.searchsorted(s, med): the first s[p] >= med
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if s[mid] < med:
+            lo = mid + 1
+        else:
+            hi = mid
+    p = lo
     i = p - 1
     j = p
     h = n // 2
