@@ -102,10 +102,10 @@ def fit_sums(meas: np.ndarray, rigid: np.ndarray, rep: np.ndarray, resid: np.nda
     ``np.einsum("ij,ij->j", ·, ·)`` of those arrays (which adds row after row, as this
     loop does), without making ``dm``, ``dr`` or reading each array once per sum.
     """
-    arrs = [np.ascontiguousarray(a, dtype=np.float64).reshape(np.shape(a)[0], -1)
-            for a in (meas, rigid, rep, resid)]
-    out = np.zeros((7, arrs[0].shape[1]))
-    _fit_sums(*arrs, mean0(arrs[0]), mean0(arrs[1]), out)
+    a, b, r, e = (np.ascontiguousarray(v, dtype=np.float64).reshape(np.shape(v)[0], -1)
+                  for v in (meas, rigid, rep, resid))
+    out = np.zeros((7, a.shape[1]))
+    _fit_sums(a, b, r, e, mean0(a), mean0(b), out)
     return tuple(out)
 
 

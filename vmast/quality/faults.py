@@ -496,7 +496,6 @@ def _spikes(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: Quali
     out = np.empty(n, dtype=bool)
     for i in range(0, n, _BLOCK):
         out[i:i + _BLOCK] = np.abs(block(i)) > thr
-    del first
     out &= keep
     flags = []
     for a, b in _runs(out):
