@@ -458,9 +458,6 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     pair_idx = [(i, j) for i in range(n_acc) for j in range(i + 1, n_acc)]
     pair_names = [acc_names[i] + acc_names[j] for i, j in pair_idx]
 
-    def positions(u: np.ndarray) -> np.ndarray:  # (n, n_acc, 3) [m], relative to G0
-        return place(R, x_g, r, u)
-
     def relative(pos: np.ndarray) -> np.ndarray:  # change of distance [m] (n, n_pairs)
         return distance_changes(pos, r, pair_idx)
 
@@ -469,17 +466,17 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         Q = _residual_basis(fit)
         z = project(resid, Q)
         u = project(_flex(p, z, dt, flex_window), Q.T)
-        pos = positions(u)
+        pos = place(R, x_g, r, u)  # accelerometer positions (n, n_acc, 3) [m], relative to G0
         rel = relative(pos)
         if p.flex_window_auto and p.integration == "running_mean":
             while np.max(np.abs(rel)) * 1e3 > p.relative_limit_mm and flex_window > 3:
                 flex_window = max(3, (flex_window // 2) | 1)
                 u = project(_flex(p, z, dt, flex_window), Q.T)
-                pos = positions(u)
+                pos = place(R, x_g, r, u)
                 rel = relative(pos)
     else:
         u = np.zeros_like(a_meas)
-        pos = positions(u)
+        pos = place(R, x_g, r, u)
         rel = relative(pos)
 
     # the drive file: mounts carried with their accelerometers --------------------------
@@ -515,10 +512,12 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     # step 6: quality -----------------------------------------------------------------------
     report_progress(0.85, "diagnostics")
     acc_pos = sg.second_derivative(pos.reshape(n, 3 * n_acc), dt).reshape(n, n_acc, 3)
+    del pos
     a_rep = rotate_blocks(R, acc_pos.reshape(n, 3 * n_acc), transpose=True)
     del acc_pos
     if gravity:
         a_rep += np.tile(G0 * R[:, 2, :], (1, n_acc))
+    del R, x_g
     # per channel, all columns at once, in one pass: the RMS values, and the Pearson
     # correlation of the fit (the numbers of sg.rms and of einsum over the centred arrays)
     ss_m, ss_rig, ss_rep, ss_res, ss_dm, ss_dr, cov = sg.fit_sums(a_meas, a_rigid, a_rep, resid)
