@@ -19,6 +19,7 @@ from vmast.config.params import DriveFileParams, params_for_preset
 from vmast.config.vehicle import VehicleConfig
 from vmast.drivefile import signal as sg
 from vmast.drivefile.kinematics import (
+    angle_terms,
     body_rates,
     euler_rates,
     heun_euler,
@@ -221,6 +222,10 @@ class _Orientation:
             return w * self.scale
         return self._int(alpha, baseline=True)
 
+    def release(self) -> None:
+        """Drop the last call's angles and spectrum (kept for a warm start)."""
+        self._state = None
+
     def euler(self, w_base: np.ndarray, *, warm: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Euler angles [rad] (n, 3) and the body rate ω [rad/s] actually used.
 
@@ -239,17 +244,19 @@ class _Orientation:
             E = np.zeros_like(w_base)
             edot = E.copy
         for k in range(start, max(p.kinematic_iterations, start + 1)):
+            # sin, cos, tan of these angles, once for both the body and the Euler rates
+            terms = angle_terms(E) if k > 0 else None
             if p.restore_dc_rate and k > 0:
                 # the slow part of ω that the kinematics of the (zero-mean) angles produce:
                 # ωx ⊃ −ψ̇ sin θ, ... ; high-passing ω removed it, put it back.
-                w_kin = body_rates(E, edot())
+                w_kin = body_rates(E, edot(), terms=terms)
                 w = w_base + (w_kin - self._hp(w_kin))
             if p.euler_integrator == "heun":
                 E = self._hp(heun_euler(w, dt))
                 edot = _Value(sg.derivative(E, dt))
             else:
                 # at E = 0 (the cold start) the Euler rates are ω itself
-                rates = w if k == 0 else euler_rates(E, w)
+                rates = w if k == 0 else euler_rates(E, w, terms=terms)
                 spec = sg.FDSpectrum(rates, dt, highpass_hz=p.highpass_hz,
                                      order=p.highpass_order)
                 E = spec.output(1)
@@ -384,7 +391,11 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     # step 1: preprocessing ---------------------------------------------------------
     raw = np.column_stack([c.data for c in acc_ch])
     pol = np.array([s for a in acc_names for s in vehicle.accelerometers[a].polarity], float)
-    a_meas = sg.initial_processing(raw, p.initial_processing)     # a new array
+    # raw is a new array of our own: processed in place, not copied once more
+    a_meas = sg.initial_processing(raw, p.initial_processing, copy=False)
+    # large intermediates are released once used: the plot arrays made at the end then
+    # reuse their memory instead of the process taking (and faulting in) fresh pages
+    del raw
     to_si = np.array([_UNIT_SCALE[u] for a in acc_names
                       for u in (vehicle.accelerometers[a].units
                                 or (vehicle.input.acceleration_units,) * 3)])
@@ -422,6 +433,8 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
             w_base = orient.base_rate(alpha, gyro)
         euler, omega = orient.euler(w_base, warm=True)
     a_rigid = fit.regenerate(a_g, alpha, plus=cent)
+    del cent, alpha, w_base, omega
+    orient.release()
     if np.max(np.abs(euler[:, 1])) > np.deg2rad(80.0):
         raise ModelError(
             f"event {ev_name!r}: the pitch angle reaches "
@@ -437,15 +450,13 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         a_glob[:, 2] -= G0
     x_g, s_trans = _translation(p, a_glob, dt)
     x_g = x_g - x_g[:1]
+    del a_glob, a_g
 
     # step 5: flexibility ------------------------------------------------------------------
     report_progress(0.7, "flexibility")
     flex_window = p.flex_window
     pair_idx = [(i, j) for i in range(n_acc) for j in range(i + 1, n_acc)]
     pair_names = [acc_names[i] + acc_names[j] for i, j in pair_idx]
-
-    def positions(u: np.ndarray) -> np.ndarray:  # (n, n_acc, 3) [m], relative to G0
-        return place(R, x_g, r, u)
 
     def relative(pos: np.ndarray) -> np.ndarray:  # change of distance [m] (n, n_pairs)
         return distance_changes(pos, r, pair_idx)
@@ -455,17 +466,17 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         Q = _residual_basis(fit)
         z = project(resid, Q)
         u = project(_flex(p, z, dt, flex_window), Q.T)
-        pos = positions(u)
+        pos = place(R, x_g, r, u)  # accelerometer positions (n, n_acc, 3) [m], relative to G0
         rel = relative(pos)
         if p.flex_window_auto and p.integration == "running_mean":
             while np.max(np.abs(rel)) * 1e3 > p.relative_limit_mm and flex_window > 3:
                 flex_window = max(3, (flex_window // 2) | 1)
                 u = project(_flex(p, z, dt, flex_window), Q.T)
-                pos = positions(u)
+                pos = place(R, x_g, r, u)
                 rel = relative(pos)
     else:
         u = np.zeros_like(a_meas)
-        pos = positions(u)
+        pos = place(R, x_g, r, u)
         rel = relative(pos)
 
     # the drive file: mounts carried with their accelerometers --------------------------
@@ -475,6 +486,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     d_all = place(R, x_g, [np.asarray(m.location_mm) * 1e-3 - ref for _, m in mounts], u,
                   [acc_names.index(m.accelerometer) for _, m in mounts], relative=True)
     d_mm = sg.channel_major(d_all, 1e3)           # (n, 3 · mounts) [mm]
+    del d_all
     for q, (m_name, _m) in enumerate(mounts):
         for k, axis in enumerate("xyz"):
             drive_cols.append(Channel(name=f"{m_name}_{axis}", units="mm", dt=dt,
@@ -500,22 +512,24 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     # step 6: quality -----------------------------------------------------------------------
     report_progress(0.85, "diagnostics")
     acc_pos = sg.second_derivative(pos.reshape(n, 3 * n_acc), dt).reshape(n, n_acc, 3)
+    del pos
     a_rep = rotate_blocks(R, acc_pos.reshape(n, 3 * n_acc), transpose=True)
+    del acc_pos
     if gravity:
         a_rep += np.tile(G0 * R[:, 2, :], (1, n_acc))
-    rms_m = sg.rms(a_meas)
-    rms_rep = sg.rms(a_rep)
-    rms_rig = sg.rms(a_rigid)
+    del R, x_g
+    # per channel, all columns at once, in one pass: the RMS values, and the Pearson
+    # correlation of the fit (the numbers of sg.rms and of einsum over the centred arrays)
+    ss_m, ss_rig, ss_rep, ss_res, ss_dm, ss_dr, cov = sg.fit_sums(a_meas, a_rigid, a_rep, resid)
+    rms_m = np.sqrt(ss_m / n)
+    rms_rep = np.sqrt(ss_rep / n)
+    rms_rig = np.sqrt(ss_rig / n)
     with np.errstate(divide="ignore", invalid="ignore"):
         thesis_error = float(np.sqrt(np.sum((rms_m / rms_rep - 1.0) ** 2)))
     ch_names = [f"{a}_{ax}" for a in acc_names for ax in "xyz"]
-    # per channel, all columns at once: Pearson correlation and residual RMS of the fit
-    dm = a_meas - sg.mean0(a_meas)
-    dr = a_rigid - sg.mean0(a_rigid)
-    sm = np.sqrt(np.einsum("ij,ij->j", dm, dm))
-    sr = np.sqrt(np.einsum("ij,ij->j", dr, dr))
-    cov = np.einsum("ij,ij->j", dm, dr)
-    res_rms = sg.rms(resid)
+    sm = np.sqrt(ss_dm)
+    sr = np.sqrt(ss_dr)
+    res_rms = np.sqrt(ss_res / n)
     fit_rows: dict[str, dict[str, float]] = {}
     for k, nm in enumerate(ch_names):
         ok = rms_m[k] > 0

@@ -31,6 +31,7 @@ __all__ = [
     "initial_processing", "lowpass", "running_mean", "running_mean_removal",
     "cumulative_integral", "fd_integrate", "fd_highpass", "fd_filter", "derivative",
     "second_derivative", "bandpass", "sosfiltfilt", "rms", "mean0", "channel_major", "FDSpectrum",
+    "fit_sums",
 ]
 
 
@@ -57,12 +58,71 @@ def mean0(x: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _column_sums(x):  # pragma: no cover - compiled
+    # each column summed row after row, as numpy does; four columns at a time in scalar
+    # accumulators (the additions of one column form one chain: kept in registers, not
+    # stored and reloaded every row)
     n, m = x.shape
     s = np.zeros(m)
+    for j0 in range(0, m - 3, 4):
+        a0 = a1 = a2 = a3 = 0.0
+        for i in range(n):
+            a0 += x[i, j0]
+            a1 += x[i, j0 + 1]
+            a2 += x[i, j0 + 2]
+            a3 += x[i, j0 + 3]
+        s[j0], s[j0 + 1], s[j0 + 2], s[j0 + 3] = a0, a1, a2, a3
+    j0 = m - m % 4
+    if m - j0 == 3:
+        a0 = a1 = a2 = 0.0
+        for i in range(n):
+            a0 += x[i, j0]
+            a1 += x[i, j0 + 1]
+            a2 += x[i, j0 + 2]
+        s[j0], s[j0 + 1], s[j0 + 2] = a0, a1, a2
+    elif m - j0 == 2:
+        a0 = a1 = 0.0
+        for i in range(n):
+            a0 += x[i, j0]
+            a1 += x[i, j0 + 1]
+        s[j0], s[j0 + 1] = a0, a1
+    elif m - j0 == 1:
+        a0 = 0.0
+        for i in range(n):
+            a0 += x[i, j0]
+        s[j0] = a0
+    return s
+
+
+def fit_sums(meas: np.ndarray, rigid: np.ndarray, rep: np.ndarray, resid: np.ndarray
+             ) -> tuple[np.ndarray, ...]:
+    """Column sums of the drive file's fit statistics over four (n, m) arrays, in one pass.
+
+    Returns ``(Σ meas², Σ rigid², Σ rep², Σ resid², Σ dm², Σ dr², Σ dm·dr)`` per column,
+    with ``dm = meas − mean0(meas)``, ``dr = rigid − mean0(rigid)``: the numbers of
+    ``np.einsum("ij,ij->j", ·, ·)`` of those arrays (which adds row after row, as this
+    loop does), without making ``dm``, ``dr`` or reading each array once per sum.
+    """
+    a, b, r, e = (np.ascontiguousarray(v, dtype=np.float64).reshape(np.shape(v)[0], -1)
+                  for v in (meas, rigid, rep, resid))
+    out = np.zeros((7, a.shape[1]))
+    _fit_sums(a, b, r, e, mean0(a), mean0(b), out)
+    return tuple(out)
+
+
+@numba.njit(cache=True)
+def _fit_sums(a, b, r, e, ma, mb, out):  # pragma: no cover - compiled
+    n, m = a.shape
     for i in range(n):
         for j in range(m):
-            s[j] += x[i, j]
-    return s
+            da = a[i, j] - ma[j]
+            db = b[i, j] - mb[j]
+            out[0, j] += a[i, j] * a[i, j]
+            out[1, j] += b[i, j] * b[i, j]
+            out[2, j] += r[i, j] * r[i, j]
+            out[3, j] += e[i, j] * e[i, j]
+            out[4, j] += da * da
+            out[5, j] += db * db
+            out[6, j] += da * db
 
 
 def channel_major(x: np.ndarray, c: float = 1.0, *, divide: bool = False) -> np.ndarray:
@@ -71,9 +131,32 @@ def channel_major(x: np.ndarray, c: float = 1.0, *, divide: bool = False) -> np.
     without a strided copy each. One compiled pass that reads ``x`` in its own order."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     x2 = x.reshape(x.shape[0], -1)
-    out = np.empty((x2.shape[1], x2.shape[0]))
-    _scaled_transpose(x2, float(c), bool(divide), out)
+    n, m = x2.shape
+    out = np.empty((m, n))
+    if not divide:
+        _scaled_transpose(x2, float(c), False, out)
+        return out.T
+    # a division is four to eight times dearer than a product unless vectorised: numpy's
+    # divide over contiguous blocks of rows (the same quotients), then the transpose
+    rows = max(1, _CM_BLOCK // max(1, m))
+    buf = np.empty((min(rows, n), m))
+    for i in range(0, n, rows):
+        blk = buf[:min(rows, n - i)]
+        np.divide(x2[i:i + rows], float(c), out=blk)
+        _transpose_into(blk, out, i)
     return out.T
+
+
+#: elements per block of channel_major's divisions (half a megabyte: in the L2 cache)
+_CM_BLOCK = 1 << 16
+
+
+@numba.njit(cache=True)
+def _transpose_into(b, out, i0):  # pragma: no cover - compiled
+    n, m = b.shape
+    for i in range(n):
+        for j in range(m):
+            out[j, i0 + i] = b[i, j]
 
 
 @numba.njit(cache=True)
@@ -84,13 +167,15 @@ def _scaled_transpose(x, c, divide, out):  # pragma: no cover - compiled
             out[j, i] = x[i, j] / c if divide else x[i, j] * c
 
 
-def initial_processing(x: np.ndarray, mode: str) -> np.ndarray:
+def initial_processing(x: np.ndarray, mode: str, *, copy: bool = True) -> np.ndarray:
     """Thesis 4.5 initial processing of raw channels (time on axis 0).
 
     ``none``; ``offset`` subtracts the first sample; ``detrend`` removes the
     least-squares straight line over the whole record; ``offset+detrend`` does both.
+    Returns a new array; with ``copy=False`` a float64 ``x`` the caller owns is worked on
+    (and, for ``none`` and ``offset``, returned) in place.
     """
-    x = np.array(x, dtype=np.float64, copy=True)
+    x = np.array(x, dtype=np.float64, copy=True) if copy else np.asarray(x, dtype=np.float64)
     if mode in ("offset", "offset+detrend"):
         x -= x[:1]
     if mode in ("detrend", "offset+detrend"):
@@ -107,6 +192,23 @@ def _check_cutoff(name: str, fc: float, fs: float) -> None:
                           f"frequency {fs / 2.0:g} Hz (sample rate {fs:g} Hz)")
 
 
+def _butter_sos(order: int, wn: float | tuple[float, float], btype: str, fs: float
+                ) -> np.ndarray:
+    """``scipy.signal.butter(order, wn, btype, fs=fs, output="sos")``, designed once per
+    set of arguments (a design costs a quarter to half a millisecond, six of them a drive
+    file); a fresh, writable copy each call (the compiled passes take writable arrays)."""
+    return _butter_design(order, wn, btype, fs).copy()
+
+
+@lru_cache(maxsize=64)
+def _butter_design(order: int, wn: float | tuple[float, float], btype: str, fs: float
+                   ) -> np.ndarray:
+    sos = ss.butter(order, list(wn) if isinstance(wn, tuple) else wn, btype=btype, fs=fs,
+                    output="sos")
+    sos.setflags(write=False)
+    return sos
+
+
 def lowpass(x: np.ndarray, fc: float, fs: float, *, order: int = 4,
             name: str = "lowpass_hz") -> np.ndarray:
     """Zero-phase Butterworth low-pass, ``sosfiltfilt`` along axis 0.
@@ -120,7 +222,7 @@ def lowpass(x: np.ndarray, fc: float, fs: float, *, order: int = 4,
         Sample rate [Hz].
     """
     _check_cutoff(name, fc, fs)
-    sos = ss.butter(order, fc, btype="low", fs=fs, output="sos")
+    sos = _butter_sos(int(order), float(fc), "low", float(fs))
     return sosfiltfilt(sos, x)
 
 
@@ -130,7 +232,7 @@ def bandpass(x: np.ndarray, band: tuple[float, float], fs: float, *, order: int 
     lo, hi = band
     _check_cutoff(f"{name} low", lo, fs)
     _check_cutoff(f"{name} high", hi, fs)
-    sos = ss.butter(order, [lo, hi], btype="band", fs=fs, output="sos")
+    sos = _butter_sos(int(order), (float(lo), float(hi)), "band", float(fs))
     return sosfiltfilt(sos, x)
 
 
@@ -172,8 +274,17 @@ def _sosfiltfilt_inplace(sos: np.ndarray, y: np.ndarray) -> None:
     """The forward and backward passes of :func:`sosfiltfilt` over the (C-ordered, already
     padded) ``y`` (N, m), in place."""
     zi = ss.sosfilt_zi(sos)[:, :, None]         # (sections, 2, 1) · (1, m)
-    _sosfilt_rows(sos, y, np.ascontiguousarray(zi * y[:1]), False)
-    _sosfilt_rows(sos, y, np.ascontiguousarray(zi * y[-1:]), True)
+    for reverse, edge in ((False, y[:1]), (True, y[-1:])):
+        z = np.ascontiguousarray(zi * edge)
+        if sos.shape[0] == 2:
+            # two sections (the order-4 baselines): three channels at a time, their states
+            # in registers -- the same arithmetic, twice as fast as the general loop for
+            # the few channels those have
+            m = y.shape[1]
+            for j0 in range(0, m, 3):
+                _sos2_lanes3(sos, y, z, reverse, j0, min(j0 + 1, m - 1), min(j0 + 2, m - 1))
+        else:
+            _sosfilt_rows(sos, y, z, reverse)
 
 
 @numba.njit(cache=True)
@@ -191,6 +302,46 @@ def _sosfilt_rows(sos, x, zi, reverse):  # pragma: no cover - compiled
                 zi[s, 0, j] = b1 * x_cur - a1 * x_new + zi[s, 1, j]
                 zi[s, 1, j] = b2 * x_cur - a2 * x_new
                 x[k, j] = x_new
+
+
+@numba.njit(cache=True)
+def _sos2_lanes3(sos, x, zi, reverse, j0, j1, j2):  # pragma: no cover - compiled
+    # _sosfilt_rows for two sections on the channels j0, j1, j2 (a channel may repeat: each
+    # sample's three inputs are read before any is written, and a repeated lane computes
+    # the same numbers), every state a local scalar; zi is read, not updated
+    N = x.shape[0]
+    b00, b01, b02, a01, a02 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
+    b10, b11, b12, a11, a12 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
+    p0, q0, r0 = zi[0, 0, j0], zi[0, 0, j1], zi[0, 0, j2]
+    p1, q1, r1 = zi[0, 1, j0], zi[0, 1, j1], zi[0, 1, j2]
+    u0, v0, w0 = zi[1, 0, j0], zi[1, 0, j1], zi[1, 0, j2]
+    u1, v1, w1 = zi[1, 1, j0], zi[1, 1, j1], zi[1, 1, j2]
+    for i in range(N):
+        k = N - 1 - i if reverse else i
+        xa, xb, xc = x[k, j0], x[k, j1], x[k, j2]
+        # section 0
+        ya = b00 * xa + p0
+        p0 = b01 * xa - a01 * ya + p1
+        p1 = b02 * xa - a02 * ya
+        yb = b00 * xb + q0
+        q0 = b01 * xb - a01 * yb + q1
+        q1 = b02 * xb - a02 * yb
+        yc = b00 * xc + r0
+        r0 = b01 * xc - a01 * yc + r1
+        r1 = b02 * xc - a02 * yc
+        # section 1
+        za = b10 * ya + u0
+        u0 = b11 * ya - a11 * za + u1
+        u1 = b12 * ya - a12 * za
+        zb = b10 * yb + v0
+        v0 = b11 * yb - a11 * zb + v1
+        v1 = b12 * yb - a12 * zb
+        zc = b10 * yc + w0
+        w0 = b11 * yc - a11 * zc + w1
+        w1 = b12 * yc - a12 * zc
+        x[k, j0] = za
+        x[k, j1] = zb
+        x[k, j2] = zc
 
 
 def check_window(window: int, n: int, name: str) -> int:
@@ -300,7 +451,7 @@ def _baseline(x: np.ndarray, dt: float, highpass_hz: float) -> np.ndarray:
     m0 = x[:q].mean(axis=0, keepdims=True)
     m1 = x[-q:].mean(axis=0, keepdims=True)
     xe = np.concatenate([2.0 * m0 - x[pad:0:-1], x, 2.0 * m1 - x[-2:-pad - 2:-1]], axis=0)
-    sos = ss.butter(4, fb, btype="low", fs=fs, output="sos")
+    sos = _butter_sos(4, float(fb), "low", float(fs))
     # sosfiltfilt(sos, xe, axis=0, padtype=None), filtering the fresh xe in place
     shape = xe.shape
     xe = xe.reshape(xe.shape[0], -1)
@@ -315,11 +466,13 @@ class FDSpectrum:
     once; :meth:`output` then costs one inverse FFT per order asked for, so an output that
     is never asked for costs nothing.
 
-    The transforms are one-dimensional, a channel at a time (``X`` holds one spectrum per
-    row), of rows already zero-padded to ``nfft``: the same numbers as one transform along
-    axis 0 of the (n, m) array with ``n=nfft``, but pocketfft's multi-channel path at these
-    lengths (128 000 for a 200 s record at 512 Hz) is 2–3 times slower, and scipy's own
-    zero padding costs half a transform more.
+    The record is transformed as the rows of one C-ordered (m, nfft) array, already
+    zero-padded to ``nfft``, in one call along its last axis (``X`` holds one spectrum per
+    row), and the outputs likewise: the same numbers as one transform per channel (pocketfft
+    does each row alike; it only runs several rows side by side, some 30 % faster than a
+    Python loop of one-row calls at these lengths, 128 000 for a 200 s record at 512 Hz),
+    while pocketfft's path along axis 0 of the (n, m) array is 2–3 times slower, and
+    scipy's own zero padding costs half a transform more.
     """
 
     def __init__(self, x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4,
@@ -343,17 +496,25 @@ class FDSpectrum:
         else:
             _centre_rows(x2, np.ascontiguousarray(np.reshape(mu, -1), dtype=np.float64),
                          np.zeros((0, 0)), buf)
-        self.X = np.empty((buf.shape[0], self.nfft // 2 + 1), dtype=complex)
-        for j in range(buf.shape[0]):
-            self.X[j] = sfft.rfft(buf[j])
+        self.X = sfft.rfft(buf, axis=1)
 
     def output(self, times: int) -> np.ndarray:
         """``times`` = 0 (high-pass), 1 (integral) or 2 (double integral) of the record."""
         g = _gain(self.nfft, *self.key, int(times))
+        # the product is a temporary: the inverse may overwrite it
+        y = sfft.irfft(self.X * g, n=self.nfft, axis=1, overwrite_x=True)
         out = np.empty((self.n, self.X.shape[0]))
-        for j in range(self.X.shape[0]):
-            out[:, j] = sfft.irfft(self.X[j] * g, n=self.nfft)[:self.n]
+        _transpose_head(y, out)
         return out.reshape(self.shape)
+
+
+@numba.njit(cache=True)
+def _transpose_head(y, out):  # pragma: no cover - compiled
+    # out[i, j] = y[j, i] for the first n = out.shape[0] samples of each row of y (m, nfft)
+    n, m = out.shape
+    for i in range(n):
+        for j in range(m):
+            out[i, j] = y[j, i]
 
 
 @numba.njit(cache=True)

@@ -216,15 +216,36 @@ def _any_nan(a: np.ndarray) -> bool:
     return any(np.isnan(flat[i:i + _BLOCK]).any() for i in range(0, flat.size, _BLOCK))
 
 
+def _sorted_median(s: np.ndarray) -> np.ndarray:
+    """``np.median(·, axis=-1)`` of rows already sorted along the last axis (no NaN): the
+    middle value, or the mean ``(a + b) / 2`` of the two middle values, as numpy takes it."""
+    k = s.shape[-1]
+    h = k // 2
+    if k % 2:
+        return s[..., h].copy()
+    return (s[..., h - 1] + s[..., h]) / 2.0
+
+
+def _median_rows(a: np.ndarray) -> np.ndarray:
+    """``np.median(a, axis=-1)`` (no NaN in ``a``), the same numbers, from a sort.
+
+    numpy's median partitions a copy with two k-th values, which for float64 takes the
+    generic introselect; its sort has the vectorised (AVX-512 / AVX2) path and is two to
+    seven times faster at the row lengths of these detectors (4 … 10⁵ samples)."""
+    if a.shape[-1] == 0:
+        return np.median(a, axis=-1)
+    return _sorted_median(np.sort(a, axis=-1))
+
+
 def _nanmedian_rows(a: np.ndarray) -> np.ndarray:
-    """``np.nanmedian(a, axis=1)``; without NaN the same numbers from ``np.median`` (numpy's
-    nanmedian loops over the rows in Python). Rows are taken a block at a time, so the
-    copy a median makes is one block, not the whole array (row medians are independent)."""
-    fn = np.nanmedian if _any_nan(a) else np.median
+    """``np.nanmedian(a, axis=1)``; without NaN the same numbers from :func:`_median_rows`
+    (numpy's nanmedian loops over the rows in Python). Rows are taken a block at a time, so
+    the copy a median makes is one block, not the whole array (row medians are independent)."""
+    fn = (lambda b: np.nanmedian(b, axis=1)) if _any_nan(a) else _median_rows
     rows = max(1, _BLOCK // max(1, a.shape[1]))
     if a.shape[0] <= rows:
-        return fn(a, axis=1)
-    return np.concatenate([fn(a[i:i + rows], axis=1) for i in range(0, a.shape[0], rows)])
+        return fn(a)
+    return np.concatenate([fn(a[i:i + rows]) for i in range(0, a.shape[0], rows)])
 
 
 def _robust_std(x: np.ndarray) -> float:
@@ -235,29 +256,85 @@ def _robust_std(x: np.ndarray) -> float:
 
 
 def _robust_std_inplace(x: np.ndarray) -> float:
-    """:func:`_robust_std` overwriting ``x`` (a median does not depend on the order)."""
+    """:func:`_robust_std` overwriting ``x`` (sorting it; ``x`` holds no NaN).
+
+    One sort: the median is its middle, and the deviations ``|x − median|`` of the sorted
+    values fall towards the median and rise after it, so their median is found by merging
+    those two sorted runs up to the middle (a compiled walk over half the samples), not by
+    a second selection. The same numbers as ``np.median(np.abs(x − np.median(x)))``."""
     if x.size == 0:
         return 0.0
-    med = np.median(x, overwrite_input=True)
-    np.subtract(x, med, out=x)
-    np.abs(x, out=x)
-    return float(1.4826 * np.median(x, overwrite_input=True))
+    x = x.reshape(-1)
+    x.sort()
+    med = float(_sorted_median(x))
+    return float(1.4826 * _mad_sorted(x, med))
+
+
+@numba.njit(cache=True)
+def _mad_sorted(s, med):  # pragma: no cover - compiled
+    # median of |s - med| for ascending s: below index p the deviations rise walking left,
+    # from p on they rise walking right; merge the two walks to the middle of n
+    n = s.size
+    lo, hi = 0, n                  # p = np.searchsorted(s, med): the first s[p] >= med
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if s[mid] < med:
+            lo = mid + 1
+        else:
+            hi = mid
+    p = lo
+    i = p - 1
+    j = p
+    h = n // 2
+    prev = 0.0
+    cur = 0.0
+    for _ in range(h + 1):
+        if j >= n or (i >= 0 and abs(s[i] - med) <= abs(s[j] - med)):
+            v = abs(s[i] - med)
+            i -= 1
+        else:
+            v = abs(s[j] - med)
+            j += 1
+        prev = cur
+        cur = v
+    if n % 2:
+        return cur
+    return (prev + cur) / 2.0
 
 
 def _quantum_sorted(u: np.ndarray, n: int) -> float:
     """:func:`_quantum` of data already sorted (``u``, ``n`` values): the distinct values
     are those where the sorted data changes, their steps the non-zero steps of it."""
-    count = 1 if u.size else 0
-    step = math.inf
-    for i in range(0, max(u.size - 1, 0), _BLOCK):
-        d = np.diff(u[i:i + _BLOCK + 1])
-        d = d[d != 0]
-        count += d.size
-        if d.size:
-            step = min(step, float(d.min()))
+    count, step = _distinct_steps(np.ascontiguousarray(u, dtype=np.float64))
     if count < 2 or count > 0.5 * n:
         return 0.0
     return step
+
+
+@numba.njit(cache=True)
+def _distinct_steps(u):  # pragma: no cover - compiled
+    # the number of distinct values of the sorted u and its smallest non-zero step, in one
+    # pass (no difference array)
+    count = 1 if u.size else 0
+    step = np.inf
+    for i in range(u.size - 1):
+        d = u[i + 1] - u[i]
+        if d != 0:
+            count += 1
+            if d < step:
+                step = d
+    return count, step
+
+
+@numba.njit(cache=True)
+def _at_extreme(s, level, tol, from_end):  # pragma: no cover - compiled
+    # how many of the sorted s lie within tol of level (their largest or smallest value):
+    # |s − level| only grows away from that end, so they are a run there
+    n = s.size
+    c = 0
+    while c < n and abs(s[n - 1 - c if from_end else c] - level) <= tol:
+        c += 1
+    return c
 
 
 def _quantum(x: np.ndarray) -> float:
@@ -321,12 +398,18 @@ def _dropouts_and_clipping(ch: Channel, x: np.ndarray, sigma: float, s: QualityS
         return flags, covered
     xf.sort()
     q = _quantum_sorted(xf, xf.size)
-    del xf
     tol = max(0.5 * q, 1e-9 * span)
+    # how many samples are at either extreme, from the sorted values: fewer than two can
+    # make no clipping flag, and then the mask over the channel is not needed
+    at_level = {"upper": _at_extreme(xf, hi, tol, True),
+                "lower": _at_extreme(xf, lo, tol, False)}
+    del xf
     # clipping: samples at the channel's extreme value, in runs of >= 2
     for side, level in (("upper", hi), ("lower", lo)):
         if level == 0.0:
             continue   # exact zeros at an extreme: a drop-out (below), not saturation
+        if at_level[side] < 2:
+            continue   # no run of >= 2 samples there, and fewer than 2 samples in all
         at = np.empty(x.size, dtype=bool)
         for i in range(0, x.size, _BLOCK):
             at[i:i + _BLOCK] = np.abs(x[i:i + _BLOCK] - level) <= tol
@@ -394,11 +477,17 @@ def _spikes(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: Quali
     # that set the robust scale are held at once, not the residual beside them
     n = x.size
     keep = ~skip
+    # the first block's residual is kept for the second pass (a record of one block, as
+    # most are, has its residual computed once)
+    first = _residual(x, 0, min(n, _BLOCK))
+
+    def block(i: int) -> np.ndarray:
+        return first if i == 0 else _residual(x, i, min(n, i + _BLOCK))
+
     sel = np.empty(int(keep.sum()))
     o = 0
     for i in range(0, n, _BLOCK):
-        ri = _residual(x, i, min(n, i + _BLOCK))
-        ri = ri[keep[i:i + _BLOCK]]
+        ri = block(i)[keep[i:i + _BLOCK]]
         sel[o:o + ri.size] = ri
         o += ri.size
     scale = _robust_std_inplace(sel)
@@ -406,7 +495,7 @@ def _spikes(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: Quali
     thr = max(s.spike_threshold * scale, s.spike_min_sigma * sigma)
     out = np.empty(n, dtype=bool)
     for i in range(0, n, _BLOCK):
-        out[i:i + _BLOCK] = np.abs(_residual(x, i, min(n, i + _BLOCK))) > thr
+        out[i:i + _BLOCK] = np.abs(block(i)) > thr
     out &= keep
     flags = []
     for a, b in _runs(out):
