@@ -131,7 +131,8 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
     """Time derivative ``dy`` of the state ``y``; of ``wk = (F, D, T, FG, LO, R)`` fills the
     bushing deflections D **in P**, torques T in the mount frames and forces FG in P (all
     (nm, 3)), the links' axial force and length change LO (nl, 2) and the rotation matrix R
-    (F is left alone: :func:`mount_frames` turns FG and D into the mount-frame outputs).
+    (F is left alone: :func:`_outputs`, or :func:`vmast.shaking.simulate.mount_frames` on the
+    Python side, turns FG and D into the mount-frame outputs).
 
     ``xf``/``vf`` (nm + nl + 1, 3): rows 0..nm-1 mount frame-side positions [m] / velocities
     [m/s] in G, rows nm..nm+nl-1 the links' chassis ends, the last row the frame side's
@@ -404,36 +405,6 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy")
-def mount_frames(rpm, rotated, FG, D, F):
-    """Mount-frame outputs after :func:`rhs` (for the Python callers; the time loops do this in
-    :func:`_outputs`): ``F = R_PMᵀ FG`` and D (in P) → ``R_PMᵀ D``
-    in place (copies for axis-aligned mounts)."""
-    for i in range(FG.shape[0]):
-        if rotated[i]:
-            q = rpm[i]
-            for v in (0, 1):
-                src = FG if v == 0 else D
-                x0 = src[i, 0]
-                x1 = src[i, 1]
-                x2 = src[i, 2]
-                e0 = q[0, 0] * x0 + q[1, 0] * x1 + q[2, 0] * x2
-                e1 = q[0, 1] * x0 + q[1, 1] * x1 + q[2, 1] * x2
-                e2 = q[0, 2] * x0 + q[1, 2] * x1 + q[2, 2] * x2
-                if v == 0:
-                    F[i, 0] = e0
-                    F[i, 1] = e1
-                    F[i, 2] = e2
-                else:
-                    D[i, 0] = e0
-                    D[i, 1] = e1
-                    D[i, 2] = e2
-        else:
-            F[i, 0] = FG[i, 0]
-            F[i, 1] = FG[i, 1]
-            F[i, 2] = FG[i, 2]
-
-
-@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _outputs(k, y, r, rpm, rotated, out, states, dy, F, D, T, FG, LO, R, max_defl, max_pitch):
     """Store state and outputs of sample k from the state y, its derivative dy and the work
     arrays ``wk = (F, D, T, FG, LO, R)`` that :func:`rhs` left there into ``states[k]`` and
@@ -633,9 +604,11 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     return OK, n
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+@njit(cache=True, fastmath=_FM, error_model="numpy")
 def _spline_at(c, seg, tau, nrow, xf, vf):
-    """Drive spline (coefficients c (4, n-1, 3 nrow), local time tau in segment seg)."""
+    """Drive spline (coefficients c (4, n-1, 3 nrow), local time tau in segment seg). A call,
+    not inlined: one copy to compile for the loops' several call sites, and with no call
+    and one exit in it numba prunes its reference counts."""
     for i in range(nrow):
         for a in range(3):
             j = 3 * i + a

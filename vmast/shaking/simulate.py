@@ -161,8 +161,20 @@ def relaxed_internal_states(model: ShakingModel, y: np.ndarray, frame0: np.ndarr
     kern.rhs(np.ascontiguousarray(y[:13], float), extend_frame(model, frame0[:npts], chassis0),
              np.zeros((npts + 1, 3)), 0.0, model.kernel_args(), dy, wk)
     F, D, T, FG, LO, R = wk
-    kern.mount_frames(model.rpm, model.rotated, FG, D, F)
+    mount_frames(model, FG, D, F)
     return model.dyn.relaxed_states(D)
+
+
+def mount_frames(model: ShakingModel, FG: np.ndarray, D: np.ndarray, F: np.ndarray) -> None:
+    """The mount-frame forces ``F = R_PMᵀ FG`` and deflections ``D`` (in P) → ``R_PMᵀ D``,
+    in place, after one :func:`vmast.shaking._kernels.rhs` call (what the time loops' outputs
+    do per sample; numpy here, nothing to compile for the few Python-side evaluations)."""
+    rot = np.asarray(model.rotated, bool)
+    F[:] = FG
+    if rot.any():
+        rt = np.swapaxes(model.rpm[rot], 1, 2)
+        F[rot] = np.einsum("mij,mj->mi", rt, FG[rot])
+        D[rot] = np.einsum("mij,mj->mi", rt, D[rot])
 
 
 def _dynamic_description(model: ShakingModel) -> dict:
@@ -721,7 +733,7 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
     npts = len(points)
     kern.rhs(y_eq, extend_frame(model, xf0, chassis0), np.zeros((npts + 1, 3)), mh0,
              model.kernel_args(), dy, wk)
-    kern.mount_frames(model.rpm, model.rotated, FG, D, F)
+    mount_frames(model, FG, D, F)
     euler = Rotation.from_rotvec(eq.rotvec).as_euler("ZYX") / DEG  # yaw, pitch, roll
     static = {
         "cm_mm": (eq.x / MM).tolist(),
