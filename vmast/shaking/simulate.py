@@ -353,7 +353,16 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         nsub = 1
     elif method in ("accurate", "rk4"):
         t = np.arange(n) * dt
-        cd = np.ascontiguousarray(CubicSpline(t, frame.reshape(n, 3 * (npts + 1)), axis=0).c)
+        cols = frame.reshape(n, 3 * (npts + 1))
+        # columns that are zero throughout (a frame side that does not rotate) have a zero
+        # spline: scipy solves for the others only
+        live = np.flatnonzero(np.any(cols != 0.0, axis=0))
+        if live.size == cols.shape[1]:
+            cd = np.ascontiguousarray(CubicSpline(t, cols, axis=0).c)
+        else:
+            cd = np.zeros((4, n - 1, cols.shape[1]))
+            if live.size:
+                cd[:, :, live] = CubicSpline(t, cols[:, live], axis=0).c
         # no torque: its spline is zero (skipping scipy's solve for a column of zeros)
         ct = (np.ascontiguousarray(CubicSpline(t, mh).c) if np.any(mh)
               else np.zeros((4, n - 1)))
