@@ -113,16 +113,18 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                 w4[r] = z
             # four right-hand sides per step through one call site (a call, not inlined: a
             # third of the compile time for 12 % of the speed): stage 0 is f at the step's
-            # start (at a sample, the k1 computed for the outputs), then a, b, c
+            # start (at a sample, the k1 computed for the outputs; otherwise of yt = y), then
+            # a, b, c
             for stage in range(4):
                 if stage == 0:
                     if s == 0:
                         for j in range(ny):
                             kk[j] = k1[j]
                     else:
+                        for j in range(ny):
+                            yt[j] = y[j]
                         _spline_at(cdrive, k, tau, nrow, xf, vf)
                         mh = _torque_at(ctorque, k, tau)
-                        rhs(y, xf, vf, mh, mp, kk, wk)
                 else:
                     if stage == 3:
                         # operands of c: a and 2 N(b) − N(z)
@@ -150,6 +152,7 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                         ts = tau + hh if stage == 1 else tau + h
                         _spline_at(cdrive, k, ts, nrow, xf, vf)
                         mh = _torque_at(ctorque, k, ts)
+                if stage != 0 or s != 0:
                     rhs(yt, xf, vf, mh, mp, kk, wk)
                 # N = f − A (stage state) − b (stage time), rows NP0..ny-1
                 for r in range(nn):
