@@ -14,8 +14,11 @@ sample positions, and the sum of squares (float64), so that a plot envelope of a
 and any length reads O(points) values, not O(samples), and still carries the window's exact
 max / min and its RMS.
 
-Segments are compressed with Blosc2 (byte shuffle + bytedelta + Zstandard level 5; chosen by
-measurement, see ``docs/operations.md``). Every segment carries the first 32 hex digits of
+Segments are compressed with Blosc2 (byte shuffle + bytedelta + Zstandard level 1; chosen by
+measurement, see ``docs/operations.md``: on a 200 s ``full`` job's ``drive`` and ``loads``
+level 1 stores 1.200× smaller than raw float64 against level 5's 1.216×, in 23 ms instead
+of 130 ms of one core — every job and every upload pays it). Decoding does not depend on
+the level: containers written at another level read the same. Every segment carries the first 32 hex digits of
 its SHA-256 in the header, and the header's own SHA-256 lives in the database row: every
 read is checked, and a mismatch raises :class:`CorruptData`.
 """
@@ -47,6 +50,8 @@ FANOUT = 8
 #: pyramid blocks per stored level segment
 LEVEL_CHUNK = 8192
 _PREFIX = struct.Struct("<4sB3xI")
+#: Zstandard level of every segment (level 5: 1.3 % smaller, 5.6× the CPU time; measured)
+CLEVEL = 1
 
 
 class CorruptData(Exception):
@@ -61,9 +66,11 @@ def _compress(a: np.ndarray) -> bytes:
     import blosc2
 
     a = np.ascontiguousarray(a)
-    return blosc2.compress2(a, typesize=a.itemsize, clevel=5, codec=blosc2.Codec.ZSTD,
+    # level 1, one thread: see the module docstring (a segment is at most 512 kB, too small
+    # for Blosc2's threads to pay; two workers on two cores would only contend)
+    return blosc2.compress2(a, typesize=a.itemsize, clevel=CLEVEL, codec=blosc2.Codec.ZSTD,
                             filters=[blosc2.Filter.SHUFFLE, blosc2.Filter.BYTEDELTA],
-                            filters_meta=[0, a.itemsize])
+                            filters_meta=[0, a.itemsize], nthreads=1)
 
 
 def _decompress(buf: bytes, dtype: str, n: int) -> np.ndarray:
