@@ -127,4 +127,7 @@ def jsonable(obj: Any) -> Any:
 
 
 def json_bytes(obj: Any) -> bytes:
-    return json.dumps(jsonable(obj), indent=1, allow_nan=False).encode()
+    """``obj`` as compact JSON (UTF-8). Compact, not indented: ``json`` encodes an indented
+    document in pure Python, several times slower (a job's summary with its rainflow
+    matrices is ~100 kB), and it is only ever read back by ``json.loads``."""
+    return json.dumps(jsonable(obj), separators=(",", ":"), allow_nan=False).encode()
