@@ -24,6 +24,15 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["run_worker", "worker_argv"]
 
 PR_SET_PDEATHSIG = 1
+#: glibc ``mallopt`` parameters
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+#: freed memory a worker keeps for its next job instead of handing it back to the kernel
+#: (``M_TRIM_THRESHOLD``) [bytes]; blocks up to ``_MMAP_THRESHOLD`` come from that heap
+_TRIM_THRESHOLD = 256 << 20
+_MMAP_THRESHOLD = 32 << 20
+#: heap faulted in at the start, before the first heartbeat: about what a ``full`` job on
+#: a 200 s, 9-channel event at 512 Hz touches (≈ 30 000 pages, measured) [bytes]
+HEAP_RESERVE = 192 << 20
 
 
 def die_with_parent(parent_pid: int | None) -> None:
@@ -42,6 +51,34 @@ def die_with_parent(parent_pid: int | None) -> None:
             pass
     if os.getppid() != parent_pid:  # the supervisor died before we got here
         os._exit(1)
+
+
+def keep_heap(reserve: int = HEAP_RESERVE) -> bool:
+    """Keep the memory of one job for the next (Linux with glibc; elsewhere a no-op).
+
+    A job allocates and frees ~100 MB of arrays. glibc hands freed memory back to the
+    kernel (and serves arrays above its adaptive threshold by ``mmap``), so every job
+    faulted its pages in anew: ~22 000 minor page faults per 200 s ``full`` job, ~10 µs
+    each on a virtual machine (measured), ≈ 0.2 s of a ~1 s job — and the first job ~30 000
+    more. With a fixed trim threshold and ``mmap`` threshold the heap stays (up to
+    ``_TRIM_THRESHOLD`` free), and ``reserve`` bytes are faulted in now, before the worker
+    says it is ready. Returns whether the settings took.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        ok = (libc.mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD) == 1
+              and libc.mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD) == 1)
+    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
+        return False
+    if ok and reserve > 0:
+        import numpy as np
+
+        block = min(4 << 20, _MMAP_THRESHOLD // 2)
+        blocks = [np.ones(block // 8) for _ in range(reserve // block)]  # written: faulted in
+        del blocks  # freed into the heap, which now keeps them
+    return ok
 
 
 def worker_argv(*, loglevel: str = "INFO") -> list[str]:
@@ -67,6 +104,15 @@ def _warm_up() -> None:
         return
     log.info("solver kernels %s in %.1f s (%s)",
              "compiled" if w.compiled else "loaded from the cache", w.seconds, w.cache_dir)
+
+
+def _warm_job_path(settings: Settings) -> None:
+    """Run the service's side of a job once (``backend.warmup``): the first real job
+    then costs what every later one does."""
+    from backend.warmup import warm_worker
+
+    log = logging.getLogger("vmast.worker")
+    log.info("job path warmed up in %.1f s", warm_worker(settings))
 
 
 def run_worker(settings: Settings, *, reap: bool = True, loglevel: str = "INFO",
@@ -95,7 +141,9 @@ def run_worker(settings: Settings, *, reap: bool = True, loglevel: str = "INFO",
     logging.basicConfig(level=getattr(logging, loglevel.upper(), logging.INFO),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings.ensure_dirs()
+    keep_heap()
     _warm_up()
+    _warm_job_path(settings)
     app = make_celery(settings)
     reaper = None
     if reap:  # started by whoever runs the worker, beside it (not by the task module)
