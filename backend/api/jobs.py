@@ -15,7 +15,14 @@ from backend.api.events import MAX_POINTS_LIMIT
 from backend.models import Batch, Job
 from backend.services.batches import JobRequest, cancel_job, create_batch, enqueue
 from backend.services.pipeline import FatigueOptions
-from backend.services.results import compare, download, job_dict, job_result, result_row
+from backend.services.results import (
+    compare,
+    download,
+    job_dict,
+    job_result,
+    preload_inputs,
+    result_row,
+)
 from backend.validation import IdPath, IdQuery, StrictJSONRoute, check_id
 from vmast.errors import InputError
 
@@ -28,6 +35,7 @@ def queue_jobs(req: JobRequest, settings: SettingsDep, s: SessionDep) -> dict:
     s.commit()  # publish only after the transaction commits
     ids = [j.id for j in batch.jobs]
     dispatch = enqueue(settings, ids)
+    keep = preload_inputs(s, batch.jobs)  # noqa: F841 - held while the dicts are built
     return {"batch_id": batch.id, "dispatch": dispatch, "jobs": [job_dict(j) for j in batch.jobs]}
 
 
@@ -41,7 +49,9 @@ def list_jobs(s: SessionDep, batch_id: IdQuery | None = None,
         q = q.where(Job.batch_id == batch_id)
     if status is not None:
         q = q.where(Job.status == status)
-    return [job_dict(j) for j in reversed(s.scalars(q).all())]
+    jobs = list(reversed(s.scalars(q).all()))
+    keep = preload_inputs(s, jobs)  # noqa: F841 - held while the dicts are built
+    return [job_dict(j) for j in jobs]
 
 
 @router.get("/jobs/{job_id}", summary="Status, progress, error and timings of a job")

@@ -20,8 +20,8 @@ from backend.storage import jsonable
 from vmast.errors import InputError
 from vmast.io.channel import ChannelSet
 
-__all__ = ["job_dict", "job_result", "result_row", "download", "compare", "DOWNLOAD_WHAT",
-           "DOWNLOAD_FORMATS", "NotReady"]
+__all__ = ["preload_inputs", "job_dict", "job_result", "result_row", "download", "compare",
+           "DOWNLOAD_WHAT", "DOWNLOAD_FORMATS", "NotReady"]
 
 DOWNLOAD_WHAT = ("drive", "loads", "motion")
 DOWNLOAD_FORMATS = ("rsp", "mat", "csv", "dac")
@@ -46,6 +46,20 @@ def _input_names(job: Job) -> dict[str, str | None]:
         row = s.get(model, ident) if (s is not None and ident is not None) else None
         out[key] = row.name if row is not None else None
     return out
+
+
+def preload_inputs(s: Session, jobs: list[Job]) -> list[Any]:
+    """Load the events and setups ``jobs`` name in two queries (not three per job), so that
+    :func:`job_dict`'s lookups find them in the session. Keep the returned rows while the
+    dicts are built (the session holds its objects only weakly)."""
+    ev_ids = {j.event_id for j in jobs if j.event_id is not None}
+    setup_ids = {i for j in jobs for i in (j.vehicle_id, j.powertrain_id) if i is not None}
+    rows: list[Any] = []
+    if ev_ids:
+        rows += s.scalars(select(Event).where(Event.id.in_(ev_ids))).all()
+    if setup_ids:
+        rows += s.scalars(select(Setup).where(Setup.id.in_(setup_ids))).all()
+    return rows
 
 
 def job_dict(job: Job) -> dict[str, Any]:
