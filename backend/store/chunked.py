@@ -117,6 +117,16 @@ def _pyramid(y: np.ndarray) -> list[_Level]:
     return _levels_from(_level0(y, 0, n)) if n > BLOCK else []
 
 
+def _group_arg(arg, a: np.ndarray, fill: float) -> np.ndarray:
+    """``arg`` (``np.argmin`` / ``np.argmax``) within each group of :data:`FANOUT` values of
+    ``a``, the short last group padded with ``fill`` (±inf: never before a real value, as
+    both return the first extreme — and the first NaN, like the group alone)."""
+    k = -(-len(a) // FANOUT)
+    pad = k * FANOUT - len(a)
+    g = np.concatenate([a, np.full(pad, fill, dtype=a.dtype)]) if pad else a
+    return arg(g.reshape(k, FANOUT), axis=1).astype(np.int64)
+
+
 def _levels_from(lev: _Level) -> list[_Level]:
     """Level 0 and the levels built on it."""
     levels = [lev]
@@ -125,8 +135,8 @@ def _levels_from(lev: _Level) -> list[_Level]:
         k = -(-m // FANOUT)
         idx = np.arange(0, m, FANOUT)
         # reduce groups of FANOUT blocks; positions follow the winning block
-        jmn = np.array([i + int(np.argmin(lev.mn[i:i + FANOUT])) for i in idx], dtype=np.int64)
-        jmx = np.array([i + int(np.argmax(lev.mx[i:i + FANOUT])) for i in idx], dtype=np.int64)
+        jmn = idx + _group_arg(np.argmin, lev.mn, np.inf)
+        jmx = idx + _group_arg(np.argmax, lev.mx, -np.inf)
         lev = _Level(lev.block * FANOUT, lev.mn[jmn], lev.mx[jmx], lev.imn[jmn], lev.imx[jmx],
                      np.add.reduceat(lev.ss, idx))
         assert len(lev.mn) == k
