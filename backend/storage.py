@@ -106,6 +106,10 @@ def jsonable(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple, set)):
+        if type(obj) is list and all(type(v) is float or type(v) is int for v in obj):
+            # a number list (``ndarray.tolist()``: rainflow matrices, mode shapes) in one
+            # pass, not a call per number; the same values as below
+            return [v if type(v) is int or math.isfinite(v) else None for v in obj]
         return [jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
         return jsonable(obj.tolist())
