@@ -35,8 +35,9 @@ def queue_jobs(req: JobRequest, settings: SettingsDep, s: SessionDep) -> dict:
     s.commit()  # publish only after the transaction commits
     ids = [j.id for j in batch.jobs]
     dispatch = enqueue(settings, ids)
-    keep = preload_inputs(s, batch.jobs)  # noqa: F841 - held while the dicts are built
-    return {"batch_id": batch.id, "dispatch": dispatch, "jobs": [job_dict(j) for j in batch.jobs]}
+    names = preload_inputs(s, batch.jobs)
+    return {"batch_id": batch.id, "dispatch": dispatch,
+            "jobs": [job_dict(j, names) for j in batch.jobs]}
 
 
 @router.get("/jobs", summary="List jobs (of one batch)")
@@ -50,8 +51,8 @@ def list_jobs(s: SessionDep, batch_id: IdQuery | None = None,
     if status is not None:
         q = q.where(Job.status == status)
     jobs = list(reversed(s.scalars(q).all()))
-    keep = preload_inputs(s, jobs)  # noqa: F841 - held while the dicts are built
-    return [job_dict(j) for j in jobs]
+    names = preload_inputs(s, jobs)
+    return [job_dict(j, names) for j in jobs]
 
 
 @router.get("/jobs/{job_id}", summary="Status, progress, error and timings of a job")

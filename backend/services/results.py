@@ -31,38 +31,42 @@ class NotReady(InputError):
     """A result asked for before the job succeeded."""
 
 
-def _input_names(job: Job) -> dict[str, str | None]:
+def _input_names(job: Job, names: dict[tuple[str, int], str] | None = None
+                 ) -> dict[str, str | None]:
     """``event_name``, ``vehicle_name``, ``powertrain_name`` (so pages never show "#2" where
-    a name exists); None when the row is gone or the job has none."""
+    a name exists); None when the row is gone or the job has none. ``names``: from
+    :func:`preload_inputs` (no lookups then)."""
     from sqlalchemy.orm import object_session
 
-    from backend.models import Event, Setup
-
-    s = object_session(job)
+    s = object_session(job) if names is None else None
     out: dict[str, str | None] = {}
     for key, model, ident in (("event_name", Event, job.event_id),
                               ("vehicle_name", Setup, job.vehicle_id),
                               ("powertrain_name", Setup, job.powertrain_id)):
+        if names is not None:
+            out[key] = names.get((model.__tablename__, ident)) if ident is not None else None
+            continue
         row = s.get(model, ident) if (s is not None and ident is not None) else None
         out[key] = row.name if row is not None else None
     return out
 
 
-def preload_inputs(s: Session, jobs: list[Job]) -> list[Any]:
-    """Load the events and setups ``jobs`` name in two queries (not three per job), so that
-    :func:`job_dict`'s lookups find them in the session. Keep the returned rows while the
-    dicts are built (the session holds its objects only weakly)."""
+def preload_inputs(s: Session, jobs: list[Job]) -> dict[tuple[str, int], str]:
+    """The names of the events and setups ``jobs`` refer to, in two queries (not three
+    lookups per job), for :func:`job_dict`'s ``names``."""
     ev_ids = {j.event_id for j in jobs if j.event_id is not None}
     setup_ids = {i for j in jobs for i in (j.vehicle_id, j.powertrain_id) if i is not None}
-    rows: list[Any] = []
+    names: dict[tuple[str, int], str] = {}
     if ev_ids:
-        rows += s.scalars(select(Event).where(Event.id.in_(ev_ids))).all()
+        names.update(((Event.__tablename__, i), n) for i, n in
+                     s.execute(select(Event.id, Event.name).where(Event.id.in_(ev_ids))))
     if setup_ids:
-        rows += s.scalars(select(Setup).where(Setup.id.in_(setup_ids))).all()
-    return rows
+        names.update(((Setup.__tablename__, i), n) for i, n in
+                     s.execute(select(Setup.id, Setup.name).where(Setup.id.in_(setup_ids))))
+    return names
 
 
-def job_dict(job: Job) -> dict[str, Any]:
+def job_dict(job: Job, names: dict[tuple[str, int], str] | None = None) -> dict[str, Any]:
     started, finished = as_utc(job.started_at), as_utc(job.finished_at)
     elapsed = None
     if started is not None:
@@ -75,7 +79,7 @@ def job_dict(job: Job) -> dict[str, Any]:
         "attempts": job.attempts, "worker_id": job.worker_id,
         "heartbeat_at": as_utc(job.heartbeat_at), "created_at": as_utc(job.created_at),
         "started_at": started, "finished_at": finished, "elapsed_s": elapsed,
-        "error": job.error, **_input_names(job),
+        "error": job.error, **_input_names(job, names),
         "results": [{"group": r.group, "format": r.format,
                      "channels": r.meta.get("channels", []) if r.meta else [],
                      "dt": (r.meta or {}).get("dt"), "n": (r.meta or {}).get("n")}
