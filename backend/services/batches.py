@@ -12,7 +12,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, selectinload
 
 from backend.models import Batch, Event, EventChannel, Job, Result, Setup
 from backend.services.pipeline import DRIVE_CHANNELS, JobOptions
@@ -94,8 +94,16 @@ def create_batch(s: Session, req: JobRequest, *, max_jobs: int | None = None) ->
     _check_size(req, max_jobs)
     kind = req.kind
     events: list[Event] = []
+    # every event with its channels in one query per 500 ids (the checks below read the
+    # channels of each: two queries per event before)
+    found: dict[int, Event] = {}
+    wanted = list(dict.fromkeys(req.event_ids))
+    for i in range(0, len(wanted), 500):
+        found.update((ev.id, ev) for ev in s.scalars(
+            select(Event).where(Event.id.in_(wanted[i:i + 500]))
+            .options(selectinload(Event.channels))))
     for eid in req.event_ids:
-        ev = s.get(Event, eid)
+        ev = found.get(eid)
         if ev is None:
             raise InputError(f"event_ids: event {eid} does not exist")
         events.append(ev)
