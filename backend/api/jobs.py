@@ -15,7 +15,14 @@ from backend.api.events import MAX_POINTS_LIMIT
 from backend.models import Batch, Job
 from backend.services.batches import JobRequest, cancel_job, create_batch, enqueue
 from backend.services.pipeline import FatigueOptions
-from backend.services.results import compare, download, job_dict, job_result, result_row
+from backend.services.results import (
+    compare,
+    download,
+    job_dict,
+    job_result,
+    preload_inputs,
+    result_row,
+)
 from backend.validation import IdPath, IdQuery, StrictJSONRoute, check_id
 from vmast.errors import InputError
 
@@ -28,7 +35,9 @@ def queue_jobs(req: JobRequest, settings: SettingsDep, s: SessionDep) -> dict:
     s.commit()  # publish only after the transaction commits
     ids = [j.id for j in batch.jobs]
     dispatch = enqueue(settings, ids)
-    return {"batch_id": batch.id, "dispatch": dispatch, "jobs": [job_dict(j) for j in batch.jobs]}
+    names = preload_inputs(s, batch.jobs)
+    return {"batch_id": batch.id, "dispatch": dispatch,
+            "jobs": [job_dict(j, names) for j in batch.jobs]}
 
 
 @router.get("/jobs", summary="List jobs (of one batch)")
@@ -41,7 +50,9 @@ def list_jobs(s: SessionDep, batch_id: IdQuery | None = None,
         q = q.where(Job.batch_id == batch_id)
     if status is not None:
         q = q.where(Job.status == status)
-    return [job_dict(j) for j in reversed(s.scalars(q).all())]
+    jobs = list(reversed(s.scalars(q).all()))
+    names = preload_inputs(s, jobs)
+    return [job_dict(j, names) for j in jobs]
 
 
 @router.get("/jobs/{job_id}", summary="Status, progress, error and timings of a job")
