@@ -50,7 +50,6 @@ from vmast.shaking._kernels import (
     work_arrays,
 )
 
-
 #: the state's position rows (x, 0:3): their remainder N is zero, since ẋ = v exactly
 NP0 = 3
 
