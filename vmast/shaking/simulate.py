@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+from scipy.linalg import solve_banded
 from scipy.spatial.transform import Rotation
 
 from vmast.config.powertrain import PowertrainConfig
@@ -175,6 +176,41 @@ def mount_frames(model: ShakingModel, FG: np.ndarray, D: np.ndarray, F: np.ndarr
         rt = np.swapaxes(model.rpm[rot], 1, 2)
         F[rot] = np.einsum("mij,mj->mi", rt, FG[rot])
         D[rot] = np.einsum("mij,mj->mi", rt, D[rot])
+
+
+def spline_coefficients(x: np.ndarray, y: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``scipy.interpolate.CubicSpline(x, y, axis=0).c`` (not-a-knot) of ``y`` (n, m),
+    n ≥ 4, written into ``out`` (4, n − 1, m): scipy's own operations in its order (one
+    banded solve for the slopes, then the Hermite coefficients), so bit-identical (tested),
+    without its generic input handling and piecewise-polynomial object — half its time on a
+    200 s drive."""
+    n = x.shape[0]
+    if n < 4:
+        raise InputError(f"the drive must have at least 4 samples, got {n}")
+    dx = np.diff(x)
+    dxr = dx.reshape(-1, 1)
+    slope = np.diff(y, axis=0) / dxr
+    A = np.zeros((3, n))
+    b = np.empty((n, y.shape[1]))
+    A[1, 1:-1] = 2 * (dx[:-1] + dx[1:])
+    A[0, 2:] = dx[:-1]
+    A[-1, :-2] = dx[1:]
+    b[1:-1] = 3 * (dxr[1:] * slope[:-1] + dxr[:-1] * slope[1:])
+    A[1, 0] = dx[1]
+    A[0, 1] = x[2] - x[0]
+    d = x[2] - x[0]
+    b[0] = ((dxr[0] + 2 * d) * dxr[1] * slope[0] + dxr[0] ** 2 * slope[1]) / d
+    A[1, -1] = dx[-2]
+    A[-1, -2] = x[-1] - x[-3]
+    d = x[-1] - x[-3]
+    b[-1] = (dxr[-1] ** 2 * slope[-2] + (2 * d + dxr[-1]) * dxr[-2] * slope[-1]) / d
+    sl = solve_banded((1, 1), A, b, overwrite_ab=True, overwrite_b=True, check_finite=False)
+    t = (sl[:-1] + sl[1:] - 2 * slope) / dxr
+    out[0] = t / dxr
+    out[1] = (slope - sl[:-1]) / dxr - t
+    out[2] = sl[:-1]
+    out[3] = y[:-1]
+    return out
 
 
 def _dynamic_description(model: ShakingModel) -> dict:
@@ -358,11 +394,16 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         # spline: scipy solves for the others only
         live = np.flatnonzero(np.any(cols != 0.0, axis=0))
         if live.size == cols.shape[1]:
-            cd = np.ascontiguousarray(CubicSpline(t, cols, axis=0).c)
+            cd = np.empty((4, n - 1, cols.shape[1]))
+            spline_coefficients(t, cols, cd)
         else:
             cd = np.zeros((4, n - 1, cols.shape[1]))
             if live.size:
-                cd[:, :, live] = CubicSpline(t, cols[:, live], axis=0).c
+                lo, hi = int(live[0]), int(live[-1]) + 1
+                if hi - lo == live.size:    # one run of columns (the rotation row is last)
+                    spline_coefficients(t, cols[:, lo:hi], cd[:, :, lo:hi])
+                else:
+                    cd[:, :, live] = CubicSpline(t, cols[:, live], axis=0).c
         # no torque: its spline is zero (skipping scipy's solve for a column of zeros)
         ct = (np.ascontiguousarray(CubicSpline(t, mh).c) if np.any(mh)
               else np.zeros((4, n - 1)))

@@ -1,0 +1,32 @@
+"""The drive's spline coefficients: scipy's not-a-knot CubicSpline, bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+
+from vmast.errors import InputError
+from vmast.shaking.simulate import spline_coefficients
+
+
+@pytest.mark.parametrize("n", [4, 5, 6, 17, 5000])
+@pytest.mark.parametrize("dt", [1 / 512, 1 / 1024, 0.37])
+def test_spline_coefficients_are_scipys_bit_for_bit(n, dt):
+    rng = np.random.default_rng(n)
+    x = np.arange(n) * dt
+    y = rng.standard_normal((n, 12)) * 1e-3
+    ref = CubicSpline(x, y[:, 2:11], axis=0).c
+    out = np.full((4, n - 1, 12), np.nan)
+    spline_coefficients(x, y[:, 2:11], out[:, :, 2:11])     # strided input and output
+    assert np.array_equal(out[:, :, 2:11], ref)
+    assert np.isnan(out[:, :, :2]).all() and np.isnan(out[:, :, 11:]).all()
+    # and a change of one sample changes the result (the comparison is not vacuous)
+    y[n // 2, 5] += 1e-9
+    spline_coefficients(x, y[:, 2:11], out[:, :, 2:11])
+    assert not np.array_equal(out[:, :, 2:11], ref)
+
+
+def test_spline_coefficients_need_four_samples():
+    with pytest.raises(InputError, match="at least 4 samples"):
+        spline_coefficients(np.arange(3.0), np.zeros((3, 2)), np.empty((4, 2, 2)))
