@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Response
+from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse, StreamingResponse
 from sqlalchemy import select
 from sqlalchemy.orm import selectinload
@@ -44,9 +45,20 @@ def list_jobs(s: SessionDep, batch_id: IdQuery | None = None,
     return [job_dict(j) for j in reversed(s.scalars(q).all())]
 
 
-@router.get("/jobs/{job_id}", summary="Status, progress, error and timings of a job")
-def get_job(job_id: IdPath, s: SessionDep) -> dict:
-    return job_dict(get_or_404(s, Job, job_id, "job"))
+@router.get("/jobs/{job_id}", summary="Status, progress, error and timings of a job "
+            "(?include=result: with its result, once it succeeded)")
+def get_job(job_id: IdPath, settings: SettingsDep, s: SessionDep,
+            include: Annotated[Literal["result"] | None, Query(
+                description="result: add the job's result (as GET /api/jobs/{id}/result) "
+                            "when the job has succeeded, in the same answer")] = None
+            ) -> JSONResponse:
+    job = get_or_404(s, Job, job_id, "job")
+    d = job_dict(job)
+    if include == "result" and job.status == "succeeded":
+        # the results page's first two reads in one round trip
+        d["result"] = job_result(settings, s, job)
+    # encoded here, in the thread pool (as the result's own endpoint)
+    return JSONResponse(jsonable_encoder(d))
 
 
 @router.get("/jobs/{job_id}/result", summary="Drive-file report, shaking summary, modes, "

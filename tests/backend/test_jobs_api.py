@@ -59,6 +59,11 @@ def test_full_job_end_to_end(client, settings, pf24, event):
     job = batch["jobs"][0]
     assert job["status"] == "queued" and job["progress"] == 0.0 and job["attempts"] == 0
     assert client.get(f"/api/jobs/{job['id']}/result").status_code == 409
+    # ?include=result: no result while the job has none (and no error: it is the job's state)
+    queued = client.get(f"/api/jobs/{job['id']}", params={"include": "result"})
+    assert queued.status_code == 200 and queued.json()["status"] == "queued"
+    assert "result" not in queued.json()
+    assert client.get(f"/api/jobs/{job['id']}", params={"include": "bogus"}).status_code == 422
     run_job(settings, job["id"], worker_id="test-worker")
 
     j = client.get(f"/api/jobs/{job['id']}").json()
@@ -75,6 +80,10 @@ def test_full_job_end_to_end(client, settings, pf24, event):
 
     res = client.get(f"/api/jobs/{job['id']}/result").json()
     assert {"drivefile", "shaking", "modes", "fatigue"} <= set(res)
+    # the job with its result in one answer (the results page's first read): the same result
+    both = client.get(f"/api/jobs/{job['id']}", params={"include": "result"}).json()
+    assert both.pop("result") == res
+    assert both == j and "result" not in j
     assert res["fatigue"]["settings"]["k"] == 6.0
     # the damage-equivalent load of one pass beside each pseudo-damage (N_eq = 1e6)
     assert res["fatigue"]["equivalent_cycles"] == 1e6
