@@ -2,7 +2,7 @@
 
 import { api, asList, download } from "./api.js";
 import { jobStorageBox } from "./housekeeping.js";
-import { $, el, fmt, fmtDuration, initTokenWidget, parseTime, plotRegistry, status } from "./util.js";
+import { $, el, fmt, fmtDuration, fmtLocalTime, initTokenWidget, parseTime, plotRegistry, status } from "./util.js";
 import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotError, plotlyReady,
   plotText, registerPlot, seriesStats, timePlot } from "./plots.js";
 import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
@@ -10,13 +10,13 @@ import { renderDriveFileReport } from "./drivefile_report.js";
 import { perMountPlot } from "./small_multiples.js";
 import { damageEquivalentLoad } from "./compare_model.js";
 import { untilJobDone } from "./live.js";
+import { firstRead, jobId } from "./job_first_read.js";
 
 /* global Plotly */
 
 const G = 9806.65;                       // mm/s² per g
 const AXES = ["x", "y", "z"];
 const reg = plotRegistry();
-const jobId = decodeURIComponent(window.location.pathname.split("/").filter(Boolean).pop() || "");
 const chUrl = (group, ch) => `/api/jobs/${jobId}/channels/${group}/${encodeURIComponent(ch)}`;
 
 let result = null;
@@ -95,8 +95,8 @@ async function figure(sec, id, label, specs, opts = {}) {
   const div = plotBox(wrap, id, label);
   const side = el("div", { class: "fig-numbers" });
   wrap.appendChild(side);
-  try {
-    const p = await timePlot(div, specs, opts);
+  // the numbers beside the plot are built as soon as its series are in (before it is drawn)
+  const numbers = (p) => {
     const rows = statsRows(p, opts.statsOpts);
     // one unit for all rows: say it once in the header
     const units = Array.from(new Set(rows.map((r) => r.units)));
@@ -107,7 +107,9 @@ async function figure(sec, id, label, specs, opts = {}) {
     }
     side.appendChild(numbersTable(rows, opts.withDamage ? [...cols, { key: "pd", label: "Pseudo-damage", num: true, digits: 3 }] : cols));
     if (p.failures?.length) side.appendChild(el("p", { class: "error" }, `Not available: ${p.failures.map((f) => f.spec.label).join(", ")}`));
-    return p;
+  };
+  try {
+    return await timePlot(div, specs, { ...opts, onSeries: numbers });
   } catch (e) {
     plotError(div, `Could not draw ${label}: ${e.message}`);
     return null;
@@ -116,10 +118,15 @@ async function figure(sec, id, label, specs, opts = {}) {
 
 // ---------------------------------------------------------------- sections
 
-function reportFacts() {
-  const r = report();
+/** The drive-file report's section, in its place now; its contents from `fill()`. */
+function reportSection() {
   const sec = section("drivefile-report", "Drive-file report",
     "How well the rigid-body fit reproduces the measured accelerations, and what it found.");
+  return { fill: () => reportFacts(sec) };
+}
+
+function reportFacts(sec) {
+  const r = report();
   renderDriveFileReport(sec, r);   // labelled quantities, limits, pass / warn (drivefile_report.js)
   if (r.thesis_error_note) sec.appendChild(el("p", { class: "small" }, `Thesis error: ${r.thesis_error_note}`));
   if (r.params) sec.appendChild(el("details", {}, el("summary", {}, "Processing parameters used"),
@@ -184,8 +191,8 @@ async function correlationGrid() {
     // the window's samples are read before the first draw (one draw, not the whole record
     // and then the window); double-click shows the whole record
     const p = await timePlot(div, specs, { layout: { ...layout, margin: { l: 64, r: 16, t: 30, b: 110 } }, height: 740,
-      pointsFraction: 1 / 3, id: "plot-correlation", sharedX: true, openOn: peakWindow });
-    sec.appendChild(el("div", { class: "table-scroll wide" }, fitTable(p)));
+      pointsFraction: 1 / 3, id: "plot-correlation", sharedX: true, openOn: peakWindow,
+      onSeries: (got) => sec.appendChild(el("div", { class: "table-scroll wide" }, fitTable(got))) });
     if (p.range) div.dataset.window = `${p.range[0].toFixed(3)},${p.range[1].toFixed(3)}`;
   } catch (e) { plotError(div, `Could not draw the correlation plot: ${e.message}`); }
 }
@@ -513,7 +520,7 @@ function facts(j, names) {
   const start = parseTime(j.started_at), end = parseTime(j.finished_at);
   const items = [["Status", j.status], ["Kind", j.kind], ["Event", names.event], ["Vehicle", names.vehicle],
     ["Powertrain", names.powertrain], ["Parameters", names.params], ["Batch", j.batch_id],
-    ["Started", start ? new Date(start).toLocaleString() : null], ["Elapsed", start ? fmtDuration(((end ?? Date.now()) - start) / 1000) : null],
+    ["Started", start ? fmtLocalTime(start) : null], ["Elapsed", start ? fmtDuration(((end ?? Date.now()) - start) / 1000) : null],
     ["Attempts", j.attempts], ["Worker", j.worker_id]];
   for (const [k, v] of items) if (v != null && v !== "") dl.append(el("dt", {}, k), el("dd", {}, String(v)));
 }
@@ -541,11 +548,14 @@ async function waitForJob() {
     $(".label", bar).textContent = `${(100 * p).toFixed(0)} % · ${j.message ?? j.status}`;
     status($("#job-status"), `Job is ${j.status}: the results appear here when it is done.`);
   };
-  job = await api(`/api/jobs/${jobId}`);
+  // with its result when it has succeeded: the job and the result in one round trip, sent
+  // before this module had loaded (job_first_read.js); a refusal for want of a token is asked
+  // again, now that the token box listens for it
+  job = await firstRead.catch((e) => (e.status === 401 ? api(`/api/jobs/${jobId}?include=result`) : Promise.reject(e)));
   if (!FINAL_STATUSES.has(job.status)) {
     show(job);
     await untilJobDone(jobId, show);  // pushed by the progress stream (polling ≥ 2 s if down)
-    job = await api(`/api/jobs/${jobId}`);
+    job = await api(`/api/jobs/${jobId}?include=result`);
   }
   bar.hidden = true;
   return job;
@@ -562,6 +572,9 @@ async function start() {
   window.addEventListener("afterprint", resizeAll);
   $("#job-title").textContent = `Job #${jobId}`;
   document.title = `VMAST — job ${jobId}`;
+  // style and lay out the page skeleton now, while the job is on its way, so that the
+  // sections' first layout (their plots' widths) is only the sections
+  void $("#sections").clientWidth;
   try {
     await waitForJob();
   } catch (e) {
@@ -570,7 +583,9 @@ async function start() {
     return;
   }
   // the names of the inputs and the result are independent: fetch them together
-  const resultP = job.status === "succeeded" ? api(`/api/jobs/${jobId}/result`).then((r) => ({ r }), (e) => ({ e })) : null;
+  // (a server without ?include=result: the result on its own)
+  const resultP = job.status !== "succeeded" ? null : (job.result ? Promise.resolve({ r: job.result })
+    : api(`/api/jobs/${jobId}/result`).then((r) => ({ r }), (e) => ({ e })));
   // the facts box fills in when the names come; the figures do not wait for them
   const namesP = names(job).then((nm) => {
     facts(job, nm);
@@ -592,13 +607,19 @@ async function start() {
   }
   result = got.r;
   result.groups = Object.fromEntries(asList(job.results).map((r) => [r.group, r]));
-  downloadsBox();
-  if (report() && Object.keys(report()).length) reportFacts();
+  const reportSec = report() && Object.keys(report()).length ? reportSection() : null;
   // sections in reading order; their plots load in parallel
   const tasks = [correlationGrid(), eulerSection(), flexSection(), driveSection(), mountAccSection(),
-    bushingSection(), rainflowSection(), fatigueSection()];
+    bushingSection(), rainflowSection(), fatigueSection()].map((t) => t.catch((e) => console.warn(e)));
+  // the plots ask for their channels first (the timers that send their reads are set as the
+  // plots resume, before this resumes); the tables without a plot are built after that,
+  // while the answers and plotly.min.js are on their way
+  await null;
+  await new Promise((resolve) => { setTimeout(resolve, 0); });
+  downloadsBox();
+  reportSec?.fill();
   modalSection();
-  await Promise.all([namesP, ...tasks].map((t) => t.catch((e) => console.warn(e))));
+  await Promise.all([namesP.catch((e) => console.warn(e)), ...tasks]);
   const failed = document.querySelectorAll('.plot[data-rendered="error"]').length;
   status($("#job-status"), failed ? `${failed} figure(s) could not be drawn; see the messages in their sections.` : "", failed ? "error" : "ok");
   reg.ready = true;

@@ -304,10 +304,12 @@ export function registerPlot(id, div) {
  * resolve to a window [t0, t1] to open on: the window's samples are read for every trace as
  * soon as it is known, ahead of other queued work, and the plot is drawn once, already
  * zoomed (double-click: the whole record, from the series kept).
+ * `onSeries({series, failures})` is called once the series are in, before the drawing
+ * waits for Plotly.
  * Returns {div, series, failures, range, setRange(range), onRange(cb)}.
  */
 export async function timePlot(div, specs, { title = "", ytitle = "", layout = {}, id, pointsFraction = 1,
-  height = 320, sharedX = false, openOn = null } = {}) {
+  height = 320, sharedX = false, openOn = null, onSeries = null } = {}) {
   div.classList.add("plot");
   // measure the width after the caller's synchronous work (a page building all its sections
   // at once): one layout for every plot, not one forced per plot as the DOM grows
@@ -324,6 +326,9 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
   const kept = [];
   const keptAt = [];
   results.forEach((r, i) => { if (!r.error) { kept.push({ spec: specs[i], series: r }); keptAt.push(i); } });
+  // the caller's numbers beside the plot, from the series as soon as they are in: built
+  // while plotly.min.js loads, so the plots' drawing lays out a page that is already complete
+  if (onSeries) onSeries({ series: kept, failures });
   let range = null;
   let shown = kept.map((k) => k.series);
   const w = windowed ? await windowed : null;

@@ -54,6 +54,14 @@ export function fmtBytes(n) {
   return `${(n / 1024 / 1024).toFixed(1)} MB`;
 }
 
+/** A time (ms since the epoch) as local "YYYY-MM-DD HH:MM:SS": by hand, because the first
+ * toLocaleString() of a page loads the locale's data (≈ 60 ms of a cold results page). */
+export function fmtLocalTime(ms) {
+  const d = new Date(ms);
+  const p = (n) => String(n).padStart(2, "0");
+  return `${d.getFullYear()}-${p(d.getMonth() + 1)}-${p(d.getDate())} ${p(d.getHours())}:${p(d.getMinutes())}:${p(d.getSeconds())}`;
+}
+
 /** Parse an ISO time (naive times are UTC, as the API stores them). */
 export function parseTime(s) {
   if (!s) return null;
