@@ -3,7 +3,7 @@
 import { api, asList, download } from "./api.js";
 import { jobStorageBox } from "./housekeeping.js";
 import { $, el, fmt, fmtDuration, fmtLocalTime, initTokenWidget, parseTime, plotRegistry, status } from "./util.js";
-import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, plotBox, plotError, plotlyReady,
+import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, loadPlotly, plotBox, plotError, plotlyReady,
   plotText, registerPlot, seriesStats, timePlot } from "./plots.js";
 import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
 import { renderDriveFileReport } from "./drivefile_report.js";
@@ -582,6 +582,9 @@ async function start() {
     reg.ready = true;
     return;
   }
+  // the page will draw: plotly.min.js (preloaded) is compiled while the sections are built
+  // below; it runs after this task, which ends with the plots' reads sent (timePlot)
+  if (job.status === "succeeded") loadPlotly().catch(() => {});   // (a failure: each plot says so)
   // the names of the inputs and the result are independent: fetch them together
   // (a server without ?include=result: the result on its own)
   const resultP = job.status !== "succeeded" ? null : (job.result ? Promise.resolve({ r: job.result })

@@ -20,12 +20,22 @@ let plotlyPromise = null;
  *
  * A page names the script with id "plotly-js", either as a deferred `<script>` placed after
  * the page's module (it runs once the document is parsed), or as a `<link rel="preload">`
- * (the results page): the file downloads at once, but runs only when the first caller asks,
- * one task later, so that the API requests the page's sections issued in the same turn of
- * the event loop are on the wire before the ~1.5 s of evaluating plotly.min.js holds the
+ * (the results page): the file downloads at once, but runs only once asked for — by
+ * {@link loadPlotly} at once, else one task after the first caller here — so that the
+ * page's API requests are on the wire before the ~1 s of evaluating plotly.min.js holds the
  * main thread (their answers arrive meanwhile).
  */
-export function plotlyReady() {
+export function plotlyReady() { return startPlotly(false); }
+
+/**
+ * Start running a preloaded plotly.min.js now. The browser compiles it off the main thread
+ * first (a few hundred ms for its 4.8 MB) and runs it in a later task: a caller that sends
+ * its requests in this task (e.g. {@link timePlot}'s first reads, sent at the end of the
+ * task that calls it) has them out before Plotly runs, and the compiling overlaps its work.
+ */
+export function loadPlotly() { return startPlotly(true); }
+
+function startPlotly(now) {
   if (window.Plotly) return Promise.resolve(window.Plotly);
   if (!plotlyPromise) {
     plotlyPromise = new Promise((resolve, reject) => {
@@ -33,13 +43,15 @@ export function plotlyReady() {
       const done = () => (window.Plotly ? resolve(window.Plotly) : reject(new Error("plotly.min.js did not load")));
       const failed = () => reject(new Error("plotly.min.js could not be loaded from /static/vendor/"));
       if (tag && tag.tagName === "LINK") {
-        setTimeout(() => {   // after the channel reads' flush (also a 0 ms timer, queued earlier)
+        const insert = () => {
           const s = document.createElement("script");
           s.src = tag.href;
           s.addEventListener("load", done, { once: true });
           s.addEventListener("error", failed, { once: true });
           document.head.appendChild(s);
-        }, 0);
+        };
+        if (now) insert();
+        else setTimeout(insert, 0);   // after the channel reads' flush (also a 0 ms timer, queued earlier)
         return;
       }
       if (!tag) { window.addEventListener("load", done, { once: true }); return; }
@@ -219,8 +231,8 @@ function readChannel(url, params, soon = false) {
  * come in one request (`/api/jobs/{id}/channels/{group}?names=…`, shared with the other plots
  * asking at the same time), anything else one by one.
  */
-export function fetchEnvelopes(specs, maxPoints) {
-  return specs.map((s) => readChannel(s.url, { max_points: maxPoints }));
+export function fetchEnvelopes(specs, maxPoints, soon = false) {
+  return specs.map((s) => readChannel(s.url, { max_points: maxPoints }, soon));
 }
 
 /** Every sample of a channel (cached: used for rainflow counting in the page). */
@@ -316,7 +328,10 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
   await null;
   const maxPts = pointsFor(div, pointsFraction);
   const settled = (p) => p.then((r) => r, (e) => ({ error: e }));
-  const reads = fetchEnvelopes(specs, maxPts).map((p, i) => p.then((r) => scaled(r, specs[i].scale)));
+  // sent at the end of this task (a microtask, after the other plots that resume in it have
+  // asked for theirs): before a task already queued, such as plotly.min.js running, can hold
+  // the main thread
+  const reads = fetchEnvelopes(specs, maxPts, true).map((p, i) => p.then((r) => scaled(r, specs[i].scale)));
   const windowed = openOn ? settled(Promise.resolve(openOn(specs, reads)).then((range) => range && {
     range, reads: specs.map((s) => settled(readChannel(s.url, { max_points: maxPts, t_start: range[0], t_end: range[1] }, true)
       .then((r) => scaled(r, s.scale)))) })) : null;
