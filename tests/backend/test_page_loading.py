@@ -82,6 +82,10 @@ def test_results_page_preloads_every_module_it_imports(client):
     page = client.get("/jobs/1").text
     preloaded = set(re.findall(r'<link rel="modulepreload" href="/static/js/([\w.]+\.js)">',
                                page))
+    # the first read's module runs on its own (async, ahead of job.js): fetched at once too
+    first = re.findall(r'<script type="module" async src="/static/js/([\w.]+\.js)">', page)
+    assert first == ["job_first_read.js"] and page.index(first[0]) < page.index("js/job.js")
+    preloaded |= set(first)
     graph = _imports(frontend / "js" / "job.js", set())
     assert {"plots.js", "api.js", "quality.js"} <= graph    # two and three levels down
     assert preloaded == graph, (f"not preloaded: {sorted(graph - preloaded)}; "

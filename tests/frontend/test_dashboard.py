@@ -266,6 +266,17 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
     assert lo - 2 / FS_HZ <= span[0] and span[1] <= hi + 2 / FS_HZ, (span, win)
     corr_reads = [u for u in watch_job.requests if "/channels/accel_measured" in u]
     assert len(corr_reads) == 2 and sum("t_start=" in u for u in corr_reads) == 1, corr_reads
+    # the job and its result came in one request (?include=result), read once
+    job_reads = [u.split(f"/api/jobs/{job_ids[0]}", 1)[1] for u in watch_job.requests
+                 if f"/api/jobs/{job_ids[0]}" in u and "/channels/" not in u]
+    assert job_reads.count("?include=result") == 1 and "/result" not in job_reads, job_reads
+    # the tables (built while plotly.min.js loads) are all there when the page is ready, and
+    # the sections in reading order: the report first, the modes last
+    assert job_page.eval_on_selector_all("#sections .fig-numbers table", "n => n.length") >= 8
+    assert job_page.eval_on_selector_all("#drivefile-report table", "n => n.length") >= 1
+    order = job_page.eval_on_selector_all("#sections > section", "s => s.map(x => x.id)")
+    assert order[0] == "drivefile-report" and order[1] == "correlation" and \
+        order[-1] == "modes", order
     # double-click (autorange): the whole record again, from the series kept
     job_page.evaluate("Plotly.relayout('plot-correlation', {'xaxis.autorange': true})")
     wait_js(job_page, "document.getElementById('plot-correlation').dataset.zoomed === 'false'",
