@@ -287,17 +287,30 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
     def job_html(job_id: int) -> Response:
         return job_page()
 
+    plotly_gz: list[bytes] = []
+
+    def plotly_response(request: Request, cache_control: str) -> Response:
+        """plotly.min.js, gzip-compressed (4.8 MB → 1.4 MB, compressed once per process) when
+        the client accepts it: a quarter of the bytes to send, in one piece."""
+        if "gzip" not in request.headers.get("accept-encoding", "").lower():
+            return FileResponse(plotly_file(), media_type="text/javascript",
+                                headers={"Cache-Control": cache_control})
+        if not plotly_gz:
+            import gzip
+            plotly_gz.append(gzip.compress(plotly_file().read_bytes(), compresslevel=6))
+        return Response(plotly_gz[0], media_type="text/javascript",
+                        headers={"Cache-Control": cache_control, "Content-Encoding": "gzip",
+                                 "Vary": "Accept-Encoding"})
+
     @app.get("/static/vendor/plotly.min.js", include_in_schema=False)
-    def plotly_js() -> FileResponse:
-        return FileResponse(plotly_file(), media_type="text/javascript",
-                            headers={"Cache-Control": "public, max-age=86400"})
+    def plotly_js(request: Request) -> Response:
+        return plotly_response(request, "public, max-age=86400")
 
     @app.get("/static/vendor/plotly-{tag}.min.js", include_in_schema=False)
-    def plotly_js_immutable(tag: str) -> FileResponse:
+    def plotly_js_immutable(tag: str, request: Request) -> Response:
         if plotly_url() != f"/static/vendor/plotly-{tag}.min.js":
             raise NotFound(f"no plotly.min.js with content tag {tag!r} (have {plotly_url()})")
-        return FileResponse(plotly_file(), media_type="text/javascript",
-                            headers={"Cache-Control": "public, max-age=31536000, immutable"})
+        return plotly_response(request, "public, max-age=31536000, immutable")
 
     app.mount("/static", StaticFiles(directory=frontend, check_dir=False), name="static")
 

@@ -61,6 +61,12 @@ def test_plotly_at_an_immutable_content_url(client):
     assert js.content == data and hashlib.sha256(data).hexdigest().startswith(urls[0][22:38])
     # another content tag is not this file
     assert client.get("/static/vendor/plotly-0123456789abcdef.min.js").status_code == 404
+    # sent gzip-compressed to a client that accepts it (the test client does, and unpacks it),
+    # as it is to any other client
+    assert js.headers["content-encoding"] == "gzip" and "accept-encoding" in js.headers["vary"].lower()
+    assert int(js.headers["content-length"]) < len(data) / 2
+    plain = client.get(urls[0], headers={"Accept-Encoding": "identity"})
+    assert plain.content == data and "content-encoding" not in plain.headers
     # the plain URL keeps working (bookmarks, other tools)
     assert client.get("/static/vendor/plotly.min.js").content == data
 
