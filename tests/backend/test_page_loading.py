@@ -61,6 +61,12 @@ def test_plotly_at_an_immutable_content_url(client):
     assert js.content == data and hashlib.sha256(data).hexdigest().startswith(urls[0][22:38])
     # another content tag is not this file
     assert client.get("/static/vendor/plotly-0123456789abcdef.min.js").status_code == 404
+    # sent gzip-compressed to a client that accepts it (the test client does, and unpacks it),
+    # as it is to any other client
+    assert js.headers["content-encoding"] == "gzip" and "accept-encoding" in js.headers["vary"].lower()
+    assert int(js.headers["content-length"]) < len(data) / 2
+    plain = client.get(urls[0], headers={"Accept-Encoding": "identity"})
+    assert plain.content == data and "content-encoding" not in plain.headers
     # the plain URL keeps working (bookmarks, other tools)
     assert client.get("/static/vendor/plotly.min.js").content == data
 
@@ -82,6 +88,10 @@ def test_results_page_preloads_every_module_it_imports(client):
     page = client.get("/jobs/1").text
     preloaded = set(re.findall(r'<link rel="modulepreload" href="/static/js/([\w.]+\.js)">',
                                page))
+    # the first read's module runs on its own (async, ahead of job.js): fetched at once too
+    first = re.findall(r'<script type="module" async src="/static/js/([\w.]+\.js)">', page)
+    assert first == ["job_first_read.js"] and page.index(first[0]) < page.index("js/job.js")
+    preloaded |= set(first)
     graph = _imports(frontend / "js" / "job.js", set())
     assert {"plots.js", "api.js", "quality.js"} <= graph    # two and three levels down
     assert preloaded == graph, (f"not preloaded: {sorted(graph - preloaded)}; "
