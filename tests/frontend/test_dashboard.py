@@ -229,8 +229,14 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
         assert seen[jid][0] < 1.0 and seen[jid][-1] == 1.0, f"job {jid} progress {seen[jid]}"
         assert states[jid][0] in ("queued", "running") and states[jid][-1] == "succeeded", states
     # and the bars showed the jobs under way (a fraction between 0 and 1, or "running")
-    assert any(0.0 < p < 1.0 for jid in job_ids for p in seen[jid]) or \
-        any("running" in states[jid] for jid in job_ids), f"no progress seen: {seen} {states}"
+    # whenever a job ran long enough for the progress stream to see it: it polls the job
+    # table every sse_poll_s (0.25 s), and a 30 s event's job can now be over in less
+    runs = [service.get(f"/api/jobs/{jid}") for jid in job_ids]
+    longest = max(float(j.get("elapsed_s") or 0.0) for j in runs)
+    if longest >= 4 * 0.25:
+        assert any(0.0 < p < 1.0 for jid in job_ids for p in seen[jid]) or \
+            any("running" in states[jid] for jid in job_ids), \
+            f"no progress seen in jobs of up to {longest:.2f} s: {seen} {states}"
     bars = page.eval_on_selector_all("#jobs-table .progress",
                                      "bs => bs.map(b => [b.dataset.value, b.textContent])")
     assert all(v == "100.0" for v, _ in bars), bars
