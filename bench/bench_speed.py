@@ -18,7 +18,10 @@ sections) over a 102,400 × 9 float64 array, median of 7. Rows (200 s event, 512
 * ``batch``     — 15 events of 200 s uploaded to ``vmast serve`` with its two embedded workers
   and a ``full`` job each: first upload to the last result fetched (≤ 35 Y).
 
-Each measurement is pinned to one thread (the targets are "one core"), warmed up once
+Y is measured again after every row: each row's ratio is printed both to the Y of the run's
+start (the targets' definition) and to the mean of the two Ys measured right before and after
+it (the shared host's speed drifts by tens of per cent within a minute). Each measurement is
+pinned to one thread (the targets are "one core"), warmed up once
 (except ``compile`` and the cold page, which measure exactly the cold case). The ratio of
 wall times is the one the targets name; the in-process rows also print the ratio of CPU
 times (``time.process_time``, against Y's CPU time), the fairer figure on a shared, loaded
@@ -64,12 +67,24 @@ TARGETS = {
 PAGE_TARGET = 1.25
 
 class _Rows(list):
-    """The measured rows; each is also printed as soon as it is measured."""
+    """The measured rows; each is also printed as soon as it is measured, and remembers the
+    yardstick measured just before it (``YS``); one is measured after it too (:func:`mark`)."""
 
     def append(self, row) -> None:
-        super().append(row)
+        super().append((*row, len(YS) - 1))
         print("measured:", " | ".join(f"{v:.3f}" if isinstance(v, float) else str(v)
                                       for v in row), flush=True)
+        mark()
+
+
+#: Y (wall, CPU) measured at the start, between the rows and at the end: the machine's speed
+#: drifts by tens of per cent within a minute here (shared host), so each row is also divided
+#: by the mean of the two Ys measured right before and after it
+YS: list[tuple[float, float]] = []
+
+
+def mark() -> None:
+    YS.append((yardstick(), CPU["Y"]))
 
 
 ROWS: list[tuple[str, float, float | None, str]] = _Rows()   # (name, wall, CPU [s], detail)
@@ -321,8 +336,8 @@ def main() -> int:
     args = ap.parse_args()
     only = set(args.only.split(","))
     load0 = os.getloadavg()
-    Y = yardstick()
-    Ycpu = CPU["Y"]
+    mark()
+    Y, Ycpu = YS[0]
     print(f"Y = 10 × sosfiltfilt (order-4 band-pass, SOS) over 102400 × 9: {Y:.3f} s "
           f"(CPU {Ycpu:.3f} s) "
           f"(median of 7); load average {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} on "
@@ -335,23 +350,27 @@ def main() -> int:
         bench_batch()
     if "page" in only:
         bench_page(args.page_repeat)
-    Y2 = yardstick()
+    Y2 = YS[-1][0]
     load1 = os.getloadavg()
-    print(f"\nY again at the end: {Y2:.3f} s; load average now {load1[0]:.2f} {load1[1]:.2f} "
-          f"{load1[2]:.2f}\n")
-    print("| step | median | ratio | target | met | CPU time ratio | detail |")
-    print("|---|---:|---:|---:|---|---:|---|")
-    print(f"| yardstick Y | {Y:.3f} s | 1 Y | | | CPU {Ycpu:.3f} s | end of run: {Y2:.3f} s |")
-    for name, med, cpu, detail in ROWS:
+    print(f"\nY again at the end: {Y2:.3f} s; between the rows: "
+          f"{', '.join(f'{w:.3f}' for w, _ in YS)} s; load average now {load1[0]:.2f} "
+          f"{load1[1]:.2f} {load1[2]:.2f}\n")
+    print("| step | median | ratio | target | met | CPU time ratio | ratio to the Ys beside it "
+          "| detail |")
+    print("|---|---:|---:|---:|---|---:|---:|---|")
+    print(f"| yardstick Y | {Y:.3f} s | 1 Y | | | CPU {Ycpu:.3f} s | | end of run: {Y2:.3f} s |")
+    for name, med, cpu, detail, iy in ROWS:
         ratio, target = med / Y, TARGETS[name]
         cr = f"{cpu / Ycpu:.2f} Y" if cpu is not None else "—"
+        near = 0.5 * (YS[iy][0] + YS[iy + 1][0])
         print(f"| {name} | {med:.3f} s | {ratio:.2f} Y | ≤ {target:g} Y | "
-              f"{'yes' if ratio <= target else 'NO'} | {cr} | {detail} |")
+              f"{'yes' if ratio <= target else 'NO'} | {cr} | {med / near:.2f} Y "
+              f"(Y {YS[iy][0]:.3f}/{YS[iy + 1][0]:.3f} s) | {detail} |")
     if PAGE:
         mp, mf, n, sp, sf = PAGE
         ratio = mp / mf
         print(f"| results page cold, 30 s full job ({n} plots) | {mp:.3f} s | {ratio:.2f} × "
-              f"floor | ≤ {PAGE_TARGET:g} × floor | {'yes' if ratio <= PAGE_TARGET else 'NO'} | — | "
+              f"floor | ≤ {PAGE_TARGET:g} × floor | {'yes' if ratio <= PAGE_TARGET else 'NO'} | — | — | "
               f"floor (static page, same plotly.min.js, {n} plots × 600 points) {mf:.3f} s "
               f"[{sf}]; page [{sp}] |")
     return 0
