@@ -39,9 +39,10 @@ class EtdSetup:
     """The ETDRK4 matrices of one design, reference state and step ``h = dt / nsub`` (see
     :func:`vmast.shaking._etd.run_etd4`): ``m2 = [E₂ Q]``, ``qm = Q``, ``m4 = [E F₁ 2F₂ F₃]``,
     ``am = A``, with the columns multiplying the remainder's zero position rows (and A's
-    rows there) left out; and the forcing map: a segment's spline coefficients ``S`` (4 nc + 4:
-    drive, then torque, highest power first) give its steps' forcing terms ``S G + g0``
-    (:meth:`forcing_terms`)."""
+    rows there) left out; and the forcing map ``G`` (4 nc + 5 rows): a segment's spline
+    coefficients ``S`` (4 nc + 4: drive, then torque, highest power first) and a 1 give its
+    steps' forcing terms ``[S 1] G`` (:meth:`forcing_terms`; the last row is the affine
+    part)."""
 
     nsub: int
     h: float
@@ -51,7 +52,6 @@ class EtdSetup:
     m4: np.ndarray
     am: np.ndarray
     G: np.ndarray
-    g0: np.ndarray
 
     def forcing_terms(self, cd: np.ndarray, ct: np.ndarray,
                       out: np.ndarray | None = None) -> np.ndarray:
@@ -64,7 +64,7 @@ class EtdSetup:
         G = self.G
         nseg = cd.shape[1]
         nc = cd.shape[2]
-        m = G.shape[0]
+        m = G.shape[0] - 1
         S = np.empty((nseg, m + 1))
         for j in range(4):
             S[:, j * nc:(j + 1) * nc] = cd[j]
@@ -74,24 +74,12 @@ class EtdSetup:
         # rotate, a constant coordinate) take no part in the product
         used = np.flatnonzero(np.any(S != 0.0, axis=0))
         if used.size < S.shape[1]:
-            S = S[:, used]
-            Gu = self._gaug[used]
-        else:
-            Gu = self._gaug
+            S, G = S[:, used], G[used]
         shape = (nseg, self.nsub, 6, self.yref.shape[0])
         if out is None:
             out = np.empty(shape)
-        np.matmul(S, Gu, out=out.reshape(nseg, -1))
+        np.matmul(S, G, out=out.reshape(nseg, -1))
         return out
-
-    @property
-    def _gaug(self) -> np.ndarray:
-        """The forcing map with the affine part ``g0`` as its last row."""
-        g = self.__dict__.get("_gaug_")
-        if g is None:
-            g = np.ascontiguousarray(np.vstack([self.G, self.g0[None, :]]))
-            object.__setattr__(self, "_gaug_", g)
-        return g
 
     def forcing(self, cd: np.ndarray, ct: np.ndarray) -> Forcing:
         """The forcing terms of the whole drive (``cd`` (4, n-1, nc), ``ct`` (4, n-1)),
@@ -221,10 +209,11 @@ def etd_setup(model, yref: np.ndarray, xref: np.ndarray, vref: np.ndarray, mref:
     g0 = _forcing_terms(bx, bv, bm, b0, W, V, h, nsub, np.zeros((4, 1, nc)),
                         np.zeros((4, 1))).reshape(1, -1)
     G = _forcing_terms(bx, bv, bm, b0, W, V, h, nsub, ucd, basis[:, 4 * nc:].T).reshape(m, -1) - g0
+    G = np.vstack([G, g0])      # the affine part as the last row (a column of ones in S)
     c = np.ascontiguousarray
     # N's position rows are zero (ẋ = v is linear): the kernel keeps its rows NP0: only,
     # and the matrices multiplying N their columns NP0:
     p0 = NP0
     m4 = np.hstack([m4[:, :ny]] + [m4[:, ny * j + p0:ny * (j + 1)] for j in (1, 2, 3)])
     return EtdSetup(nsub=nsub, h=h, yref=yref, m2=c(np.hstack([half[0], q[:, p0:]])),
-                    qm=c(q[:, p0:]), m4=c(m4), am=c(A[p0:]), G=c(G), g0=g0[0])
+                    qm=c(q[:, p0:]), m4=c(m4), am=c(A[p0:]), G=c(G))
