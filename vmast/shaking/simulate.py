@@ -12,7 +12,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.linalg import solve_banded
 from scipy.spatial.transform import Rotation
 
@@ -213,6 +212,24 @@ def spline_coefficients(x: np.ndarray, y: np.ndarray, out: np.ndarray) -> np.nda
     return out
 
 
+def _drive_spline(t: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The not-a-knot spline coefficients (4, n − 1, m) of the drive's columns ``cols``
+    (n, m) (:func:`spline_coefficients`). Columns that are zero throughout (a frame side that
+    does not rotate, no half-shaft torque) have a zero spline: only the others are solved
+    for, as one slice when they are one run of columns."""
+    n, m = cols.shape
+    live = np.flatnonzero(np.any(cols != 0.0, axis=0))
+    cd = np.zeros((4, n - 1, m))
+    if live.size:
+        lo, hi = int(live[0]), int(live[-1]) + 1
+        if hi - lo == live.size:
+            spline_coefficients(t, cols[:, lo:hi], cd[:, :, lo:hi])
+        else:
+            cd[:, :, live] = spline_coefficients(t, cols[:, live],
+                                                 np.empty((4, n - 1, live.size)))
+    return cd
+
+
 def _dynamic_description(model: ShakingModel) -> dict:
     """Per dynamic mount and axis what it carries (``"2 Maxwell, 1 slip, hydro"``), for the
     summary and the job page; empty for a static model."""
@@ -389,24 +406,8 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         nsub = 1
     elif method in ("accurate", "rk4"):
         t = np.arange(n) * dt
-        cols = frame.reshape(n, 3 * (npts + 1))
-        # columns that are zero throughout (a frame side that does not rotate) have a zero
-        # spline: scipy solves for the others only
-        live = np.flatnonzero(np.any(cols != 0.0, axis=0))
-        if live.size == cols.shape[1]:
-            cd = np.empty((4, n - 1, cols.shape[1]))
-            spline_coefficients(t, cols, cd)
-        else:
-            cd = np.zeros((4, n - 1, cols.shape[1]))
-            if live.size:
-                lo, hi = int(live[0]), int(live[-1]) + 1
-                if hi - lo == live.size:    # one run of columns (the rotation row is last)
-                    spline_coefficients(t, cols[:, lo:hi], cd[:, :, lo:hi])
-                else:
-                    cd[:, :, live] = CubicSpline(t, cols[:, live], axis=0).c
-        # no torque: its spline is zero (skipping scipy's solve for a column of zeros)
-        ct = (np.ascontiguousarray(CubicSpline(t, mh).c) if np.any(mh)
-              else np.zeros((4, n - 1)))
+        cd = _drive_spline(t, frame.reshape(n, 3 * (npts + 1)))
+        ct = _drive_spline(t, mh.reshape(n, 1)).reshape(4, n - 1)
         scheme = integration_scheme(model, method)
         nsub = int(substeps) if substeps is not None else (
             # the driven points only (frame's last row is now the rotation), as shake() does
