@@ -60,7 +60,7 @@ class RigidFit:
         # project()'s product, its two halves written to C-ordered arrays of their own (the
         # compiled passes they go on to are specialised for those): no (n, 6) array to split
         a_g, alpha = np.empty((a.shape[0], 3)), np.empty((a.shape[0], 3))
-        _project_split(a, c, minus is not None, np.ascontiguousarray(self.pinv), a_g, alpha)
+        _project(a, c, minus is not None, np.ascontiguousarray(self.pinv), a_g, alpha)
         return a_g, alpha
 
     def regenerate(self, a_g: np.ndarray, alpha: np.ndarray, plus: np.ndarray | None = None
@@ -86,7 +86,7 @@ def project(x: np.ndarray, W: np.ndarray, minus: np.ndarray | None = None) -> np
     c = a[:0] if minus is None else _as2d(minus)
     Wt = np.ascontiguousarray(np.asarray(W, dtype=np.float64).T)
     out = np.empty((a.shape[0], Wt.shape[0]))
-    _project(a, c, minus is not None, Wt, out)
+    _project(a, c, minus is not None, Wt, out, out[:0, :0])
     return out
 
 
@@ -103,24 +103,9 @@ def _regenerate(g, al, c, add, M, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _project(a, c, sub, Wt, out):  # pragma: no cover - compiled
-    n, m = a.shape
-    p = Wt.shape[0]
-    row = np.empty(m)
-    for k in range(n):
-        for j in range(m):
-            row[j] = a[k, j] - c[k, j] if sub else a[k, j]
-        for i in range(p):
-            acc = 0.0
-            for j in range(m):
-                acc += row[j] * Wt[i, j]
-            out[k, i] = acc
-
-
-@numba.njit(cache=True)
-def _project_split(a, c, sub, Wt, out_a, out_b):  # pragma: no cover - compiled
-    # _project's loop, term for term, with columns [0, k) of the product in out_a and the
-    # rest in out_b
+def _project(a, c, sub, Wt, out_a, out_b):  # pragma: no cover - compiled
+    # (a − c) Wᵀ (a alone unless sub) row by row, columns [0, k) of the product into out_a
+    # and the rest into out_b (k = out_a's width: all of it for project())
     n, m = a.shape
     p = Wt.shape[0]
     k = out_a.shape[1]
