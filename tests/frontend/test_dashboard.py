@@ -230,10 +230,13 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
         assert states[jid][0] in ("queued", "running") and states[jid][-1] == "succeeded", states
     # and the bars showed the jobs under way (a fraction between 0 and 1, or "running")
     # whenever a job ran long enough for the progress stream to see it: it polls the job
-    # table every sse_poll_s (0.25 s), and a 30 s event's job can now be over in less
+    # table every sse_poll_s, and a 30 s event's job can now be over in less
+    from backend.settings import Settings
+
+    poll_s = Settings.model_fields["sse_poll_s"].default
     runs = [service.get(f"/api/jobs/{jid}") for jid in job_ids]
     longest = max(float(j.get("elapsed_s") or 0.0) for j in runs)
-    if longest >= 4 * 0.25:
+    if longest >= 4 * poll_s:
         assert any(0.0 < p < 1.0 for jid in job_ids for p in seen[jid]) or \
             any("running" in states[jid] for jid in job_ids), \
             f"no progress seen in jobs of up to {longest:.2f} s: {seen} {states}"
