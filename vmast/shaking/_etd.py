@@ -35,6 +35,7 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.core import config as _numba_config
 
 from vmast.shaking._kernels import (
     _FM,
@@ -54,16 +55,75 @@ from vmast.shaking._kernels import (
 NP0 = 3
 
 
+#: the matrices are stored transposed, a column per row, each padded to ``LANES`` elements
+#: (ny = 13 for the models ETDRK4 runs); a product is a sum of scaled columns (:func:`_colsum`)
+LANES = 16
+
+# _colsum is compiled with LLVM's SLP vectoriser, which numba leaves off by default, and
+# eagerly (its one signature, at import or from the cache), so that it never depends on what
+# else a process compiled first; nothing else is compiled with it
+_slp = _numba_config.SLP_VECTORIZE
+_numba_config.SLP_VECTORIZE = 1
+try:
+    @njit("void(float64[:, ::1], float64[::1], float64[::1])", cache=True,
+          fastmath={"contract"}, error_model="numpy")
+    def _colsum(M, w, acc):
+        """``acc[:LANES] = Σ_c M[c] w[c]`` over M's rows (``M`` (nc, LANES): a transposed
+        matrix, :data:`LANES` wide; ``w`` at least nc long): whole columns at a time. The
+        sums are sixteen scalars, not an array, so that they stay in registers (an array
+        could alias ``M``), and the SLP vectoriser packs them into vector FMAs (two zmm or
+        four ymm per column): 13×43 in 42 ns against 65 ns for row dot products and 87 ns
+        for the scalar code numba makes of this without it."""
+        a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = a8 = a9 = a10 = a11 = a12 = a13 = a14 = a15 = 0.0
+        for c in range(M.shape[0]):
+            wc = w[c]
+            a0 += M[c, 0] * wc
+            a1 += M[c, 1] * wc
+            a2 += M[c, 2] * wc
+            a3 += M[c, 3] * wc
+            a4 += M[c, 4] * wc
+            a5 += M[c, 5] * wc
+            a6 += M[c, 6] * wc
+            a7 += M[c, 7] * wc
+            a8 += M[c, 8] * wc
+            a9 += M[c, 9] * wc
+            a10 += M[c, 10] * wc
+            a11 += M[c, 11] * wc
+            a12 += M[c, 12] * wc
+            a13 += M[c, 13] * wc
+            a14 += M[c, 14] * wc
+            a15 += M[c, 15] * wc
+        acc[0] = a0
+        acc[1] = a1
+        acc[2] = a2
+        acc[3] = a3
+        acc[4] = a4
+        acc[5] = a5
+        acc[6] = a6
+        acc[7] = a7
+        acc[8] = a8
+        acc[9] = a9
+        acc[10] = a10
+        acc[11] = a11
+        acc[12] = a12
+        acc[13] = a13
+        acc[14] = a14
+        acc[15] = a15
+finally:
+    _numba_config.SLP_VECTORIZE = _slp
+
+
 @njit(cache=True, fastmath=_FM, error_model="numpy")
-def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_defl,
+def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2t, qmt, m4t, amt, pre, max_defl,
              max_pitch, out, states):
     """ETDRK4 with ``nsub`` steps per sample interval ``dt`` on the drive's cubic splines
     (``cdrive`` (4, n-1, 3 nrow), ``ctorque`` (4, n-1), as :func:`run_rk4`).
 
-    Matrices (:func:`vmast.shaking.etd.etd_setup`), with N's zero position rows left out
-    (``nn = ny − NP0`` rows of N, the columns ``NP0:`` of the matrices that multiply it):
-    ``m2`` (ny, ny + nn) ``[E₂ Q]``, ``qm`` (ny, nn) = Q, ``m4`` (ny, ny + 3 nn)
-    ``[E F₁ 2F₂ F₃]``, ``am`` (nn, ny) = A's rows ``NP0:``. ``pre`` (n-1, nsub, 6, ny): per step the
+    Matrices (:func:`vmast.shaking.etd.etd_setup`), transposed for :func:`_colsum` (a row per
+    column, :data:`LANES` wide), with N's zero position rows left out (``nn = ny − NP0`` rows
+    of N, the columns ``NP0:`` of the matrices that multiply it): ``m2t`` (ny + nn, LANES)
+    ``[E₂ Q]ᵀ``, ``qmt`` (nn, LANES) = Qᵀ, ``m4t`` (ny + 3 nn, LANES) ``[E F₁ 2F₂ F₃]ᵀ``,
+    ``amt`` (ny, LANES) = (A's rows ``NP0:``)ᵀ. ``pre`` (n-1, nsub, 6, ny): per step the
     exact forcing integrals ``I₁``, ``I₂``, ``I`` and the forcing ``b`` at the step's start,
     middle and end (:func:`vmast.shaking.etd.forcing_terms`). Returns (status, sample index
     of the failure or n)."""
@@ -84,7 +144,10 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
     w2 = np.empty(ny + nn)
     w4 = np.empty(ny + 3 * nn)
     vs = np.empty((3, ny))      # stage states a, b, c (relative to yref)
+    sv = np.empty(ny)           # the state whose A-product the remainder subtracts
     na = np.empty(nn)           # N(a)
+    dn = np.empty(nn)           # N(a) − N(z)
+    acc = np.empty(LANES)       # a product
     yt = np.empty(ny)
     k1 = np.empty(ny)
     kk = np.empty(ny)
@@ -110,6 +173,7 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                 z = y[r] - yref[r]
                 w2[r] = z
                 w4[r] = z
+                sv[r] = z
             # four right-hand sides per step through one call site (a call, not inlined: a
             # third of the compile time for 12 % of the speed): stage 0 is f at the step's
             # start (at a sample, the k1 computed for the outputs; otherwise of yt = y), then
@@ -125,60 +189,56 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2, qm, m4, am, pre, max_d
                         _spline_at(cdrive, k, tau, nrow, xf, vf)
                         mh = _torque_at(ctorque, k, tau)
                 else:
-                    if stage == 3:
-                        # operands of c: a and 2 N(b) − N(z)
-                        for r in range(ny):
-                            w2[r] = vs[0, r]
-                        for r in range(nn):
-                            w2[ny + r] = 2.0 * w4[ny + nn + r] - w4[ny + r]
                     if stage == 2:
                         # b = E₂ z + Q N(a) + I₁ = a + Q (N(a) − N(z))
+                        for c in range(nn):
+                            dn[c] = na[c] - w2[ny + c]
+                        _colsum(qmt, dn, acc)
                         for r in range(ny):
-                            acc = vs[0, r]
-                            for c in range(nn):
-                                acc += qm[r, c] * (na[c] - w2[ny + c])
-                            vs[1, r] = acc
-                            yt[r] = yref[r] + acc
+                            acc[r] += vs[0, r]
                     else:
                         # a = E₂ z + Q N(z) + I₁ (stage 1), c = E₂ a + Q (2 N(b) − N(z)) + I₂
                         # (stage 3), at the step's middle and end
+                        if stage == 3:
+                            # operands of c: a and 2 N(b) − N(z)
+                            for r in range(ny):
+                                w2[r] = vs[0, r]
+                            for r in range(nn):
+                                w2[ny + r] = 2.0 * w4[ny + nn + r] - w4[ny + r]
+                        _colsum(m2t, w2, acc)
                         for r in range(ny):
-                            acc = pre[k, s, stage // 2, r]
-                            for c in range(ny + nn):
-                                acc += m2[r, c] * w2[c]
-                            vs[stage - 1, r] = acc
-                            yt[r] = yref[r] + acc
+                            acc[r] += pre[k, s, stage // 2, r]
                         ts = tau + hh if stage == 1 else tau + h
                         _spline_at(cdrive, k, ts, nrow, xf, vf)
                         mh = _torque_at(ctorque, k, ts)
+                    for r in range(ny):
+                        v = acc[r]
+                        vs[stage - 1, r] = v
+                        sv[r] = v
+                        yt[r] = yref[r] + v
                 if stage != 0 or s != 0:
                     rhs(yt, xf, vf, mh, mp, kk, wk)
                 # N = f − A (stage state) − b (stage time), rows NP0..ny-1
+                _colsum(amt, sv, acc)
+                col = 3 if stage == 0 else (5 if stage == 3 else 4)
                 for r in range(nn):
-                    acc = kk[NP0 + r]
+                    v = kk[NP0 + r] - pre[k, s, col, NP0 + r] - acc[r]
                     if stage == 0:
-                        acc -= pre[k, s, 3, NP0 + r]
-                        for c in range(ny):
-                            acc -= am[r, c] * w4[c]
-                        w2[ny + r] = acc
-                        w4[ny + r] = acc
+                        w2[ny + r] = v
+                        w4[ny + r] = v
+                    elif stage == 1:
+                        na[r] = v
+                    elif stage == 2:    # N(b) for now (N(a) + N(b) below)
+                        w4[ny + nn + r] = v
                     else:
-                        acc -= pre[k, s, 5 if stage == 3 else 4, NP0 + r]
-                        for c in range(ny):
-                            acc -= am[r, c] * vs[stage - 1, c]
-                        if stage == 1:
-                            na[r] = acc
-                        else:       # N(b) for now (N(a) + N(b) below), N(c)
-                            w4[ny + (1 if stage == 2 else 2) * nn + r] = acc
+                        w4[ny + 2 * nn + r] = v
                 if stage == 3:
                     for r in range(nn):
                         w4[ny + nn + r] += na[r]
             # z⁺ = E z + F₁ N(z) + 2 F₂ (N(a) + N(b)) + F₃ N(c) + I
+            _colsum(m4t, w4, acc)
             for r in range(ny):
-                acc = pre[k, s, 2, r]
-                for c in range(ny + 3 * nn):
-                    acc += m4[r, c] * w4[c]
-                y[r] = yref[r] + acc
+                y[r] = yref[r] + (acc[r] + pre[k, s, 2, r])
             _normalise(y)
             for j in range(ny):
                 if not math.isfinite(y[j]):

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from vmast.shaking import _kernels as kern
-from vmast.shaking._etd import NP0
+from vmast.shaking._etd import LANES, NP0
 
 __all__ = ["EtdSetup", "Forcing", "etd_setup", "phi_functions"]
 
@@ -37,9 +37,10 @@ def phi_functions(X: np.ndarray, p: int) -> list[np.ndarray]:
 @dataclass(frozen=True, eq=False)
 class EtdSetup:
     """The ETDRK4 matrices of one design, reference state and step ``h = dt / nsub`` (see
-    :func:`vmast.shaking._etd.run_etd4`): ``m2 = [E₂ Q]``, ``qm = Q``, ``m4 = [E F₁ 2F₂ F₃]``,
-    ``am = A``, with the columns multiplying the remainder's zero position rows (and A's
-    rows there) left out; and the forcing map ``G`` (4 nc + 5 rows): a segment's spline
+    :func:`vmast.shaking._etd.run_etd4`), transposed and padded for its products
+    (:func:`vmast.shaking._etd._colsum`): ``m2t = [E₂ Q]ᵀ``, ``qmt = Qᵀ``,
+    ``m4t = [E F₁ 2F₂ F₃]ᵀ``, ``amt = Aᵀ``, with the columns multiplying the remainder's zero
+    position rows (and A's rows there) left out; and the forcing map ``G`` (4 nc + 5 rows): a segment's spline
     coefficients ``S`` (4 nc + 4: drive, then torque, highest power first) and a 1 give its
     steps' forcing terms ``[S 1] G`` (:meth:`forcing_terms`; the last row is the affine
     part)."""
@@ -47,10 +48,10 @@ class EtdSetup:
     nsub: int
     h: float
     yref: np.ndarray
-    m2: np.ndarray
-    qm: np.ndarray
-    m4: np.ndarray
-    am: np.ndarray
+    m2t: np.ndarray
+    qmt: np.ndarray
+    m4t: np.ndarray
+    amt: np.ndarray
     G: np.ndarray
 
     def forcing_terms(self, cd: np.ndarray, ct: np.ndarray,
@@ -118,19 +119,21 @@ def _forcing_terms(bx, bv, bm, b0, W, V, h, nsub, cd, ct) -> np.ndarray:
 class Forcing:
     """:meth:`EtdSetup.forcing_terms` of a drive, by blocks of ``BLOCK`` segments."""
 
-    BLOCK = 4096
+    BLOCK = 1024
 
     def __init__(self, setup: EtdSetup, cd: np.ndarray, ct: np.ndarray):
         self.setup, self.cd, self.ct = setup, cd, ct
         self._blocks: dict[int, np.ndarray] = {}
 
-    def rows(self, a: int, b: int) -> np.ndarray:
-        """``(b − a, nsub, 6, ny)`` for the segments a..b-1: the blocks that lie wholly in
-        a..b-1 are computed straight into the result (the time loop's chunks are whole
-        blocks), the others once, kept for the next chunk, and copied in part."""
+    def rows(self, a: int, b: int, buf: np.ndarray | None = None) -> np.ndarray:
+        """``(b − a, nsub, 6, ny)`` for the segments a..b-1 (in ``buf[:b − a]`` when given, a
+        C-contiguous array of at least b − a rows): the blocks that lie wholly in a..b-1 are
+        computed straight into the result (the time loop's chunks are whole blocks), the
+        others once, kept for the next chunk, and copied in part."""
         B = self.BLOCK
         st = self.setup
-        res = np.empty((b - a, st.nsub, 6, st.yref.shape[0]))
+        res = (np.empty((b - a, st.nsub, 6, st.yref.shape[0])) if buf is None
+               else buf[:b - a])
         nseg = self.cd.shape[1]
         for k in range(a // B, (b - 1) // B + 1):
             lo, hi = k * B, min((k + 1) * B, nseg)
@@ -210,10 +213,18 @@ def etd_setup(model, yref: np.ndarray, xref: np.ndarray, vref: np.ndarray, mref:
                         np.zeros((4, 1))).reshape(1, -1)
     G = _forcing_terms(bx, bv, bm, b0, W, V, h, nsub, ucd, basis[:, 4 * nc:].T).reshape(m, -1) - g0
     G = np.vstack([G, g0])      # the affine part as the last row (a column of ones in S)
-    c = np.ascontiguousarray
     # N's position rows are zero (ẋ = v is linear): the kernel keeps its rows NP0: only,
     # and the matrices multiplying N their columns NP0:
     p0 = NP0
     m4 = np.hstack([m4[:, :ny]] + [m4[:, ny * j + p0:ny * (j + 1)] for j in (1, 2, 3)])
-    return EtdSetup(nsub=nsub, h=h, yref=yref, m2=c(np.hstack([half[0], q[:, p0:]])),
-                    qm=c(q[:, p0:]), m4=c(m4), am=c(A[p0:]), G=c(G))
+    if ny > LANES:
+        raise ValueError(f"the ETDRK4 kernel takes at most {LANES} states, not {ny}")
+
+    def lanes(M):
+        """Mᵀ, each of its rows (M's columns) padded with zeros to LANES elements."""
+        t = np.zeros((M.shape[1], LANES))
+        t[:, :M.shape[0]] = M.T
+        return t
+    return EtdSetup(nsub=nsub, h=h, yref=yref, m2t=lanes(np.hstack([half[0], q[:, p0:]])),
+                    qmt=lanes(q[:, p0:]), m4t=lanes(m4), amt=lanes(A[p0:]),
+                    G=np.ascontiguousarray(G))

@@ -421,6 +421,7 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
             etd = etd_setup(model, y0, cd[3, 0].reshape(npts + 1, 3),
                             cd[2, 0].reshape(npts + 1, 3), float(ct[3, 0]), dt, nsub)
             forcing = etd.forcing(cd, ct)
+            fbuf = np.empty((forcing.BLOCK, nsub, 6, y0.shape[0]))
     else:
         raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     t_start = _time.perf_counter()
@@ -433,11 +434,20 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
             status, k = kern.run_heun(y, frame[a:b + 1], vf[a:b + 1], mh[a:b + 1], float(dt),
                                       args, MAX_DEFLECTION_M, MAX_PITCH_RAD, o, st)
         elif scheme == "etdrk4":
-            cda = np.ascontiguousarray(cd[:, a:b, :])
-            cta = np.ascontiguousarray(ct[:, a:b])
-            status, k = run_etd4(y, etd.yref, cda, cta, float(dt), nsub, args, etd.m2, etd.qm,
-                                 etd.m4, etd.am, forcing.rows(a, b),
-                                 MAX_DEFLECTION_M, MAX_PITCH_RAD, o, st)
+            # block by block of the forcing terms, each consumed right after its product,
+            # while it is still in the cache, from one buffer
+            fb = forcing.BLOCK
+            for a2 in range(a, b, fb):
+                b2 = min(b, (a2 // fb + 1) * fb)
+                status, k = run_etd4(
+                    y, etd.yref, np.ascontiguousarray(cd[:, a2:b2, :]),
+                    np.ascontiguousarray(ct[:, a2:b2]), float(dt), nsub, args, etd.m2t,
+                    etd.qmt, etd.m4t, etd.amt, forcing.rows(a2, b2, fbuf),
+                    MAX_DEFLECTION_M, MAX_PITCH_RAD, out[:, a2:b2 + 1], states[a2:b2 + 1])
+                k += a2 - a
+                if status != kern.OK:
+                    break
+                y = states[b2].copy()
         else:
             status, k = kern.run_rk4(y, np.ascontiguousarray(cd[:, a:b, :]),
                                      np.ascontiguousarray(ct[:, a:b]), float(dt), nsub, args,
