@@ -573,7 +573,15 @@ def _best_rotation(p0: np.ndarray, q: np.ndarray) -> np.ndarray:
             best = np.where(pick, v, best)
             norm = np.where(pick, nv, norm)
     quat = best / np.sqrt(norm)                 # (w, x, y, z) × n
-    return Rotation.from_quat(np.stack([quat[1], quat[2], quat[3], quat[0]], axis=1)).as_rotvec()
+    # its rotation vector 2 atan2(|v|, w) v / |v| (w ≥ 0; the limit 2 v / w for tiny |v|),
+    # directly: scipy's Rotation.as_rotvec took a third of this function's time
+    w = quat[0]
+    v = np.where(w < 0.0, -quat[1:], quat[1:])
+    w = np.abs(w)
+    s = np.sqrt(np.einsum("jn,jn->n", v, v))
+    tiny = s < 1e-12
+    f = np.where(tiny, 2.0 / w, 2.0 * np.arctan2(s, w) / np.where(tiny, 1.0, s))
+    return (v * f).T
 
 
 def _drive_frame(drive: ChannelSet, model: ShakingModel) -> np.ndarray:
