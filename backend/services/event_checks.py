@@ -81,11 +81,13 @@ def event_quality(settings: Settings, s: Session, ev: Event) -> dict[str, Any]:
         flags = [f for q in stored for f in q]
     else:
         from backend.services.jobs import load_event_channelset
+        from vmast.quality import check_key
 
         cs = load_event_channelset(settings, s, ev)
         flags = channel_quality(list(cs.channels))
         for c in ev.channels:
-            c.meta = {**(c.meta or {}), "quality": [f for f in flags if f["channel"] == c.name]}
+            c.meta = {**(c.meta or {}), "quality": [f for f in flags if f["channel"] == c.name],
+                      "quality_key": check_key()}
         s.flush()
     flags.sort(key=lambda f: (f["start_s"], f["channel"]))
     counts: dict[str, int] = {}

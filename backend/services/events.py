@@ -295,6 +295,7 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
     from backend.services.stored import STORE_META_KEY
     from backend.services.uploads import sha256_dropping
     from backend.store import ensure_space, write_group
+    from vmast.quality import check_key
 
     files = [UploadedFile(safe_filename(f.filename, fallback=f"file{i + 1}"), f.data)
              for i, f in enumerate(files)]
@@ -318,6 +319,7 @@ def ingest_event(settings: Settings, s: Session, files: list[UploadedFile], *,
                 if k not in ("source", "title") and isinstance(v, (str, int, float, bool,
                                                                     type(None)))}
         meta["quality"] = [q for q in p.quality if q["channel"] == p.cid]
+        meta["quality_key"] = check_key()    # what found them (jobs reuse them while it holds)
         if i == 0:
             meta[STORE_META_KEY] = {"header_sha256": arr_meta["header_sha256"],
                                     "header_len": arr_meta["header_len"],

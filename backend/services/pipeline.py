@@ -159,10 +159,24 @@ def _drivefile(inp: PipelineInputs, progress: Progress):
         params = load_params(inp.labels.get("params", "<params>"), text=inp.params_toml,
                              name=inp.labels.get("params"))
     opts = JobOptions.model_validate(inp.options)
-    kw: dict[str, Any] = {"progress": progress}
+    kw: dict[str, Any] = {"progress": progress, "known_quality": stored_quality(inp.event)}
     if params is None and opts.preset:
         kw["preset"] = opts.preset
     return make_drive_file(inp.event, vehicle, params, **kw)
+
+
+def stored_quality(event: ChannelSet) -> dict[str, list] | None:
+    """The quality flags the upload found on the event's channels (``meta["quality"]``), when
+    every channel has them under today's :func:`vmast.quality.check_key`: the stored samples
+    are the ones they were found on, so the drive file of each job need not look again."""
+    from vmast.quality import check_key
+
+    key = check_key()
+    metas = [c.meta or {} for c in event.channels]
+    if not all(isinstance(m.get("quality"), list) and m.get("quality_key") == key
+               for m in metas):
+        return None
+    return {c.name: m["quality"] for c, m in zip(event.channels, metas, strict=True)}
 
 
 def _shake(drive: ChannelSet, inp: PipelineInputs, progress: Progress):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -128,16 +128,21 @@ def _gather(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfig,
 
 
 def _event_quality(p: DriveFileParams, acc: list[Channel], gyro: list[Channel] | None,
-                   ev_name: str) -> tuple[dict[str, Any], list[Channel], list[Channel] | None]:
-    """Step 0 (``docs/quality.md``): find faults; refuse or repair them as ``p.qa`` says.
+                   ev_name: str, known: Mapping[str, Sequence[dict]] | None = None
+                   ) -> tuple[dict[str, Any], list[Channel], list[Channel] | None]:
+    """Step 0 (``docs/quality.md``): find faults (or take them from ``known``, when it has
+    every channel); refuse or repair them as ``p.qa`` says.
 
     Returns the report's ``quality`` entry and the (possibly repaired) channels; then
     every sample must be finite.
     """
-    from vmast.quality import check_channels, repair_channels
+    from vmast.quality import check_channels, repair_channels, report_from_flags
 
     chans = acc + (gyro or [])
-    rep = check_channels(chans)
+    if known is not None and all(ch.name in known for ch in chans):
+        rep = report_from_flags(chans, known)
+    else:
+        rep = check_channels(chans)
     where = f"event {ev_name!r}" if ev_name else "event"
     if p.qa == "refuse" and rep.flags:
         raise InputError(f"{where}: qa = 'refuse' and the quality check found "
@@ -332,7 +337,9 @@ def _rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfig,
                     params: DriveFileParams | None = None, *, preset: str | None = None,
-                    progress: ProgressFn | None = None) -> DriveFileResult:
+                    progress: ProgressFn | None = None,
+                    known_quality: Mapping[str, Sequence[dict]] | None = None
+                    ) -> DriveFileResult:
     """Generate the drive file of one event.
 
     Parameters
@@ -348,6 +355,11 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     preset : {"accurate", "thesis"}, optional
         Used when ``params`` is not given (default ``accurate``).
     progress : callable ``progress(fraction, message)``, optional
+    known_quality : mapping of channel id to a list of flag dicts, optional
+        The faults :func:`vmast.quality.check_channels` (default settings) found on these very
+        channels before, e.g. stored at upload under :func:`vmast.quality.check_key`; they
+        stand in for step 0's check when every channel the drive file reads is in it (the
+        service passes them: a batch of jobs on one event checks it once).
 
     Returns
     -------
@@ -374,7 +386,8 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     report_progress(0.0, "checking input")
     acc_ch, gyro_ch, ev_name = _gather(event, vehicle, p.use_gyro)
     report_progress(0.02, "checking event quality")
-    quality, acc_ch, gyro_ch = _event_quality(p, acc_ch, gyro_ch, ev_name)
+    quality, acc_ch, gyro_ch = _event_quality(p, acc_ch, gyro_ch, ev_name,
+                                              known_quality)
     dt = acc_ch[0].dt
     fs = 1.0 / dt
     n = acc_ch[0].n
