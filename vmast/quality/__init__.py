@@ -34,9 +34,13 @@ def check_key() -> str:
     samples they were found on (the service does at upload) can stand in for a new check of
     those very samples (:func:`report_from_flags`); any change of the detectors or their
     defaults changes the key, and such flags are found again."""
+    import vmast
     from vmast.quality import faults
 
-    h = hashlib.sha256(Path(faults.__file__).read_bytes())
+    try:
+        h = hashlib.sha256(Path(faults.__file__).read_bytes())
+    except OSError:       # no source beside the bytecode: the package version stands in
+        h = hashlib.sha256(vmast.__version__.encode())
     h.update(json.dumps(QualitySettings().to_dict(), sort_keys=True).encode())
     return h.hexdigest()[:32]
 
