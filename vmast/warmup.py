@@ -104,6 +104,11 @@ def warm_up() -> WarmUp:
     pt = load_powertrain(_POWERTRAIN)
     loads = shake(res.drive, pt).loads
     shake(res.drive, pt, method="heun")
+    # the frame side's rotation fit of models with rotational bushings
+    from vmast.shaking._rotfit import best_rotations
+
+    p0 = np.eye(3) - 1.0 / 3.0
+    best_rotations(p0, p0[None].copy(), np.empty((1, 3)))
     chans = [loads[n] for n in loads.names if n.startswith("F_")][:2]
     for residue in ("half", "repeat"):
         fatigue_table(chans, FatigueSettings(residue=residue))
