@@ -1,4 +1,5 @@
-"""The drive's spline coefficients: scipy's not-a-knot CubicSpline, bit for bit."""
+"""The drive's spline coefficients: scipy's not-a-knot CubicSpline, bit for bit; the Heun
+drive's velocities: numpy's second-order gradient, bit for bit."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from vmast.errors import InputError
-from vmast.shaking.simulate import spline_coefficients
+from vmast.shaking.simulate import _velocity, spline_coefficients
 
 
 @pytest.mark.parametrize("n", [4, 5, 6, 17, 5000])
@@ -30,3 +31,18 @@ def test_spline_coefficients_are_scipys_bit_for_bit(n, dt):
 def test_spline_coefficients_need_four_samples():
     with pytest.raises(InputError, match="at least 4 samples"):
         spline_coefficients(np.arange(3.0), np.zeros((3, 2)), np.empty((4, 2, 2)))
+
+
+@pytest.mark.parametrize("n", [3, 4, 7, 5000])
+@pytest.mark.parametrize("rotating", [False, True])
+def test_heun_velocities_are_numpys_gradient_bit_for_bit(n, rotating):
+    """``_velocity`` (the Heun loop's frame-side velocities) is
+    ``np.gradient(x, dt, axis=0, edge_order=2)``, signs of zero included (the rotation row is
+    zero throughout for a frame side that does not rotate)."""
+    rng = np.random.default_rng(n)
+    dt = 1 / 512
+    x = 0.3 + rng.standard_normal((n, 4, 3)) * 1e-3
+    x[:, 3] = rng.standard_normal((n, 3)) * 1e-2 if rotating else 0.0
+    ref = np.gradient(x, dt, axis=0, edge_order=2)
+    got = _velocity(x, dt)
+    assert np.array_equal(got, ref) and np.array_equal(np.signbit(got), np.signbit(ref))

@@ -332,6 +332,20 @@ def auto_etd_substeps(model: ShakingModel, dt: float, frame: np.ndarray | None =
     return n
 
 
+def _velocity(x: np.ndarray, dt: float) -> np.ndarray:
+    """``np.gradient(x, dt, axis=0, edge_order=2)`` of ``x`` (n, ...), n ≥ 3: numpy's
+    operations in its order, so bit-identical (tested), written into one array without its
+    temporaries (a sixth of its time on a 200 s drive)."""
+    v = np.empty_like(x)
+    mid = v[1:-1]
+    np.subtract(x[2:], x[:-2], out=mid)
+    np.divide(mid, 2.0 * dt, out=mid)
+    # second-order one-sided differences at the ends (numpy's coefficients)
+    v[0] = -1.5 / dt * x[0] + 2.0 / dt * x[1] + -0.5 / dt * x[2]
+    v[-1] = 0.5 / dt * x[-3] + -2.0 / dt * x[-2] + 1.5 / dt * x[-1]
+    return v
+
+
 def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, *,
              method: str = "accurate", torque: np.ndarray | None = None,
              substeps: int | None = None, progress: Callable[[float, str], None] | None = None,
@@ -376,9 +390,12 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     if n < 4:
         raise InputError(f"the drive must have at least 4 samples, got {n}")
     mh = np.zeros(n) if torque is None else np.ascontiguousarray(torque, float)
-    rot = np.zeros((n, 1, 3)) if chassis_rotation is None else np.asarray(
-        chassis_rotation, float).reshape(n, 1, 3)
-    frame = np.ascontiguousarray(np.concatenate([frame, rot], axis=1))  # (n, npts + 1, 3)
+    # (n, npts + 1, 3): the driven points, then the frame side's rotation vector
+    ext = np.zeros((n, npts + 1, 3))
+    ext[:, :npts] = frame
+    if chassis_rotation is not None:
+        ext[:, npts] = np.asarray(chassis_rotation, float).reshape(n, 3)
+    frame = ext
     n_out = kern.n_outputs(nm, model.n_links)
     # a channel per row (the kernels write a sample's outputs as a column): packaging the
     # results takes the rows as they are. Rows n_out apart in memory by a multiple of 4 KiB
@@ -402,7 +419,7 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     chunk = max(int(chunk_samples), 16)
     bounds = list(range(0, n - 1, chunk)) + [n - 1]
     if method == "heun":
-        vf = np.ascontiguousarray(np.gradient(frame, dt, axis=0, edge_order=2))
+        vf = _velocity(frame, dt)
         nsub = 1
     elif method in ("accurate", "rk4"):
         t = np.arange(n) * dt
@@ -584,15 +601,23 @@ def _drive_frame(drive: ChannelSet, model: ShakingModel) -> np.ndarray:
                 f"{', '.join(drive.names)}")
     n = drive.n
     points = list(model.mounts) + list(model.link_points)
+    chans = [drive[f"{m}_{ax}"] for m in points for ax in AXES]
     disp = np.empty((n, len(points), 3))
-    for i, m in enumerate(points):
-        for a, ax in enumerate(AXES):
-            ch = drive[f"{m}_{ax}"]
+    flat = disp.reshape(n, -1)
+    for j, ch in enumerate(chans):
+        flat[:, j] = ch.data
+    # one finiteness check over the whole array; the channel-by-channel checks (in their
+    # order, units first) only to name the failing channel
+    if (not all(ch.units.strip().lower() in ("mm", "") for ch in chans)
+            or not np.isfinite(disp).all()):
+        for ch in chans:
             if ch.units.strip().lower() not in ("mm", ""):
                 raise InputError(f"drive channel {ch.name!r}: units {ch.units!r}, expected mm")
             ch.check_finite(drive.name or None)
-            disp[:, i, a] = ch.data
-    return disp * MM + model.points0[None, :, :]
+    # in place: the same disp · MM + points0, without two more arrays of the drive's size
+    disp *= MM
+    disp += model.points0[None, :, :]
+    return disp
 
 
 def _versions() -> dict:
@@ -767,12 +792,15 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
     motion = ChannelSet([Channel(name=k, units=u, dt=dt, data=d, t0=t0)
                          for k, (d, u) in mot.items()], name=f"{base}_motion")
     chan_stats = {}
+    sq = np.empty(drive.n)      # the squares, one channel at a time into one array
     for cs in (loads, motion):
         for ch in cs.channels:
             d = ch.data
+            np.multiply(d, d, out=sq)
+            # np.mean's own sum and division (bit-identical), without an array per channel
             chan_stats[ch.name] = {"units": ch.units, "max": float(d.max()),
                                    "min": float(d.min()),
-                                   "rms": float(np.sqrt(np.mean(d * d)))}
+                                   "rms": float(np.sqrt(np.add.reduce(sq) / d.size))}
     # static preload at the equilibrium (first sample's frame positions)
     y_eq = state_from_pose(model, eq.x, eq.rotvec)
     dy, wk = model.work_arrays()
