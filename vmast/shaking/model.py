@@ -294,12 +294,15 @@ def extend_frame(model: ShakingModel, xf: np.ndarray, extra=None) -> np.ndarray:
 
 
 def _generalised_force(model: ShakingModel, y: np.ndarray, xf: np.ndarray, vf: np.ndarray,
-                       mh: float, r_eq: np.ndarray) -> np.ndarray:
-    """``[R_eqᵀ m v̇, I ω̇]`` [N, N·m] at state y (the net force and moment on the body)."""
+                       mh: float, r_eq: np.ndarray, args: tuple | None = None,
+                       work: tuple | None = None) -> np.ndarray:
+    """``[R_eqᵀ m v̇, I ω̇]`` [N, N·m] at state y (the net force and moment on the body);
+    ``args``/``work``: the model's kernel arguments and work arrays, when the caller keeps
+    them over its evaluations (default: fresh ones)."""
     xf = extend_frame(model, xf)
     vf = extend_frame(model, vf)
-    dy, wk = model.work_arrays()
-    kern.rhs(y, xf, vf, float(mh), model.kernel_args(), dy, wk)
+    dy, wk = model.work_arrays() if work is None else work
+    kern.rhs(y, xf, vf, float(mh), model.kernel_args() if args is None else args, dy, wk)
     out = np.empty(6)
     out[:3] = r_eq.T @ (model.mass * dy[7:10])
     out[3:] = model.inertia @ dy[10:13]
@@ -307,8 +310,11 @@ def _generalised_force(model: ShakingModel, y: np.ndarray, xf: np.ndarray, vf: n
 
 
 def _perturbed_state(model: ShakingModel, x_eq: np.ndarray, r_eq: Rotation, q6: np.ndarray,
-                     qd6: np.ndarray) -> np.ndarray:
-    Req = r_eq.as_matrix()
+                     qd6: np.ndarray, Req: np.ndarray | None = None) -> np.ndarray:
+    """The state at coordinates ``q6``, rates ``qd6`` about the pose ``(x_eq, r_eq)``
+    (``Req``: ``r_eq.as_matrix()``, when the caller has it)."""
+    if Req is None:
+        Req = r_eq.as_matrix()
     rot = r_eq * Rotation.from_rotvec(q6[3:])
     qq = rot.as_quat()
     y = np.zeros(13)
@@ -355,10 +361,15 @@ def static_equilibrium(model: ShakingModel, *, frame: np.ndarray | None = None,
     rot = Rotation.identity()
     zero6 = np.zeros(6)
     scale = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    # the kernel's arguments and work arrays once for the ~40 evaluations
+    args = model.kernel_args()
+    work = model.work_arrays()
     for it in range(1, max_iter + 1):
-        def Q(q6, x=x, rot=rot):
-            return _generalised_force(model, _perturbed_state(model, x, rot, q6, zero6), xf,
-                                      vf, torque, rot.as_matrix())
+        r_mat = rot.as_matrix()
+
+        def Q(q6, x=x, rot=rot, Req=r_mat):
+            return _generalised_force(model, _perturbed_state(model, x, rot, q6, zero6, Req),
+                                      xf, vf, torque, Req, args, work)
         q0 = Q(zero6)
         J = np.empty((6, 6))
         for j in range(6):
@@ -381,7 +392,7 @@ def static_equilibrium(model: ShakingModel, *, frame: np.ndarray | None = None,
         x = x + rot.as_matrix() @ step[:3]
         rot = rot * Rotation.from_rotvec(step[3:])
         if np.max(np.abs(step)) < tol:
-            res = float(np.max(np.abs(Q(zero6, x, rot))))
+            res = float(np.max(np.abs(Q(zero6, x, rot, rot.as_matrix()))))
             return Equilibrium(x=x, rotvec=rot.as_rotvec(), residual=res, iterations=it)
     raise ModelError(
         f"powertrain: static equilibrium did not converge in {max_iter} Newton iterations "
@@ -429,11 +440,14 @@ def linearise(model: ShakingModel, equilibrium: Equilibrium | None = None, *,
     zero6 = np.zeros(6)
     vf0 = np.zeros_like(xf0)
 
+    args = model.kernel_args()
+    work = model.work_arrays()
+
     def Q(q6, qd6, dxf, dvf):
-        return _generalised_force(model, _perturbed_state(model, eq.x, rot, q6, qd6),
+        return _generalised_force(model, _perturbed_state(model, eq.x, rot, q6, qd6, Req),
                                   np.vstack([xf0 + dxf.reshape(npts, 3), rot_row]),
                                   np.vstack([vf0 + dvf.reshape(npts, 3), np.zeros((1, 3))]),
-                                  torque, Req)
+                                  torque, Req, args, work)
 
     h = 1e-7
     z9 = np.zeros(3 * npts)
