@@ -754,53 +754,61 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
     c_fg = c_acc + 3 * nm
     c_link = c_fg + 3 * nm
     nl = len(model.links)
-    for lo, hi, scale in ((c_defl, c_defl + 3 * nm, MM), (c_torque, c_euler, MM),
-                          (c_euler, c_euler + 3, DEG), (c_euler + 3, c_euler + 6, MM),
-                          (c_euler + 6, c_acc, DEG), (c_acc, c_fg, MM),
-                          (c_link + nl, c_link + 2 * nl, MM)):
-        np.divide(out[lo:hi], scale, out=out[lo:hi])
+    # SI → the channels' units: each row is divided by its scale in place right before its
+    # statistics below (one pass over a row while it is in cache; rows that are no channel,
+    # such as the torques without rotational bushings, are left alone)
+    scale = np.ones(out.shape[0])
+    for lo, hi, sc in ((c_defl, c_defl + 3 * nm, MM), (c_torque, c_euler, MM),
+                       (c_euler, c_euler + 3, DEG), (c_euler + 3, c_euler + 6, MM),
+                       (c_euler + 6, c_acc, DEG), (c_acc, c_fg, MM),
+                       (c_link + nl, c_link + 2 * nl, MM)):
+        scale[lo:hi] = sc
+    # name → (row of out, units)
     cols = {}
     mount_axes = [(m, a) for m in names for a in AXES]
     for j, (m, a) in enumerate(mount_axes):
-        cols[f"F_{m}_{a}"] = (out[j], "N")
+        cols[f"F_{m}_{a}"] = (j, "N")
     for j, (m, a) in enumerate(mount_axes):
-        cols[f"defl_{m}_{a}"] = (out[c_defl + j], "mm")
+        cols[f"defl_{m}_{a}"] = (c_defl + j, "mm")
     if has_rot:
         for j, (m, a) in enumerate(mount_axes):
-            cols[f"M_{m}_{a}"] = (out[c_torque + j], "N·mm")
+            cols[f"M_{m}_{a}"] = (c_torque + j, "N·mm")
     mot = {}
     for j, k in enumerate(("roll", "pitch", "yaw")):
-        mot[k] = (out[c_euler + j], "deg")
+        mot[k] = (c_euler + j, "deg")
     for j, a in enumerate(AXES):
-        mot[f"cm_a_{a}"] = (out[c_euler + 3 + j], "mm/s²")
+        mot[f"cm_a_{a}"] = (c_euler + 3 + j, "mm/s²")
     for j, a in enumerate(AXES):
-        mot[f"cm_alpha_{a}"] = (out[c_euler + 6 + j], "deg/s²")
+        mot[f"cm_alpha_{a}"] = (c_euler + 6 + j, "deg/s²")
     for j, (m, a) in enumerate(mount_axes):
-        mot[f"acc_{m}_{a}"] = (out[c_acc + j], "mm/s²")
+        mot[f"acc_{m}_{a}"] = (c_acc + j, "mm/s²")
     # forces in P: only when a mount frame is inclined (otherwise they equal F_<m>_<axis>)
     inclined = bool(np.any(model.rotated))
     if inclined:
         for j, (m, a) in enumerate(mount_axes):
-            cols[f"Fg_{m}_{a}"] = (out[c_fg + j], "N")
+            cols[f"Fg_{m}_{a}"] = (c_fg + j, "N")
     for j, lk in enumerate(model.links):
-        cols[f"F_{lk}"] = (out[c_link + j], "N")
+        cols[f"F_{lk}"] = (c_link + j, "N")
     for j, lk in enumerate(model.links):
-        cols[f"L_{lk}"] = (out[c_link + nl + j], "mm")
+        cols[f"L_{lk}"] = (c_link + nl + j, "mm")
     base = drive.name or "drive"
-    loads = ChannelSet([Channel(name=k, units=u, dt=dt, data=d, t0=t0)
-                        for k, (d, u) in cols.items()], name=f"{base}_loads")
-    motion = ChannelSet([Channel(name=k, units=u, dt=dt, data=d, t0=t0)
-                         for k, (d, u) in mot.items()], name=f"{base}_motion")
     chan_stats = {}
     sq = np.empty(drive.n)      # the squares, one channel at a time into one array
-    for cs in (loads, motion):
-        for ch in cs.channels:
-            d = ch.data
+    sets = []
+    for group in (cols, mot):
+        chans = []
+        for k, (row, u) in group.items():
+            d = out[row]
+            if scale[row] != 1.0:
+                np.divide(d, scale[row], out=d)
             np.multiply(d, d, out=sq)
             # np.mean's own sum and division (bit-identical), without an array per channel
-            chan_stats[ch.name] = {"units": ch.units, "max": float(d.max()),
-                                   "min": float(d.min()),
-                                   "rms": float(np.sqrt(np.add.reduce(sq) / d.size))}
+            chan_stats[k] = {"units": u, "max": float(d.max()), "min": float(d.min()),
+                             "rms": float(np.sqrt(np.add.reduce(sq) / d.size))}
+            chans.append(Channel(name=k, units=u, dt=dt, data=d, t0=t0))
+        sets.append(chans)
+    loads = ChannelSet(sets[0], name=f"{base}_loads")
+    motion = ChannelSet(sets[1], name=f"{base}_motion")
     # static preload at the equilibrium (first sample's frame positions)
     y_eq = state_from_pose(model, eq.x, eq.rotvec)
     dy, wk = model.work_arrays()
