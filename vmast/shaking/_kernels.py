@@ -561,15 +561,6 @@ def _normalise(y):
         y[j] /= nq
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
-def _drive_row(xf, vf, k, xs, vs):
-    """Row k of the sampled drive ``xf``/``vf`` (n, rows, 3) into ``xs``/``vs`` (rows, 3)."""
-    for i in range(xs.shape[0]):
-        for a in range(3):
-            xs[i, a] = xf[k, i, a]
-            vs[i, a] = vf[k, i, a]
-
-
 @njit(cache=True, fastmath=_FM, error_model="numpy")
 def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     """Heun's method (the thesis's ODE2) with the step h equal to the sample step.
@@ -589,10 +580,15 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     yp = np.empty(ny)
     k1 = np.empty(ny)
     k2 = np.empty(ny)
-    # a sample's drive rows are copied into these (24 numbers): the views xf[k], vf[k] would
-    # each cost an atomic reference-count increment and decrement, twice per sample
+    # the drive rows of the sample at hand, copied (the views xf[k], vf[k] would each cost
+    # an atomic reference-count increment and decrement, four per sample): sample k + 1's
+    # rows are copied for the corrector and serve the next sample as they are
     xs = np.empty((nrow, 3))
     vs = np.empty((nrow, 3))
+    for i in range(nrow):
+        for a in range(3):
+            xs[i, a] = xf[0, i, a]
+            vs[i, a] = vf[0, i, a]
     wk = work_arrays(nm, nl)
     F, D, T, FG, LO, R = wk
     rpt, rpm, rotated = mp[0], mp[1], mp[2]
@@ -600,7 +596,6 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
         dyn_stage(dyn, 0.0, 0.0 if k == 0 else h)
         if not _finite(y):
             return NONFINITE, k
-        _drive_row(xf, vf, k, xs, vs)
         rhs(y, xs, vs, mh[k], mp, k1, wk)
         st = _outputs(k, y, rpt, rpm, rotated, out, states, k1, F, D, T, FG, LO, R, max_defl,
                       max_pitch)
@@ -612,7 +607,10 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
         for j in range(ny):
             yp[j] = y[j] + h * k1[j]
         dyn_stage(dyn, h, h)
-        _drive_row(xf, vf, k + 1, xs, vs)
+        for i in range(nrow):
+            for a in range(3):
+                xs[i, a] = xf[k + 1, i, a]
+                vs[i, a] = vf[k + 1, i, a]
         rhs(yp, xs, vs, mh[k + 1], mp, k2, wk)
         for j in range(ny):
             y[j] = y[j] + 0.5 * h * (k1[j] + k2[j])
