@@ -573,12 +573,22 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     n = xf.shape[0]
     nm = mp[0].shape[0]
     nl = mp[18].shape[0]
+    nrow = xf.shape[1]
     y = y0.copy()
     ny = y.shape[0]
     dyn = mp[-1]   # dynamic mounts (None: none); dyn_stage sets its stage offset, step done
     yp = np.empty(ny)
     k1 = np.empty(ny)
     k2 = np.empty(ny)
+    # the drive rows of the sample at hand, copied (the views xf[k], vf[k] would each cost
+    # an atomic reference-count increment and decrement, four per sample): sample k + 1's
+    # rows are copied for the corrector and serve the next sample as they are
+    xs = np.empty((nrow, 3))
+    vs = np.empty((nrow, 3))
+    for i in range(nrow):
+        for a in range(3):
+            xs[i, a] = xf[0, i, a]
+            vs[i, a] = vf[0, i, a]
     wk = work_arrays(nm, nl)
     F, D, T, FG, LO, R = wk
     rpt, rpm, rotated = mp[0], mp[1], mp[2]
@@ -586,7 +596,7 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
         dyn_stage(dyn, 0.0, 0.0 if k == 0 else h)
         if not _finite(y):
             return NONFINITE, k
-        rhs(y, xf[k], vf[k], mh[k], mp, k1, wk)
+        rhs(y, xs, vs, mh[k], mp, k1, wk)
         st = _outputs(k, y, rpt, rpm, rotated, out, states, k1, F, D, T, FG, LO, R, max_defl,
                       max_pitch)
         if st != OK:
@@ -597,7 +607,11 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
         for j in range(ny):
             yp[j] = y[j] + h * k1[j]
         dyn_stage(dyn, h, h)
-        rhs(yp, xf[k + 1], vf[k + 1], mh[k + 1], mp, k2, wk)
+        for i in range(nrow):
+            for a in range(3):
+                xs[i, a] = xf[k + 1, i, a]
+                vs[i, a] = vf[k + 1, i, a]
+        rhs(yp, xs, vs, mh[k + 1], mp, k2, wk)
         for j in range(ny):
             y[j] = y[j] + 0.5 * h * (k1[j] + k2[j])
         _normalise(y)
