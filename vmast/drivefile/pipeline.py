@@ -226,11 +226,13 @@ class _Orientation:
         """Drop the last call's angles and spectrum (kept for a warm start)."""
         self._state = None
 
-    def euler(self, w_base: np.ndarray, *, warm: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def euler(self, w_base: np.ndarray, *, warm: bool = False, again: bool = False
+              ) -> tuple[np.ndarray, np.ndarray]:
         """Euler angles [rad] (n, 3) and the body rate ω [rad/s] actually used.
 
         ``warm=True`` starts from the previous call's angles (the centripetal refits change
-        ω only slightly), so one kinematic iteration less is needed.
+        ω only slightly), so one kinematic iteration less is needed. ``again=True`` says a
+        warm call follows: its Euler rates Ė are then made together with the angles.
         """
         p, dt = self.p, self.dt
         if p.euler_integrator == "heun" and not p.restore_dc_rate:
@@ -243,7 +245,8 @@ class _Orientation:
         else:
             E = np.zeros_like(w_base)
             edot = E.copy
-        for k in range(start, max(p.kinematic_iterations, start + 1)):
+        last = max(p.kinematic_iterations, start + 1) - 1
+        for k in range(start, last + 1):
             # sin, cos, tan of these angles, once for both the body and the Euler rates
             terms = angle_terms(E) if k > 0 else None
             if p.restore_dc_rate and k > 0:
@@ -259,9 +262,14 @@ class _Orientation:
                 rates = w if k == 0 else euler_rates(E, w, terms=terms)
                 spec = sg.FDSpectrum(rates, dt, highpass_hz=p.highpass_hz,
                                      order=p.highpass_order)
-                E = spec.output(1)
-                # Ė only if a later iteration asks for it (the last one's never is)
-                edot = _Lazy(spec.output, 0)
+                if p.restore_dc_rate and (k < last or again):
+                    # a later iteration asks for Ė: made with E by one inverse transform
+                    E, E_dot = spec.outputs((1, 0))
+                    edot = _Value(E_dot)
+                else:
+                    E = spec.output(1)
+                    # Ė only if asked for (the last iteration's never is)
+                    edot = _Lazy(spec.output, 0)
         self._state = (E, edot)
         return E, w
 
@@ -422,7 +430,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     orient = _Orientation(p, dt)
     a_g, alpha = fit.solve(a_meas)
     w_base = orient.base_rate(alpha, gyro)
-    euler, omega = orient.euler(w_base)
+    euler, omega = orient.euler(w_base, again=p.centripetal_iterations > 0)
     cent = np.zeros_like(a_meas)
     for k in range(p.centripetal_iterations):
         report_progress(0.2 + 0.3 * k / max(1, p.centripetal_iterations),
@@ -431,7 +439,8 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         a_g, alpha = fit.solve(a_meas, minus=cent)
         if gyro is None:
             w_base = orient.base_rate(alpha, gyro)
-        euler, omega = orient.euler(w_base, warm=True)
+        euler, omega = orient.euler(w_base, warm=True,
+                                    again=k + 1 < p.centripetal_iterations)
     a_rigid = fit.regenerate(a_g, alpha, plus=cent)
     del cent, alpha, w_base, omega
     orient.release()

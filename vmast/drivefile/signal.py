@@ -273,7 +273,7 @@ def sosfiltfilt(sos: np.ndarray, x: np.ndarray, *, padded: bool = True) -> np.nd
 def _sosfiltfilt_inplace(sos: np.ndarray, y: np.ndarray) -> None:
     """The forward and backward passes of :func:`sosfiltfilt` over the (C-ordered, already
     padded) ``y`` (N, m), in place."""
-    zi = ss.sosfilt_zi(sos)[:, :, None]         # (sections, 2, 1) · (1, m)
+    zi = _sosfilt_zi(sos.tobytes(), sos.shape[0])[:, :, None]   # (sections, 2, 1) · (1, m)
     for reverse, edge in ((False, y[:1]), (True, y[-1:])):
         z = np.ascontiguousarray(zi * edge)
         if sos.shape[0] == 2:
@@ -285,6 +285,15 @@ def _sosfiltfilt_inplace(sos: np.ndarray, y: np.ndarray) -> None:
                 _sos2_lanes3(sos, y, z, reverse, j0, min(j0 + 1, m - 1), min(j0 + 2, m - 1))
         else:
             _sosfilt_rows(sos, y, z, reverse)
+
+
+@lru_cache(maxsize=64)
+def _sosfilt_zi(sos_bytes: bytes, sections: int) -> np.ndarray:
+    """``scipy.signal.sosfilt_zi`` of the sections in ``sos_bytes`` (float64, (sections, 6)),
+    solved once per filter (a quarter of a millisecond each, six a drive file); read-only."""
+    zi = ss.sosfilt_zi(np.frombuffer(sos_bytes, dtype=np.float64).reshape(sections, 6))
+    zi.setflags(write=False)
+    return zi
 
 
 @numba.njit(cache=True)
@@ -500,12 +509,26 @@ class FDSpectrum:
 
     def output(self, times: int) -> np.ndarray:
         """``times`` = 0 (high-pass), 1 (integral) or 2 (double integral) of the record."""
-        g = _gain(self.nfft, *self.key, int(times))
-        # the product is a temporary: the inverse may overwrite it
-        y = sfft.irfft(self.X * g, n=self.nfft, axis=1, overwrite_x=True)
-        out = np.empty((self.n, self.X.shape[0]))
-        _transpose_head(y, out)
-        return out.reshape(self.shape)
+        return self.outputs((times,))[0]
+
+    def outputs(self, times: tuple[int, ...]) -> tuple[np.ndarray, ...]:
+        """:meth:`output` for each entry of ``times``, from one inverse transform of all
+        their rows: pocketfft runs rows two at a time, so a three-channel record's odd row
+        is paired with the next output's (two three-channel outputs cost about 0.8 of two
+        calls); each row is transformed alike, so the same numbers."""
+        m = self.X.shape[0]
+        # the products are a temporary: the inverse may overwrite it
+        prod = np.empty((m * len(times), self.X.shape[1]), dtype=self.X.dtype)
+        for q, k in enumerate(times):
+            np.multiply(self.X, _gain(self.nfft, *self.key, int(k)), out=prod[q * m:(q + 1) * m])
+        y = sfft.irfft(prod, n=self.nfft, axis=1, overwrite_x=True)
+        del prod
+        outs = []
+        for q in range(len(times)):
+            out = np.empty((self.n, m))
+            _transpose_head(y[q * m:(q + 1) * m], out)
+            outs.append(out.reshape(self.shape))
+        return tuple(outs)
 
 
 @numba.njit(cache=True)
@@ -531,7 +554,7 @@ def fd_filter(x: np.ndarray, dt: float, *, times: tuple[int, ...], highpass_hz: 
               order: int = 4, baseline: bool = False) -> tuple[np.ndarray, ...]:
     """Several outputs of :func:`fd_integrate` (one per entry of ``times``) from one FFT."""
     spec = FDSpectrum(x, dt, highpass_hz=highpass_hz, order=order, baseline=baseline)
-    return tuple(spec.output(k) for k in times)
+    return spec.outputs(tuple(times))
 
 
 def fd_integrate(x: np.ndarray, dt: float, *, times: int = 1, highpass_hz: float,
