@@ -208,9 +208,18 @@ class _Orientation:
         return sg.fd_integrate(x, self.dt, times=1, highpass_hz=self.p.highpass_hz,
                                order=self.p.highpass_order, baseline=baseline)
 
-    def base_rate(self, alpha: np.ndarray, gyro: np.ndarray | None) -> np.ndarray:
-        """ω with its integration constant removed (running mean or high-pass)."""
+    def base_rate(self, alpha: np.ndarray, gyro: np.ndarray | None, *, defer: bool = False
+                  ) -> np.ndarray | sg.FDSpectrum:
+        """ω with its integration constant removed (running mean or high-pass).
+
+        ``defer=True``: the frequency-domain integral of α may come back as its spectrum
+        not yet transformed (an :class:`~vmast.drivefile.signal.FDSpectrum` whose output 1
+        is ω): :meth:`euler` transforms it together with its first high-pass.
+        """
         p, dt = self.p, self.dt
+        if defer and gyro is None and p.integration != "running_mean":
+            return sg.FDSpectrum(alpha, dt, highpass_hz=p.highpass_hz, order=p.highpass_order,
+                                 baseline=True, _transform=False)
         if gyro is not None:
             if p.integration == "running_mean":
                 return sg.running_mean_removal(gyro, p.velocity_window, mode=p.edge_mode)
@@ -226,8 +235,8 @@ class _Orientation:
         """Drop the last call's angles and spectrum (kept for a warm start)."""
         self._state = None
 
-    def euler(self, w_base: np.ndarray, *, warm: bool = False, again: bool = False
-              ) -> tuple[np.ndarray, np.ndarray]:
+    def euler(self, w_base: np.ndarray | sg.FDSpectrum, *, warm: bool = False,
+              again: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Euler angles [rad] (n, 3) and the body rate ω [rad/s] actually used.
 
         ``warm=True`` starts from the previous call's angles (the centripetal refits change
@@ -235,11 +244,16 @@ class _Orientation:
         warm call follows: its Euler rates Ė are then made together with the angles.
         """
         p, dt = self.p, self.dt
+        pending = w_base if isinstance(w_base, sg.FDSpectrum) else None
+        warm = warm and self._state is not None
+        if pending is not None and not (warm and p.restore_dc_rate):
+            w_base = pending.output(1)      # no high-pass to transform it with
+            pending = None
         if p.euler_integrator == "heun" and not p.restore_dc_rate:
             return heun_euler(w_base, dt), w_base
         w = w_base
         start = 0
-        if warm and self._state is not None:
+        if warm:
             E, edot = self._state
             start = 1
         else:
@@ -253,7 +267,17 @@ class _Orientation:
                 # the slow part of ω that the kinematics of the (zero-mean) angles produce:
                 # ωx ⊃ −ψ̇ sin θ, ... ; high-passing ω removed it, put it back.
                 w_kin = body_rates(E, edot(), terms=terms)
-                w = w_base + (w_kin - self._hp(w_kin))
+                if pending is not None:
+                    # the base rate's spectrum and this high-pass's are independent: one
+                    # transform each way for both (pocketfft pairs rows; the same numbers)
+                    hp = sg.FDSpectrum(w_kin, dt, highpass_hz=p.highpass_hz,
+                                       order=p.highpass_order, _transform=False)
+                    sg.transform_all([pending, hp])
+                    w_base, w_hp = sg.fd_outputs([(pending, 1), (hp, 0)])
+                    pending = None
+                else:
+                    w_hp = self._hp(w_kin)
+                w = w_base + (w_kin - w_hp)
             if p.euler_integrator == "heun":
                 E = self._hp(heun_euler(w, dt))
                 edot = _Value(sg.derivative(E, dt))
@@ -438,7 +462,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         cent = centripetal(omega, r)
         a_g, alpha = fit.solve(a_meas, minus=cent)
         if gyro is None:
-            w_base = orient.base_rate(alpha, gyro)
+            w_base = orient.base_rate(alpha, gyro, defer=True)
         euler, omega = orient.euler(w_base, warm=True,
                                     again=k + 1 < p.centripetal_iterations)
     a_rigid = fit.regenerate(a_g, alpha, plus=cent)
@@ -457,7 +481,25 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     a_glob = _rotate(R, a_g)
     if gravity:
         a_glob[:, 2] -= G0
-    x_g, s_trans = _translation(p, a_glob, dt)
+    resid = a_meas - a_rigid
+    z = flex_z = None
+    if p.flexibility:
+        Q = _residual_basis(fit)
+        z = project(resid, Q)
+    if p.flexibility and p.integration != "running_mean":
+        # the reference point's and the flexibility's double integrals are independent:
+        # one transform each way for both (pocketfft pairs rows; the same numbers as
+        # _translation and _flex)
+        specs = sg.FDSpectrum.batch(
+            [(a_glob, {"highpass_hz": p.highpass_hz, "order": p.highpass_order,
+                       "baseline": True}),
+             (z, {"highpass_hz": p.flex_highpass_hz, "order": p.highpass_order,
+                  "baseline": True})], dt)
+        x_g, flex_z = sg.fd_outputs([(specs[0], 2), (specs[1], 2)])
+        s_trans = np.ones(3)
+        del specs
+    else:
+        x_g, s_trans = _translation(p, a_glob, dt)
     x_g = x_g - x_g[:1]
     del a_glob, a_g
 
@@ -470,11 +512,9 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     def relative(pos: np.ndarray) -> np.ndarray:  # change of distance [m] (n, n_pairs)
         return distance_changes(pos, r, pair_idx)
 
-    resid = a_meas - a_rigid
     if p.flexibility:
-        Q = _residual_basis(fit)
-        z = project(resid, Q)
-        u = project(_flex(p, z, dt, flex_window), Q.T)
+        u = project(flex_z if flex_z is not None else _flex(p, z, dt, flex_window), Q.T)
+        del flex_z
         pos = place(R, x_g, r, u)  # accelerometer positions (n, n_acc, 3) [m], relative to G0
         rel = relative(pos)
         if p.flex_window_auto and p.integration == "running_mean":

@@ -31,7 +31,7 @@ __all__ = [
     "initial_processing", "lowpass", "running_mean", "running_mean_removal",
     "cumulative_integral", "fd_integrate", "fd_highpass", "fd_filter", "derivative",
     "second_derivative", "bandpass", "sosfiltfilt", "rms", "mean0", "channel_major", "FDSpectrum",
-    "fit_sums",
+    "fit_sums", "fd_outputs", "transform_all",
 ]
 
 
@@ -440,6 +440,17 @@ def _gain(nfft: int, dt: float, fc: float, order: int, times: int) -> np.ndarray
     return g
 
 
+def _baseline_geometry(n: int, dt: float, highpass_hz: float) -> tuple[int, int, float] | None:
+    """``(pad, q, fb)`` of :func:`_baseline` for ``n`` samples, or None when it is zero."""
+    fs = 1.0 / dt
+    fb = 0.5 * highpass_hz
+    if not 0.0 < fb < 0.5 * fs or n < 8:
+        return None
+    pad = int(min(n - 1, np.ceil(3.0 * fs / fb)))
+    q = int(max(1, min(n // 4, round(fs / 32.0))))
+    return pad, q, fb
+
+
 def _baseline(x: np.ndarray, dt: float, highpass_hz: float) -> np.ndarray:
     """The slow baseline (drift, offset) below half the high-pass cut-off.
 
@@ -451,21 +462,42 @@ def _baseline(x: np.ndarray, dt: float, highpass_hz: float) -> np.ndarray:
     below 2·10⁻⁵ at 2·fc, so in-band content is untouched.
     """
     n = x.shape[0]
-    fs = 1.0 / dt
-    fb = 0.5 * highpass_hz
-    if not 0.0 < fb < 0.5 * fs or n < 8:
+    geo = _baseline_geometry(n, dt, highpass_hz)
+    if geo is None:
         return np.zeros_like(x)
-    pad = int(min(n - 1, np.ceil(3.0 * fs / fb)))
-    q = int(max(1, min(n // 4, round(fs / 32.0))))
+    pad, q, fb = geo
     m0 = x[:q].mean(axis=0, keepdims=True)
     m1 = x[-q:].mean(axis=0, keepdims=True)
     xe = np.concatenate([2.0 * m0 - x[pad:0:-1], x, 2.0 * m1 - x[-2:-pad - 2:-1]], axis=0)
-    sos = _butter_sos(4, float(fb), "low", float(fs))
+    sos = _butter_sos(4, float(fb), "low", 1.0 / dt)
     # sosfiltfilt(sos, xe, axis=0, padtype=None), filtering the fresh xe in place
     shape = xe.shape
     xe = xe.reshape(xe.shape[0], -1)
     _sosfiltfilt_inplace(np.ascontiguousarray(sos), xe)
     return xe.reshape(shape)[pad:pad + n]
+
+
+@numba.njit(cache=True)
+def _extend_centred(x, mu, m0, m1, pad, xe):  # pragma: no cover - compiled
+    # _baseline's odd extension of xc = x − mu, written in one pass over x (the numbers of
+    # np.concatenate([2 m0 − xc[pad:0:-1], xc, 2 m1 − xc[-2:-pad-2:-1]]) without xc)
+    n, m = x.shape
+    for i in range(n):
+        for j in range(m):
+            xe[pad + i, j] = x[i, j] - mu[j]
+    for k in range(pad):
+        for j in range(m):
+            xe[k, j] = 2.0 * m0[j] - (x[pad - k, j] - mu[j])
+            xe[pad + n + k, j] = 2.0 * m1[j] - (x[n - 2 - k, j] - mu[j])
+
+
+@numba.njit(cache=True)
+def _centre_less_base(x, mu, xe, pad, out):  # pragma: no cover - compiled
+    # out[j, i] = (x[i, j] − mu[j]) − baseline[i, j], the baseline being xe[pad + i, j]
+    n, m = x.shape
+    for i in range(n):
+        for j in range(m):
+            out[j, i] = (x[i, j] - mu[j]) - xe[pad + i, j]
 
 
 class FDSpectrum:
@@ -481,31 +513,60 @@ class FDSpectrum:
     does each row alike; it only runs several rows side by side, some 30 % faster than a
     Python loop of one-row calls at these lengths, 128 000 for a 200 s record at 512 Hz),
     while pocketfft's path along axis 0 of the (n, m) array is 2–3 times slower, and
-    scipy's own zero padding costs half a transform more.
+    scipy's own zero padding costs half a transform more. Since pocketfft runs rows two at
+    a time, independent records of the same length are best transformed together
+    (:meth:`batch`, :func:`fd_outputs`): a three-channel record's odd row then has a partner.
     """
 
     def __init__(self, x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4,
-                 baseline: bool = False) -> None:
+                 baseline: bool = False, _transform: bool = True) -> None:
         x = np.asarray(x, dtype=np.float64)
         self.n, self.shape = x.shape[0], x.shape
         self.key = (float(dt), float(highpass_hz), int(order))
         self.nfft = _fft_length(self.n, dt, highpass_hz)
+        self._x, self._baseline = x, bool(baseline)
+        self.m = int(np.prod(x.shape[1:], dtype=np.int64))
+        self.X: np.ndarray | None = None
+        if _transform:
+            buf = np.empty((self.m, self.nfft))
+            self._fill(buf)
+            self.X = sfft.rfft(buf, axis=1)
+
+    @classmethod
+    def batch(cls, records: list[tuple[np.ndarray, dict]], dt: float) -> list[FDSpectrum]:
+        """``[FDSpectrum(x, dt, **kw) for x, kw in records]``, the records of one FFT length
+        transformed by one call (the same numbers)."""
+        specs = [cls(x, dt, **kw, _transform=False) for x, kw in records]
+        transform_all(specs)
+        return specs
+
+    def _fill(self, buf: np.ndarray) -> None:
+        """The record, channel by channel, mean-free (less the baseline) and zero-padded,
+        into the rows of ``buf`` (m, nfft); the record is then dropped."""
+        x, n = self._x, self.n
         mu = mean0(x)
-        # the record, channel by channel, zero-padded: rows of (m, nfft)
-        n = self.n
         x2 = np.ascontiguousarray(x).reshape(n, -1)
-        buf = np.empty((x2.shape[1], self.nfft))
+        mu1 = np.ascontiguousarray(np.reshape(mu, -1), dtype=np.float64)
         buf[:, n:] = 0.0
-        # (x − mean).T (less the baseline) written into buf[:, :n] in one pass over x
-        if baseline:
-            xc = x - mu
-            b2 = np.ascontiguousarray(_baseline(xc, dt, highpass_hz)).reshape(n, -1)
-            _centre_rows(np.ascontiguousarray(xc).reshape(n, -1), np.zeros(0), b2, buf)
-            del xc, b2
+        geo = (_baseline_geometry(n, self.key[0], self.key[1]) if self._baseline else None)
+        if geo is not None:
+            # the numbers of _baseline(x − mu) and of (x − mu) less it, without the centred
+            # copy: the odd extension written from x in one pass, filtered in place
+            pad, q, fb = geo
+            m0 = np.reshape((x[:q] - mu).mean(axis=0), -1)
+            m1 = np.reshape((x[-q:] - mu).mean(axis=0), -1)
+            xe = np.empty((n + 2 * pad, x2.shape[1]))
+            _extend_centred(x2, mu1, np.ascontiguousarray(m0, dtype=np.float64),
+                            np.ascontiguousarray(m1, dtype=np.float64), pad, xe)
+            _sosfiltfilt_inplace(np.ascontiguousarray(_butter_sos(4, float(fb), "low",
+                                                                  1.0 / self.key[0])), xe)
+            _centre_less_base(x2, mu1, xe, pad, buf)
+            del xe
         else:
-            _centre_rows(x2, np.ascontiguousarray(np.reshape(mu, -1), dtype=np.float64),
-                         np.zeros((0, 0)), buf)
-        self.X = sfft.rfft(buf, axis=1)
+            # (x − mean).T written into buf[:, :n] in one pass over x (a zero baseline
+            # changes no number: (x − mu) − 0.0 is x − mu)
+            _centre_rows(x2, mu1, np.zeros((0, 0)), buf)
+        self._x = None
 
     def output(self, times: int) -> np.ndarray:
         """``times`` = 0 (high-pass), 1 (integral) or 2 (double integral) of the record."""
@@ -513,22 +574,56 @@ class FDSpectrum:
 
     def outputs(self, times: tuple[int, ...]) -> tuple[np.ndarray, ...]:
         """:meth:`output` for each entry of ``times``, from one inverse transform of all
-        their rows: pocketfft runs rows two at a time, so a three-channel record's odd row
-        is paired with the next output's (two three-channel outputs cost about 0.8 of two
-        calls); each row is transformed alike, so the same numbers."""
-        m = self.X.shape[0]
-        # the products are a temporary: the inverse may overwrite it
-        prod = np.empty((m * len(times), self.X.shape[1]), dtype=self.X.dtype)
-        for q, k in enumerate(times):
-            np.multiply(self.X, _gain(self.nfft, *self.key, int(k)), out=prod[q * m:(q + 1) * m])
-        y = sfft.irfft(prod, n=self.nfft, axis=1, overwrite_x=True)
-        del prod
-        outs = []
-        for q in range(len(times)):
-            out = np.empty((self.n, m))
-            _transpose_head(y[q * m:(q + 1) * m], out)
-            outs.append(out.reshape(self.shape))
-        return tuple(outs)
+        their rows (see :func:`fd_outputs`)."""
+        return fd_outputs([(self, k) for k in times])
+
+
+def transform_all(specs: list[FDSpectrum]) -> None:
+    """Transform the spectra made with ``_transform=False``: those of one FFT length by one
+    call over all their rows (pocketfft runs rows two at a time; the same numbers)."""
+    todo = list({id(s): s for s in specs if s.X is None}.values())
+    for nfft in {s.nfft for s in todo}:
+        group = [s for s in todo if s.nfft == nfft]
+        buf = np.empty((sum(s.m for s in group), nfft))
+        row = 0
+        for s in group:
+            s._fill(buf[row:row + s.m])
+            row += s.m
+        X = sfft.rfft(buf, axis=1)
+        del buf
+        row = 0
+        for s in group:
+            s.X = X[row:row + s.m]
+            row += s.m
+
+
+def fd_outputs(items: list[tuple[FDSpectrum, int]]) -> tuple[np.ndarray, ...]:
+    """``spec.output(times)`` for each ``(spec, times)`` of ``items``, from one inverse
+    transform of all their rows when they share an FFT length: pocketfft runs rows two at a
+    time, so a three-channel record's odd row is paired with the next output's (two
+    three-channel outputs cost about 0.8 of two calls); each row is transformed alike, so
+    the same numbers."""
+    transform_all([s for s, _ in items])
+    if len({s.nfft for s, _ in items}) > 1:
+        return tuple(o for s, k in items for o in fd_outputs([(s, k)]))
+    nfft = items[0][0].nfft
+    rows = [s.X.shape[0] for s, _ in items]
+    # the products are a temporary: the inverse may overwrite it
+    prod = np.empty((sum(rows), items[0][0].X.shape[1]), dtype=complex)
+    r = 0
+    for (s, k), m in zip(items, rows, strict=True):
+        np.multiply(s.X, _gain(nfft, *s.key, int(k)), out=prod[r:r + m])
+        r += m
+    y = sfft.irfft(prod, n=nfft, axis=1, overwrite_x=True)
+    del prod
+    outs = []
+    r = 0
+    for (s, _), m in zip(items, rows, strict=True):
+        out = np.empty((s.n, m))
+        _transpose_head(y[r:r + m], out)
+        outs.append(out.reshape(s.shape))
+        r += m
+    return tuple(outs)
 
 
 @numba.njit(cache=True)
