@@ -153,16 +153,16 @@ def place(R: np.ndarray, origin: np.ndarray, r: np.ndarray, u: np.ndarray | None
 
 @numba.njit(cache=True)
 def _place(R, o, r, u, idx, has_u, relative, out):  # pragma: no cover - compiled
-    v = np.empty(3)
+    # the point's body-frame vector in locals (not a scratch array stored and reloaded)
     for k in range(R.shape[0]):
         for p in range(r.shape[0]):
             c = 3 * idx[p]
-            for j in range(3):
-                v[j] = r[p, j] + u[k, c + j] if has_u else r[p, j]
+            if has_u:
+                v0, v1, v2 = r[p, 0] + u[k, c], r[p, 1] + u[k, c + 1], r[p, 2] + u[k, c + 2]
+            else:
+                v0, v1, v2 = r[p, 0], r[p, 1], r[p, 2]
             for i in range(3):
-                acc = 0.0
-                for j in range(3):
-                    acc += R[k, i, j] * v[j]
+                acc = ((0.0 + R[k, i, 0] * v0) + R[k, i, 1] * v1) + R[k, i, 2] * v2
                 x = o[k, i] + acc
                 out[k, p, i] = x - r[p, i] if relative else x
 

@@ -481,11 +481,13 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     a_glob = _rotate(R, a_g)
     if gravity:
         a_glob[:, 2] -= G0
-    resid = a_meas - a_rigid
     z = flex_z = None
     if p.flexibility:
         Q = _residual_basis(fit)
-        z = project(resid, Q)
+        # the residual's coordinates in the basis, (a_meas − a_rigid) Q row by row (the
+        # numbers of project(resid, Q)); resid itself is made below, once x_g's transforms
+        # are freed (a lower peak: the plot arrays then reuse memory, not fresh pages)
+        z = project(a_meas, Q, minus=a_rigid)
     if p.flexibility and p.integration != "running_mean":
         # the reference point's and the flexibility's double integrals are independent:
         # one transform each way for both (pocketfft pairs rows; the same numbers as
@@ -497,11 +499,12 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
                   "baseline": True})], dt)
         x_g, flex_z = sg.fd_outputs([(specs[0], 2), (specs[1], 2)])
         s_trans = np.ones(3)
-        del specs
+        del specs, z
     else:
         x_g, s_trans = _translation(p, a_glob, dt)
     x_g = x_g - x_g[:1]
     del a_glob, a_g
+    resid = a_meas - a_rigid
 
     # step 5: flexibility ------------------------------------------------------------------
     report_progress(0.7, "flexibility")

@@ -60,7 +60,7 @@ class RigidFit:
         # project()'s product, its two halves written to C-ordered arrays of their own (the
         # compiled passes they go on to are specialised for those): no (n, 6) array to split
         a_g, alpha = np.empty((a.shape[0], 3)), np.empty((a.shape[0], 3))
-        _project(a, c, minus is not None, np.ascontiguousarray(self.pinv), a_g, alpha)
+        _kernel(a)(a, c, minus is not None, np.ascontiguousarray(self.pinv), a_g, alpha)
         return a_g, alpha
 
     def regenerate(self, a_g: np.ndarray, alpha: np.ndarray, plus: np.ndarray | None = None
@@ -86,8 +86,19 @@ def project(x: np.ndarray, W: np.ndarray, minus: np.ndarray | None = None) -> np
     c = a[:0] if minus is None else _as2d(minus)
     Wt = np.ascontiguousarray(np.asarray(W, dtype=np.float64).T)
     out = np.empty((a.shape[0], Wt.shape[0]))
-    _project(a, c, minus is not None, Wt, out, out[:0, :0])
+    _kernel(a)(a, c, minus is not None, Wt, out, out[:0, :0])
     return out
+
+
+def _kernel(a: np.ndarray):
+    """The compiled product for ``a``'s width: the row's nine (three) values held in
+    registers for three accelerometers (the residual basis), the general loop otherwise;
+    each output summed in the same order, so the same numbers."""
+    if a.ndim == 2 and a.shape[1] == 9:
+        return _project9
+    if a.ndim == 2 and a.shape[1] == 3:
+        return _project3
+    return _project
 
 
 @numba.njit(cache=True)
@@ -117,6 +128,51 @@ def _project(a, c, sub, Wt, out_a, out_b):  # pragma: no cover - compiled
             acc = 0.0
             for j in range(m):
                 acc += row[j] * Wt[i, j]
+            if i < k:
+                out_a[r, i] = acc
+            else:
+                out_b[r, i - k] = acc
+
+
+@numba.njit(cache=True)
+def _project9(a, c, sub, Wt, out_a, out_b):  # pragma: no cover - compiled
+    # _project for a row of 9: the row in locals, each output 0.0 + v0 w0 + ... + v8 w8
+    # added in _project's order (twice as fast: no row array stored and reloaded)
+    n = a.shape[0]
+    p = Wt.shape[0]
+    k = out_a.shape[1]
+    for r in range(n):
+        if sub:
+            v0, v1, v2 = a[r, 0] - c[r, 0], a[r, 1] - c[r, 1], a[r, 2] - c[r, 2]
+            v3, v4, v5 = a[r, 3] - c[r, 3], a[r, 4] - c[r, 4], a[r, 5] - c[r, 5]
+            v6, v7, v8 = a[r, 6] - c[r, 6], a[r, 7] - c[r, 7], a[r, 8] - c[r, 8]
+        else:
+            v0, v1, v2 = a[r, 0], a[r, 1], a[r, 2]
+            v3, v4, v5 = a[r, 3], a[r, 4], a[r, 5]
+            v6, v7, v8 = a[r, 6], a[r, 7], a[r, 8]
+        for i in range(p):
+            acc = (((((((((0.0 + v0 * Wt[i, 0]) + v1 * Wt[i, 1]) + v2 * Wt[i, 2])
+                        + v3 * Wt[i, 3]) + v4 * Wt[i, 4]) + v5 * Wt[i, 5])
+                      + v6 * Wt[i, 6]) + v7 * Wt[i, 7]) + v8 * Wt[i, 8])
+            if i < k:
+                out_a[r, i] = acc
+            else:
+                out_b[r, i - k] = acc
+
+
+@numba.njit(cache=True)
+def _project3(a, c, sub, Wt, out_a, out_b):  # pragma: no cover - compiled
+    # _project9 for a row of 3
+    n = a.shape[0]
+    p = Wt.shape[0]
+    k = out_a.shape[1]
+    for r in range(n):
+        if sub:
+            v0, v1, v2 = a[r, 0] - c[r, 0], a[r, 1] - c[r, 1], a[r, 2] - c[r, 2]
+        else:
+            v0, v1, v2 = a[r, 0], a[r, 1], a[r, 2]
+        for i in range(p):
+            acc = ((0.0 + v0 * Wt[i, 0]) + v1 * Wt[i, 1]) + v2 * Wt[i, 2]
             if i < k:
                 out_a[r, i] = acc
             else:
