@@ -354,8 +354,9 @@ def _ms(n: int, dt: float) -> str:
 
 # --------------------------------------------------------------------------- detectors
 
-def _non_finite(ch: Channel, x: np.ndarray) -> list[QualityFlag]:
-    bad = ~np.isfinite(x)
+def _non_finite(ch: Channel, x: np.ndarray, finite: np.ndarray | None = None
+                ) -> list[QualityFlag]:
+    bad = ~(np.isfinite(x) if finite is None else finite)
     return [_flag(ch, "non_finite", a, b, float(b - a),
                   f"{b - a} non-finite sample{'s' if b - a > 1 else ''} ({_ms(b - a, ch.dt)})")
             for a, b in _runs(bad)]
@@ -381,14 +382,21 @@ def _repeated_runs(x: np.ndarray) -> list[tuple[int, int]]:
     return out
 
 
-def _dropouts_and_clipping(ch: Channel, x: np.ndarray, sigma: float, s: QualitySettings
+def _dropouts_and_clipping(ch: Channel, x: np.ndarray, sigma: float, s: QualitySettings,
+                           *, all_finite: bool = False,
+                           repeated: list[tuple[int, int]] | None = None
                            ) -> tuple[list[QualityFlag], np.ndarray]:
+    """``all_finite``: the caller knows ``x`` has no NaN or inf; ``repeated``: its
+    :func:`_repeated_runs`, if already at hand."""
     flags: list[QualityFlag] = []
     covered = np.zeros(x.size, dtype=bool)
-    finite = np.isfinite(x)
-    if not finite.any():
-        return flags, covered
-    xf = x[finite]  # a copy: sorted in place below
+    if all_finite:
+        xf = x.copy()   # sorted in place below
+    else:
+        finite = np.isfinite(x)
+        if not finite.any():
+            return flags, covered
+        xf = x[finite]  # a copy: sorted in place below
     hi, lo = float(xf.max()), float(xf.min())
     span = hi - lo
     if span <= 0.0:
@@ -428,7 +436,7 @@ def _dropouts_and_clipping(ch: Channel, x: np.ndarray, sigma: float, s: QualityS
                 covered[a:b] = True
     min_s = s.quantized_dropout_min_s if q > 0 and sigma < 1000 * q else s.dropout_min_s
     min_n = max(3, int(math.ceil(min_s / ch.dt - 1e-9)))
-    for a, b in _repeated_runs(x):
+    for a, b in (_repeated_runs(x) if repeated is None else repeated):
         if b - a < min_n or covered[a:b].any():
             continue
         v = float(x[a])
@@ -635,9 +643,9 @@ def check_channel(channel: Channel, *, settings: QualitySettings | None = None
     x = np.asarray(channel.data, dtype=np.float64)
     if x.size == 0:
         return []
-    flags = _non_finite(channel, x)
     finite = np.isfinite(x)
     all_finite = bool(finite.all())
+    flags = [] if all_finite else _non_finite(channel, x, finite)
     # without non-finite samples, x serves as itself (no copies of the channel)
     xf = x if all_finite else np.where(finite, x, 0.0)
     if not all_finite and finite.any():
@@ -646,24 +654,29 @@ def check_channel(channel: Channel, *, settings: QualitySettings | None = None
     sigma = (float(np.std(x if all_finite else x[finite])) if finite.sum() > 1 else 0.0)
     # held values (drop-outs, clipping plateaus) and their borders are not spikes
     held = np.zeros(x.size, dtype=bool)
-    for a, b in _repeated_runs(x):
+    repeated = _repeated_runs(x)
+    for a, b in repeated:
         if b - a >= 3:
             held[max(0, a - 2):b + 2] = True
-    spikes = _spikes(channel, xf, sigma, held | ~finite, s)
+    spikes = _spikes(channel, xf, sigma, held if all_finite else held | ~finite, s)
     flags += spikes
     # the level of clipping is the extreme of the channel without its spikes
     xc = x.copy() if spikes else x
     for f in spikes:
         xc[f.start_index:f.start_index + f.samples] = np.nan
-    runs, covered = _dropouts_and_clipping(channel, xc, sigma, s)
+    # without spikes xc is x itself: its finiteness and repeated runs are known
+    runs, covered = (_dropouts_and_clipping(channel, xc, sigma, s, all_finite=all_finite,
+                                            repeated=repeated)
+                     if xc is x else _dropouts_and_clipping(channel, xc, sigma, s))
     del xc
     flags += runs
-    skip = covered | ~finite
+    skip = covered if all_finite else covered | ~finite
     for f in spikes:
         skip[f.start_index:f.start_index + f.samples] = True
     # the detectors below do not write into their input: copy only to fill faults
-    xs = xf.copy() if skip.any() and (~skip).any() else xf
-    if skip.any() and (~skip).any():
+    fill = bool(skip.any()) and not bool(skip.all())
+    xs = xf.copy() if fill else xf
+    if fill:
         # fill the known faults so that the running medians do not see them
         idx = np.arange(x.size)
         xs[skip] = np.interp(idx[skip], idx[~skip], xf[~skip])
