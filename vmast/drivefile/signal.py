@@ -560,12 +560,18 @@ class FDSpectrum:
                             np.ascontiguousarray(m1, dtype=np.float64), pad, xe)
             _sosfiltfilt_inplace(np.ascontiguousarray(_butter_sos(4, float(fb), "low",
                                                                   1.0 / self.key[0])), xe)
-            _centre_less_base(x2, mu1, xe, pad, buf)
+            if x2.shape[1] == 3:
+                _centre_less_base3(x2, mu1, xe, pad, buf[0], buf[1], buf[2])
+            else:
+                _centre_less_base(x2, mu1, xe, pad, buf)
             del xe
         else:
             # (x − mean).T written into buf[:, :n] in one pass over x (a zero baseline
             # changes no number: (x − mu) − 0.0 is x − mu)
-            _centre_rows(x2, mu1, np.zeros((0, 0)), buf)
+            if x2.shape[1] == 3:
+                _centre_rows3(x2, mu1, buf[0], buf[1], buf[2])
+            else:
+                _centre_rows(x2, mu1, np.zeros((0, 0)), buf)
         self._x = None
 
     def output(self, times: int) -> np.ndarray:
@@ -620,7 +626,10 @@ def fd_outputs(items: list[tuple[FDSpectrum, int]]) -> tuple[np.ndarray, ...]:
     r = 0
     for (s, _), m in zip(items, rows, strict=True):
         out = np.empty((s.n, m))
-        _transpose_head(y[r:r + m], out)
+        if m == 3:
+            _transpose_head3(y[r], y[r + 1], y[r + 2], out)
+        else:
+            _transpose_head(y[r:r + m], out)
         outs.append(out.reshape(s.shape))
         r += m
     return tuple(outs)
@@ -633,6 +642,35 @@ def _transpose_head(y, out):  # pragma: no cover - compiled
     for i in range(n):
         for j in range(m):
             out[i, j] = y[j, i]
+
+
+# the three-channel records (vectors: angles, rates) with each row of the (3, nfft) side
+# its own contiguous 1-D array: the compiler then sees unit strides and vectorises the
+# interleaving, about three times faster than the general loops; the same numbers
+@numba.njit(cache=True)
+def _transpose_head3(y0, y1, y2, out):  # pragma: no cover - compiled
+    for i in range(out.shape[0]):
+        out[i, 0] = y0[i]
+        out[i, 1] = y1[i]
+        out[i, 2] = y2[i]
+
+
+@numba.njit(cache=True)
+def _centre_rows3(x, mu, o0, o1, o2):  # pragma: no cover - compiled
+    m0, m1, m2 = mu[0], mu[1], mu[2]
+    for i in range(x.shape[0]):
+        o0[i] = x[i, 0] - m0
+        o1[i] = x[i, 1] - m1
+        o2[i] = x[i, 2] - m2
+
+
+@numba.njit(cache=True)
+def _centre_less_base3(x, mu, xe, pad, o0, o1, o2):  # pragma: no cover - compiled
+    m0, m1, m2 = mu[0], mu[1], mu[2]
+    for i in range(x.shape[0]):
+        o0[i] = (x[i, 0] - m0) - xe[pad + i, 0]
+        o1[i] = (x[i, 1] - m1) - xe[pad + i, 1]
+        o2[i] = (x[i, 2] - m2) - xe[pad + i, 2]
 
 
 @numba.njit(cache=True)
