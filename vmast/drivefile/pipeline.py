@@ -421,24 +421,34 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
                or (p.gravity_compensation == "auto" and vehicle.input.dc_coupled))
 
     # step 1: preprocessing ---------------------------------------------------------
-    raw = np.column_stack([c.data for c in acc_ch])
     pol = np.array([s for a in acc_names for s in vehicle.accelerometers[a].polarity], float)
-    # raw is a new array of our own: processed in place, not copied once more
-    a_meas = sg.initial_processing(raw, p.initial_processing, copy=False)
-    # large intermediates are released once used: the plot arrays made at the end then
-    # reuse their memory instead of the process taking (and faulting in) fresh pages
-    del raw
     to_si = np.array([_UNIT_SCALE[u] for a in acc_names
                       for u in (vehicle.accelerometers[a].units
                                 or (vehicle.input.acceleration_units,) * 3)])
-    a_meas *= to_si * pol
-    if gravity and p.initial_processing != "none":
-        # the chassis frame equals G at t = 0, so a DC-coupled accelerometer then read
-        # +1 g on its z axis; offset/detrend removed that static gravity: put it back so
-        # that R·f + g is the kinematic acceleration again.
-        a_meas[:, 2::3] += G0
-    if p.lowpass_hz > 0.0:
-        a_meas = sg.lowpass(a_meas, p.lowpass_hz, fs, order=p.lowpass_order)
+    columns = [c.data for c in acc_ch]
+    if (p.initial_processing == "none" and p.lowpass_hz > 0.0
+            and all(np.asarray(c).dtype == np.float64 for c in columns)):
+        # stacked, scaled and padded in the low-pass's own array (the same numbers as the
+        # steps below, one copy of the record less)
+        a_meas = sg.lowpass_columns(columns, to_si * pol, p.lowpass_hz, fs,
+                                    order=p.lowpass_order)
+    else:
+        raw = np.column_stack(columns)
+        # raw is a new array of our own: processed in place, not copied once more
+        a_meas = sg.initial_processing(raw, p.initial_processing, copy=False)
+        # large intermediates are released once used: the plot arrays made at the end
+        # then reuse their memory instead of the process taking (and faulting in) fresh
+        # pages
+        del raw
+        a_meas *= to_si * pol
+        if gravity and p.initial_processing != "none":
+            # the chassis frame equals G at t = 0, so a DC-coupled accelerometer then read
+            # +1 g on its z axis; offset/detrend removed that static gravity: put it back
+            # so that R·f + g is the kinematic acceleration again.
+            a_meas[:, 2::3] += G0
+        if p.lowpass_hz > 0.0:
+            a_meas = sg.lowpass(a_meas, p.lowpass_hz, fs, order=p.lowpass_order)
+    del columns
     gyro = None
     if gyro_ch is not None and vehicle.gyro is not None:
         g = np.column_stack([c.data for c in gyro_ch])

@@ -28,7 +28,7 @@ from scipy import signal as ss
 from vmast.errors import ConfigError, InputError
 
 __all__ = [
-    "initial_processing", "lowpass", "running_mean", "running_mean_removal",
+    "initial_processing", "lowpass", "lowpass_columns", "running_mean", "running_mean_removal",
     "cumulative_integral", "fd_integrate", "fd_highpass", "fd_filter", "derivative",
     "second_derivative", "bandpass", "sosfiltfilt", "rms", "mean0", "channel_major", "FDSpectrum",
     "fit_sums", "fd_outputs", "transform_all",
@@ -224,6 +224,32 @@ def lowpass(x: np.ndarray, fc: float, fs: float, *, order: int = 4,
     _check_cutoff(name, fc, fs)
     sos = _butter_sos(int(order), float(fc), "low", float(fs))
     return sosfiltfilt(sos, x)
+
+
+def lowpass_columns(columns: list[np.ndarray], scale: np.ndarray, fc: float, fs: float, *,
+                    order: int = 4, name: str = "lowpass_hz") -> np.ndarray:
+    """``lowpass(np.column_stack(columns) * scale, fc, fs, order=order)`` for float64
+    columns, the same numbers, without the stacked copy: the columns are written straight
+    into the middle of :func:`sosfiltfilt`'s padded array, scaled and extended there, and
+    filtered in place (returns the (n, m) view of its middle)."""
+    _check_cutoff(name, fc, fs)
+    sos = _butter_sos(int(order), float(fc), "low", float(fs))
+    n, m = columns[0].shape[0], len(columns)
+    ntaps = 2 * sos.shape[0] + 1 - min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum()))
+    edge = 3 * ntaps
+    if n <= edge:
+        raise ValueError(f"The length of the input vector x must be greater than padlen, "
+                         f"which is {edge}.")
+    y = np.empty((n + 2 * edge, m))
+    mid = y[edge:edge + n]
+    for j, c in enumerate(columns):
+        mid[:, j] = c
+    mid *= scale
+    # sosfiltfilt's odd extension: 2 x[0] − x[edge:0:-1] and 2 x[−1] − x[-2:-(edge + 2):-1]
+    np.subtract(2 * mid[:1], mid[edge:0:-1], out=y[:edge])
+    np.subtract(2 * mid[-1:], mid[-2:-(edge + 2):-1], out=y[edge + n:])
+    _sosfiltfilt_inplace(np.ascontiguousarray(sos, dtype=np.float64), y)
+    return y[edge:edge + n]
 
 
 def bandpass(x: np.ndarray, band: tuple[float, float], fs: float, *, order: int = 4,
@@ -482,9 +508,16 @@ def _extend_centred(x, mu, m0, m1, pad, xe):  # pragma: no cover - compiled
     # _baseline's odd extension of xc = x − mu, written in one pass over x (the numbers of
     # np.concatenate([2 m0 − xc[pad:0:-1], xc, 2 m1 − xc[-2:-pad-2:-1]]) without xc)
     n, m = x.shape
-    for i in range(n):
-        for j in range(m):
-            xe[pad + i, j] = x[i, j] - mu[j]
+    if m == 3:      # unrolled: the compiler vectorises the rows
+        m0_, m1_, m2_ = mu[0], mu[1], mu[2]
+        for i in range(n):
+            xe[pad + i, 0] = x[i, 0] - m0_
+            xe[pad + i, 1] = x[i, 1] - m1_
+            xe[pad + i, 2] = x[i, 2] - m2_
+    else:
+        for i in range(n):
+            for j in range(m):
+                xe[pad + i, j] = x[i, j] - mu[j]
     for k in range(pad):
         for j in range(m):
             xe[k, j] = 2.0 * m0[j] - (x[pad - k, j] - mu[j])
