@@ -677,19 +677,24 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     def cs(data: np.ndarray, names: list[str], units: str, name: str) -> ChannelSet:
         return ChannelSet.from_array(data, names, units, dt, t0=t0, name=name)
 
-    arrays = {
-        "accel_measured": cs(sg.channel_major(a_meas, G0, divide=True), ch_names, "g",
-                             "accel_measured"),
-        "accel_rigid": cs(sg.channel_major(a_rigid, G0, divide=True), ch_names, "g",
-                          "accel_rigid"),
-        "accel_reproduced": cs(sg.channel_major(a_rep, G0, divide=True), ch_names, "g",
-                               "accel_reproduced"),
-        "accel_residual": cs(sg.channel_major(resid, G0, divide=True), ch_names, "g",
-                             "accel_residual"),
-        "euler": cs(euler_deg, ["roll", "pitch", "yaw"], "deg", "euler"),
-        "flex": cs(sg.channel_major(u, 1e3), ch_names, "mm", "flex"),
-        "relative": cs(rel_mm, pair_names, "mm", "relative"),
-    }
+    # each source released once its plot array is made: the next one then reuses its
+    # memory (a lower peak: fewer fresh pages for the call to fault in)
+    arrays = {"accel_measured": cs(sg.channel_major(a_meas, G0, divide=True), ch_names, "g",
+                                   "accel_measured")}
+    del a_meas
+    arrays["accel_rigid"] = cs(sg.channel_major(a_rigid, G0, divide=True), ch_names, "g",
+                               "accel_rigid")
+    del a_rigid
+    arrays["accel_reproduced"] = cs(sg.channel_major(a_rep, G0, divide=True), ch_names, "g",
+                                    "accel_reproduced")
+    del a_rep
+    arrays["accel_residual"] = cs(sg.channel_major(resid, G0, divide=True), ch_names, "g",
+                                  "accel_residual")
+    del resid
+    arrays["euler"] = cs(euler_deg, ["roll", "pitch", "yaw"], "deg", "euler")
+    arrays["flex"] = cs(sg.channel_major(u, 1e3), ch_names, "mm", "flex")
+    del u
+    arrays["relative"] = cs(rel_mm, pair_names, "mm", "relative")
     if loc_cols:
         arrays["locations"] = ChannelSet(loc_cols, name="locations")
     report["elapsed_s"] = time.perf_counter() - t_start
