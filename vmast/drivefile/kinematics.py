@@ -178,25 +178,28 @@ def angle_terms(euler: np.ndarray) -> np.ndarray:
     return out
 
 
-def euler_rates(euler: np.ndarray, omega: np.ndarray, *, terms: np.ndarray | None = None
-                ) -> np.ndarray:
+def euler_rates(euler: np.ndarray, omega: np.ndarray, *, terms: np.ndarray | None = None,
+                sums: np.ndarray | None = None) -> np.ndarray:
     """Euler-angle rates [rad/s] from body angular velocity ``omega`` [rad/s] (Eq. 4.8).
 
-    ``terms``: :func:`angle_terms` of ``euler``, if already at hand."""
+    ``terms``: :func:`angle_terms` of ``euler``, if already at hand. ``sums`` (3,): zeros
+    that become the column sums of the result, added row after row (the numbers of
+    ``signal.mean0``'s sums), in the same pass."""
     w = np.ascontiguousarray(omega, dtype=np.float64)
     out = np.empty_like(w)
-    _euler_rates(_terms(euler, terms), w, out)
+    _euler_rates(_terms(euler, terms), w, out, np.zeros(3) if sums is None else sums)
     return out
 
 
-def body_rates(euler: np.ndarray, rates: np.ndarray, *, terms: np.ndarray | None = None
-               ) -> np.ndarray:
+def body_rates(euler: np.ndarray, rates: np.ndarray, *, terms: np.ndarray | None = None,
+               sums: np.ndarray | None = None) -> np.ndarray:
     """Body angular velocity [rad/s] from Euler angles [rad] and their rates [rad/s].
 
-    ``terms``: :func:`angle_terms` of ``euler``, if already at hand."""
+    ``terms``: :func:`angle_terms` of ``euler``, if already at hand; ``sums``: as in
+    :func:`euler_rates`."""
     r = np.ascontiguousarray(rates, dtype=np.float64)
     out = np.empty_like(r)
-    _body_rates(_terms(euler, terms), r, out)
+    _body_rates(_terms(euler, terms), r, out, np.zeros(3) if sums is None else sums)
     return out
 
 
@@ -219,27 +222,39 @@ def _angle_terms(e, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _euler_rates(c, w, out):  # pragma: no cover - compiled
+def _euler_rates(c, w, out, sums):  # pragma: no cover - compiled
+    s0, s1, s2 = sums[0], sums[1], sums[2]
     for k in range(c.shape[0]):
         sf = c[k, 0]
         cf = c[k, 1]
         a = w[k, 1] * sf + w[k, 2] * cf
-        out[k, 0] = w[k, 0] + a * c[k, 4]
-        out[k, 1] = w[k, 1] * cf - w[k, 2] * sf
-        out[k, 2] = a / c[k, 3]
+        r0 = w[k, 0] + a * c[k, 4]
+        r1 = w[k, 1] * cf - w[k, 2] * sf
+        r2 = a / c[k, 3]
+        out[k, 0], out[k, 1], out[k, 2] = r0, r1, r2
+        s0 += r0
+        s1 += r1
+        s2 += r2
+    sums[0], sums[1], sums[2] = s0, s1, s2
 
 
 @numba.njit(cache=True)
-def _body_rates(c, r, out):  # pragma: no cover - compiled
+def _body_rates(c, r, out, sums):  # pragma: no cover - compiled
+    s0, s1, s2 = sums[0], sums[1], sums[2]
     for k in range(c.shape[0]):
         sf = c[k, 0]
         cf = c[k, 1]
         st = c[k, 2]
         ct = c[k, 3]
         df, dt_, dp = r[k, 0], r[k, 1], r[k, 2]
-        out[k, 0] = df - dp * st
-        out[k, 1] = dt_ * cf + dp * ct * sf
-        out[k, 2] = -dt_ * sf + dp * ct * cf
+        w0 = df - dp * st
+        w1 = dt_ * cf + dp * ct * sf
+        w2 = -dt_ * sf + dp * ct * cf
+        out[k, 0], out[k, 1], out[k, 2] = w0, w1, w2
+        s0 += w0
+        s1 += w1
+        s2 += w2
+    sums[0], sums[1], sums[2] = s0, s1, s2
 
 
 @numba.njit(cache=True)

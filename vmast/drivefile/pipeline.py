@@ -266,26 +266,35 @@ class _Orientation:
             if p.restore_dc_rate and k > 0:
                 # the slow part of ω that the kinematics of the (zero-mean) angles produce:
                 # ωx ⊃ −ψ̇ sin θ, ... ; high-passing ω removed it, put it back.
-                w_kin = body_rates(E, edot(), terms=terms)
+                sums = np.zeros(3)       # ω_kin's column sums, for its mean
+                w_kin = body_rates(E, edot(), terms=terms, sums=sums)
+                # the high-pass of ω_kin (fd_highpass's numbers, the mean already at hand)
+                hp = sg.FDSpectrum(w_kin, dt, highpass_hz=p.highpass_hz,
+                                   order=p.highpass_order, mean=sums / w_kin.shape[0],
+                                   _transform=False)
                 if pending is not None:
                     # the base rate's spectrum and this high-pass's are independent: one
                     # transform each way for both (pocketfft pairs rows; the same numbers)
-                    hp = sg.FDSpectrum(w_kin, dt, highpass_hz=p.highpass_hz,
-                                       order=p.highpass_order, _transform=False)
                     sg.transform_all([pending, hp])
                     w_base, w_hp = sg.fd_outputs([(pending, 1), (hp, 0)])
                     pending = None
                 else:
-                    w_hp = self._hp(w_kin)
+                    w_hp = hp.output(0)
                 w = w_base + (w_kin - w_hp)
             if p.euler_integrator == "heun":
                 E = self._hp(heun_euler(w, dt))
                 edot = _Value(sg.derivative(E, dt))
             else:
                 # at E = 0 (the cold start) the Euler rates are ω itself
-                rates = w if k == 0 else euler_rates(E, w, terms=terms)
+                mu = None
+                if k == 0:
+                    rates = w
+                else:
+                    sums = np.zeros(3)
+                    rates = euler_rates(E, w, terms=terms, sums=sums)
+                    mu = sums / rates.shape[0]
                 spec = sg.FDSpectrum(rates, dt, highpass_hz=p.highpass_hz,
-                                     order=p.highpass_order)
+                                     order=p.highpass_order, mean=mu)
                 if p.restore_dc_rate and (k < last or again):
                     # a later iteration asks for Ė: made with E by one inverse transform
                     E, E_dot = spec.outputs((1, 0))

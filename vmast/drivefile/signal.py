@@ -552,12 +552,14 @@ class FDSpectrum:
     """
 
     def __init__(self, x: np.ndarray, dt: float, *, highpass_hz: float, order: int = 4,
-                 baseline: bool = False, _transform: bool = True) -> None:
+                 baseline: bool = False, mean: np.ndarray | None = None,
+                 _transform: bool = True) -> None:
         x = np.asarray(x, dtype=np.float64)
         self.n, self.shape = x.shape[0], x.shape
         self.key = (float(dt), float(highpass_hz), int(order))
         self.nfft = _fft_length(self.n, dt, highpass_hz)
-        self._x, self._baseline = x, bool(baseline)
+        # mean: mean0(x) if already at hand (the same numbers), else computed here
+        self._x, self._baseline, self._mean = x, bool(baseline), mean
         self.m = int(np.prod(x.shape[1:], dtype=np.int64))
         self.X: np.ndarray | None = None
         if _transform:
@@ -577,7 +579,7 @@ class FDSpectrum:
         """The record, channel by channel, mean-free (less the baseline) and zero-padded,
         into the rows of ``buf`` (m, nfft); the record is then dropped."""
         x, n = self._x, self.n
-        mu = mean0(x)
+        mu = mean0(x) if self._mean is None else self._mean
         x2 = np.ascontiguousarray(x).reshape(n, -1)
         mu1 = np.ascontiguousarray(np.reshape(mu, -1), dtype=np.float64)
         buf[:, n:] = 0.0
