@@ -492,12 +492,16 @@ def _spikes(ch: Channel, x: np.ndarray, sigma: float, skip: np.ndarray, s: Quali
     def block(i: int) -> np.ndarray:
         return first if i == 0 else _residual(x, i, min(n, i + _BLOCK))
 
-    sel = np.empty(int(keep.sum()))
-    o = 0
-    for i in range(0, n, _BLOCK):
-        ri = block(i)[keep[i:i + _BLOCK]]
-        sel[o:o + ri.size] = ri
-        o += ri.size
+    n_keep = int(keep.sum())
+    if n_keep == n and n <= _BLOCK:
+        sel = first.copy()     # every sample kept: a plain copy, no boolean selection
+    else:
+        sel = np.empty(n_keep)
+        o = 0
+        for i in range(0, n, _BLOCK):
+            ri = block(i)[keep[i:i + _BLOCK]]
+            sel[o:o + ri.size] = ri
+            o += ri.size
     scale = _robust_std_inplace(sel)
     del sel
     thr = max(s.spike_threshold * scale, s.spike_min_sigma * sigma)
