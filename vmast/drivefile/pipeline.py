@@ -686,20 +686,27 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     def cs(data: np.ndarray, names: list[str], units: str, name: str) -> ChannelSet:
         return ChannelSet.from_array(data, names, units, dt, t0=t0, name=name)
 
-    # each source released once its plot array is made: the next one then reuses its
-    # memory (a lower peak: fewer fresh pages for the call to fault in)
-    arrays = {"accel_measured": cs(sg.channel_major(a_meas, G0, divide=True), ch_names, "g",
-                                   "accel_measured")}
+    # the four acceleration plot arrays are rows of one block (one large allocation the
+    # allocator maps on its own, instead of four that grow and shrink its heap every
+    # call); each source released once its rows are written
+    m_acc = 3 * n_acc
+    acc_block = np.empty((4 * m_acc, n))
+    arrays = {"accel_measured": cs(sg.channel_major(a_meas, G0, divide=True,
+                                                    out=acc_block[:m_acc]),
+                                   ch_names, "g", "accel_measured")}
     del a_meas
-    arrays["accel_rigid"] = cs(sg.channel_major(a_rigid, G0, divide=True), ch_names, "g",
-                               "accel_rigid")
+    arrays["accel_rigid"] = cs(sg.channel_major(a_rigid, G0, divide=True,
+                                                out=acc_block[m_acc:2 * m_acc]),
+                               ch_names, "g", "accel_rigid")
     del a_rigid
-    arrays["accel_reproduced"] = cs(sg.channel_major(a_rep, G0, divide=True), ch_names, "g",
-                                    "accel_reproduced")
+    arrays["accel_reproduced"] = cs(sg.channel_major(a_rep, G0, divide=True,
+                                                     out=acc_block[2 * m_acc:3 * m_acc]),
+                                    ch_names, "g", "accel_reproduced")
     del a_rep
-    arrays["accel_residual"] = cs(sg.channel_major(resid, G0, divide=True), ch_names, "g",
-                                  "accel_residual")
-    del resid
+    arrays["accel_residual"] = cs(sg.channel_major(resid, G0, divide=True,
+                                                   out=acc_block[3 * m_acc:]),
+                                  ch_names, "g", "accel_residual")
+    del resid, acc_block
     arrays["euler"] = cs(euler_deg, ["roll", "pitch", "yaw"], "deg", "euler")
     arrays["flex"] = cs(sg.channel_major(u, 1e3), ch_names, "mm", "flex")
     del u

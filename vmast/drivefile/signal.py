@@ -125,14 +125,17 @@ def _fit_sums(a, b, r, e, ma, mb, out):  # pragma: no cover - compiled
             out[6, j] += da * db
 
 
-def channel_major(x: np.ndarray, c: float = 1.0, *, divide: bool = False) -> np.ndarray:
+def channel_major(x: np.ndarray, c: float = 1.0, *, divide: bool = False,
+                  out: np.ndarray | None = None) -> np.ndarray:
     """``x * c`` (``x / c`` with ``divide``) for an (n, m) ``x``, as an (n, m) view of a
     C-ordered (m, n) array: each channel's column contiguous, ready for :class:`Channel`
-    without a strided copy each. One compiled pass that reads ``x`` in its own order."""
+    without a strided copy each. One compiled pass that reads ``x`` in its own order.
+    ``out``: the C-ordered (m, n) array to write (e.g. rows of a larger block)."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     x2 = x.reshape(x.shape[0], -1)
     n, m = x2.shape
-    out = np.empty((m, n))
+    if out is None:
+        out = np.empty((m, n))
     if not divide:
         _scaled_transpose(x2, float(c), False, out)
         return out.T
