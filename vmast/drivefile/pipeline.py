@@ -213,9 +213,18 @@ class _Orientation:
         return sg.fd_integrate(x, self.dt, times=1, highpass_hz=self.p.highpass_hz,
                                order=self.p.highpass_order, baseline=baseline)
 
-    def base_rate(self, alpha: np.ndarray, gyro: np.ndarray | None) -> np.ndarray:
-        """ω with its integration constant removed (running mean or high-pass)."""
+    def base_rate(self, alpha: np.ndarray, gyro: np.ndarray | None, *, defer: bool = False
+                  ) -> np.ndarray | sg.FDSpectrum:
+        """ω with its integration constant removed (running mean or high-pass).
+
+        ``defer=True``: the frequency-domain integral of α may come back as its spectrum
+        not yet transformed (an :class:`~vmast.drivefile.signal.FDSpectrum` whose output 1
+        is ω): :meth:`euler` transforms it together with its first high-pass.
+        """
         p, dt = self.p, self.dt
+        if defer and gyro is None and p.integration != "running_mean":
+            return sg.FDSpectrum(alpha, dt, highpass_hz=p.highpass_hz, order=p.highpass_order,
+                                 baseline=True, _transform=False)
         if gyro is not None:
             if p.integration == "running_mean":
                 return sg.running_mean_removal(gyro, p.velocity_window, mode=p.edge_mode)
@@ -231,42 +240,74 @@ class _Orientation:
         """Drop the last call's angles and spectrum (kept for a warm start)."""
         self._state = None
 
-    def euler(self, w_base: np.ndarray, *, warm: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def euler(self, w_base: np.ndarray | sg.FDSpectrum, *, warm: bool = False,
+              again: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Euler angles [rad] (n, 3) and the body rate ω [rad/s] actually used.
 
         ``warm=True`` starts from the previous call's angles (the centripetal refits change
-        ω only slightly), so one kinematic iteration less is needed.
+        ω only slightly), so one kinematic iteration less is needed. ``again=True`` says a
+        warm call follows: its Euler rates Ė are then made together with the angles.
         """
         p, dt = self.p, self.dt
+        pending = w_base if isinstance(w_base, sg.FDSpectrum) else None
+        warm = warm and self._state is not None
+        if pending is not None and not (warm and p.restore_dc_rate):
+            w_base = pending.output(1)      # no high-pass to transform it with
+            pending = None
         if p.euler_integrator == "heun" and not p.restore_dc_rate:
             return heun_euler(w_base, dt), w_base
         w = w_base
         start = 0
-        if warm and self._state is not None:
+        if warm:
             E, edot = self._state
             start = 1
         else:
             E = np.zeros_like(w_base)
             edot = E.copy
-        for k in range(start, max(p.kinematic_iterations, start + 1)):
+        last = max(p.kinematic_iterations, start + 1) - 1
+        for k in range(start, last + 1):
             # sin, cos, tan of these angles, once for both the body and the Euler rates
             terms = angle_terms(E) if k > 0 else None
             if p.restore_dc_rate and k > 0:
                 # the slow part of ω that the kinematics of the (zero-mean) angles produce:
                 # ωx ⊃ −ψ̇ sin θ, ... ; high-passing ω removed it, put it back.
-                w_kin = body_rates(E, edot(), terms=terms)
-                w = w_base + (w_kin - self._hp(w_kin))
+                sums = np.zeros(3)       # ω_kin's column sums, for its mean
+                w_kin = body_rates(E, edot(), terms=terms, sums=sums)
+                # the high-pass of ω_kin (fd_highpass's numbers, the mean already at hand)
+                hp = sg.FDSpectrum(w_kin, dt, highpass_hz=p.highpass_hz,
+                                   order=p.highpass_order, mean=sums / w_kin.shape[0],
+                                   _transform=False)
+                if pending is not None:
+                    # the base rate's spectrum and this high-pass's are independent: one
+                    # transform each way for both (pocketfft pairs rows; the same numbers)
+                    sg.transform_all([pending, hp])
+                    w_base, w_hp = sg.fd_outputs([(pending, 1), (hp, 0)])
+                    pending = None
+                else:
+                    w_hp = hp.output(0)
+                w = w_base + (w_kin - w_hp)
             if p.euler_integrator == "heun":
                 E = self._hp(heun_euler(w, dt))
                 edot = _Value(sg.derivative(E, dt))
             else:
                 # at E = 0 (the cold start) the Euler rates are ω itself
-                rates = w if k == 0 else euler_rates(E, w, terms=terms)
+                mu = None
+                if k == 0:
+                    rates = w
+                else:
+                    sums = np.zeros(3)
+                    rates = euler_rates(E, w, terms=terms, sums=sums)
+                    mu = sums / rates.shape[0]
                 spec = sg.FDSpectrum(rates, dt, highpass_hz=p.highpass_hz,
-                                     order=p.highpass_order)
-                E = spec.output(1)
-                # Ė only if a later iteration asks for it (the last one's never is)
-                edot = _Lazy(spec.output, 0)
+                                     order=p.highpass_order, mean=mu)
+                if p.restore_dc_rate and (k < last or again):
+                    # a later iteration asks for Ė: made with E by one inverse transform
+                    E, E_dot = spec.outputs((1, 0))
+                    edot = _Value(E_dot)
+                else:
+                    E = spec.output(1)
+                    # Ė only if asked for (the last iteration's never is)
+                    edot = _Lazy(spec.output, 0)
         self._state = (E, edot)
         return E, w
 
@@ -402,24 +443,34 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
                or (p.gravity_compensation == "auto" and vehicle.input.dc_coupled))
 
     # step 1: preprocessing ---------------------------------------------------------
-    raw = np.column_stack([c.data for c in acc_ch])
     pol = np.array([s for a in acc_names for s in vehicle.accelerometers[a].polarity], float)
-    # raw is a new array of our own: processed in place, not copied once more
-    a_meas = sg.initial_processing(raw, p.initial_processing, copy=False)
-    # large intermediates are released once used: the plot arrays made at the end then
-    # reuse their memory instead of the process taking (and faulting in) fresh pages
-    del raw
     to_si = np.array([_UNIT_SCALE[u] for a in acc_names
                       for u in (vehicle.accelerometers[a].units
                                 or (vehicle.input.acceleration_units,) * 3)])
-    a_meas *= to_si * pol
-    if gravity and p.initial_processing != "none":
-        # the chassis frame equals G at t = 0, so a DC-coupled accelerometer then read
-        # +1 g on its z axis; offset/detrend removed that static gravity: put it back so
-        # that R·f + g is the kinematic acceleration again.
-        a_meas[:, 2::3] += G0
-    if p.lowpass_hz > 0.0:
-        a_meas = sg.lowpass(a_meas, p.lowpass_hz, fs, order=p.lowpass_order)
+    columns = [c.data for c in acc_ch]
+    if (p.initial_processing == "none" and p.lowpass_hz > 0.0
+            and all(np.asarray(c).dtype == np.float64 for c in columns)):
+        # stacked, scaled and padded in the low-pass's own array (the same numbers as the
+        # steps below, one copy of the record less)
+        a_meas = sg.lowpass_columns(columns, to_si * pol, p.lowpass_hz, fs,
+                                    order=p.lowpass_order)
+    else:
+        raw = np.column_stack(columns)
+        # raw is a new array of our own: processed in place, not copied once more
+        a_meas = sg.initial_processing(raw, p.initial_processing, copy=False)
+        # large intermediates are released once used: the plot arrays made at the end
+        # then reuse their memory instead of the process taking (and faulting in) fresh
+        # pages
+        del raw
+        a_meas *= to_si * pol
+        if gravity and p.initial_processing != "none":
+            # the chassis frame equals G at t = 0, so a DC-coupled accelerometer then read
+            # +1 g on its z axis; offset/detrend removed that static gravity: put it back
+            # so that R·f + g is the kinematic acceleration again.
+            a_meas[:, 2::3] += G0
+        if p.lowpass_hz > 0.0:
+            a_meas = sg.lowpass(a_meas, p.lowpass_hz, fs, order=p.lowpass_order)
+    del columns
     gyro = None
     if gyro_ch is not None and vehicle.gyro is not None:
         g = np.column_stack([c.data for c in gyro_ch])
@@ -435,7 +486,7 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     orient = _Orientation(p, dt)
     a_g, alpha = fit.solve(a_meas)
     w_base = orient.base_rate(alpha, gyro)
-    euler, omega = orient.euler(w_base)
+    euler, omega = orient.euler(w_base, again=p.centripetal_iterations > 0)
     cent = np.zeros_like(a_meas)
     for k in range(p.centripetal_iterations):
         report_progress(0.2 + 0.3 * k / max(1, p.centripetal_iterations),
@@ -443,8 +494,9 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
         cent = centripetal(omega, r)
         a_g, alpha = fit.solve(a_meas, minus=cent)
         if gyro is None:
-            w_base = orient.base_rate(alpha, gyro)
-        euler, omega = orient.euler(w_base, warm=True)
+            w_base = orient.base_rate(alpha, gyro, defer=True)
+        euler, omega = orient.euler(w_base, warm=True,
+                                    again=k + 1 < p.centripetal_iterations)
     a_rigid = fit.regenerate(a_g, alpha, plus=cent)
     del cent, alpha, w_base, omega
     orient.release()
@@ -461,9 +513,30 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     a_glob = _rotate(R, a_g)
     if gravity:
         a_glob[:, 2] -= G0
-    x_g, s_trans = _translation(p, a_glob, dt)
+    z = flex_z = None
+    if p.flexibility:
+        Q = _residual_basis(fit)
+        # the residual's coordinates in the basis, (a_meas − a_rigid) Q row by row (the
+        # numbers of project(resid, Q)); resid itself is made below, once x_g's transforms
+        # are freed (a lower peak: the plot arrays then reuse memory, not fresh pages)
+        z = project(a_meas, Q, minus=a_rigid)
+    if p.flexibility and p.integration != "running_mean":
+        # the reference point's and the flexibility's double integrals are independent:
+        # one transform each way for both (pocketfft pairs rows; the same numbers as
+        # _translation and _flex)
+        specs = sg.FDSpectrum.batch(
+            [(a_glob, {"highpass_hz": p.highpass_hz, "order": p.highpass_order,
+                       "baseline": True}),
+             (z, {"highpass_hz": p.flex_highpass_hz, "order": p.highpass_order,
+                  "baseline": True})], dt)
+        x_g, flex_z = sg.fd_outputs([(specs[0], 2), (specs[1], 2)])
+        s_trans = np.ones(3)
+        del specs, z
+    else:
+        x_g, s_trans = _translation(p, a_glob, dt)
     x_g = x_g - x_g[:1]
     del a_glob, a_g
+    resid = a_meas - a_rigid
 
     # step 5: flexibility ------------------------------------------------------------------
     report_progress(0.7, "flexibility")
@@ -474,11 +547,9 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     def relative(pos: np.ndarray) -> np.ndarray:  # change of distance [m] (n, n_pairs)
         return distance_changes(pos, r, pair_idx)
 
-    resid = a_meas - a_rigid
     if p.flexibility:
-        Q = _residual_basis(fit)
-        z = project(resid, Q)
-        u = project(_flex(p, z, dt, flex_window), Q.T)
+        u = project(flex_z if flex_z is not None else _flex(p, z, dt, flex_window), Q.T)
+        del flex_z
         pos = place(R, x_g, r, u)  # accelerometer positions (n, n_acc, 3) [m], relative to G0
         rel = relative(pos)
         if p.flex_window_auto and p.integration == "running_mean":
@@ -628,19 +699,31 @@ def make_drive_file(event: ChannelSet | Iterable[Channel], vehicle: VehicleConfi
     def cs(data: np.ndarray, names: list[str], units: str, name: str) -> ChannelSet:
         return ChannelSet.from_array(data, names, units, dt, t0=t0, name=name)
 
-    arrays = {
-        "accel_measured": cs(sg.channel_major(a_meas, G0, divide=True), ch_names, "g",
-                             "accel_measured"),
-        "accel_rigid": cs(sg.channel_major(a_rigid, G0, divide=True), ch_names, "g",
-                          "accel_rigid"),
-        "accel_reproduced": cs(sg.channel_major(a_rep, G0, divide=True), ch_names, "g",
-                               "accel_reproduced"),
-        "accel_residual": cs(sg.channel_major(resid, G0, divide=True), ch_names, "g",
-                             "accel_residual"),
-        "euler": cs(euler_deg, ["roll", "pitch", "yaw"], "deg", "euler"),
-        "flex": cs(sg.channel_major(u, 1e3), ch_names, "mm", "flex"),
-        "relative": cs(rel_mm, pair_names, "mm", "relative"),
-    }
+    # the four acceleration plot arrays are rows of one block (one large allocation the
+    # allocator maps on its own, instead of four that grow and shrink its heap every
+    # call); each source released once its rows are written
+    m_acc = 3 * n_acc
+    acc_block = np.empty((4 * m_acc, n))
+    arrays = {"accel_measured": cs(sg.channel_major(a_meas, G0, divide=True,
+                                                    out=acc_block[:m_acc]),
+                                   ch_names, "g", "accel_measured")}
+    del a_meas
+    arrays["accel_rigid"] = cs(sg.channel_major(a_rigid, G0, divide=True,
+                                                out=acc_block[m_acc:2 * m_acc]),
+                               ch_names, "g", "accel_rigid")
+    del a_rigid
+    arrays["accel_reproduced"] = cs(sg.channel_major(a_rep, G0, divide=True,
+                                                     out=acc_block[2 * m_acc:3 * m_acc]),
+                                    ch_names, "g", "accel_reproduced")
+    del a_rep
+    arrays["accel_residual"] = cs(sg.channel_major(resid, G0, divide=True,
+                                                   out=acc_block[3 * m_acc:]),
+                                  ch_names, "g", "accel_residual")
+    del resid, acc_block
+    arrays["euler"] = cs(euler_deg, ["roll", "pitch", "yaw"], "deg", "euler")
+    arrays["flex"] = cs(sg.channel_major(u, 1e3), ch_names, "mm", "flex")
+    del u
+    arrays["relative"] = cs(rel_mm, pair_names, "mm", "relative")
     if loc_cols:
         arrays["locations"] = ChannelSet(loc_cols, name="locations")
     report["elapsed_s"] = time.perf_counter() - t_start
