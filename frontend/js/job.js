@@ -249,10 +249,10 @@ async function eulerSection() {
   const plots = await Promise.all([
     hasGroup("euler") ? figure(a, "plot-euler-chassis", "chassis Euler angles",
       names.map((n, i) => ({ url: chUrl("euler", n), label: `chassis ${n}`, channel: n, color: COLORS[i], units: "deg" })),
-      { title: "chassis", ytitle: "[deg]", height: 280, pointsFraction: 0.5 }) : null,
+      { title: "chassis", ytitle: "[deg]", height: 280 }) : null,
     hasGroup("motion") ? figure(b, "plot-euler-powertrain", "powertrain Euler angles",
       names.map((n, i) => ({ url: chUrl("motion", n), label: `powertrain ${n}`, channel: n, color: COLORS[i], units: "deg" })),
-      { title: "powertrain", ytitle: "[deg]", height: 280, pointsFraction: 0.5 }) : null,
+      { title: "powertrain", ytitle: "[deg]", height: 280 }) : null,
   ]);
   linkZoom(plots.filter(Boolean));
   return plots;

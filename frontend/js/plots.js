@@ -89,6 +89,9 @@ export function plotText(s) {
   return String(s ?? "").replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
 }
 
+/** Left and right margins of {@link baseLayout} [px]: the plot area is the div less these. */
+export const PLOT_MARGIN = { l: 72, r: 24 };
+
 export function baseLayout(extra = {}) {
   if (extra.title && typeof extra.title.text === "string") {
     extra = { ...extra, title: { ...extra.title, text: plotText(extra.title.text) } };
@@ -97,7 +100,7 @@ export function baseLayout(extra = {}) {
     // wide enough for the usual tick labels and axis titles (and the last x tick label, which
     // overhangs the right edge): automargin then has nothing to push and Plotly draws once,
     // not a second time with grown margins (a quarter of the drawing time of the results page)
-    margin: { l: 72, r: 24, t: 44, b: 48 },
+    margin: { ...PLOT_MARGIN, t: 44, b: 48 },
     font: { family: "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", size: 12 },
     paper_bgcolor: "#fff", plot_bgcolor: "#fff",
     legend: { orientation: "h", x: 1, xanchor: "right", y: 1.0, yanchor: "bottom" },
@@ -128,12 +131,15 @@ export function readableAxes(layout) {
 }
 
 /**
- * Points to ask for: the min and max of one bucket per 1.5 px of the plot's width (the band a
- * dense signal fills is exact to the pixel; more points only cost drawing time).
+ * Points to ask for: about one per pixel of the plot area (the div's width less the left and
+ * right margins, times `fraction` for one of several panels side by side) — the min and the
+ * max of one bucket per 2 px, so the band a dense signal fills is as tall as the samples'
+ * and the screen shows all there is; more points only cost reading, parsing and drawing time.
  */
-export function pointsFor(div, fraction = 1) {
-  const w = Math.max(300, (div && div.clientWidth) || 800) * fraction;
-  return Math.min(4000, Math.max(200, 2 * Math.round(w / 1.5)));
+export function pointsFor(div, fraction = 1, margin = PLOT_MARGIN) {
+  const w = Math.max(300, (div && div.clientWidth) || 800);
+  const area = Math.max(100, w - (margin.l ?? PLOT_MARGIN.l) - (margin.r ?? PLOT_MARGIN.r)) * fraction;
+  return Math.min(4000, Math.max(200, 2 * Math.round(area / 2)));
 }
 
 function arr(x) { return x == null ? null : Array.from(x); }
@@ -326,7 +332,7 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
   // measure the width after the caller's synchronous work (a page building all its sections
   // at once): one layout for every plot, not one forced per plot as the DOM grows
   await null;
-  const maxPts = pointsFor(div, pointsFraction);
+  const maxPts = pointsFor(div, pointsFraction, layout.margin);
   const settled = (p) => p.then((r) => r, (e) => ({ error: e }));
   // sent at the end of this task (a microtask, after the other plots that resume in it have
   // asked for theirs): before a task already queued, such as plotly.min.js running, can hold
