@@ -366,7 +366,8 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
     opacity: s.opacity,
     xaxis: s.xaxis, yaxis: s.yaxis,
     legendgroup: s.legendgroup, showlegend: s.showlegend,
-    hovertemplate: `${plotText(s.label)}: %{y:.4g} ${plotText(r.units || s.units || "")}<extra></extra>`,
+    // a converted series (scale, e.g. mm/s² to g) is in the spec's units, not the stored ones
+    hovertemplate: `${plotText(s.label)}: %{y:.4g} ${plotText((s.scale && s.scale !== 1 ? s.units : r.units) || s.units || "")}<extra></extra>`,
   }));
   const lay = baseLayout({
     title: title ? { text: title, x: 0, font: { size: 13 } } : undefined,
