@@ -50,7 +50,7 @@ def test_plotly_at_an_immutable_content_url(client):
     # the results page preloads it (and runs it once its API requests are out, plots.js)
     page = client.get("/jobs/1").text
     urls = re.findall(r'<link id="plotly-js" rel="preload" as="script" '
-                      r'href="(/static/vendor/plotly-[0-9a-f]+\.min\.js)">', page)
+                      r'href="(/static/vendor/plotly-[0-9a-f]+\.min\.js)"[^>]*>', page)
     assert len(urls) == 1 and "/static/vendor/plotly.min.js" not in page
     for path in ("/", "/compare"):   # the other pages: a deferred script tag
         assert f'<script id="plotly-js" src="{urls[0]}" defer>' in client.get(path).text
