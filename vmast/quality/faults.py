@@ -14,9 +14,13 @@ channel, the start and end time [s], the kind and a size in the channel's units.
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import json
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 import numba
@@ -132,6 +136,11 @@ class QualityFlag:
         d = asdict(self)
         d["size"] = _finite(d["size"])
         return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> QualityFlag:
+        """The flag of :meth:`to_dict` (a size it wrote as None, not finite, is NaN again)."""
+        return cls(**{**d, "size": math.nan if d.get("size") is None else d["size"]})
 
     @property
     def duration_s(self) -> float:
@@ -703,10 +712,41 @@ def check_channels(channels: ChannelSet | Iterable[Channel], *,
     """:func:`check_channel` on every channel; one :class:`QualityReport`."""
     s = settings or QualitySettings()
     chans = _channels(channels)
-    flags = [f for ch in chans for f in check_channel(ch, settings=s)]
+    return _report(chans, [f for ch in chans for f in check_channel(ch, settings=s)], s)
+
+
+def _report(chans: list[Channel], flags: list[QualityFlag],
+            settings: QualitySettings) -> QualityReport:
     flags.sort(key=lambda f: (f.start_s, f.channel, f.kind))
     return QualityReport(flags=tuple(flags), channels=tuple(c.name for c in chans),
-                         duration_s=max(c.duration for c in chans), settings=s)
+                         duration_s=max(c.duration for c in chans), settings=settings)
+
+
+@functools.cache
+def check_key() -> str:
+    """What :func:`check_channels` with the default settings computes, as a key: a digest of
+    the detectors' source (this module) and of the default settings. Flags stored with this
+    key beside the samples they were found on (the service does at upload) can stand in for
+    a new check of those very samples (:func:`report_from_flags`); any change of the
+    detectors or their defaults changes the key, and such flags are found again."""
+    try:
+        h = hashlib.sha256(Path(__file__).read_bytes())
+    except OSError:       # no source beside the bytecode: the package version stands in
+        import vmast
+
+        h = hashlib.sha256(vmast.__version__.encode())
+    h.update(json.dumps(QualitySettings().to_dict(), sort_keys=True).encode())
+    return h.hexdigest()[:32]
+
+
+def report_from_flags(channels: ChannelSet | Iterable[Channel],
+                      flags: Mapping[str, Iterable[dict[str, Any]]]) -> QualityReport:
+    """The :class:`QualityReport` that :func:`check_channels` (default settings) gives for
+    ``channels``, from the flags it found on them before (``flags``: channel name → the
+    flags' ``to_dict()``, e.g. stored at upload under :func:`check_key`)."""
+    chans = _channels(channels)
+    return _report(chans, [QualityFlag.from_dict(d) for ch in chans for d in flags[ch.name]],
+                   QualitySettings())
 
 
 def _interpolate(x: np.ndarray, good: np.ndarray, a: int, b: int, *, support: int
