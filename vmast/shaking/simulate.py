@@ -536,7 +536,7 @@ def _best_rotation(p0: np.ndarray, q: np.ndarray) -> np.ndarray:
     the centred point set ``p0`` (m, 3) and the first m points of each sample of ``q``
     (n, ≥ m, 3) (centred in the kernel): Horn's quaternion method, compiled
     (:func:`vmast.shaking._rotfit.best_rotations`, Theobald's QCP): the same optimum as the
-    SVD (Kabsch) to round-off, in one pass per sample (a 200 s drive: 3 ms; 36 ms as the
+    SVD (Kabsch) to round-off, in one pass per sample (a 200 s drive: 10 ms; 36 ms as the
     vectorised numpy of before, 49 ms with scipy's rotation vectors)."""
     out = np.empty((q.shape[0], 3))
     best_rotations(np.ascontiguousarray(p0, float), np.ascontiguousarray(q, float), out)
