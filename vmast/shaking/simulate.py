@@ -57,6 +57,16 @@ RK4_LAMBDA_H = 0.09
 #: nonlinear 5 (3 steps give 6e-5 at 30 Hz, 1e-4 at 60 Hz) and 12 on white noise
 ETD_OMEGA_H = 0.45
 ETD_NONLINEAR_FACTOR = 3.0
+#: the measured step of ``accurate`` for models without stiffness curves (:func:`_step_check`):
+#: half the rule's steps are kept when halving them changes no output on the event's most
+#: active windows by more than this share of its AC RMS (a tenth of the convergence test's
+#: 1e-4, the margin the rule is calibrated for); otherwise the rule's count is run
+ETD_CHECK_TOL = 1e-5
+#: the windows of that check: this many, each this many slowest decay times of the mount
+#: system long (within the bounds in seconds), where the outputs' fourth differences are largest
+ETD_CHECK_WINDOWS = 8
+ETD_CHECK_DECAYS = 20.0
+ETD_CHECK_WINDOW_S = (0.25, 4.0)
 #: more automatic RK4 steps per sample than this means stiffness or damping far beyond a
 #: powertrain mount's (PF 2.4: 13); refused rather than run for hours (``substeps=`` overrides)
 MAX_AUTO_SUBSTEPS = 4096
@@ -68,13 +78,16 @@ class Simulation:
 
     ``outputs`` (n, n_out) in the layout of :mod:`vmast.shaking._kernels` (a transposed view
     of the kernels' (n_out, n) array, a channel per row; :func:`shake` converts it in place), ``states`` (n, 13),
-    ``substeps`` RK4 steps per sample (1 for Heun), ``seconds`` wall time of the time loop.
+    ``substeps`` RK4 steps per sample (1 for Heun), ``seconds`` wall time of the time loop
+    (the step check's included), ``step_check`` what :func:`_step_check` measured (``None``:
+    no check).
     """
 
     outputs: np.ndarray
     states: np.ndarray
     substeps: int
     seconds: float
+    step_check: dict | None = None
 
 
 def half_shaft_torque(event: ChannelSet, powertrain: PowertrainConfig) -> Channel | None:
@@ -333,6 +346,16 @@ def auto_etd_substeps(model: ShakingModel, dt: float, frame: np.ndarray | None =
     return n
 
 
+def check_window_s(lin) -> float:
+    """Length [s] of the windows of the step check (:func:`_step_check`):
+    ``ETD_CHECK_DECAYS`` slowest decay times of the linearised mount system, within
+    ``ETD_CHECK_WINDOW_S``."""
+    lam = lin.state_eigenvalues()
+    slow = float(np.min(np.abs(lam.real)))
+    lo, hi = ETD_CHECK_WINDOW_S
+    return hi if slow <= 0.0 else min(hi, max(lo, ETD_CHECK_DECAYS / slow))
+
+
 def _velocity(x: np.ndarray, dt: float) -> np.ndarray:
     """``np.gradient(x, dt, axis=0, edge_order=2)`` of ``x`` (n, ...), n ≥ 3: numpy's
     operations in its order, so bit-identical (tested), written into one array without its
@@ -351,7 +374,8 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
              method: str = "accurate", torque: np.ndarray | None = None,
              substeps: int | None = None, progress: Callable[[float, str], None] | None = None,
              chunk_samples: int = 1 << 14,
-             chassis_rotation: np.ndarray | None = None) -> Simulation:
+             chassis_rotation: np.ndarray | None = None,
+             step_check: float | None = None) -> Simulation:
     """Integrate the model for driven-point positions ``frame`` (n, nm + nl, 3) [m, G] from
     ``y0``.
 
@@ -376,6 +400,11 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     chassis_rotation : (n_samples, 3) array [rad], optional
         Rotation vector of the frame side, the reference of rotational bushings (default:
         not rotating, the thesis).
+    step_check : float, optional
+        ETDRK4 only (``substeps`` ≥ 2): first run at half of ``substeps`` and keep that when
+        halving it changes no output on the event's most active windows of this length [s] by
+        more than ``ETD_CHECK_TOL`` of its AC RMS (:func:`_step_check`); otherwise run at
+        ``substeps``.
 
     Raises
     ------
@@ -436,52 +465,147 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         if scheme == "etdrk4":
             # linearised about the initial state and the drive's first sample (cd[3, 0] is
             # the spline's value, cd[2, 0] its slope there)
-            etd = etd_setup(model, y0, cd[3, 0].reshape(npts + 1, 3),
-                            cd[2, 0].reshape(npts + 1, 3), float(ct[3, 0]), dt, nsub)
-            forcing = etd.forcing(cd, ct)
-            fbuf = np.empty((forcing.BLOCK, nsub, 6, y0.shape[0]))
+            xref = cd[3, 0].reshape(npts + 1, 3)
+            vref = cd[2, 0].reshape(npts + 1, 3)
+            mref = float(ct[3, 0])
     else:
         raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     t_start = _time.perf_counter()
-    y = y0
-    status, k = kern.OK, 0
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        o = out[:, a:b + 1]
-        st = states[a:b + 1]
-        if method == "heun":
-            status, k = kern.run_heun(y, frame[a:b + 1], vf[a:b + 1], mh[a:b + 1], float(dt),
-                                      args, MAX_DEFLECTION_M, MAX_PITCH_RAD, o, st)
-        elif scheme == "etdrk4":
-            # block by block of the forcing terms, each consumed right after its product,
-            # while it is still in the cache, from one buffer
-            fb = forcing.BLOCK
-            for a2 in range(a, b, fb):
-                b2 = min(b, (a2 // fb + 1) * fb)
-                status, k = run_etd4(
-                    y, etd.yref, np.ascontiguousarray(cd[:, a2:b2, :]),
-                    np.ascontiguousarray(ct[:, a2:b2]), float(dt), nsub, args, etd.m2t,
-                    etd.qmt, etd.m4t, etd.amt, forcing.rows(a2, b2, fbuf),
-                    MAX_DEFLECTION_M, MAX_PITCH_RAD, out[:, a2:b2 + 1], states[a2:b2 + 1])
-                k += a2 - a
-                if status != kern.OK:
-                    break
-                y = states[b2].copy()
-        else:
-            status, k = kern.run_rk4(y, np.ascontiguousarray(cd[:, a:b, :]),
-                                     np.ascontiguousarray(ct[:, a:b]), float(dt), nsub, args,
-                                     MAX_DEFLECTION_M, MAX_PITCH_RAD, o, st)
-        k += a
-        if status != kern.OK:
-            break
-        y = states[b].copy()
-        prog(b / (n - 1), f"{b * dt:.1f} s of {(n - 1) * dt:.1f} s")
+    check = None
+    if method == "heun":
+        status, k = _chunks(bounds, y0, dt, prog, lambda y, a, b: kern.run_heun(
+            y, frame[a:b + 1], vf[a:b + 1], mh[a:b + 1], float(dt), args, MAX_DEFLECTION_M,
+            MAX_PITCH_RAD, out[:, a:b + 1], states[a:b + 1]), states)
+    elif scheme == "etdrk4":
+        full = nsub
+        if step_check is not None and nsub >= 2:
+            nsub = nsub // 2
+        etd = etd_setup(model, y0, xref, vref, mref, dt, nsub)
+
+        def etd_pass(setup, fprog):
+            forcing = setup.forcing(cd, ct)
+            fbuf = np.empty((forcing.BLOCK, setup.nsub, 6, y0.shape[0]))
+            return _chunks(bounds, y0, dt, fprog, lambda y, a, b: _etd_span(
+                setup, lambda a2, b2: forcing.rows(a2, b2, fbuf), forcing.BLOCK, y, a, b, cd,
+                ct, dt, args, out, states, 0), states)
+        status, k = etd_pass(etd, (lambda f, m: prog(0.97 * f, m)) if nsub < full else prog)
+        if nsub < full:
+            fine = etd_setup(model, y0, xref, vref, mref, dt, 2 * nsub)
+            check = (_step_check(fine, cd, ct, dt, args, out, states, step_check, model.n_links)
+                     if status == kern.OK else {"max_change": math.inf})
+            check["substeps_tried"] = nsub
+            if check["max_change"] <= ETD_CHECK_TOL:
+                prog(1.0, f"{(n - 1) * dt:.1f} s of {(n - 1) * dt:.1f} s")
+            else:
+                nsub = full
+                setup = fine if full == 2 * check["substeps_tried"] else etd_setup(
+                    model, y0, xref, vref, mref, dt, full)
+                status, k = etd_pass(setup, lambda f, m: prog(
+                    0.97 + 0.03 * f, f"{m} (again at {full} steps per sample)"))
+    else:
+        status, k = _chunks(bounds, y0, dt, prog, lambda y, a, b: kern.run_rk4(
+            y, np.ascontiguousarray(cd[:, a:b, :]), np.ascontiguousarray(ct[:, a:b]),
+            float(dt), nsub, args, MAX_DEFLECTION_M, MAX_PITCH_RAD, out[:, a:b + 1],
+            states[a:b + 1]), states)
     seconds = _time.perf_counter() - t_start
     if status != kern.OK:
         raise ModelError(
             f"the shaking simulation diverged at t = {k * dt:.4f} s (sample {k}): "
             f"{_STATUS.get(status, 'unknown failure')} (method {method!r}); check the "
             "powertrain's stiffness, damping and mass, and the drive file's amplitude")
-    return Simulation(outputs=out.T, states=states, substeps=nsub, seconds=seconds)
+    return Simulation(outputs=out.T, states=states, substeps=nsub, seconds=seconds,
+                      step_check=check)
+
+
+def _chunks(bounds, y0, dt, prog, run, states):
+    """Run ``run(y, a, b)`` (a time loop over the samples a..b from the state y at a,
+    returning (status, sample index relative to a)) chunk by chunk, each from the state
+    recorded at the previous chunk's last sample (so chunking does not change a bit),
+    reporting progress in between; (status, absolute sample index)."""
+    y = y0
+    end = bounds[-1]
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        status, k = run(y, a, b)
+        if status != kern.OK:
+            return status, k + a
+        y = states[b].copy()
+        prog(b / end, f"{b * dt:.1f} s of {end * dt:.1f} s")
+    return kern.OK, end + 1
+
+
+def _etd_span(setup, rows, fb, y, a, b, cd, ct, dt, args, out, states, off):
+    """ETDRK4 over the samples a..b (segments a..b-1) from the state y at sample a, by the
+    blocks of ``fb`` segments of the forcing terms ``rows(a2, b2)`` (each consumed right after
+    its product, while it is still in the cache), into ``out[:, a - off:b - off + 1]`` and
+    ``states[a - off:b - off + 1]``; (status, sample index relative to a)."""
+    a2 = a
+    while a2 < b:
+        b2 = min(b, (a2 // fb + 1) * fb)
+        status, k = run_etd4(
+            y, setup.yref, np.ascontiguousarray(cd[:, a2:b2, :]),
+            np.ascontiguousarray(ct[:, a2:b2]), float(dt), setup.nsub, args, setup.m2t,
+            setup.qmt, setup.m4t, setup.amt, rows(a2, b2), MAX_DEFLECTION_M,
+            MAX_PITCH_RAD, out[:, a2 - off:b2 - off + 1], states[a2 - off:b2 - off + 1])
+        if status != kern.OK:
+            return status, k + a2 - a
+        y = states[b2 - off].copy()
+        a2 = b2
+    return kern.OK, b - a + 1
+
+
+def _step_check(fine, cd, ct, dt, args, out, states, window_s, nl) -> dict:
+    """How much halving the step changes the outputs ``out`` (n_out, n) of an ETDRK4 run:
+    on the ``ETD_CHECK_WINDOWS`` windows of ``window_s`` seconds where the outputs' fourth
+    differences (relative to each channel's AC RMS) are largest, each run again with the
+    ``fine`` setup (twice the steps) from the run's own state at the window's start. The
+    mount system forgets within a few decay times (the windows are many of them long), so a
+    window's change is the step's whole error there. Returns ``max_change`` (the largest
+    |change| of a channel relative to its AC RMS over the whole run), the worst channel's row
+    and the windows' starts [s]."""
+    n = out.shape[1]
+    L = max(1, min(n - 3, int(round(window_s / dt))))
+    # each channel's AC RMS in two passes without temporaries (Σx, Σx²: the channels' means
+    # are a few times their AC RMS at most, far from cancelling in float64)
+    mean = out.sum(axis=1) / n
+    ac = np.sqrt(np.maximum(np.einsum("ij,ij->i", out, out) / n - mean * mean, 0.0))
+    live = np.flatnonzero(ac > 1e-6 * np.abs(mean))
+    # per window, the largest second difference of the CM's accelerations (linear and
+    # angular: a fourth difference of the motion) relative to its AC RMS
+    c0 = 9 * ((out.shape[0] - 9 - 2 * nl) // 15) + 3
+    nwin = (n - 3) // L
+    x = out[c0:c0 + 6, :nwin * L + 2]
+    d2 = x[:, 2:] - x[:, 1:-1]
+    d2 -= x[:, 1:-1]
+    d2 += x[:, :-2]
+    np.abs(d2, out=d2)
+    d2 /= np.maximum(ac[c0:c0 + 6, None], 1e-300)
+    act = d2.reshape(6, nwin, L).max(axis=(0, 2))
+    pick = np.sort(np.argsort(-act, kind="stable")[:ETD_CHECK_WINDOWS])
+    # the windows' forcing terms straight from their segments (the check needs no blocks)
+    fbuf = np.empty((L, fine.nsub, 6, states.shape[1]))
+
+    def rows(a2, b2):
+        return fine.forcing_terms(cd[:, a2:b2], ct[:, a2:b2], out=fbuf[:b2 - a2])
+    ld = L + 1 + (-(L + 1)) % 512 + 8
+    o2 = np.empty((out.shape[0], ld))
+    s2 = np.empty((L + 1, states.shape[1]))
+    worst, row = 0.0, -1
+    starts = []
+    for i in pick:
+        a = int(i) * L
+        b = min(a + L, n - 1)
+        starts.append(a * dt)
+        status, _ = _etd_span(fine, rows, L, states[a].copy(), a, b, cd, ct, dt, args, o2, s2,
+                              a)
+        if status != kern.OK:
+            return {"max_change": math.inf, "row": -1, "window_starts_s": starts,
+                    "window_s": L * dt}
+        ch = np.max(np.abs(o2[live, :b - a + 1] - out[live, a:b + 1]), axis=1) / ac[live]
+        j = int(np.argmax(ch))
+        if ch[j] > worst:
+            worst, row = float(ch[j]), int(live[j])
+    return {"max_change": worst, "row": row, "window_starts_s": starts, "window_s": L * dt}
+
 
 
 @dataclass(frozen=True, eq=False)
@@ -674,16 +798,19 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
         y0 = state_from_pose(model, model.cm0 + (frame[0, :nm] - model.frame0).mean(axis=0),
                              np.zeros(3))
     substeps_used = None
+    check_s = None
     if method in ("accurate", "rk4"):
         lin = linearise(model, eq, frame=frame[0], torque=m0, chassis_rotation=c0)
+        etd = integration_scheme(model, method) == "etdrk4"
         substeps_used = substeps or (
             auto_etd_substeps(model, dt, frame, lin=lin, transient=init != "static")
-            if integration_scheme(model, method) == "etdrk4"
-            else auto_substeps(model, dt, lin=lin))
+            if etd else auto_substeps(model, dt, lin=lin))
+        if etd and not substeps and not model.nonlinear and init == "static":
+            check_s = check_window_s(lin)
     prog(0.05, f"integrating ({method})")
     sim = simulate(model, frame, y0, dt, method=method, torque=mh, substeps=substeps_used,
                    progress=lambda f, msg: prog(0.05 + 0.85 * f, msg),
-                   chassis_rotation=chassis)
+                   chassis_rotation=chassis, step_check=check_s)
     prog(0.9, "outputs")
     return _package(drive, model, sim, eq, method=method, init=init, torque=torque,
                     progress=prog, chassis0=c0,
@@ -695,6 +822,24 @@ _INTEGRATORS = {
     "rk4": "RK4 on cubic-spline drive interpolation",
     "heun": "Heun (ODE2) at the sample step, 3-point velocities",
 }
+
+
+def _check_summary(check: dict | None, row_names: dict) -> dict | None:
+    """The summary's account of the step check (:func:`_step_check`), or ``None``."""
+    if check is None:
+        return None
+    tried = check["substeps_tried"]
+    kept = check["max_change"] <= ETD_CHECK_TOL
+    return {
+        "substeps_tried": tried, "kept": kept, "checked_against": 2 * tried,
+        "max_change_of_ac_rms": (None if not math.isfinite(check["max_change"])
+                                 else check["max_change"]),
+        "worst_channel": row_names.get(check.get("row", -1)),
+        "tolerance": ETD_CHECK_TOL,
+        "windows": len(check.get("window_starts_s", ())),
+        "window_s": check.get("window_s"),
+        "window_starts_s": list(check.get("window_starts_s", ())),
+    }
 
 
 def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
@@ -808,6 +953,8 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
             "integrator": _INTEGRATORS[integration_scheme(model, method)],
             "substeps_per_sample": sim.substeps,
             "step_s": dt / sim.substeps,
+            "step_check": _check_summary(sim.step_check,
+                                         {row: k for k, (row, _) in (cols | mot).items()}),
             "fs_hz": 1.0 / dt, "n_samples": drive.n, "duration_s": drive.n * dt,
             "gravity_m_per_s2": model.gravity,
             "half_shaft_torque": None if torque is None else torque.name,
