@@ -74,7 +74,9 @@ def test_per_sample_outputs_have_no_reference_counting():
     assert np.all(np.isfinite(out[:, 1])) and np.array_equal(states[1], y)
 
     inner = njit(fastmath=kern._FM, error_model="numpy", inline="always")(kern._outputs.py_func)
-    rhs = kern.rhs
+    # the right-hand side called, as the former _record called it (kern.rhs is inlined by
+    # LLVM now, which lets the pruning see through it)
+    rhs = njit(fastmath=kern._FM, error_model="numpy")(kern.rhs.py_func)
 
     def former(k, y, xf, vf, mh, mp, out, states, dy, wk, max_defl, max_pitch):
         rhs(y, xf, vf, mh, mp, dy, wk)
