@@ -409,7 +409,7 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
     dy[6] = 0.5 * (qw * wz + qa * wy - qb * wx)
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", forceinline=True)
 def _outputs(k, y, r, rpm, rotated, out, states, dy, F, D, T, FG, LO, R, max_defl, max_pitch):
     """Store state and outputs of sample k from the state y, its derivative dy and the work
     arrays ``wk = (F, D, T, FG, LO, R)`` that :func:`rhs` left there into ``states[k]`` and
@@ -550,7 +550,7 @@ def work_arrays(nm, nl):
             np.empty((nl, 2)), np.empty((3, 3)))
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", forceinline=True)
 def _finite(y):
     """Whether every element of y is finite."""
     for j in range(y.shape[0]):
@@ -559,7 +559,7 @@ def _finite(y):
     return True
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", forceinline=True)
 def _normalise(y):
     nq = math.sqrt(y[3] * y[3] + y[4] * y[4] + y[5] * y[5] + y[6] * y[6])
     for j in range(3, 7):
@@ -582,9 +582,9 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     y = y0.copy()
     ny = y.shape[0]
     dyn = mp[-1]   # dynamic mounts (None: none); dyn_stage sets its stage offset, step done
-    yp = np.empty(ny)
+    yin = np.empty(ny)
     k1 = np.empty(ny)
-    k2 = np.empty(ny)
+    kk = np.empty(ny)
     # the drive rows of the sample at hand, copied (the views xf[k], vf[k] would each cost
     # an atomic reference-count increment and decrement, four per sample): sample k + 1's
     # rows are copied for the corrector and serve the next sample as they are
@@ -598,32 +598,41 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     F, D, T, FG, LO, R = wk
     rpt, rpm, rotated = mp[0], mp[1], mp[2]
     for k in range(n):
-        dyn_stage(dyn, 0.0, 0.0 if k == 0 else h)
-        if not _finite(y):
-            return NONFINITE, k
-        rhs(y, xs, vs, mh[k], mp, k1, wk)
-        st = _outputs(k, y, rpt, rpm, rotated, out, states, k1, F, D, T, FG, LO, R, max_defl,
-                      max_pitch)
-        if st != OK:
-            return st, k
-        if k == n - 1:
-            break
-        # k1 = f(t_k, y) was computed for the sample's outputs
+        # predictor and corrector through one call site of the (inlined) right-hand side,
+        # on copies (yin, kk): one copy of its body in the loop, not two
+        for stage in range(2):
+            if stage == 0:
+                dyn_stage(dyn, 0.0, 0.0 if k == 0 else h)
+                if not _finite(y):
+                    return NONFINITE, k
+                for j in range(ny):
+                    yin[j] = y[j]
+            else:
+                # k1 = f(t_k, y) was computed for the sample's outputs
+                for j in range(ny):
+                    yin[j] = y[j] + h * k1[j]
+                dyn_stage(dyn, h, h)
+                for i in range(nrow):
+                    for a in range(3):
+                        xs[i, a] = xf[k + 1, i, a]
+                        vs[i, a] = vf[k + 1, i, a]
+            rhs(yin, xs, vs, mh[k + stage], mp, kk, wk)
+            if stage == 0:
+                for j in range(ny):
+                    k1[j] = kk[j]
+                st = _outputs(k, y, rpt, rpm, rotated, out, states, k1, F, D, T, FG, LO, R,
+                              max_defl, max_pitch)
+                if st != OK:
+                    return st, k
+                if k == n - 1:
+                    return OK, n
         for j in range(ny):
-            yp[j] = y[j] + h * k1[j]
-        dyn_stage(dyn, h, h)
-        for i in range(nrow):
-            for a in range(3):
-                xs[i, a] = xf[k + 1, i, a]
-                vs[i, a] = vf[k + 1, i, a]
-        rhs(yp, xs, vs, mh[k + 1], mp, k2, wk)
-        for j in range(ny):
-            y[j] = y[j] + 0.5 * h * (k1[j] + k2[j])
+            y[j] = y[j] + 0.5 * h * (k1[j] + kk[j])
         _normalise(y)
     return OK, n
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", forceinline=True)
 def _spline_at(c, seg, tau, nrow, xf, vf):
     """Drive spline (coefficients c (4, n-1, 3 nrow), local time tau in segment seg). A call,
     not inlined: one copy to compile for the loops' several call sites, and with no call
@@ -639,7 +648,7 @@ def _spline_at(c, seg, tau, nrow, xf, vf):
             vf[i, a] = (3.0 * c0 * tau + 2.0 * c1) * tau + c2
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(cache=True, fastmath=_FM, error_model="numpy", forceinline=True)
 def _torque_at(ct, seg, tau):
     return ((ct[0, seg] * tau + ct[1, seg]) * tau + ct[2, seg]) * tau + ct[3, seg]
 
