@@ -178,10 +178,9 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2t, qmt, m4t, amt, pre, m
                 w2[r] = z
                 w4[r] = z
                 sv[r] = z
-            # four right-hand sides per step through one call site (a call, not inlined: a
-            # third of the compile time for 12 % of the speed): stage 0 is f at the step's
-            # start (at a sample, the k1 computed for the outputs; otherwise of yt = y), then
-            # a, b, c
+            # four right-hand sides per step through one call site (one copy of its body,
+            # which LLVM inlines: rhs is forceinline): stage 0 is f at the step's start (at
+            # a sample, the k1 computed for the outputs; otherwise of yt = y), then a, b, c
             for stage in range(4):
                 if stage == 0:
                     if s == 0:
