@@ -64,12 +64,14 @@ def get_job(job_id: IdPath, settings: SettingsDep, s: SessionDep,
                             "when the job has succeeded, in the same answer")] = None
             ) -> JSONResponse:
     job = get_or_404(s, Job, job_id, "job")
-    d = job_dict(job)
+    d = jsonable_encoder(job_dict(job))     # (its datetimes)
     if include == "result" and job.status == "succeeded":
-        # the results page's first two reads in one round trip
+        # the results page's first two reads in one round trip; the result is plain JSON
+        # data already (as its own endpoint sends it): not walked by jsonable_encoder, which
+        # took three quarters of this request's time on a full job's result
         d["result"] = job_result(settings, s, job)
     # encoded here, in the thread pool (as the result's own endpoint)
-    return JSONResponse(jsonable_encoder(d))
+    return JSONResponse(d)
 
 
 @router.get("/jobs/{job_id}/result", summary="Drive-file report, shaking summary, modes, "
