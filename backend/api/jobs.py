@@ -10,6 +10,8 @@ from fastapi.responses import JSONResponse, StreamingResponse
 from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
+from backend.api.channel_binary import MEDIA_TYPE as BINARY_MEDIA_TYPE
+from backend.api.channel_binary import binary_channels
 from backend.api.channel_reads import check_read_size, stream_json
 from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.api.events import MAX_POINTS_LIMIT
@@ -106,7 +108,8 @@ def job_channel(job_id: IdPath, group: str, channel: str, settings: SettingsDep,
 
 
 @router.get("/jobs/{job_id}/channels/{group}", summary="Several channels of a result group "
-            "in one answer (a plot's traces)")
+            "in one answer (a plot's traces)",
+            responses={200: {"content": {"application/json": {}, BINARY_MEDIA_TYPE: {}}}})
 def job_channels(job_id: IdPath, group: str, settings: SettingsDep, s: SessionDep,
                  names: Annotated[str | None, Query(description="comma-separated channel "
                                                     "names (default: all)")] = None,
@@ -114,8 +117,12 @@ def job_channels(job_id: IdPath, group: str, settings: SettingsDep, s: SessionDe
                  t_start: Annotated[float | None, Query(description="window start [s]",
                                                         allow_inf_nan=False)] = None,
                  t_end: Annotated[float | None, Query(description="window end [s]",
-                                                      allow_inf_nan=False)] = None
-                 ) -> StreamingResponse:
+                                                      allow_inf_nan=False)] = None,
+                 format: Annotated[Literal["json", "binary"], Query(
+                     description="binary: the same numbers as float64 arrays behind a JSON "
+                                 "header (backend/api/channel_binary.py; the results page's "
+                                 "plot reads)")] = "json"
+                 ) -> Response:
     job = get_or_404(s, Job, job_id, "job")
     row, have = _group_row(s, job, group)
     wanted = [n for n in (names.split(",") if names else have) if n]
@@ -125,11 +132,14 @@ def job_channels(job_id: IdPath, group: str, settings: SettingsDep, s: SessionDe
                        f"{', '.join(map(repr, missing))} (have: {', '.join(have)})")
     for n in wanted:
         _check_size(row, job_id, group, n, max_points, t_start, t_end, settings)
-    return JSONResponse({"job_id": job_id, "group": group,  # encoded in the thread pool
-                         "channels": [_channel_payload(settings, s, job, group, row,
-                                                       have.index(n), max_points=max_points,
-                                                       t_start=t_start, t_end=t_end)
-                                      for n in wanted]})
+    binary = format == "binary"
+    channels = [_channel_payload(settings, s, job, group, row, have.index(n),
+                                 max_points=max_points, t_start=t_start, t_end=t_end,
+                                 as_arrays=binary) for n in wanted]
+    # (both encoded here, in the thread pool)
+    if binary:
+        return binary_channels({"job_id": job_id, "group": group}, channels)
+    return JSONResponse({"job_id": job_id, "group": group, "channels": channels})
 
 
 def _check_size(row, job_id: int, group: str, channel: str, max_points, t_start, t_end,

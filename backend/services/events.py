@@ -341,7 +341,8 @@ def remove_unreferenced(settings: Settings, s: Session, paths: list[str]) -> lis
 
 
 def envelope(data: np.ndarray, *, t0: float, dt: float, max_points: int | None,
-             t_start: float | None = None, t_end: float | None = None) -> dict:
+             t_start: float | None = None, t_end: float | None = None,
+             as_arrays: bool = False) -> dict:
     """Samples for plotting: all of them, or a min/max envelope of at most ``max_points``.
 
     The envelope splits the window into ``max_points // 2`` buckets and keeps each
@@ -352,4 +353,4 @@ def envelope(data: np.ndarray, *, t0: float, dt: float, max_points: int | None,
 
     i0, i1 = window_indices(len(data), t0, dt, t_start, t_end)
     return array_envelope(np.asarray(data[i0:i1]), t0=t0, dt=dt, max_points=max_points,
-                          offset=i0)
+                          offset=i0, as_arrays=as_arrays)

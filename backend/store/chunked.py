@@ -300,20 +300,22 @@ class GroupReader:
         return tuple(np.concatenate(x) for x in cols)
 
     def envelope(self, index: int, *, max_points: int | None, t_start: float | None = None,
-                 t_end: float | None = None) -> dict[str, Any]:
+                 t_end: float | None = None, as_arrays: bool = False) -> dict[str, Any]:
         """As :func:`array_envelope` on the channel, reading O(points) stored values."""
         i0, i1 = window_indices(self.n, self.t0, self.dt, t_start, t_end)
         n = i1 - i0
         levels = self._chan(index)["levels"]
         if max_points is None or n <= max_points or n == 0 or not levels:
             return array_envelope(self.read(index, i0, i1), t0=self.t0, dt=self.dt,
-                                  max_points=max_points, offset=i0)
+                                  max_points=max_points, offset=i0,
+                                  as_arrays=as_arrays)
         nb = max(1, max_points // 2)
         size = n / nb
         li = max((k for k, lv in enumerate(levels) if lv["block"] <= size), default=None)
         if li is None:  # buckets finer than a level-0 block: the raw window is O(points)
             return array_envelope(self.read(index, i0, i1), t0=self.t0, dt=self.dt,
-                                  max_points=max_points, offset=i0)
+                                  max_points=max_points, offset=i0,
+                                  as_arrays=as_arrays)
         b = int(levels[li]["block"])
         j0 = -(-i0 // b)
         j1 = min(i1 // b, int(levels[li]["n"]))
@@ -321,7 +323,8 @@ class GroupReader:
             j1 -= 1
         if j1 <= j0:
             return array_envelope(self.read(index, i0, i1), t0=self.t0, dt=self.dt,
-                                  max_points=max_points, offset=i0)
+                                  max_points=max_points, offset=i0,
+                                  as_arrays=as_arrays)
         mn, mx, imn, imx, ss = self._level(index, li, j0, j1)
         start = np.arange(j0, j1, dtype=np.int64) * b
         head = self.read(index, i0, j0 * b)
@@ -352,8 +355,9 @@ class GroupReader:
         pos, val = pos[keep], val[keep]
         stats = {"max": float(u_mx.max()), "min": float(u_mn.min()),
                  "rms": float(np.sqrt(total_ss / n))}
-        return {"envelope": True, "n": n, "t": (self.t0 + pos * self.dt).tolist(),
-                "y": val.tolist(), "stats": stats, "level_block": b}
+        t, y = self.t0 + pos * self.dt, val
+        return {"envelope": True, "n": n, "t": t if as_arrays else t.tolist(),
+                "y": y if as_arrays else y.tolist(), "stats": stats, "level_block": b}
 
 
 def _first_in_bucket(hit: np.ndarray, bucket: np.ndarray) -> np.ndarray:
@@ -364,20 +368,22 @@ def _first_in_bucket(hit: np.ndarray, bucket: np.ndarray) -> np.ndarray:
 
 
 def array_envelope(y: np.ndarray, *, t0: float, dt: float, max_points: int | None,
-                   offset: int = 0) -> dict:
+                   offset: int = 0, as_arrays: bool = False) -> dict:
     """All samples of ``y``, or a min/max envelope of at most ``max_points`` of them.
 
     The envelope splits ``y`` into ``max_points // 2`` buckets and keeps each bucket's
     minimum and maximum in time order, so peaks survive decimation; ``stats`` holds the
     max, min and RMS of every sample. Sample ``k`` of ``y`` is at ``t0 + (offset + k) * dt``.
+    ``t`` and ``y`` are lists, or float64 arrays with ``as_arrays`` (a binary answer).
     """
+    out = (lambda a: np.asarray(a, dtype=np.float64)) if as_arrays else (lambda a: a.tolist())
     y = np.asarray(y, dtype=np.float64)
     n = len(y)
     stats = ({"max": float(y.max()), "min": float(y.min()),
               "rms": float(np.sqrt(np.mean(y * y)))} if n else None)
     if max_points is None or n <= max_points or n == 0:
-        return {"envelope": False, "n": n, "t": (t0 + (np.arange(n) + offset) * dt).tolist(),
-                "y": y.tolist(), "stats": stats}
+        return {"envelope": False, "n": n, "t": out(t0 + (np.arange(n) + offset) * dt),
+                "y": out(y), "stats": stats}
     nb = max(1, max_points // 2)
     b = -(-n // nb)  # ceil
     pad = nb * b - n
@@ -392,6 +398,6 @@ def array_envelope(y: np.ndarray, *, t0: float, dt: float, max_points: int | Non
     keep = np.ones(len(pos), dtype=bool)  # drop duplicates when min and max coincide
     keep[1:] = pos[1:] != pos[:-1]
     pos = pos[keep]
-    return {"envelope": True, "n": n, "t": (t0 + (pos + offset) * dt).tolist(),
-            "y": y[pos].tolist(),
+    return {"envelope": True, "n": n, "t": out(t0 + (pos + offset) * dt),
+            "y": out(y[pos]),
             "stats": stats}

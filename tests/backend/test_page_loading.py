@@ -4,6 +4,7 @@ plotly.min.js at a URL naming its content with long cache headers."""
 from __future__ import annotations
 
 import hashlib
+import json
 import re
 from pathlib import Path
 
@@ -44,6 +45,55 @@ def test_a_plot_group_comes_in_one_request(client, settings, pf24):
     assert "'nope'" in bad.json()["detail"] and "'F_Q_x'" in bad.json()["detail"]
     assert client.get(f"/api/jobs/{jid}/channels/nope").status_code == 404
     assert client.get(f"/api/jobs/{jid}/channels/summary").status_code == 404
+
+
+def test_a_plot_group_in_binary_is_the_json_answer(client, settings, pf24):
+    """?format=binary (the results page's plot reads): the JSON answer's numbers bit for bit,
+    as float64 arrays behind a JSON header (backend/api/channel_binary.py)."""
+    import struct
+
+    from backend.api.channel_binary import MEDIA_TYPE, decode_channels
+
+    ev = upload_event(client, synthetic_dac_files(name="bin", duration_s=4.0, fs_hz=256.0)).json()
+    batch = client.post("/api/jobs", json={"kind": "full", "event_ids": [ev["id"]],
+                                           "vehicle_id": pf24["vehicle_id"],
+                                           "powertrain_ids": [pf24["powertrain_id"]]}).json()
+    jid = batch["jobs"][0]["id"]
+    run_job(settings, jid, worker_id="test-worker")
+    for group, params in (("loads", {"names": "F_A_z,defl_C_y,F_B_x", "max_points": 120}),
+                          ("accel_measured", {"max_points": 64}),           # derived, all
+                          ("drive", {"t_start": 1.0, "t_end": 1.5}),        # every sample
+                          ("motion", {"names": "acc_A_x", "max_points": 50,
+                                      "t_start": 0.5, "t_end": 3.0})):
+        js = client.get(f"/api/jobs/{jid}/channels/{group}", params=params)
+        b = client.get(f"/api/jobs/{jid}/channels/{group}", params={**params, "format": "binary"})
+        assert js.status_code == b.status_code == 200, b.text
+        assert b.headers["content-type"] == MEDIA_TYPE
+        body = b.content
+        assert body[:4] == b"VMCB"
+        (h,) = struct.unpack_from("<I", body, 4)
+        assert (8 + h) % 8 == 0                           # the arrays are 8-byte aligned
+        head = json.loads(body[8:8 + h])
+        points = sum(c["points"] for c in head["channels"])
+        assert len(body) == 8 + h + 16 * points           # t and y, float64 each
+        assert decode_channels(body) == js.json()          # every number identical
+        assert points > 0
+    # refused as the JSON read is
+    assert client.get(f"/api/jobs/{jid}/channels/loads",
+                      params={"names": "nope", "format": "binary"}).status_code == 404
+    assert client.get(f"/api/jobs/{jid}/channels/loads",
+                      params={"format": "xml"}).status_code == 422
+
+
+def test_binary_channels_flags_non_finite_samples():
+    from backend.api.channel_binary import binary_channels, decode_channels
+
+    r = binary_channels({"group": "g"}, [
+        {"name": "a", "t": np.array([0.0, 1.0, 2.0]), "y": np.array([1.5, np.nan, -np.inf])},
+        {"name": "b", "t": np.array([0.0]), "y": np.array([2.0])}])
+    head = json.loads(r.body[8:8 + int.from_bytes(r.body[4:8], "little")])
+    assert [c.get("nonfinite", False) for c in head["channels"]] == [True, False]
+    assert decode_channels(r.body)["channels"][0]["y"] == [1.5, None, None]   # as JSON's null
 
 
 def test_plotly_at_an_immutable_content_url(client):
