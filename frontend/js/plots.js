@@ -7,6 +7,7 @@
 // screen use WebGL (scattergl) when the browser has it; envelopes stay SVG (crisp in print).
 
 import { api } from "./api.js";
+import { fetchChannelsBinary } from "./channel_binary.js";
 import { plotRegistry } from "./util.js";
 
 /* global Plotly */
@@ -184,7 +185,8 @@ const JOB_CHANNEL = /^(\/api\/jobs\/[^/]+\/channels\/[^/?]+)\/([^/?]+)$/;
 
 // Channel reads of one job result group with the same query (points, window), asked for in
 // the same turn of the event loop — the plots of a page as they start, the panels of a linked
-// zoom — go out as one request, `/api/jobs/{id}/channels/{group}?names=a,b,…&<query>`.
+// zoom — go out as one request, `/api/jobs/{id}/channels/{group}?names=a,b,…&<query>`, its
+// answer in binary (`&format=binary`, channel_binary.js).
 // If that request fails (a channel a plot asks for does not exist), each channel is asked
 // for on its own, so that only the missing one fails.
 const pendingReads = new Map();   // base + "?" + query -> {base, query, names: Map(name -> callbacks)}
@@ -195,8 +197,8 @@ function flushReads(key) {
   const settle = (cbs, pr) => pr.then((c) => cbs.forEach(([res]) => res(c)), (e) => cbs.forEach(([, rej]) => rej(e)));
   const names = [...p.names.keys()];
   const one = (n) => api(`${p.base}/${encodeURIComponent(n)}?${p.query}`).then(normalizeSeries);
-  if (names.length === 1) { settle(p.names.get(names[0]), one(names[0])); return; }
-  api(`${p.base}?names=${encodeURIComponent(names.join(","))}&${p.query}`).then((r) => {
+  // float64 arrays behind a JSON header (channel_binary.js): the same numbers as JSON
+  fetchChannelsBinary(`${p.base}?names=${encodeURIComponent(names.join(","))}&${p.query}`).then((r) => {
     const got = new Map(r.channels.map((c) => [c.name, c]));
     for (const [n, cbs] of p.names) {
       settle(cbs, got.has(n) ? Promise.resolve(normalizeSeries(got.get(n))) : one(n));

@@ -216,3 +216,34 @@ def test_variant_scaling_keeps_comments_and_scales_only_the_chosen():
                               "C.y 15 → 7.5"]
     assert got["skipped"] == ["Q"]
     assert got["name"] == "PF 2.4 basic, mounts A B z +20 % stiffness"
+
+
+def test_binary_channel_answer_decoded_as_the_json_one():
+    """channel_binary.js reads what backend/api/channel_binary.py writes: the same numbers
+    (bit for bit, as repr round-trips them), non-finite samples as JSON's null."""
+    import base64
+
+    from backend.api.channel_binary import binary_channels
+
+    rng = np.random.default_rng(4)
+    chans = [{"name": f"c{i}", "units": "N", "envelope": True, "n": 1000, "dt": 1 / 512,
+              "stats": {"max": 1.0, "min": -1.0, "rms": 0.5},
+              "t": np.sort(rng.uniform(0, 30, k)), "y": rng.standard_normal(k) * 10 ** i}
+             for i, k in enumerate((5, 0, 377))]
+    chans[2]["y"][[3, 7]] = [np.nan, np.inf]
+    body = binary_channels({"job_id": 3, "group": "loads"}, chans).body
+    got = run_node(
+        f"const cb = await import({json.dumps((JS / 'channel_binary.js').as_uri())});\n"
+        "const b = Uint8Array.from(Buffer.from(input, 'base64'));\n"
+        "const r = cb.decodeChannels(b.buffer);\n"
+        "let bad = null; try { cb.decodeChannels(new Uint8Array([1, 2, 3, 4, 0, 0, 0, 0]).buffer); }"
+        " catch (e) { bad = e.message; }\n"
+        "console.log(JSON.stringify({ ...r, bad }));", base64.b64encode(body).decode())
+    assert got.pop("bad") == "not a binary channel answer"
+    assert got["job_id"] == 3 and got["group"] == "loads"
+    assert [c["name"] for c in got["channels"]] == ["c0", "c1", "c2"]
+    for c, want in zip(got["channels"], chans, strict=True):
+        assert "points" not in c and "nonfinite" not in c
+        assert c["t"] == want["t"].tolist()
+        assert c["y"] == [v if np.isfinite(v) else None for v in want["y"].tolist()]
+        assert c["stats"] == want["stats"] and c["units"] == "N"
