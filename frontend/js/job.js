@@ -525,17 +525,27 @@ function facts(j, names) {
   for (const [k, v] of items) if (v != null && v !== "") dl.append(el("dt", {}, k), el("dd", {}, String(v)));
 }
 
-async function names(j) {
-  const get = async (url) => { try { return await api(url); } catch (e) { return null; } };
+/**
+ * The names of the job's inputs. The job row carries the event's, the vehicle's and the
+ * powertrain's (`event_name`, …); the parameter set's, and any a server without them does
+ * not send, are asked for (once `after` has settled: the plots' reads go first). `known`:
+ * only what the job row has, no request (the parameter set then left out).
+ */
+async function names(j, { after = null, known = false } = {}) {
+  const get = async (url) => { await after; try { return await api(url); } catch (e) { return null; } };
+  const one = (name, id, url) => {
+    if (id == null) return null;
+    if (name !== undefined) return name != null ? { name, id } : null;   // null: the row is gone
+    return known ? undefined : get(url);
+  };
   const [ev, veh, pt, par] = await Promise.all([
-    j.event_id != null ? get(`/api/events/${j.event_id}`) : null,
-    j.vehicle_id != null ? get(`/api/vehicles/${j.vehicle_id}`) : null,
-    j.powertrain_id != null ? get(`/api/powertrains/${j.powertrain_id}`) : null,
-    j.params_id != null ? get(`/api/drivefile-params/${j.params_id}`) : null]);
-  const n = (x, id) => (x ? `${x.name ?? ""} (#${x.id ?? id})` : (id != null ? `#${id}` : null));
+    one(j.event_name, j.event_id, `/api/events/${j.event_id}`),
+    one(j.vehicle_name, j.vehicle_id, `/api/vehicles/${j.vehicle_id}`),
+    one(j.powertrain_name, j.powertrain_id, `/api/powertrains/${j.powertrain_id}`),
+    one(undefined, j.params_id, `/api/drivefile-params/${j.params_id}`)]);
+  const n = (x, id) => (x === undefined ? null : x ? `${x.name ?? ""} (#${x.id ?? id})` : (id != null ? `#${id}` : null));
   return { event: n(ev, j.event_id), vehicle: n(veh, j.vehicle_id), powertrain: n(pt, j.powertrain_id),
-    params: j.params_id != null ? n(par, j.params_id) : (j.kind === "shake" ? null : (j.options?.preset ? `preset ${j.options.preset}` : "default preset")),
-    eventRow: ev, ptRow: pt };
+    params: j.params_id != null ? n(par, j.params_id) : (j.kind === "shake" ? null : (j.options?.preset ? `preset ${j.options.preset}` : "default preset")) };
 }
 
 async function waitForJob() {
@@ -589,13 +599,23 @@ async function start() {
   // (a server without ?include=result: the result on its own)
   const resultP = job.status !== "succeeded" ? null : (job.result ? Promise.resolve({ r: job.result })
     : api(`/api/jobs/${jobId}/result`).then((r) => ({ r }), (e) => ({ e })));
-  // the facts box fills in when the names come; the figures do not wait for them
-  const namesP = names(job).then((nm) => {
+  // the facts box: at once with the names the job row carries, again when the rest have
+  // come — asked for, as the disk use, once the plots have their data (`plotsDone`)
+  let plotsDone = null;
+  const plotsDrawn = new Promise((resolve) => { plotsDone = resolve; });
+  let allNames = false;
+  const showFacts = (nm, all = true) => {
+    if (allNames) return;
+    allNames = all;
     facts(job, nm);
     $("#job-subtitle").textContent = [nm.event, nm.powertrain].filter(Boolean).join(" · ");
-  });
-  jobStorageBox(jobId, job);
-  if (job.status !== "succeeded") {
+  };
+  const succeeded = job.status === "succeeded";
+  if (succeeded) names(job, { known: true }).then((nm) => showFacts(nm, false));
+  const namesP = names(job, { after: succeeded ? plotsDrawn : null }).then(showFacts);
+  if (succeeded) plotsDrawn.then(() => jobStorageBox(jobId, job));
+  else jobStorageBox(jobId, job);
+  if (!succeeded) {
     status($("#job-status"), job.status === "failed" ? `This job failed: ${job.error || job.message || "no message"}` : `This job was ${job.status}.`, "error");
     await namesP;
     reg.ready = true;
@@ -605,6 +625,7 @@ async function start() {
   const got = await resultP;
   if (got.e) {
     status($("#job-status"), `Could not load the results: ${got.e.message}`, "error");
+    plotsDone();
     reg.ready = true;
     return;
   }
@@ -622,11 +643,14 @@ async function start() {
   downloadsBox();
   reportSec?.fill();
   modalSection();
-  await Promise.all([namesP.catch((e) => console.warn(e)), ...tasks]);
+  await Promise.all(tasks);
   const failed = document.querySelectorAll('.plot[data-rendered="error"]').length;
   status($("#job-status"), failed ? `${failed} figure(s) could not be drawn; see the messages in their sections.` : "", failed ? "error" : "ok");
   reg.ready = true;
   reg.readyAt = performance.now();
+  plotsDone();
+  await namesP.catch((e) => console.warn(e));
+  reg.factsReady = true;
 }
 
 start();
