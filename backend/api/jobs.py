@@ -10,6 +10,8 @@ from fastapi.responses import JSONResponse, StreamingResponse
 from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
+from backend.api.channel_binary import MEDIA_TYPE as BINARY_MEDIA_TYPE
+from backend.api.channel_binary import binary_channels
 from backend.api.channel_reads import check_read_size, stream_json
 from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.api.events import MAX_POINTS_LIMIT
@@ -64,12 +66,14 @@ def get_job(job_id: IdPath, settings: SettingsDep, s: SessionDep,
                             "when the job has succeeded, in the same answer")] = None
             ) -> JSONResponse:
     job = get_or_404(s, Job, job_id, "job")
-    d = job_dict(job)
+    d = jsonable_encoder(job_dict(job))     # (its datetimes)
     if include == "result" and job.status == "succeeded":
-        # the results page's first two reads in one round trip
+        # the results page's first two reads in one round trip; the result is plain JSON
+        # data already (as its own endpoint sends it): not walked by jsonable_encoder, which
+        # took three quarters of this request's time on a full job's result
         d["result"] = job_result(settings, s, job)
     # encoded here, in the thread pool (as the result's own endpoint)
-    return JSONResponse(jsonable_encoder(d))
+    return JSONResponse(d)
 
 
 @router.get("/jobs/{job_id}/result", summary="Drive-file report, shaking summary, modes, "
@@ -104,7 +108,8 @@ def job_channel(job_id: IdPath, group: str, channel: str, settings: SettingsDep,
 
 
 @router.get("/jobs/{job_id}/channels/{group}", summary="Several channels of a result group "
-            "in one answer (a plot's traces)")
+            "in one answer (a plot's traces)",
+            responses={200: {"content": {"application/json": {}, BINARY_MEDIA_TYPE: {}}}})
 def job_channels(job_id: IdPath, group: str, settings: SettingsDep, s: SessionDep,
                  names: Annotated[str | None, Query(description="comma-separated channel "
                                                     "names (default: all)")] = None,
@@ -112,8 +117,12 @@ def job_channels(job_id: IdPath, group: str, settings: SettingsDep, s: SessionDe
                  t_start: Annotated[float | None, Query(description="window start [s]",
                                                         allow_inf_nan=False)] = None,
                  t_end: Annotated[float | None, Query(description="window end [s]",
-                                                      allow_inf_nan=False)] = None
-                 ) -> StreamingResponse:
+                                                      allow_inf_nan=False)] = None,
+                 format: Annotated[Literal["json", "binary"], Query(
+                     description="binary: the same numbers as float64 arrays behind a JSON "
+                                 "header (backend/api/channel_binary.py; the results page's "
+                                 "plot reads)")] = "json"
+                 ) -> Response:
     job = get_or_404(s, Job, job_id, "job")
     row, have = _group_row(s, job, group)
     wanted = [n for n in (names.split(",") if names else have) if n]
@@ -123,11 +132,14 @@ def job_channels(job_id: IdPath, group: str, settings: SettingsDep, s: SessionDe
                        f"{', '.join(map(repr, missing))} (have: {', '.join(have)})")
     for n in wanted:
         _check_size(row, job_id, group, n, max_points, t_start, t_end, settings)
-    return JSONResponse({"job_id": job_id, "group": group,  # encoded in the thread pool
-                         "channels": [_channel_payload(settings, s, job, group, row,
-                                                       have.index(n), max_points=max_points,
-                                                       t_start=t_start, t_end=t_end)
-                                      for n in wanted]})
+    binary = format == "binary"
+    channels = [_channel_payload(settings, s, job, group, row, have.index(n),
+                                 max_points=max_points, t_start=t_start, t_end=t_end,
+                                 as_arrays=binary) for n in wanted]
+    # (both encoded here, in the thread pool)
+    if binary:
+        return binary_channels({"job_id": job_id, "group": group}, channels)
+    return JSONResponse({"job_id": job_id, "group": group, "channels": channels})
 
 
 def _check_size(row, job_id: int, group: str, channel: str, max_points, t_start, t_end,
