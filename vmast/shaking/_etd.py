@@ -38,7 +38,7 @@ from numba import njit
 from numba.core import config as _numba_config
 
 from vmast.shaking._kernels import (
-    _FM,
+    _JIT,
     NONFINITE,
     OK,
     _finite,
@@ -46,8 +46,8 @@ from vmast.shaking._kernels import (
     _outputs,
     _spline_at,
     _torque_at,
+    _work_arrays,
     rhs,
-    work_arrays,
 )
 
 #: the state's position rows (x, 0:3): their remainder N is zero, since ẋ = v exactly
@@ -65,7 +65,8 @@ _slp = _numba_config.SLP_VECTORIZE
 _numba_config.SLP_VECTORIZE = 1
 try:
     @njit("void(float64[:, ::1], float64[::1], float64[::1])", cache=True,
-          fastmath={"contract"}, error_model="numpy")
+          fastmath={"contract"}, error_model="numpy", no_cfunc_wrapper=True,
+          no_cpython_wrapper=True)
     def _colsum(M, w, acc):
         """``acc[:LANES] = Σ_c M[c] w[c]`` over M's rows (``M`` (nc, LANES): a transposed
         matrix, :data:`LANES` wide; ``w`` at least nc long): whole columns at a time. The
@@ -112,7 +113,7 @@ finally:
     _numba_config.SLP_VECTORIZE = _slp
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_JIT)
 def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2t, qmt, m4t, amt, pre, max_defl,
              max_pitch, out, states):
     """ETDRK4 with ``nsub`` steps per sample interval ``dt`` on the drive's cubic splines
@@ -150,7 +151,7 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2t, qmt, m4t, amt, pre, m
     yt = np.empty(ny)
     k1 = np.empty(ny)
     kk = np.empty(ny)
-    wk = work_arrays(nm, nl)
+    wk = _work_arrays(nm, nl)
     xf = np.empty((nrow, 3))
     vf = np.empty((nrow, 3))
     F, D, T, FG, LO, R = wk

@@ -38,6 +38,15 @@ from vmast.mounts.kernel import dyn_force, dyn_stage
 # fast-math flags without 'nnan'/'ninf', so that the divergence checks (isfinite) survive
 _FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
+#: the kernels' numba options. No C-callable wrapper (nothing takes a kernel's address): numba
+#: would otherwise lower, optimise and generate one for every compiled function, part of a
+#: cold compile's cost for nothing
+_JIT = {"cache": True, "fastmath": _FM, "error_model": "numpy", "no_cfunc_wrapper": True}
+#: ... and for the private helpers that only other kernels call, no Python wrapper either (its
+#: unboxing of every array argument is code of the size of a small function's body). Such a
+#: dispatcher must not be called from Python: it would jump to a null entry point
+_INNER = dict(_JIT, no_cpython_wrapper=True)
+
 # status codes returned by the loops
 OK = 0
 NONFINITE = 1
@@ -92,7 +101,7 @@ def rot_matrix(q, R):
     R[2, 2] = 1.0 - 2.0 * (a * a + b * b)
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_JIT)
 def rotation_vector(q, th):
     """Rotation vector θ [rad] of the unit quaternion q (R = exp([θ]×))."""
     nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
@@ -126,7 +135,7 @@ def _rotvec3(qw, qa, qb, qc):
     return f * a, f * b, f * c
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_JIT)
 def rhs(y, xf, vf, mh, mp, dy, wk):
     """Time derivative ``dy`` of the state ``y``; of ``wk = (F, D, T, FG, LO, R)`` fills the
     bushing deflections D **in P**, torques T in the mount frames and forces FG in P (all
@@ -404,7 +413,7 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
     dy[6] = 0.5 * (qw * wz + qa * wy - qb * wx)
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_INNER)
 def _outputs(k, y, r, rpm, rotated, out, states, dy, F, D, T, FG, LO, R, max_defl, max_pitch):
     """Store state and outputs of sample k from the state y, its derivative dy and the work
     arrays ``wk = (F, D, T, FG, LO, R)`` that :func:`rhs` left there into ``states[k]`` and
@@ -537,15 +546,20 @@ def n_outputs(nm, nl):
     return 15 * nm + 9 + 2 * nl
 
 
-@njit(cache=True)
 def work_arrays(nm, nl):
     """Fresh work arrays ``wk = (F, D, T, FG, LO, R)`` of :func:`rhs` for nm mounts and nl
-    links (the time loops' and the Python callers' alike)."""
+    links, for the Python callers (the time loops make theirs with :func:`_work_arrays`)."""
     return (np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)),
             np.empty((nl, 2)), np.empty((3, 3)))
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+#: :func:`work_arrays` compiled, for the time loops (no Python wrapper: Python callers take
+#: the NumPy one, whose arrays are the same)
+_work_arrays = njit(cache=True, no_cfunc_wrapper=True, no_cpython_wrapper=True)(
+    work_arrays)
+
+
+@njit(**_INNER)
 def _finite(y):
     """Whether every element of y is finite."""
     for j in range(y.shape[0]):
@@ -554,14 +568,14 @@ def _finite(y):
     return True
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_INNER)
 def _normalise(y):
     nq = math.sqrt(y[3] * y[3] + y[4] * y[4] + y[5] * y[5] + y[6] * y[6])
     for j in range(3, 7):
         y[j] /= nq
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_JIT)
 def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     """Heun's method (the thesis's ODE2) with the step h equal to the sample step.
 
@@ -589,7 +603,7 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
         for a in range(3):
             xs[i, a] = xf[0, i, a]
             vs[i, a] = vf[0, i, a]
-    wk = work_arrays(nm, nl)
+    wk = _work_arrays(nm, nl)
     F, D, T, FG, LO, R = wk
     rpt, rpm, rotated = mp[0], mp[1], mp[2]
     for k in range(n):
@@ -618,7 +632,7 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     return OK, n
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_INNER)
 def _spline_at(c, seg, tau, nrow, xf, vf):
     """Drive spline (coefficients c (4, n-1, 3 nrow), local time tau in segment seg). A call,
     not inlined: one copy to compile for the loops' several call sites, and with no call
@@ -634,12 +648,12 @@ def _spline_at(c, seg, tau, nrow, xf, vf):
             vf[i, a] = (3.0 * c0 * tau + 2.0 * c1) * tau + c2
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_INNER)
 def _torque_at(ct, seg, tau):
     return ((ct[0, seg] * tau + ct[1, seg]) * tau + ct[2, seg]) * tau + ct[3, seg]
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_JIT)
 def drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf):
     """The drive rows ``xf``/``vf`` at sample k from its splines (the last sample: the end
     of the last segment); returns the half-shaft torque there."""
@@ -656,7 +670,7 @@ def drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf):
 _rhs_inline = njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")(rhs.py_func)
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_JIT)
 def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states):
     """Classical fourth-order Runge–Kutta, ``nsub`` fixed steps per sample interval ``dt``,
     on the cubic-spline interpolants of the drive (``cdrive`` (4, n-1, 3 (nm + nl + 1))) and
@@ -679,7 +693,7 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
     k2 = np.empty(ny)
     k3 = np.empty(ny)
     k4 = np.empty(ny)
-    wk = work_arrays(nm, nl)
+    wk = _work_arrays(nm, nl)
     xf = np.empty((nrow, 3))
     vf = np.empty((nrow, 3))
     F, D, T, FG, LO, R = wk

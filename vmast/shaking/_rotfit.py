@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cfunc_wrapper=True)  # see _kernels._JIT
 def best_rotations(p0, q, out):
     """Rotation vectors ``out`` (n, 3) [rad] of the proper rotations R minimising
     Σ_i |R p0_i − q_n,i|² for the centred point set ``p0`` (m, 3) and the first m points of
