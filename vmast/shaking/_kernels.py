@@ -38,6 +38,16 @@ from vmast.mounts.kernel import dyn_force, dyn_stage
 # fast-math flags without 'nnan'/'ninf', so that the divergence checks (isfinite) survive
 _FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
+#: the kernels' numba options. No C-callable wrapper (nothing takes a kernel's address): numba
+#: would otherwise lower, optimise and generate one for every compiled function, part of a
+#: cold compile's cost for nothing
+_JIT = {"cache": True, "fastmath": _FM, "error_model": "numpy", "no_cfunc_wrapper": True}
+#: ... and for the private helpers that only other kernels call, no Python wrapper either (its
+#: unboxing of every array argument is code of the size of a small function's body), and
+#: inlined by LLVM into their callers (forceinline, see rhs). Such a dispatcher must not be
+#: called from Python: it would jump to a null entry point
+_INNER = dict(_JIT, no_cpython_wrapper=True, forceinline=True)
+
 # status codes returned by the loops
 OK = 0
 NONFINITE = 1
@@ -92,7 +102,7 @@ def rot_matrix(q, R):
     R[2, 2] = 1.0 - 2.0 * (a * a + b * b)
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_JIT)
 def rotation_vector(q, th):
     """Rotation vector θ [rad] of the unit quaternion q (R = exp([θ]×))."""
     nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
@@ -131,7 +141,7 @@ def _rotvec3(qw, qa, qb, qc):
 # a callee's IR into each caller's module and generates its code there anyway; inlined, the
 # loops no longer pass the model's 27 arrays (~290 words) on every call: outputs bit for bit,
 # PF 2.4 basic `heun` 0.82, `accurate` 0.91 (nonlinear 0.87) of the time with a call
-@njit(cache=True, fastmath=_FM, error_model="numpy", forceinline=True)
+@njit(**_JIT, forceinline=True)
 def rhs(y, xf, vf, mh, mp, dy, wk):
     """Time derivative ``dy`` of the state ``y``; of ``wk = (F, D, T, FG, LO, R)`` fills the
     bushing deflections D **in P**, torques T in the mount frames and forces FG in P (all
@@ -409,7 +419,7 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
     dy[6] = 0.5 * (qw * wz + qa * wy - qb * wx)
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", forceinline=True)
+@njit(**_INNER)
 def _outputs(k, y, r, rpm, rotated, out, states, dy, F, D, T, FG, LO, R, max_defl, max_pitch):
     """Store state and outputs of sample k from the state y, its derivative dy and the work
     arrays ``wk = (F, D, T, FG, LO, R)`` that :func:`rhs` left there into ``states[k]`` and
@@ -542,15 +552,20 @@ def n_outputs(nm, nl):
     return 15 * nm + 9 + 2 * nl
 
 
-@njit(cache=True)
 def work_arrays(nm, nl):
     """Fresh work arrays ``wk = (F, D, T, FG, LO, R)`` of :func:`rhs` for nm mounts and nl
-    links (the time loops' and the Python callers' alike)."""
+    links, for the Python callers (the time loops make theirs with :func:`_work_arrays`)."""
     return (np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)),
             np.empty((nl, 2)), np.empty((3, 3)))
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", forceinline=True)
+#: :func:`work_arrays` compiled, for the time loops (no Python wrapper: Python callers take
+#: the NumPy one, whose arrays are the same)
+_work_arrays = njit(cache=True, no_cfunc_wrapper=True, no_cpython_wrapper=True)(
+    work_arrays)
+
+
+@njit(**_INNER)
 def _finite(y):
     """Whether every element of y is finite."""
     for j in range(y.shape[0]):
@@ -559,14 +574,14 @@ def _finite(y):
     return True
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", forceinline=True)
+@njit(**_INNER)
 def _normalise(y):
     nq = math.sqrt(y[3] * y[3] + y[4] * y[4] + y[5] * y[5] + y[6] * y[6])
     for j in range(3, 7):
         y[j] /= nq
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_JIT)
 def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     """Heun's method (the thesis's ODE2) with the step h equal to the sample step.
 
@@ -594,7 +609,7 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
         for a in range(3):
             xs[i, a] = xf[0, i, a]
             vs[i, a] = vf[0, i, a]
-    wk = work_arrays(nm, nl)
+    wk = _work_arrays(nm, nl)
     F, D, T, FG, LO, R = wk
     rpt, rpm, rotated = mp[0], mp[1], mp[2]
     for k in range(n):
@@ -632,11 +647,11 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
     return OK, n
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", forceinline=True)
+@njit(**_INNER)
 def _spline_at(c, seg, tau, nrow, xf, vf):
-    """Drive spline (coefficients c (4, n-1, 3 nrow), local time tau in segment seg). A call,
-    not inlined: one copy to compile for the loops' several call sites, and with no call
-    and one exit in it numba prunes its reference counts."""
+    """Drive spline (coefficients c (4, n-1, 3 nrow), local time tau in segment seg). Its own
+    function (inlined by LLVM, not by numba): with no call and one exit in it numba prunes
+    its reference counts."""
     for i in range(nrow):
         for a in range(3):
             j = 3 * i + a
@@ -648,12 +663,12 @@ def _spline_at(c, seg, tau, nrow, xf, vf):
             vf[i, a] = (3.0 * c0 * tau + 2.0 * c1) * tau + c2
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy", forceinline=True)
+@njit(**_INNER)
 def _torque_at(ct, seg, tau):
     return ((ct[0, seg] * tau + ct[1, seg]) * tau + ct[2, seg]) * tau + ct[3, seg]
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_JIT)
 def drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf):
     """The drive rows ``xf``/``vf`` at sample k from its splines (the last sample: the end
     of the last segment); returns the half-shaft torque there."""
@@ -670,7 +685,7 @@ def drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf):
 _rhs_inline = njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")(rhs.py_func)
 
 
-@njit(cache=True, fastmath=_FM, error_model="numpy")
+@njit(**_JIT)
 def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states):
     """Classical fourth-order Runge–Kutta, ``nsub`` fixed steps per sample interval ``dt``,
     on the cubic-spline interpolants of the drive (``cdrive`` (4, n-1, 3 (nm + nl + 1))) and
@@ -693,7 +708,7 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
     k2 = np.empty(ny)
     k3 = np.empty(ny)
     k4 = np.empty(ny)
-    wk = work_arrays(nm, nl)
+    wk = _work_arrays(nm, nl)
     xf = np.empty((nrow, 3))
     vf = np.empty((nrow, 3))
     F, D, T, FG, LO, R = wk
