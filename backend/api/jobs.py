@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Response
@@ -139,7 +140,22 @@ def job_channels(job_id: IdPath, group: str, settings: SettingsDep, s: SessionDe
     # (both encoded here, in the thread pool)
     if binary:
         return binary_channels({"job_id": job_id, "group": group}, channels)
-    return JSONResponse({"job_id": job_id, "group": group, "channels": channels})
+    body = {"job_id": job_id, "group": group, "channels": channels}
+    try:
+        return JSONResponse(body)
+    except ValueError:   # NaN / ±inf samples: JSON has neither; null, as the one-channel read
+        return JSONResponse(_nonfinite_as_null(body))
+
+
+def _nonfinite_as_null(v):
+    """``v`` (JSON-like) with every non-finite float replaced by ``None``."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _nonfinite_as_null(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_nonfinite_as_null(x) for x in v]
+    return v
 
 
 def _check_size(row, job_id: int, group: str, channel: str, max_points, t_start, t_end,

@@ -85,6 +85,34 @@ def test_a_plot_group_in_binary_is_the_json_answer(client, settings, pf24):
                       params={"format": "xml"}).status_code == 422
 
 
+def test_a_plot_group_with_non_finite_samples_reads_them_as_null(client, settings, pf24,
+                                                                 monkeypatch):
+    """The group read answers NaN/±inf as null, as the one-channel read does (JSON has
+    neither; it was a 500)."""
+    import backend.services.stored as stored
+
+    ev = upload_event(client, synthetic_dac_files(name="nan", duration_s=4.0, fs_hz=256.0)).json()
+    batch = client.post("/api/jobs", json={"kind": "full", "event_ids": [ev["id"]],
+                                           "vehicle_id": pf24["vehicle_id"],
+                                           "powertrain_ids": [pf24["powertrain_id"]]}).json()
+    jid = batch["jobs"][0]["id"]
+    run_job(settings, jid, worker_id="test-worker")
+    real = stored.channel_envelope
+
+    def with_gaps(*a, **kw):
+        d = real(*a, **kw)
+        d["y"] = list(d["y"])
+        d["y"][1], d["y"][2] = float("nan"), float("-inf")
+        return d
+    monkeypatch.setattr(stored, "channel_envelope", with_gaps)
+    g = client.get(f"/api/jobs/{jid}/channels/loads", params={"names": "F_A_z,F_B_x"})
+    assert g.status_code == 200, g.text
+    for c in g.json()["channels"]:
+        assert c["y"][1] is None and c["y"][2] is None and c["y"][0] is not None
+        one = client.get(f"/api/jobs/{jid}/channels/loads/{c['name']}").json()
+        assert one["y"] == c["y"]
+
+
 def test_binary_channels_flags_non_finite_samples():
     from backend.api.channel_binary import binary_channels, decode_channels
 
