@@ -680,11 +680,6 @@ def drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf):
     return _torque_at(ctorque, nseg - 1, dt)
 
 
-#: the right-hand side inlined into the RK4 time loop (one call site for the four stages); about
-#: 1.5× faster there than a call
-_rhs_inline = njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")(rhs.py_func)
-
-
 @njit(**_JIT)
 def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states):
     """Classical fourth-order Runge–Kutta, ``nsub`` fixed steps per sample interval ``dt``,
@@ -760,7 +755,9 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
                 if stage != 2:     # stage 2 is at the same time as stage 1
                     _spline_at(cdrive, k, ts, nrow, xf, vf)
                     mh = _torque_at(ctorque, k, ts)
-                _rhs_inline(yt, xf, vf, mh, mp, kk, wk)
+                # one call site for the four stages: one inlined copy (rhs is forceinline;
+                # numba's own IR inlining here had made this loop's compile five times longer)
+                rhs(yt, xf, vf, mh, mp, kk, wk)
                 if stage == 0:
                     # the history states advanced at the step's start belong to y
                     for j in range(13, ny):
