@@ -19,7 +19,8 @@ from scipy.linalg import expm
 from vmast.shaking import _kernels as kern
 from vmast.shaking._etd import LANES, NP0
 
-__all__ = ["EtdSetup", "Forcing", "etd_setup", "phi_functions"]
+__all__ = ["EtdLinearisation", "EtdSetup", "Forcing", "etd_linearise", "etd_setup",
+           "phi_functions"]
 
 
 def phi_functions(X: np.ndarray, p: int) -> list[np.ndarray]:
@@ -162,12 +163,26 @@ def _f(model, args, y, xf, vf, mh):
     return dy
 
 
-def etd_setup(model, yref: np.ndarray, xref: np.ndarray, vref: np.ndarray, mref: float,
-              dt: float, nsub: int) -> EtdSetup:
+@dataclass(frozen=True, eq=False)
+class EtdLinearisation:
+    """``f`` linearised about ``(yref, xref, vref, mref)``: the Jacobians ``A`` (ny, ny),
+    ``bx``/``bv`` (ny, nc) of the driven points' positions / velocities and ``bm`` (ny,) of
+    the half-shaft torque, and the affine forcing ``b0`` (:func:`etd_linearise`); what the
+    ETDRK4 matrices of every step share."""
+
+    yref: np.ndarray
+    A: np.ndarray
+    bx: np.ndarray
+    bv: np.ndarray
+    bm: np.ndarray
+    b0: np.ndarray
+
+
+def etd_linearise(model, yref: np.ndarray, xref: np.ndarray, vref: np.ndarray,
+                  mref: float) -> EtdLinearisation:
     """Linearise ``f`` about ``(yref, xref, vref, mref)`` (``xref``/``vref`` (nrow, 3), the
-    kernel's driven-point rows including the frame side's rotation) and build the ETDRK4
-    matrices for ``nsub`` steps per sample interval ``dt`` [s]."""
-    h = dt / nsub
+    kernel's driven-point rows including the frame side's rotation): central differences of
+    the compiled right-hand side."""
     args = model.kernel_args()
     yref = np.ascontiguousarray(yref, float)
     xref = np.ascontiguousarray(xref, float)
@@ -197,6 +212,17 @@ def etd_setup(model, yref: np.ndarray, xref: np.ndarray, vref: np.ndarray, mref:
     em = 1.0
     bm = (_f(model, args, yref, xref, vref, mref + em)
           - _f(model, args, yref, xref, vref, mref - em)) / (2 * em)
+    b0 = fref - bx @ xref.ravel() - bv @ vref.ravel() - bm * mref
+    return EtdLinearisation(yref=yref, A=A, bx=bx, bv=bv, bm=bm, b0=b0)
+
+
+def etd_setup(lin: EtdLinearisation, dt: float, nsub: int) -> EtdSetup:
+    """The ETDRK4 matrices of the linearisation ``lin`` (:func:`etd_linearise`) for ``nsub``
+    steps per sample interval ``dt`` [s]."""
+    h = dt / nsub
+    yref, A, bx, bv, bm, b0 = lin.yref, lin.A, lin.bx, lin.bv, lin.bm, lin.b0
+    ny = yref.shape[0]
+    nc = bx.shape[1]
     full = phi_functions(h * A, 4)
     half = phi_functions(0.5 * h * A, 4)
     q = 0.5 * h * half[1]
@@ -204,7 +230,6 @@ def etd_setup(model, yref: np.ndarray, xref: np.ndarray, vref: np.ndarray, mref:
                     2 * h * (full[2] - 2 * full[3]), h * (4 * full[3] - full[2])])
     W = np.stack([math.factorial(j) * (0.5 * h) ** (j + 1) * half[j + 1] for j in range(4)])
     V = np.stack([math.factorial(j) * h ** (j + 1) * full[j + 1] for j in range(4)])
-    b0 = fref - bx @ xref.ravel() - bv @ vref.ravel() - bm * mref
     # the forcing map, from the terms of unit segments (and of a zero one: the affine part)
     m = 4 * nc + 4
     basis = np.eye(m)

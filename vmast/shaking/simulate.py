@@ -21,7 +21,7 @@ from vmast.io.channel import Channel, ChannelSet
 from vmast.shaking import _kernels as kern
 from vmast.shaking._etd import run_etd4
 from vmast.shaking._rotfit import best_rotations
-from vmast.shaking.etd import etd_setup
+from vmast.shaking.etd import etd_linearise, etd_setup
 from vmast.shaking.model import (
     AXES,
     DEG,
@@ -63,7 +63,8 @@ ETD_NONLINEAR_FACTOR = 3.0
 #: 1e-4, the margin the rule is calibrated for); otherwise the rule's count is run
 ETD_CHECK_TOL = 1e-5
 #: the windows of that check: this many, each this many slowest decay times of the mount
-#: system long (within the bounds in seconds), where the outputs' fourth differences are largest
+#: system long (within the bounds in seconds), where the CM accelerations' second differences
+#: are largest
 ETD_CHECK_WINDOWS = 8
 ETD_CHECK_DECAYS = 20.0
 ETD_CHECK_WINDOW_S = (0.25, 4.0)
@@ -480,7 +481,9 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         full = nsub
         if step_check is not None and nsub >= 2:
             nsub = nsub // 2
-        etd = etd_setup(model, y0, xref, vref, mref, dt, nsub)
+        # the Jacobians once, for every step size this shake sets up
+        lin = etd_linearise(model, y0, xref, vref, mref)
+        etd = etd_setup(lin, dt, nsub)
 
         def etd_pass(setup, fprog):
             forcing = setup.forcing(cd, ct)
@@ -490,16 +493,15 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
                 ct, dt, args, out, states, 0), states)
         status, k = etd_pass(etd, (lambda f, m: prog(0.97 * f, m)) if nsub < full else prog)
         if nsub < full:
-            fine = etd_setup(model, y0, xref, vref, mref, dt, 2 * nsub)
-            check = (_step_check(fine, cd, ct, dt, args, out, states, step_check, model.n_links)
+            fine = etd_setup(lin, dt, 2 * nsub)
+            check = (_step_check(fine, cd, ct, dt, args, out, states, step_check, nm)
                      if status == kern.OK else {"max_change": math.inf})
             check["substeps_tried"] = nsub
             if check["max_change"] <= ETD_CHECK_TOL:
                 prog(1.0, f"{(n - 1) * dt:.1f} s of {(n - 1) * dt:.1f} s")
             else:
                 nsub = full
-                setup = fine if full == 2 * check["substeps_tried"] else etd_setup(
-                    model, y0, xref, vref, mref, dt, full)
+                setup = fine if full == 2 * check["substeps_tried"] else etd_setup(lin, dt, full)
                 status, k = etd_pass(setup, lambda f, m: prog(
                     0.97 + 0.03 * f, f"{m} (again at {full} steps per sample)"))
     else:
@@ -553,10 +555,11 @@ def _etd_span(setup, rows, fb, y, a, b, cd, ct, dt, args, out, states, off):
     return kern.OK, b - a + 1
 
 
-def _step_check(fine, cd, ct, dt, args, out, states, window_s, nl) -> dict:
+def _step_check(fine, cd, ct, dt, args, out, states, window_s, nm) -> dict:
     """How much halving the step changes the outputs ``out`` (n_out, n) of an ETDRK4 run:
-    on the ``ETD_CHECK_WINDOWS`` windows of ``window_s`` seconds where the outputs' fourth
-    differences (relative to each channel's AC RMS) are largest, each run again with the
+    on the ``ETD_CHECK_WINDOWS`` windows of ``window_s`` seconds where the second
+    differences of the CM's accelerations (relative to their AC RMS) are largest (``nm``
+    mounts: the rows of the kernels' output layout), each run again with the
     ``fine`` setup (twice the steps) from the run's own state at the window's start. The
     mount system forgets within a few decay times (the windows are many of them long), so a
     window's change is the step's whole error there. Returns ``max_change`` (the largest
@@ -571,7 +574,7 @@ def _step_check(fine, cd, ct, dt, args, out, states, window_s, nl) -> dict:
     live = np.flatnonzero(ac > 1e-6 * np.abs(mean))
     # per window, the largest second difference of the CM's accelerations (linear and
     # angular: a fourth difference of the motion) relative to its AC RMS
-    c0 = 9 * ((out.shape[0] - 9 - 2 * nl) // 15) + 3
+    c0 = 9 * nm + 3
     nwin = (n - 3) // L
     x = out[c0:c0 + 6, :nwin * L + 2]
     d2 = x[:, 2:] - x[:, 1:-1]
