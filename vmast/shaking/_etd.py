@@ -47,6 +47,7 @@ from vmast.shaking._kernels import (
     _spline_at,
     _torque_at,
     _work_arrays,
+    drive_at_sample,
     rhs,
 )
 
@@ -157,12 +158,7 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2t, qmt, m4t, amt, pre, m
     F, D, T, FG, LO, R = wk
     rpt, rpm, rotated = mp[0], mp[1], mp[2]
     for k in range(n):
-        # the drive at sample k: its segment's start (the last sample: the last one's end;
-        # written out, not drive_at_sample: one function less to compile)
-        kseg = k if k < nseg else nseg - 1
-        tk = 0.0 if k < nseg else dt
-        _spline_at(cdrive, kseg, tk, nrow, xf, vf)
-        mh = _torque_at(ctorque, kseg, tk)
+        mh = drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf)
         if not _finite(y):
             return NONFINITE, k
         rhs(y, xf, vf, mh, mp, k1, wk)

@@ -668,7 +668,7 @@ def _torque_at(ct, seg, tau):
     return ((ct[0, seg] * tau + ct[1, seg]) * tau + ct[2, seg]) * tau + ct[3, seg]
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf):
     """The drive rows ``xf``/``vf`` at sample k from its splines (the last sample: the end
     of the last segment); returns the half-shaft torque there."""
