@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Response
@@ -13,7 +12,7 @@ from sqlalchemy.orm import selectinload
 
 from backend.api.channel_binary import MEDIA_TYPE as BINARY_MEDIA_TYPE
 from backend.api.channel_binary import binary_channels
-from backend.api.channel_reads import check_read_size, stream_json
+from backend.api.channel_reads import check_read_size, nonfinite_as_null, stream_json
 from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.api.events import MAX_POINTS_LIMIT
 from backend.models import Batch, Job
@@ -143,19 +142,8 @@ def job_channels(job_id: IdPath, group: str, settings: SettingsDep, s: SessionDe
     body = {"job_id": job_id, "group": group, "channels": channels}
     try:
         return JSONResponse(body)
-    except ValueError:   # NaN / ±inf samples: JSON has neither; null, as the one-channel read
-        return JSONResponse(_nonfinite_as_null(body))
-
-
-def _nonfinite_as_null(v):
-    """``v`` (JSON-like) with every non-finite float replaced by ``None``."""
-    if isinstance(v, float):
-        return v if math.isfinite(v) else None
-    if isinstance(v, dict):
-        return {k: _nonfinite_as_null(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_nonfinite_as_null(x) for x in v]
-    return v
+    except ValueError:   # NaN / ±inf samples: null, as the one-channel read writes them
+        return JSONResponse(nonfinite_as_null(body))
 
 
 def _check_size(row, job_id: int, group: str, channel: str, max_points, t_start, t_end,
