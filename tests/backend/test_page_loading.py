@@ -15,13 +15,19 @@ from backend.services.jobs import run_job
 from tests.backend.factories import synthetic_dac_files, upload_event
 
 
-def test_a_plot_group_comes_in_one_request(client, settings, pf24):
-    ev = upload_event(client, synthetic_dac_files(name="grp", duration_s=4.0, fs_hz=256.0)).json()
+def _full_job(client, settings, pf24, name: str) -> int:
+    """A ``full`` job of a 4 s synthetic event (256 Hz) on PF 2.4, run here; its id."""
+    ev = upload_event(client, synthetic_dac_files(name=name, duration_s=4.0, fs_hz=256.0)).json()
     batch = client.post("/api/jobs", json={"kind": "full", "event_ids": [ev["id"]],
                                            "vehicle_id": pf24["vehicle_id"],
                                            "powertrain_ids": [pf24["powertrain_id"]]}).json()
     jid = batch["jobs"][0]["id"]
     run_job(settings, jid, worker_id="test-worker")
+    return jid
+
+
+def test_a_plot_group_comes_in_one_request(client, settings, pf24):
+    jid = _full_job(client, settings, pf24, "grp")
     names = ["F_A_z", "F_B_x", "defl_C_y"]
     g = client.get(f"/api/jobs/{jid}/channels/loads",
                    params={"names": ",".join(names), "max_points": 120})
@@ -54,12 +60,7 @@ def test_a_plot_group_in_binary_is_the_json_answer(client, settings, pf24):
 
     from backend.api.channel_binary import MEDIA_TYPE, decode_channels
 
-    ev = upload_event(client, synthetic_dac_files(name="bin", duration_s=4.0, fs_hz=256.0)).json()
-    batch = client.post("/api/jobs", json={"kind": "full", "event_ids": [ev["id"]],
-                                           "vehicle_id": pf24["vehicle_id"],
-                                           "powertrain_ids": [pf24["powertrain_id"]]}).json()
-    jid = batch["jobs"][0]["id"]
-    run_job(settings, jid, worker_id="test-worker")
+    jid = _full_job(client, settings, pf24, "bin")
     for group, params in (("loads", {"names": "F_A_z,defl_C_y,F_B_x", "max_points": 120}),
                           ("accel_measured", {"max_points": 64}),           # derived, all
                           ("drive", {"t_start": 1.0, "t_end": 1.5}),        # every sample
@@ -91,12 +92,7 @@ def test_a_plot_group_with_non_finite_samples_reads_them_as_null(client, setting
     neither; it was a 500)."""
     import backend.services.stored as stored
 
-    ev = upload_event(client, synthetic_dac_files(name="nan", duration_s=4.0, fs_hz=256.0)).json()
-    batch = client.post("/api/jobs", json={"kind": "full", "event_ids": [ev["id"]],
-                                           "vehicle_id": pf24["vehicle_id"],
-                                           "powertrain_ids": [pf24["powertrain_id"]]}).json()
-    jid = batch["jobs"][0]["id"]
-    run_job(settings, jid, worker_id="test-worker")
+    jid = _full_job(client, settings, pf24, "nan")
     real = stored.channel_envelope
 
     def with_gaps(*a, **kw):
