@@ -1,4 +1,5 @@
-"""The drive's spline coefficients: scipy's not-a-knot CubicSpline, bit for bit; the Heun
+"""The drive's spline coefficients: scipy's not-a-knot CubicSpline, bit for bit (compiled,
+with scipy's own spline where the elimination would need row interchanges); the Heun
 drive's velocities: numpy's second-order gradient, bit for bit."""
 
 from __future__ import annotations
@@ -8,6 +9,7 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from vmast.errors import InputError
+from vmast.shaking._spline import spline_rows
 from vmast.shaking.simulate import _velocity, spline_coefficients
 
 
@@ -26,6 +28,23 @@ def test_spline_coefficients_are_scipys_bit_for_bit(n, dt):
     y[n // 2, 5] += 1e-9
     spline_coefficients(x, y[:, 2:11], out[:, :, 2:11])
     assert not np.array_equal(out[:, :, 2:11], ref)
+
+
+def test_uneven_knots_bit_for_bit_in_the_kernel_and_through_scipys_fallback():
+    """Unevenly spaced knots: the compiled solve (dgtsv's arithmetic without interchanges)
+    where the elimination needs none, scipy's spline itself where it would; both bit for
+    bit scipy's coefficients, and both paths are taken."""
+    rng = np.random.default_rng(7)
+    paths = {0: 0, -1: 0}
+    for k in range(300):
+        n = int(rng.integers(4, 50))
+        x = np.cumsum(rng.uniform(1e-3, 1.0, n) ** (3.0 if k % 2 else 0.2))
+        y = rng.standard_normal((n, 3)) * 10.0 ** rng.uniform(-6, 3)
+        paths[spline_rows(x, y, np.empty((4, n - 1, 3)))] += 1
+        out = np.empty((4, n - 1, 3))
+        spline_coefficients(x, y, out)
+        assert np.array_equal(out, CubicSpline(x, y, axis=0).c), k
+    assert paths[0] > 50 and paths[-1] > 50, paths
 
 
 def test_spline_coefficients_need_four_samples():

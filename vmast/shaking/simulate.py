@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_banded
+from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
 from vmast.config.powertrain import PowertrainConfig
@@ -21,6 +21,7 @@ from vmast.io.channel import Channel, ChannelSet
 from vmast.shaking import _kernels as kern
 from vmast.shaking._etd import run_etd4
 from vmast.shaking._rotfit import best_rotations
+from vmast.shaking._spline import spline_rows
 from vmast.shaking.etd import etd_linearise, etd_setup
 from vmast.shaking.model import (
     AXES,
@@ -194,36 +195,18 @@ def mount_frames(model: ShakingModel, FG: np.ndarray, D: np.ndarray, F: np.ndarr
 
 def spline_coefficients(x: np.ndarray, y: np.ndarray, out: np.ndarray) -> np.ndarray:
     """``scipy.interpolate.CubicSpline(x, y, axis=0).c`` (not-a-knot) of ``y`` (n, m),
-    n ≥ 4, written into ``out`` (4, n − 1, m): scipy's own operations in its order (one
-    banded solve for the slopes, then the Hermite coefficients), so bit-identical (tested),
-    without its generic input handling and piecewise-polynomial object — half its time on a
-    200 s drive."""
+    n ≥ 4, written into ``out`` (4, n − 1, m): scipy's own operations in its order, so
+    bit-identical (tested), compiled (:func:`vmast.shaking._spline.spline_rows`: one pass
+    for the slopes and the right-hand sides, LAPACK dgtsv's elimination along the rows, one
+    pass for the coefficients) instead of scipy's generic handling, banded solve down
+    strided columns and a dozen temporaries: a 200 s drive's nine columns in 6 ms instead of
+    35. Unevenly spaced knots whose elimination needs row interchanges (never a drive's):
+    scipy's spline itself."""
     n = x.shape[0]
     if n < 4:
         raise InputError(f"the drive must have at least 4 samples, got {n}")
-    dx = np.diff(x)
-    dxr = dx.reshape(-1, 1)
-    slope = np.diff(y, axis=0) / dxr
-    A = np.zeros((3, n))
-    b = np.empty((n, y.shape[1]))
-    A[1, 1:-1] = 2 * (dx[:-1] + dx[1:])
-    A[0, 2:] = dx[:-1]
-    A[-1, :-2] = dx[1:]
-    b[1:-1] = 3 * (dxr[1:] * slope[:-1] + dxr[:-1] * slope[1:])
-    A[1, 0] = dx[1]
-    A[0, 1] = x[2] - x[0]
-    d = x[2] - x[0]
-    b[0] = ((dxr[0] + 2 * d) * dxr[1] * slope[0] + dxr[0] ** 2 * slope[1]) / d
-    A[1, -1] = dx[-2]
-    A[-1, -2] = x[-1] - x[-3]
-    d = x[-1] - x[-3]
-    b[-1] = (dxr[-1] ** 2 * slope[-2] + (2 * d + dxr[-1]) * dxr[-2] * slope[-1]) / d
-    sl = solve_banded((1, 1), A, b, overwrite_ab=True, overwrite_b=True, check_finite=False)
-    t = (sl[:-1] + sl[1:] - 2 * slope) / dxr
-    out[0] = t / dxr
-    out[1] = (slope - sl[:-1]) / dxr - t
-    out[2] = sl[:-1]
-    out[3] = y[:-1]
+    if spline_rows(x, y, out) != 0:
+        out[...] = CubicSpline(x, y, axis=0).c
     return out
 
 
@@ -689,21 +672,27 @@ def _drive_frame(drive: ChannelSet, model: ShakingModel) -> np.ndarray:
     n = drive.n
     points = list(model.mounts) + list(model.link_points)
     chans = [drive[f"{m}_{ax}"] for m in points for ax in AXES]
-    disp = np.empty((n, len(points), 3))
-    flat = disp.reshape(n, -1)
-    for j, ch in enumerate(chans):
-        flat[:, j] = ch.data
-    # one finiteness check over the whole array; the channel-by-channel checks (in their
-    # order, units first) only to name the failing channel
+    # the channels as rows first (sequential copies, each row scaled and offset while it is
+    # in cache: the same x · MM + point0 as before), then one transposed copy into the
+    # (n, points, 3) layout, instead of a strided column write per channel and two
+    # broadcast passes over the whole array
+    rows = np.array([ch.data for ch in chans], dtype=float)
+    # one finiteness check for the whole drive: a sum is finite only if every sample is (a
+    # finite sum that overflows only sends it to the channel-by-channel checks below, in
+    # their order, units first, which name the failing channel)
     if (not all(ch.units.strip().lower() in ("mm", "") for ch in chans)
-            or not np.isfinite(disp).all()):
+            or not math.isfinite(float(np.add.reduce(rows, axis=None)))):
         for ch in chans:
             if ch.units.strip().lower() not in ("mm", ""):
                 raise InputError(f"drive channel {ch.name!r}: units {ch.units!r}, expected mm")
             ch.check_finite(drive.name or None)
-    # in place: the same disp · MM + points0, without two more arrays of the drive's size
-    disp *= MM
-    disp += model.points0[None, :, :]
+    p0 = model.points0.reshape(-1)
+    for j in range(rows.shape[0]):
+        r = rows[j]
+        r *= MM
+        r += p0[j]
+    disp = np.empty((n, len(points), 3))
+    disp.reshape(n, -1)[...] = rows.T
     return disp
 
 
