@@ -16,12 +16,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
-from scipy.spatial.transform import Rotation
 
 from vmast.config.mounts import mount_rotation
 from vmast.config.powertrain import PowertrainConfig
 from vmast.errors import ModelError
 from vmast.shaking import _kernels as kern
+from vmast.shaking import _quat
 
 __all__ = ["ShakingModel", "build_model", "static_equilibrium", "Equilibrium", "linearise",
            "LinearModel", "state_from_pose", "AXES"]
@@ -266,7 +266,7 @@ def build_model(powertrain: PowertrainConfig, *, gravity: float | None = None) -
 def state_from_pose(model: ShakingModel, x: np.ndarray, rotvec: np.ndarray,
                     v: np.ndarray | None = None, w: np.ndarray | None = None) -> np.ndarray:
     """The 13-element state from a CM position [m], rotation vector [rad] and velocities."""
-    q = Rotation.from_rotvec(rotvec).as_quat()  # scalar last
+    q = _quat.from_rotvec(rotvec)  # scalar last: scipy's from_rotvec, bit for bit
     y = np.zeros(13)
     y[0:3] = x
     y[3] = q[3]
@@ -309,14 +309,14 @@ def _generalised_force(model: ShakingModel, y: np.ndarray, xf: np.ndarray, vf: n
     return out
 
 
-def _perturbed_state(model: ShakingModel, x_eq: np.ndarray, r_eq: Rotation, q6: np.ndarray,
+def _perturbed_state(model: ShakingModel, x_eq: np.ndarray, r_eq: tuple, q6: np.ndarray,
                      qd6: np.ndarray, Req: np.ndarray | None = None) -> np.ndarray:
     """The state at coordinates ``q6``, rates ``qd6`` about the pose ``(x_eq, r_eq)``
-    (``Req``: ``r_eq.as_matrix()``, when the caller has it)."""
+    (``r_eq`` a quaternion ``(x, y, z, w)``, :mod:`._quat`; ``Req``: its matrix, when the
+    caller has it)."""
     if Req is None:
-        Req = r_eq.as_matrix()
-    rot = r_eq * Rotation.from_rotvec(q6[3:])
-    qq = rot.as_quat()
+        Req = _quat.as_matrix(r_eq)
+    qq = _quat.compose(r_eq, _quat.from_rotvec(q6[3:]))
     y = np.zeros(13)
     y[0:3] = x_eq + Req @ q6[:3]
     y[3] = qq[3]
@@ -358,14 +358,16 @@ def static_equilibrium(model: ShakingModel, *, frame: np.ndarray | None = None,
     xf = extend_frame(model, model.points0 if frame is None else frame, chassis_rotation)
     vf = np.zeros_like(xf)
     x = model.cm0.copy()
-    rot = Rotation.identity()
+    # the pose's rotation as a quaternion tuple: scipy's Rotation arithmetic bit for bit
+    # (vmast.shaking._quat), without a Rotation object per evaluation
+    rot = _quat.IDENTITY
     zero6 = np.zeros(6)
     scale = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
     # the kernel's arguments and work arrays once for the ~40 evaluations
     args = model.kernel_args()
     work = model.work_arrays()
     for it in range(1, max_iter + 1):
-        r_mat = rot.as_matrix()
+        r_mat = _quat.as_matrix(rot)
 
         def Q(q6, x=x, rot=rot, Req=r_mat):
             return _generalised_force(model, _perturbed_state(model, x, rot, q6, zero6, Req),
@@ -389,11 +391,11 @@ def static_equilibrium(model: ShakingModel, *, frame: np.ndarray | None = None,
         big = np.max(np.abs(step))
         if big > 0.02:
             step *= 0.02 / big
-        x = x + rot.as_matrix() @ step[:3]
-        rot = rot * Rotation.from_rotvec(step[3:])
+        x = x + _quat.as_matrix(rot) @ step[:3]
+        rot = _quat.compose(rot, _quat.from_rotvec(step[3:]))
         if np.max(np.abs(step)) < tol:
-            res = float(np.max(np.abs(Q(zero6, x, rot, rot.as_matrix()))))
-            return Equilibrium(x=x, rotvec=rot.as_rotvec(), residual=res, iterations=it)
+            res = float(np.max(np.abs(Q(zero6, x, rot, _quat.as_matrix(rot)))))
+            return Equilibrium(x=x, rotvec=_quat.as_rotvec(rot), residual=res, iterations=it)
     raise ModelError(
         f"powertrain: static equilibrium did not converge in {max_iter} Newton iterations "
         f"(last step {np.max(np.abs(step)):.3g}); check the stiffness curves")
@@ -435,8 +437,8 @@ def linearise(model: ShakingModel, equilibrium: Equilibrium | None = None, *,
     xf0 = np.asarray(model.points0 if frame is None else frame, float)[:npts]
     rot_row = np.zeros((1, 3)) if chassis_rotation is None else np.reshape(chassis_rotation,
                                                                            (1, 3))
-    rot = Rotation.from_rotvec(eq.rotvec)
-    Req = rot.as_matrix()
+    rot = _quat.from_rotvec(eq.rotvec)
+    Req = _quat.as_matrix(rot)
     zero6 = np.zeros(6)
     vf0 = np.zeros_like(xf0)
 
