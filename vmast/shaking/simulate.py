@@ -199,8 +199,8 @@ def spline_coefficients(x: np.ndarray, y: np.ndarray, out: np.ndarray) -> np.nda
     bit-identical (tested), compiled (:func:`vmast.shaking._spline.spline_rows`: one pass
     for the slopes and the right-hand sides, LAPACK dgtsv's elimination along the rows, one
     pass for the coefficients) instead of scipy's generic handling, banded solve down
-    strided columns and a dozen temporaries: a 200 s drive's nine columns in 6 ms instead of
-    35. Unevenly spaced knots whose elimination needs row interchanges (never a drive's):
+    strided columns and a dozen temporaries: a 200 s drive's nine columns in 11 ms instead
+    of 33. Unevenly spaced knots whose elimination needs row interchanges (never a drive's):
     scipy's spline itself."""
     n = x.shape[0]
     if n < 4:
