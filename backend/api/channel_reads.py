@@ -19,6 +19,7 @@ from typing import Any
 
 from fastapi.responses import StreamingResponse
 
+from backend.storage import jsonable
 from vmast.errors import InputError
 
 __all__ = ["check_read_size", "stream_json", "BLOCK"]
@@ -44,23 +45,11 @@ def check_read_size(*, n_samples: int, t0: float, dt: float, t_start: float | No
             f"max_points=4000 for a plot envelope) or a narrower t_start … t_end")
 
 
-def nonfinite_as_null(v: Any) -> Any:
-    """``v`` (JSON-like) with every NaN / ±Infinity replaced by ``None``: JSON has neither, a
-    read answers them as null."""
-    if isinstance(v, float):
-        return v if math.isfinite(v) else None
-    if isinstance(v, dict):
-        return {k: nonfinite_as_null(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [nonfinite_as_null(x) for x in v]
-    return v
-
-
 def _block(values: list[Any]) -> str:
     try:
         return json.dumps(values, allow_nan=False)[1:-1]
-    except ValueError:  # NaN / Infinity
-        return json.dumps(nonfinite_as_null(values))[1:-1]
+    except ValueError:  # NaN / Infinity: JSON has neither → null
+        return json.dumps(jsonable(values))[1:-1]
 
 
 def _chunks(head: str, d: dict[str, Any], long_keys: tuple[str, ...]) -> Iterator[bytes]:

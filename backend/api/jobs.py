@@ -12,7 +12,7 @@ from sqlalchemy.orm import selectinload
 
 from backend.api.channel_binary import MEDIA_TYPE as BINARY_MEDIA_TYPE
 from backend.api.channel_binary import binary_channels
-from backend.api.channel_reads import check_read_size, nonfinite_as_null, stream_json
+from backend.api.channel_reads import check_read_size, stream_json
 from backend.api.deps import NotFound, SessionDep, SettingsDep, get_or_404
 from backend.api.events import MAX_POINTS_LIMIT
 from backend.models import Batch, Job
@@ -26,6 +26,7 @@ from backend.services.results import (
     preload_inputs,
     result_row,
 )
+from backend.storage import jsonable
 from backend.validation import IdPath, IdQuery, StrictJSONRoute, check_id
 from vmast.errors import InputError
 
@@ -143,7 +144,7 @@ def job_channels(job_id: IdPath, group: str, settings: SettingsDep, s: SessionDe
     try:
         return JSONResponse(body)
     except ValueError:   # NaN / ±inf samples: null, as the one-channel read writes them
-        return JSONResponse(nonfinite_as_null(body))
+        return JSONResponse(jsonable(body))
 
 
 def _check_size(row, job_id: int, group: str, channel: str, max_points, t_start, t_end,
