@@ -3,76 +3,31 @@ linearisation as :func:`vmast.shaking.modes`, without its per-evaluation Python 
 
 :func:`vmast.shaking.modes` linearises about the static equilibrium by calling the compiled
 right-hand side through :func:`vmast.shaking.model._generalised_force` about a hundred times,
-each call building ``scipy.spatial.transform.Rotation`` objects, stacking the frame-side
-arrays and re-packing the model's kernel arguments (≈ 0.6 ms a call, 60 ms a design); and it
-also differentiates the frame-side input matrices, which the modes do not use. Here the same
-Newton iteration (same start, step, damping and tolerance) and the same central differences
-(step 1e-7) call the same kernel (:func:`vmast.shaking._kernels.rhs`) with the state built by
-plain quaternion arithmetic and preallocated arrays (≈ 2 ms a design). The result differs
-from :func:`vmast.shaking.modes` only by floating-point rounding in composing the rotations
-(frequencies to ~1e-12 relative; ``tests/studies/test_fastmodes.py``); a powertrain using
-features this path does not know falls back to :func:`vmast.shaking.modes` itself.
+each call stacking the frame-side arrays into fresh ones; and it also differentiates the
+frame-side input matrices, which the modes do not use. Here the same Newton iteration (same
+start, step, damping and tolerance) and the same central differences (step 1e-7) call the same
+kernel (:func:`vmast.shaking._kernels.rhs`) with the state built by the same quaternion
+arithmetic (:mod:`vmast.shaking._quat`) and preallocated arrays (≈ 2 ms a design). The
+equilibrium is the same; the result differs from :func:`vmast.shaking.modes` only by
+floating-point rounding (frequencies to ~1e-12 relative at most;
+``tests/studies/test_fastmodes.py``); a powertrain using features this path does not know
+falls back to :func:`vmast.shaking.modes` itself.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
 from vmast.config.powertrain import PowertrainConfig
 from vmast.errors import ModelError
 from vmast.shaking import _kernels as kern
+from vmast.shaking import _quat
 from vmast.shaking.modal import ModalResult, modes
 from vmast.shaking.model import Equilibrium, LinearModel, ShakingModel, build_model
 
 __all__ = ["fast_modes", "fast_linearise", "study_modes"]
 
 _H = 1e-7  # central-difference step [m, rad], as vmast.shaking.model
-
-
-def _quat_rotvec(th: np.ndarray) -> tuple[float, float, float, float]:
-    """(w, x, y, z) of a rotation vector (scipy's small-angle series below 1e-3 rad)."""
-    a = math.sqrt(th[0] * th[0] + th[1] * th[1] + th[2] * th[2])
-    if a <= 1e-3:
-        a2 = a * a
-        s = 0.5 - a2 / 48.0 + a2 * a2 / 3840.0
-    else:
-        s = math.sin(a / 2.0) / a
-    return math.cos(a / 2.0), s * th[0], s * th[1], s * th[2]
-
-
-def _qmul(p, q):
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    w = pw * qw - (px * qx + py * qy + pz * qz)
-    x = pw * qx + qw * px + (py * qz - pz * qy)
-    y = pw * qy + qw * py + (pz * qx - px * qz)
-    z = pw * qz + qw * pz + (px * qy - py * qx)
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    return w / n, x / n, y / n, z / n
-
-
-def _qmatrix(q) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-def _qrotvec(q) -> np.ndarray:
-    w, x, y, z = q
-    if w < 0:
-        w, x, y, z = -w, -x, -y, -z
-    n = math.sqrt(x * x + y * y + z * z)
-    ang = 2.0 * math.atan2(n, w)
-    if ang <= 1e-3:
-        a2 = ang * ang
-        s = 2.0 + a2 / 12.0 + 7.0 * a2 * a2 / 2880.0
-    else:
-        s = ang / math.sin(ang / 2.0)
-    return np.array([s * x, s * y, s * z])
 
 
 class _Evaluator:
@@ -99,7 +54,9 @@ class _Evaluator:
         (None: zero)."""
         y = self.y
         y[0:3] = x if du is None else x + Req @ du
-        y[3], y[4], y[5], y[6] = q if qr is None else _qmul(q, qr)
+        qq = q if qr is None else _quat.compose(q, qr)
+        y[3] = qq[3]                    # (x, y, z, w) → the state's w, x, y, z
+        y[4:7] = qq[:3]
         if dv is None:
             y[7:13] = 0.0
         else:
@@ -112,9 +69,6 @@ class _Evaluator:
         return out
 
 
-_ID = (1.0, 0.0, 0.0, 0.0)
-
-
 def _perturbations() -> list[tuple[np.ndarray, tuple]]:
     out = []
     for j in range(6):
@@ -122,7 +76,7 @@ def _perturbations() -> list[tuple[np.ndarray, tuple]]:
             du = np.zeros(3)
             th = np.zeros(3)
             (du if j < 3 else th)[j % 3] = sgn * _H
-            out.append((du if j < 3 else None, _quat_rotvec(th) if j >= 3 else None))
+            out.append((du if j < 3 else None, _quat.from_rotvec(th) if j >= 3 else None))
     return out
 
 
@@ -132,9 +86,9 @@ _PERT = _perturbations()
 def _equilibrium(ev: _Evaluator, *, tol: float = 1e-10, max_iter: int = 60) -> Equilibrium:
     model = ev.model
     x = model.cm0.copy()
-    q = _ID
+    q = _quat.IDENTITY
     for it in range(1, max_iter + 1):
-        Req = _qmatrix(q)
+        Req = _quat.as_matrix(q)
         q0 = ev.force(x, q, Req, None, None, None, None)
         J = np.empty((6, 6))
         for j in range(6):
@@ -155,11 +109,11 @@ def _equilibrium(ev: _Evaluator, *, tol: float = 1e-10, max_iter: int = 60) -> E
         if big > 0.02:
             step *= 0.02 / big
         x = x + Req @ step[:3]
-        q = _qmul(q, _quat_rotvec(step[3:]))
+        q = _quat.compose(q, _quat.from_rotvec(step[3:]))
         if np.max(np.abs(step)) < tol:
-            Req = _qmatrix(q)
+            Req = _quat.as_matrix(q)
             res = float(np.max(np.abs(ev.force(x, q, Req, None, None, None, None))))
-            return Equilibrium(x=x, rotvec=_qrotvec(q), residual=res, iterations=it)
+            return Equilibrium(x=x, rotvec=_quat.as_rotvec(q), residual=res, iterations=it)
     raise ModelError(
         f"powertrain: static equilibrium did not converge in {max_iter} Newton iterations "
         f"(last step {np.max(np.abs(step)):.3g}); check the stiffness curves")
@@ -170,8 +124,8 @@ def fast_linearise(model: ShakingModel) -> LinearModel:
     matrices ``BK``, ``BC`` are left empty (shape (6, 0)): the modes do not use them."""
     ev = _Evaluator(model)
     eq = _equilibrium(ev)
-    q = _quat_rotvec(eq.rotvec)
-    Req = _qmatrix(q)
+    q = _quat.from_rotvec(eq.rotvec)
+    Req = _quat.as_matrix(q)
     K = np.empty((6, 6))
     C = np.empty((6, 6))
     for j in range(6):
