@@ -69,6 +69,16 @@ async function parseBody(resp) {
   return await resp.text();
 }
 
+/**
+ * The ApiError of a failed answer (`resp.ok` false), with the server's words; a 401 first
+ * tells the page to ask for a token. For every fetch() of the API, JSON or not.
+ */
+export async function apiError(resp) {
+  const data = await parseBody(resp);
+  if (resp.status === 401) tokenListeners.forEach((fn) => fn());
+  return new ApiError(resp.status, errorText(data, resp.status), data);
+}
+
 /** fetch() an API path and return parsed JSON; throws ApiError with the server's words. */
 export async function api(path, { method = "GET", json, body, headers = {}, signal } = {}) {
   const h = { Accept: "application/json", ...authHeaders(), ...headers };
@@ -78,12 +88,8 @@ export async function api(path, { method = "GET", json, body, headers = {}, sign
     payload = JSON.stringify(json);
   }
   const resp = await fetch(path, { method, headers: h, body: payload, signal });
-  const data = await parseBody(resp);
-  if (!resp.ok) {
-    if (resp.status === 401) tokenListeners.forEach((fn) => fn());
-    throw new ApiError(resp.status, errorText(data, resp.status), data);
-  }
-  return data;
+  if (!resp.ok) throw await apiError(resp);
+  return await parseBody(resp);
 }
 
 /**

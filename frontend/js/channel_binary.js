@@ -7,7 +7,7 @@
 // The header is the JSON answer with each channel's `t` and `y` replaced by `points`; the
 // arrays follow in channel order, `t` then `y` of each, 8-byte aligned.
 
-import { ApiError, apiHeaders, errorText } from "./api.js";
+import { apiError, apiHeaders } from "./api.js";
 
 export const BINARY_MEDIA_TYPE = "application/vnd.vmast.channels";
 const MAGIC = [0x56, 0x4d, 0x43, 0x42];   // "VMCB"
@@ -39,15 +39,10 @@ export function decodeChannels(buffer) {
   return head;
 }
 
-/** GET a group read (`path` without `format=`) as binary; throws ApiError with the server's words. */
+/** GET a group read (`path` without `format=`) as binary; throws ApiError with the server's words (api.js apiError). */
 export async function fetchChannelsBinary(path) {
   const url = `${path}${path.includes("?") ? "&" : "?"}format=binary`;
   const resp = await fetch(url, { headers: { Accept: `${BINARY_MEDIA_TYPE}, application/json`, ...apiHeaders() } });
-  if (!resp.ok) {
-    const type = resp.headers.get("content-type") || "";
-    let body = null;
-    try { body = type.includes("application/json") ? await resp.json() : await resp.text(); } catch (e) { /* none */ }
-    throw new ApiError(resp.status, errorText(body, resp.status), body);
-  }
+  if (!resp.ok) throw await apiError(resp);
   return decodeChannels(await resp.arrayBuffer());
 }
