@@ -593,7 +593,6 @@ def _step_check(fine, cd, ct, dt, args, out, states, window_s, nm) -> dict:
     return {"max_change": worst, "row": row, "window_starts_s": starts, "window_s": L * dt}
 
 
-
 @dataclass(frozen=True, eq=False)
 class ShakeResult:
     """Result of :func:`shake`.
