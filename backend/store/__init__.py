@@ -5,7 +5,8 @@
 * :func:`put_content` — store bytes under ``<folder>/<h[:2]>/<h><suffix>``, after checking
   free space (:class:`StorageFull` → HTTP 507).
 * :func:`write_group` / :func:`open_group` — a channel group as one chunked, compressed
-  container with a min/max pyramid (:mod:`backend.store.chunked`).
+  container with a min/max pyramid (:mod:`backend.store.chunked`), named by the SHA-256 of
+  its header (which holds every segment's hash).
 * :func:`read_verified` — bytes whose SHA-256 must match the database (:class:`CorruptData`).
 * :func:`lease` — mark objects as in use (a download, a job reading its inputs) so that
   deletion and retention leave them alone until released.
@@ -118,15 +119,24 @@ def read_verified(settings: Settings, key: str, sha256: str, *, what: str) -> by
 def write_group(settings: Settings, folder: str, channels: Sequence[tuple[str, str, np.ndarray]],
                 *, dt: float, t0: float, dtypes: Sequence[str] | None = None
                 ) -> tuple[str, str, dict[str, Any]]:
-    """Encode and store a channel group; return (key, sha256, row meta)."""
+    """Encode and store a channel group; return (key, content hash, row meta).
+
+    The content hash, which names the object, is the SHA-256 of its header: the header
+    holds the hash of every segment (and their offsets and lengths), so it stands for the
+    whole content without a second pass over the bytes (a 200 s ``full`` job stores 19 MB
+    of containers: one SHA-256 pass over them costs 0.12 s on the bench host). The reader
+    checks the header against it and each segment against the header.
+    """
     blob, header = encode_group(channels, dt=dt, t0=t0, dtypes=dtypes)
-    key, h = put_content(settings, folder, blob, ".vcg")
     hb = json.dumps(header, separators=(",", ":")).encode()
+    h = hashlib.sha256(hb).hexdigest()
+    key = f"{folder}/{h[:2]}/{h}.vcg"
+    ensure_space(settings, len(blob), what=key)
+    get_store(settings).put(key, blob)
     meta = {"channels": [{"name": c["name"], "units": c["units"], "dtype": c["dtype"]}
                          for c in header["channels"]],
             "dt": float(dt), "t0": float(t0), "n": int(header["n"]),
-            "header_sha256": hashlib.sha256(hb).hexdigest(), "header_len": len(hb),
-            "bytes": len(blob)}
+            "header_sha256": h, "header_len": len(hb), "bytes": len(blob)}
     return key, h, meta
 
 

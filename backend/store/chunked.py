@@ -18,9 +18,13 @@ Segments are compressed with Blosc2 (byte shuffle + bytedelta + Zstandard level 
 measurement, see ``docs/operations.md``: on a 200 s ``full`` job's ``drive`` and ``loads``
 level 1 stores 1.200× smaller than raw float64 against level 5's 1.216×, in 23 ms instead
 of 130 ms of one core — every job and every upload pays it). Decoding does not depend on
-the level: containers written at another level read the same. Every segment carries the first 32 hex digits of
-its SHA-256 in the header, and the header's own SHA-256 lives in the database row: every
-read is checked, and a mismatch raises :class:`CorruptData`.
+the level: containers written at another level read the same. Every segment carries a
+128-bit hash in the header (32 hex digits: BLAKE2b-128 from version 2 on, the first half of
+its SHA-256 in version 1, both read), and the header's own SHA-256 lives in the database
+row and names the object (:func:`backend.store.write_group`): a hash tree, so every byte is
+hashed once when written, and every read is checked; a mismatch raises
+:class:`CorruptData`. BLAKE2b because it is the faster of the two in software: on a CPU
+without SHA extensions (the bench host of ``docs/operations.md``) 277 against 156 MB/s.
 """
 
 from __future__ import annotations
@@ -40,7 +44,8 @@ __all__ = ["CorruptData", "encode_group", "GroupReader", "CHUNK", "BLOCK", "FANO
            "LEVEL_CHUNK", "MAGIC", "window_indices", "array_envelope"]
 
 MAGIC = b"VMCG"
-VERSION = 1
+#: 2: segment hashes BLAKE2b-128 (1: SHA-256 truncated to 128 bits; still read)
+VERSION = 2
 #: samples per data chunk
 CHUNK = 65536
 #: samples per level-0 pyramid block
@@ -59,7 +64,22 @@ class CorruptData(Exception):
 
 
 def _h(data: bytes) -> str:
+    """The hash of a segment written now (:data:`VERSION` 2)."""
+    return hashlib.blake2b(data, digest_size=16).hexdigest()
+
+
+def _h_v1(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()[:32]
+
+
+def _segment_hash(version: int) -> Callable[[bytes], str]:
+    """The segment hash of containers of header ``version``."""
+    if version == 1:
+        return _h_v1
+    if version == 2:
+        return _h
+    raise CorruptData(f"container version {version} is not known to this VMAST "
+                      f"(it reads 1 and 2)")
 
 
 def _compress(a: np.ndarray) -> bytes:
@@ -247,6 +267,7 @@ class GroupReader:
                 while len(_HEADERS) > _HEADERS_MAX:
                     _HEADERS.popitem(last=False)
         self.header = hdr
+        self._hash = _segment_hash(int(hdr.get("version", 1)))
         self._base = _PREFIX.size + header_len
         self.n = int(hdr["n"])
         self.dt = float(hdr["dt"])
@@ -257,9 +278,22 @@ class GroupReader:
     def _segment(self, entry: list[Any], what: str) -> bytes:
         off, length, h = entry[0], entry[1], entry[2]
         buf = self._read(self._base + off, length)
-        if len(buf) != length or _h(buf) != h:
+        if len(buf) != length or self._hash(buf) != h:
             raise CorruptData(f"{self.name}: {what} does not match its recorded hash")
         return buf
+
+    def verify(self) -> int:
+        """Check every segment against its hash (:class:`CorruptData` naming the first bad
+        one); return the number of bytes checked. What a whole-file hash would tell."""
+        total = 0
+        for c in self.header["channels"]:
+            for k, e in enumerate(c["chunks"]):
+                total += len(self._segment(e, f"channel {c['name']!r} chunk {k}"))
+            for li, lev in enumerate(c["levels"]):
+                for k, e in enumerate(lev["chunks"]):
+                    total += len(self._segment(
+                        e, f"channel {c['name']!r} pyramid level {li} part {k}"))
+        return total
 
     def _chan(self, index: int) -> dict[str, Any]:
         return self.header["channels"][index]

@@ -131,3 +131,51 @@ def test_a_damaged_segment_or_header_is_reported_never_returned():
     with pytest.raises(CorruptData, match="header"):
         GroupReader(lambda a, n: bytes(tampered[a:a + n]), name="other",
                     header_sha256=header_hash(hb) + "", header_len=len(hb))
+
+
+def test_segment_hashes_are_blake2b_and_version_1_containers_still_read(monkeypatch):
+    """Version 2 hashes segments with BLAKE2b-128; a version-1 container (SHA-256 truncated
+    to 128 bits, as written before) reads bit for bit and its damage is still found."""
+    import hashlib
+
+    import backend.store.chunked as chunked
+
+    y = _signal(CHUNK + 1000)
+    blob, header = encode_group([("c", "N", y)], dt=1 / 512, t0=0.0)
+    assert header["version"] == 2
+    off, length, h = header["channels"][0]["chunks"][0][:3]
+    seg = blob[len(blob) - sum(e[1] for e in _entries(header)) + off:][:length]
+    assert h == hashlib.blake2b(seg, digest_size=16).hexdigest()
+    assert _reader(blob, header).verify() == sum(e[1] for e in _entries(header))
+
+    # a container as version 1 wrote it
+    monkeypatch.setattr(chunked, "VERSION", 1)
+    monkeypatch.setattr(chunked, "_h", lambda d: hashlib.sha256(d).hexdigest()[:32])
+    blob1, header1 = encode_group([("c", "N", y)], dt=1 / 512, t0=0.0)
+    monkeypatch.undo()
+    assert header1["version"] == 1 and header1["channels"][0]["chunks"][0][2] != h
+    np.testing.assert_array_equal(_reader(blob1, header1).read(0), y)
+    assert _reader(blob1, header1).envelope(0, max_points=100)["y"]
+    hb1 = json.dumps(header1, separators=(",", ":")).encode()
+    assert _reader(blob1, header1).verify() == len(blob1) - 12 - len(hb1)
+    bad = bytearray(blob1)
+    bad[-100] ^= 0x01          # in the last pyramid segment
+    with pytest.raises(CorruptData, match="'c' pyramid level .* does not match"):
+        _reader(bytes(bad), header1).verify()
+
+
+def test_an_unknown_container_version_is_refused_by_name(monkeypatch):
+    import backend.store.chunked as chunked
+
+    monkeypatch.setattr(chunked, "VERSION", 7)     # as a later VMAST might write
+    blob, header = encode_group([("c", "N", _signal(1000))], dt=1 / 512, t0=0.0)
+    monkeypatch.undo()
+    with pytest.raises(CorruptData, match="version 7 is not known"):
+        _reader(blob, header)
+
+
+def _entries(header):
+    for c in header["channels"]:
+        yield from c["chunks"]
+        for lev in c["levels"]:
+            yield from lev["chunks"]

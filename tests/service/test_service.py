@@ -54,6 +54,22 @@ def _result_rows(svc, job_id: int) -> list[tuple[str, str, str, str]]:
                          'WHERE job_id = ?', (job_id,)).fetchall()
 
 
+def _assert_complete(path, digest: str) -> None:
+    """A stored file is whole: a JSON file's SHA-256 is ``digest``; a container's header
+    hashes to ``digest`` (what names it) and every segment to its hash in the header."""
+    data = path.read_bytes()
+    if path.suffix != ".vcg":
+        assert hashlib.sha256(data).hexdigest() == digest, path
+        return
+    from backend.store.chunked import GroupReader
+
+    hlen = int.from_bytes(data[8:12], "little")
+    assert hashlib.sha256(data[12:12 + hlen]).hexdigest() == digest, path
+    r = GroupReader(lambda a, n: data[a:a + n], name=str(path), header_sha256=digest,
+                    header_len=hlen)
+    assert r.verify() == len(data) - 12 - hlen, path
+
+
 def test_refuses_public_host_without_token(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
     out = subprocess.run([sys.executable, "-m", "vmast.cli", "serve", "--host", "0.0.0.0",
@@ -126,7 +142,7 @@ def test_worker_killed_mid_job_still_succeeds_once(sqlite_service, event_factory
     stored = [(g, path, digest) for g, fmt, path, digest in rows if fmt != "derived"]
     assert stored and all(path for _, path, _ in stored), rows
     for _group, path, digest in stored:  # derived groups are recomputed on demand, no file
-        assert hashlib.sha256((svc.data_dir / path).read_bytes()).hexdigest() == digest
+        _assert_complete(svc.data_dir / path, digest)
     batch = svc.client.get("/api/jobs", params={"batch_id": batch_id}).json()
     assert [j["id"] for j in batch] == [job_id], "no job was duplicated"
 
