@@ -8,7 +8,6 @@ from fastapi import APIRouter, Query, Response
 from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse, StreamingResponse
 from sqlalchemy import select
-from sqlalchemy.orm import selectinload
 
 from backend.api.channel_binary import MEDIA_TYPE as BINARY_MEDIA_TYPE
 from backend.api.channel_binary import binary_channels
@@ -24,6 +23,7 @@ from backend.services.results import (
     job_dict,
     job_result,
     preload_inputs,
+    preload_results,
     result_row,
 )
 from backend.storage import jsonable
@@ -48,7 +48,7 @@ def queue_jobs(req: JobRequest, settings: SettingsDep, s: SessionDep) -> dict:
 def list_jobs(s: SessionDep, batch_id: IdQuery | None = None,
               status: Annotated[str | None, Query()] = None,
               limit: Annotated[int, Query(ge=1, le=10_000)] = 1000) -> list[dict]:
-    q = select(Job).order_by(Job.id.desc()).limit(limit).options(selectinload(Job.results))
+    q = select(Job).order_by(Job.id.desc()).limit(limit)
     if batch_id is not None:
         get_or_404(s, Batch, batch_id, "batch")
         q = q.where(Job.batch_id == batch_id)
@@ -56,7 +56,8 @@ def list_jobs(s: SessionDep, batch_id: IdQuery | None = None,
         q = q.where(Job.status == status)
     jobs = list(reversed(s.scalars(q).all()))
     names = preload_inputs(s, jobs)
-    return [job_dict(j, names) for j in jobs]
+    results = preload_results(s, jobs)
+    return [job_dict(j, names, results[j.id]) for j in jobs]
 
 
 @router.get("/jobs/{job_id}", summary="Status, progress, error and timings of a job "

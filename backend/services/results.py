@@ -5,7 +5,9 @@ from __future__ import annotations
 import io
 import math
 import tempfile
+import threading
 import zipfile
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
@@ -20,8 +22,8 @@ from backend.storage import jsonable
 from vmast.errors import InputError
 from vmast.io.channel import ChannelSet
 
-__all__ = ["preload_inputs", "job_dict", "job_result", "result_row", "download", "compare",
-           "DOWNLOAD_WHAT", "DOWNLOAD_FORMATS", "NotReady"]
+__all__ = ["preload_inputs", "preload_results", "job_dict", "job_result", "result_row",
+           "download", "compare", "DOWNLOAD_WHAT", "DOWNLOAD_FORMATS", "NotReady"]
 
 DOWNLOAD_WHAT = ("drive", "loads", "motion")
 DOWNLOAD_FORMATS = ("rsp", "mat", "csv", "dac")
@@ -66,7 +68,66 @@ def preload_inputs(s: Session, jobs: list[Job]) -> dict[tuple[str, int], str]:
     return names
 
 
-def job_dict(job: Job, names: dict[tuple[str, int], str] | None = None) -> dict[str, Any]:
+#: (content hash, group, format) → a result row's entry in ``job_dict``'s ``results``: a row's
+#: channels, dt and n are those of its container's header, which its content hash names, so
+#: the entry of a hash is the same in every database and at every re-run; a poll of a batch
+#: decodes each row's JSON meta once per process, not at every poll (on a batch of 15 finished
+#: ``full`` jobs those decodes and the ORM rows were 60 % of ``GET /api/jobs``)
+_RESULT_ENTRIES: OrderedDict[tuple[str, str, str], dict[str, Any]] = OrderedDict()
+_RESULT_ENTRIES_LOCK = threading.Lock()
+_RESULT_ENTRIES_MAX = 50_000
+_IN_CHUNK = 500
+
+
+def _result_entry(group: str, fmt: str, meta: dict[str, Any] | None) -> dict[str, Any]:
+    meta = meta or {}
+    return {"group": group, "format": fmt, "channels": meta.get("channels", []),
+            "dt": meta.get("dt"), "n": meta.get("n")}
+
+
+def preload_results(s: Session, jobs: list[Job]) -> dict[int, list[dict[str, Any]]]:
+    """``job_dict``'s ``results`` of ``jobs`` (job id → entries in id order), from one query
+    of the rows' keys and, for keys this process has not seen yet, one of their metadata."""
+    ids = [j.id for j in jobs]
+    rows: list[tuple[int, int, tuple[str, str, str]]] = []
+    for i in range(0, len(ids), _IN_CHUNK):
+        rows.extend((rid, jid, (h, group, fmt)) for rid, jid, h, group, fmt in s.execute(
+            select(Result.id, Result.job_id, Result.content_hash, Result.group, Result.format)
+            .where(Result.job_id.in_(ids[i:i + _IN_CHUNK]), Result.group != "summary")))
+    with _RESULT_ENTRIES_LOCK:
+        known = {key: _RESULT_ENTRIES[key] for _, _, key in rows if key in _RESULT_ENTRIES}
+    # a derived row (recomputed on read) has no container, so no content hash to name its
+    # entry by: its meta is read at every call, by row id
+    missing = [rid for rid, _, key in rows if key not in known]
+    fresh: dict[tuple[str, str, str], dict[str, Any]] = {}
+    by_id: dict[int, dict[str, Any]] = {}
+    for i in range(0, len(missing), _IN_CHUNK):
+        for rid, h, group, fmt, meta in s.execute(
+                select(Result.id, Result.content_hash, Result.group, Result.format, Result.meta)
+                .where(Result.id.in_(missing[i:i + _IN_CHUNK]))):
+            entry = _result_entry(group, fmt, meta)
+            by_id[rid] = entry
+            if h:
+                fresh[(h, group, fmt)] = entry
+    if fresh:
+        with _RESULT_ENTRIES_LOCK:
+            _RESULT_ENTRIES.update(fresh)
+            while len(_RESULT_ENTRIES) > _RESULT_ENTRIES_MAX:
+                _RESULT_ENTRIES.popitem(last=False)
+    out: dict[int, list[dict[str, Any]]] = {i: [] for i in ids}
+    for rid, jid, key in sorted(rows):
+        entry = known.get(key) if key[0] else None
+        if entry is None:
+            entry = by_id.get(rid)    # (None: a row deleted between the two queries)
+        if entry is not None:
+            out[jid].append(entry)
+    return out
+
+
+def job_dict(job: Job, names: dict[tuple[str, int], str] | None = None,
+             results: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """A job as the API shows it. ``names``: from :func:`preload_inputs`; ``results``: its
+    entry of :func:`preload_results` (else read from ``job.results``)."""
     started, finished = as_utc(job.started_at), as_utc(job.finished_at)
     elapsed = None
     if started is not None:
@@ -80,10 +141,9 @@ def job_dict(job: Job, names: dict[tuple[str, int], str] | None = None) -> dict[
         "heartbeat_at": as_utc(job.heartbeat_at), "created_at": as_utc(job.created_at),
         "started_at": started, "finished_at": finished, "elapsed_s": elapsed,
         "error": job.error, **_input_names(job, names),
-        "results": [{"group": r.group, "format": r.format,
-                     "channels": r.meta.get("channels", []) if r.meta else [],
-                     "dt": (r.meta or {}).get("dt"), "n": (r.meta or {}).get("n")}
-                    for r in job.results if r.group != "summary"],
+        "results": (results if results is not None else
+                    [_result_entry(r.group, r.format, r.meta)
+                     for r in job.results if r.group != "summary"]),
     }
 
 

@@ -180,11 +180,16 @@ def test_retention_drops_arrays_keeps_summaries(client, settings, pf24):
                   .values(finished_at=utcnow() - timedelta(days=10)))
     summary = client.get(f"/api/jobs/{old}/result").json()
     kept = set(_files(settings)) - {settings.data_dir / p for p in _paths(settings, old)}
+    listed = {j["id"]: j["results"] for j in client.get("/api/jobs").json()}
+    assert listed[old] and listed[old] == client.get(f"/api/jobs/{old}").json()["results"]
     st = settings.model_copy(update={"retention_days": 7.0})
     out = housekeep(st, force=True)
     assert out["retention"]["jobs"] == [old]
     assert client.get(f"/api/jobs/{old}/result").json() == summary  # the summary stays
     assert client.get(f"/api/jobs/{old}").json()["results"] == []
+    # the list (which keeps the entries of rows it has read) no longer shows them either
+    listed = {j["id"]: j["results"] for j in client.get("/api/jobs").json()}
+    assert listed[old] == [] and listed[new] == client.get(f"/api/jobs/{new}").json()["results"]
     assert client.get(f"/api/jobs/{old}/channels/loads/F_A_z").status_code == 404
     assert set(_files(settings)) == kept | {settings.data_dir / p for p in _paths(settings, old)}
     assert client.get(f"/api/jobs/{new}/channels/drive/A_x").status_code == 200

@@ -229,3 +229,44 @@ def test_progress_is_pushed_by_sse(settings, live_server, many_jobs):
     finally:
         all_jobs.close()
         one.close()
+
+
+def test_full_list_results_per_row(settings, client):
+    """``GET /api/jobs`` keeps each stored row's entry by its container's content hash; a
+    derived row (no container, hash "") is read every time, so two jobs' derived groups of
+    different lengths each show their own ``n``, and a row added later shows up."""
+    from backend.db import session_scope
+    from backend.models import Event, Job, Result
+
+    with session_scope(settings) as s:
+        ev = Event(name="lap", kind="dac", n_samples=1, rate_hz=1, duration_s=1,
+                   array_path="x", content_hash="h")
+        s.add(ev)
+        s.flush()
+        jobs = [Job(kind="full", event_id=ev.id, status="succeeded") for _ in range(2)]
+        s.add_all(jobs)
+        s.flush()
+        for k, j in enumerate(jobs):
+            chans = [{"name": "A_x", "units": "mm"}]
+            s.add_all([
+                Result(job_id=j.id, group="euler", format="derived", path="", content_hash="",
+                       meta={"channels": chans, "dt": 1 / 512, "n": 100 * (k + 1)}),
+                Result(job_id=j.id, group="loads", format="vcg", path="r/x.vcg",
+                       content_hash="ab" * 32, meta={"channels": chans, "dt": 0.5, "n": 7}),
+                Result(job_id=j.id, group="summary", format="json", path="r/s.json",
+                       content_hash="cd" * 32, meta={"bytes": 3})])
+        ids = [j.id for j in jobs]
+
+    def listed():
+        return {j["id"]: j["results"] for j in client.get("/api/jobs").json()}
+
+    for _ in range(2):  # the second read takes the loads entries from the process's cache
+        got = listed()
+        for k, jid in enumerate(ids):
+            assert got[jid] == client.get(f"/api/jobs/{jid}").json()["results"]
+            assert [(r["group"], r["n"]) for r in got[jid]] == [("euler", 100 * (k + 1)),
+                                                               ("loads", 7)]
+    with session_scope(settings) as s:
+        s.add(Result(job_id=ids[0], group="motion", format="derived", path="",
+                     content_hash="", meta={"channels": [], "dt": 0.1, "n": 3}))
+    assert [r["group"] for r in listed()[ids[0]]] == ["euler", "loads", "motion"]

@@ -200,8 +200,11 @@ def test_batch_of_events_and_designs_and_compare(client, settings, pf24):
     assert [j["id"] for j in listed] == [j["id"] for j in batch["jobs"]]
     assert client.get("/api/jobs", params={"batch_id": 999}).status_code == 404
     _run_all(settings, batch)
-    assert all(j["status"] == "succeeded" for j in
-               client.get("/api/jobs", params={"batch_id": batch["batch_id"]}).json())
+    listed = client.get("/api/jobs", params={"batch_id": batch["batch_id"]}).json()
+    assert all(j["status"] == "succeeded" for j in listed)
+    # each job's results as the list shows them (read once per process) = its own view
+    for j in listed:
+        assert j["results"] and j["results"] == client.get(f"/api/jobs/{j['id']}").json()["results"]
 
     base, other = batch["jobs"][0]["id"], batch["jobs"][1]["id"]
     cmp = client.get("/api/compare", params={"job_ids": f"{base},{other}"}).json()
