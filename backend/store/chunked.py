@@ -19,12 +19,15 @@ measurement, see ``docs/operations.md``: on a 200 s ``full`` job's ``drive`` and
 level 1 stores 1.200× smaller than raw float64 against level 5's 1.216×, in 23 ms instead
 of 130 ms of one core — every job and every upload pays it). Decoding does not depend on
 the level: containers written at another level read the same. Every segment carries a
-128-bit hash in the header (32 hex digits: BLAKE2b-128 from version 2 on, the first half of
-its SHA-256 in version 1, both read), and the header's own SHA-256 lives in the database
-row and names the object (:func:`backend.store.write_group`): a hash tree, so every byte is
-hashed once when written, and every read is checked; a mismatch raises
-:class:`CorruptData`. BLAKE2b because it is the faster of the two in software: on a CPU
-without SHA extensions (the bench host of ``docs/operations.md``) 277 against 156 MB/s.
+128-bit hash in the header (32 hex digits), and the header's own SHA-256 lives in the
+database row and names the object (:func:`backend.store.write_group`): a hash tree, so
+every byte is hashed once when written, and every read is checked; a mismatch raises
+:class:`CorruptData`. The header's version says which hash: 1 the first half of the
+segment's SHA-256, 2 its BLAKE2b-128; both read everywhere. A process writes the one its
+machine computes faster (:func:`write_version`, measured once): SHA-256 where the CPU has
+SHA extensions (1026 against 310 MB/s on an AMD EPYC host), BLAKE2b where it has not (277
+against 156 MB/s on the Intel host of ``docs/operations.md``'s Run I). Both are
+cryptographic: a key names content that nobody can forge another container for.
 """
 
 from __future__ import annotations
@@ -41,11 +44,12 @@ from typing import Any
 import numpy as np
 
 __all__ = ["CorruptData", "encode_group", "GroupReader", "CHUNK", "BLOCK", "FANOUT",
-           "LEVEL_CHUNK", "MAGIC", "window_indices", "array_envelope"]
+           "LEVEL_CHUNK", "MAGIC", "window_indices", "array_envelope", "write_version"]
 
 MAGIC = b"VMCG"
-#: 2: segment hashes BLAKE2b-128 (1: SHA-256 truncated to 128 bits; still read)
-VERSION = 2
+#: the version written (1: segment hashes SHA-256 truncated to 128 bits, 2: BLAKE2b-128);
+#: None: the one whose hash this machine computes faster (:func:`write_version`)
+VERSION: int | None = None
 #: samples per data chunk
 CHUNK = 65536
 #: samples per level-0 pyramid block
@@ -63,23 +67,57 @@ class CorruptData(Exception):
     """A stored object does not match its recorded hash (damaged or tampered with)."""
 
 
-def _h(data: bytes) -> str:
-    """The hash of a segment written now (:data:`VERSION` 2)."""
-    return hashlib.blake2b(data, digest_size=16).hexdigest()
-
-
 def _h_v1(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()[:32]
 
 
+def _h_v2(data: bytes) -> str:
+    return hashlib.blake2b(data, digest_size=16).hexdigest()
+
+
+_SEGMENT_HASHES: dict[int, Callable[[bytes], str]] = {1: _h_v1, 2: _h_v2}
+_chosen: int | None = None
+_chosen_lock = threading.Lock()
+
+
+def _seconds_per_version(size: int = 1 << 18, repeat: int = 3) -> dict[int, float]:
+    """Best-of-``repeat`` seconds of each version's segment hash over ``size`` bytes."""
+    import time
+
+    data = bytes(range(256)) * (size // 256)
+    out = {}
+    for v, h in _SEGMENT_HASHES.items():
+        best = float("inf")
+        for _ in range(repeat):
+            t = time.perf_counter()
+            h(data)
+            best = min(best, time.perf_counter() - t)
+        out[v] = best
+    return out
+
+
+def write_version() -> int:
+    """The container version this process writes: :data:`VERSION` when set, else 1 where
+    SHA-256 hashes in less than 0.8 of BLAKE2b's time here, otherwise 2 (measured once per
+    process on 256 KiB, a few milliseconds; every byte written is hashed once). The margin
+    keeps machines where the two are close on one choice in every process."""
+    global _chosen
+    if VERSION is not None:
+        return VERSION
+    with _chosen_lock:
+        if _chosen is None:
+            t = _seconds_per_version()
+            _chosen = 1 if t[1] < 0.8 * t[2] else 2
+        return _chosen
+
+
 def _segment_hash(version: int) -> Callable[[bytes], str]:
     """The segment hash of containers of header ``version``."""
-    if version == 1:
-        return _h_v1
-    if version == 2:
-        return _h
-    raise CorruptData(f"container version {version} is not known to this VMAST "
-                      f"(it reads 1 and 2)")
+    h = _SEGMENT_HASHES.get(version)
+    if h is None:
+        raise CorruptData(f"container version {version} is not known to this VMAST "
+                          f"(it reads {' and '.join(map(str, sorted(_SEGMENT_HASHES)))})")
+    return h
 
 
 def _compress(a: np.ndarray) -> bytes:
@@ -172,13 +210,15 @@ def encode_group(channels: Sequence[tuple[str, str, np.ndarray]], *, dt: float, 
     ``"<f4"`` for plot-only arrays). Returns ``(object bytes, header dict)``.
     """
     n = len(channels[0][2]) if channels else 0
+    version = write_version()
+    seg_hash = _segment_hash(version)
     segs: list[bytes] = []
     pos = [0]
 
     def add(arrs: list[np.ndarray]) -> list[Any]:
         parts = [_compress(a) for a in arrs]
         blob = b"".join(parts)
-        entry = [pos[0], len(blob), _h(blob), [len(p) for p in parts]]
+        entry = [pos[0], len(blob), seg_hash(blob), [len(p) for p in parts]]
         segs.append(blob)
         pos[0] += len(blob)
         return entry
@@ -211,10 +251,10 @@ def encode_group(channels: Sequence[tuple[str, str, np.ndarray]], *, dt: float, 
                      lev.ss[a:a + LEVEL_CHUNK]]) for a in range(0, m, LEVEL_CHUNK)]})
         chans.append({"name": name, "units": units, "dtype": dtype, "chunks": chunks,
                       "levels": levels})
-    header = {"version": VERSION, "n": n, "dt": float(dt), "t0": float(t0), "chunk": CHUNK,
+    header = {"version": version, "n": n, "dt": float(dt), "t0": float(t0), "chunk": CHUNK,
               "level_chunk": LEVEL_CHUNK, "channels": chans}
     hbytes = json.dumps(header, separators=(",", ":")).encode()
-    blob = b"".join([_PREFIX.pack(MAGIC, VERSION, len(hbytes)), hbytes, *segs])
+    blob = b"".join([_PREFIX.pack(MAGIC, version, len(hbytes)), hbytes, *segs])
     segs.clear()
     return blob, header
 

@@ -4,6 +4,7 @@ sample (written here from the definition, not from the module), reading O(points
 
 from __future__ import annotations
 
+import hashlib
 import json
 
 import numpy as np
@@ -133,45 +134,63 @@ def test_a_damaged_segment_or_header_is_reported_never_returned():
                     header_sha256=header_hash(hb) + "", header_len=len(hb))
 
 
-def test_segment_hashes_are_blake2b_and_version_1_containers_still_read(monkeypatch):
-    """Version 2 hashes segments with BLAKE2b-128; a version-1 container (SHA-256 truncated
-    to 128 bits, as written before) reads bit for bit and its damage is still found."""
-    import hashlib
-
+@pytest.mark.parametrize("version,hash_of", [
+    (1, lambda d: hashlib.sha256(d).hexdigest()[:32]),
+    (2, lambda d: hashlib.blake2b(d, digest_size=16).hexdigest())])
+def test_segment_hashes_are_those_of_the_version_and_both_versions_read(monkeypatch, version,
+                                                                      hash_of):
+    """Version 1 hashes segments with SHA-256 truncated to 128 bits, version 2 with
+    BLAKE2b-128: whichever a machine writes, its containers read bit for bit and damage to
+    any segment is found."""
     import backend.store.chunked as chunked
 
+    monkeypatch.setattr(chunked, "VERSION", version)
     y = _signal(CHUNK + 1000)
     blob, header = encode_group([("c", "N", y)], dt=1 / 512, t0=0.0)
-    assert header["version"] == 2
+    monkeypatch.undo()
+    assert header["version"] == version and blob[4] == version
     off, length, h = header["channels"][0]["chunks"][0][:3]
     seg = blob[len(blob) - sum(e[1] for e in _entries(header)) + off:][:length]
-    assert h == hashlib.blake2b(seg, digest_size=16).hexdigest()
-    assert _reader(blob, header).verify() == sum(e[1] for e in _entries(header))
-
-    # a container as version 1 wrote it
-    monkeypatch.setattr(chunked, "VERSION", 1)
-    monkeypatch.setattr(chunked, "_h", lambda d: hashlib.sha256(d).hexdigest()[:32])
-    blob1, header1 = encode_group([("c", "N", y)], dt=1 / 512, t0=0.0)
-    monkeypatch.undo()
-    assert header1["version"] == 1 and header1["channels"][0]["chunks"][0][2] != h
-    np.testing.assert_array_equal(_reader(blob1, header1).read(0), y)
-    assert _reader(blob1, header1).envelope(0, max_points=100)["y"]
-    hb1 = json.dumps(header1, separators=(",", ":")).encode()
-    assert _reader(blob1, header1).verify() == len(blob1) - 12 - len(hb1)
-    bad = bytearray(blob1)
+    assert h == hash_of(seg)
+    np.testing.assert_array_equal(_reader(blob, header).read(0), y)
+    assert _reader(blob, header).envelope(0, max_points=100)["y"]
+    hb = json.dumps(header, separators=(",", ":")).encode()
+    assert _reader(blob, header).verify() == len(blob) - 12 - len(hb)
+    bad = bytearray(blob)
     bad[-100] ^= 0x01          # in the last pyramid segment
     with pytest.raises(CorruptData, match="'c' pyramid level .* does not match"):
-        _reader(bytes(bad), header1).verify()
+        _reader(bytes(bad), header).verify()
 
 
-def test_an_unknown_container_version_is_refused_by_name(monkeypatch):
+def test_a_process_writes_the_version_whose_hash_is_faster_here(monkeypatch):
     import backend.store.chunked as chunked
 
-    monkeypatch.setattr(chunked, "VERSION", 7)     # as a later VMAST might write
+    assert chunked.VERSION is None   # (the default: chosen by measurement)
+    measured = chunked._seconds_per_version()
+    assert set(measured) == {1, 2} and all(t > 0 for t in measured.values())
+    # SHA-256 (1) only where it is clearly the faster: near-equal machines stay on BLAKE2b
+    for timings, expect in (({1: 0.2e-3, 2: 0.5e-3}, 1), ({1: 0.9e-3, 2: 0.5e-3}, 2),
+                            ({1: 0.45e-3, 2: 0.5e-3}, 2)):
+        monkeypatch.setattr(chunked, "_chosen", None)
+        monkeypatch.setattr(chunked, "_seconds_per_version", lambda t=timings: dict(t))
+        assert chunked.write_version() == expect
+        _, header = encode_group([("c", "N", _signal(1000))], dt=1 / 512, t0=0.0)
+        assert header["version"] == expect
+    # measured once per process: a later, different timing does not change it
+    monkeypatch.setattr(chunked, "_seconds_per_version", lambda: {1: 0.0, 2: 1.0})
+    assert chunked.write_version() == 2
+
+
+def test_an_unknown_container_version_is_refused_by_name():
+    # a container as a later VMAST might write it: version 7 in its prefix and its header
     blob, header = encode_group([("c", "N", _signal(1000))], dt=1 / 512, t0=0.0)
-    monkeypatch.undo()
+    hb = json.dumps(header, separators=(",", ":")).encode()
+    header7 = dict(header, version=7)
+    hb7 = json.dumps(header7, separators=(",", ":")).encode()
+    assert len(hb7) == len(hb)
+    blob7 = blob[:4] + bytes([7]) + blob[5:12] + hb7 + blob[12 + len(hb):]
     with pytest.raises(CorruptData, match="version 7 is not known"):
-        _reader(blob, header)
+        _reader(blob7, header7)
 
 
 def _entries(header):
