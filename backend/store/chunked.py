@@ -25,8 +25,8 @@ every byte is hashed once when written, and every read is checked; a mismatch ra
 :class:`CorruptData`. The header's version says which hash: 1 the first half of the
 segment's SHA-256, 2 its BLAKE2b-128; both read everywhere. A process writes the one its
 machine computes faster (:func:`write_version`, measured once): SHA-256 where the CPU has
-SHA extensions (1026 against 310 MB/s on an AMD EPYC host), BLAKE2b where it has not (277
-against 156 MB/s on the Intel host of ``docs/operations.md``'s Run I). Both are
+SHA extensions (1026 against 310 MB/s on the AMD EPYC host of ``docs/operations.md``'s
+Run J), BLAKE2b where it has not (277 against 156 MB/s on Run I's host). Both are
 cryptographic: a key names content that nobody can forge another container for.
 """
 
