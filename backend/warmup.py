@@ -39,16 +39,13 @@ def _event(duration_s: float = 2.0):
 
 
 def _container_round_trip(channels) -> None:
-    from backend.store.chunked import GroupReader, encode_group
+    from backend.store.chunked import GroupReader, encode_group, header_bytes, header_hash
 
-    blob, header = encode_group([(c.name, c.units, c.data) for c in channels],
-                                dt=channels[0].dt, t0=channels[0].t0)
-    import hashlib
-    import json
-
-    hb = json.dumps(header, separators=(",", ":")).encode()
+    blob, _ = encode_group([(c.name, c.units, c.data) for c in channels],
+                           dt=channels[0].dt, t0=channels[0].t0)
+    hb = header_bytes(blob)
     r = GroupReader(lambda start, length: blob[start:start + length], name="warm-up",
-                    header_sha256=hashlib.sha256(hb).hexdigest(), header_len=len(hb))
+                    header_sha256=header_hash(hb), header_len=len(hb))
     r.read(0)
     r.envelope(0, max_points=64)
 

@@ -97,7 +97,7 @@ def preload_results(s: Session, jobs: list[Job]) -> dict[int, list[dict[str, Any
     with _RESULT_ENTRIES_LOCK:
         known = {key: _RESULT_ENTRIES[key] for _, _, key in rows if key in _RESULT_ENTRIES}
     # a derived row (recomputed on read) has no container, so no content hash to name its
-    # entry by: its meta is read at every call, by row id
+    # entry by: it never enters the cache, and its meta is read at every call, by row id
     missing = [rid for rid, _, key in rows if key not in known]
     fresh: dict[tuple[str, str, str], dict[str, Any]] = {}
     by_id: dict[int, dict[str, Any]] = {}
@@ -116,9 +116,7 @@ def preload_results(s: Session, jobs: list[Job]) -> dict[int, list[dict[str, Any
                 _RESULT_ENTRIES.popitem(last=False)
     out: dict[int, list[dict[str, Any]]] = {i: [] for i in ids}
     for rid, jid, key in sorted(rows):
-        entry = known.get(key) if key[0] else None
-        if entry is None:
-            entry = by_id.get(rid)    # (None: a row deleted between the two queries)
+        entry = known.get(key) or by_id.get(rid)   # (None: deleted between the two queries)
         if entry is not None:
             out[jid].append(entry)
     return out

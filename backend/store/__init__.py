@@ -33,7 +33,13 @@ from backend.store.backends import (
     StorageFull,
     StoredObject,
 )
-from backend.store.chunked import CorruptData, GroupReader, encode_group
+from backend.store.chunked import (
+    CorruptData,
+    GroupReader,
+    encode_group,
+    header_bytes,
+    header_hash,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from backend.settings import Settings
@@ -98,10 +104,16 @@ def disk_status(settings: Settings) -> dict[str, Any]:
 def put_content(settings: Settings, folder: str, data: bytes, suffix: str) -> tuple[str, str]:
     """Store ``data`` as ``<folder>/<h[:2]>/<h><suffix>``; return (key, sha256)."""
     h = hashlib.sha256(data).hexdigest()
+    return _put_named(settings, folder, h, data, suffix), h
+
+
+def _put_named(settings: Settings, folder: str, h: str, data: bytes, suffix: str) -> str:
+    """Store ``data`` under the content hash ``h`` as ``<folder>/<h[:2]>/<h><suffix>``
+    after checking free space; return the key."""
     key = f"{folder}/{h[:2]}/{h}{suffix}"
     ensure_space(settings, len(data), what=key)
     get_store(settings).put(key, data)
-    return key, h
+    return key
 
 
 def read_verified(settings: Settings, key: str, sha256: str, *, what: str) -> bytes:
@@ -128,11 +140,9 @@ def write_group(settings: Settings, folder: str, channels: Sequence[tuple[str, s
     checks the header against it and each segment against the header.
     """
     blob, header = encode_group(channels, dt=dt, t0=t0, dtypes=dtypes)
-    hb = json.dumps(header, separators=(",", ":")).encode()
-    h = hashlib.sha256(hb).hexdigest()
-    key = f"{folder}/{h[:2]}/{h}.vcg"
-    ensure_space(settings, len(blob), what=key)
-    get_store(settings).put(key, blob)
+    hb = header_bytes(blob)
+    h = header_hash(hb)
+    key = _put_named(settings, folder, h, blob, ".vcg")
     meta = {"channels": [{"name": c["name"], "units": c["units"], "dtype": c["dtype"]}
                          for c in header["channels"]],
             "dt": float(dt), "t0": float(t0), "n": int(header["n"]),

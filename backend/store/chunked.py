@@ -36,6 +36,7 @@ import hashlib
 import json
 import struct
 import threading
+import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -44,7 +45,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["CorruptData", "encode_group", "GroupReader", "CHUNK", "BLOCK", "FANOUT",
-           "LEVEL_CHUNK", "MAGIC", "window_indices", "array_envelope", "write_version"]
+           "LEVEL_CHUNK", "MAGIC", "window_indices", "array_envelope", "write_version",
+           "header_hash", "header_bytes"]
 
 MAGIC = b"VMCG"
 #: the version written (1: segment hashes SHA-256 truncated to 128 bits, 2: BLAKE2b-128);
@@ -82,8 +84,6 @@ _chosen_lock = threading.Lock()
 
 def _seconds_per_version(size: int = 1 << 18, repeat: int = 3) -> dict[int, float]:
     """Best-of-``repeat`` seconds of each version's segment hash over ``size`` bytes."""
-    import time
-
     data = bytes(range(256)) * (size // 256)
     out = {}
     for v, h in _SEGMENT_HASHES.items():
@@ -261,6 +261,13 @@ def encode_group(channels: Sequence[tuple[str, str, np.ndarray]], *, dt: float, 
 
 def header_hash(blob_or_header: bytes) -> str:
     return hashlib.sha256(blob_or_header).hexdigest()
+
+
+def header_bytes(blob: bytes) -> bytes:
+    """The header JSON of an encoded container as it is stored (what :func:`header_hash`
+    of the object is taken over)."""
+    _, _, hlen = _PREFIX.unpack_from(blob)
+    return blob[_PREFIX.size:_PREFIX.size + hlen]
 
 
 RangeReader = Callable[[int, int], bytes]
