@@ -15,6 +15,24 @@ import { plotRegistry } from "./util.js";
 export const GL_THRESHOLD = 6000;     // points per trace above which WebGL is used
 const fullCache = new Map();          // url -> Promise<series>
 
+/*
+ * Plots keep their height when the window is resized. A plot drawn with a layout height but
+ * no width is autosized by Plotly's responsive resize, which deletes the layout's height and
+ * measures the div instead; the div itself is only as tall as its CSS (`.plot`'s min-height),
+ * so every such plot shrank to 120 px on the first resize (1280 → 1920 px). Before Plotly's
+ * own handlers run (this one is registered first, when this module loads), each plot div
+ * that has a layout height gets it as its CSS height, which the resize then measures (call
+ * it too before resizing plots by hand, as for printing).
+ */
+export function keepPlotHeights() {
+  for (const gd of document.querySelectorAll(".js-plotly-plot")) {
+    const h = gd.layout && gd.layout.height;
+    if (h && !gd.layout.width) gd.style.height = `${h}px`;
+  }
+}
+// (no window: the module loaded by the JS unit tests in Node)
+if (typeof window !== "undefined") window.addEventListener("resize", keepPlotHeights);
+
 let plotlyPromise = null;
 /**
  * Plotly, once plotly.min.js has run; everything that draws awaits this first.

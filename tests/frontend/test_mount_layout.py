@@ -176,8 +176,15 @@ def test_job_page_plots_rod_loads_beside_mount_loads(chromium, service, artifact
     page.evaluate("document.getElementById('bushings').scrollIntoView()")
     screenshot(page, artifacts, "job-rod-1280")
     page.locator("#bushings").screenshot(path=str(artifacts / "job-rod-bushings-1280.png"))
+    heights = ("Object.fromEntries([...document.querySelectorAll('.js-plotly-plot')].map(d =>"
+               " [d.id, [d._fullLayout.height, Math.round(d.getBoundingClientRect().height)]]))")
+    before = page.evaluate(heights)
     page.set_viewport_size({"width": 1920, "height": 1000})
     page.wait_for_timeout(500)
+    # a wider window widens the plots and keeps their heights (Plotly's responsive resize
+    # used to shrink every plot drawn with a layout height to the div's 120 px min-height)
+    after = page.evaluate(heights)
+    assert after == before and all(h >= 200 for h, _ in after.values()), (before, after)
     screenshot(page, artifacts, "job-rod-1920")
     page.locator("#bushings").screenshot(path=str(artifacts / "job-rod-bushings-1920.png"))
     watch.assert_clean()
