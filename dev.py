@@ -5,7 +5,8 @@
     python3 dev.py test  [pytest options]        # set up .venv with test tools, run the tests
 
 The virtual environment lives in ``.venv`` beside this file and is (re)installed only when
-``pyproject.toml`` changed since the last install. ``test`` also installs Debian's Chromium
+``pyproject.toml`` changed since the last install; both then compile the shaking kernels
+ahead of time when a kernel source changed (``vmast aot --if-missing``). ``test`` also installs Debian's Chromium
 (browser tests) and docker-compose (compose-file validation) system-wide when they are
 missing and it runs as root with apt-get, and says so before it does; elsewhere the tests
 that need them skip with a message.
@@ -52,6 +53,13 @@ def ensure_venv(extras: str) -> None:
     stamp.write_text(digest)
 
 
+def ensure_aot() -> None:
+    """The shaking kernels compiled ahead of time for this source version and machine
+    (``vmast aot``; a minute when a kernel changed, nothing otherwise). Where that fails (no
+    C compiler) the kernels are compiled at their first use, as before."""
+    subprocess.call([str(BIN / "vmast"), "aot", "--if-missing"], cwd=ROOT)
+
+
 def apt_install(binary: str, package: str, *extra: str) -> None:
     if shutil.which(binary) or Path(f"/usr/bin/{binary}").exists():
         return
@@ -73,6 +81,7 @@ def apt_install(binary: str, package: str, *extra: str) -> None:
 
 def cmd_serve(args: list[str]) -> int:
     ensure_venv("")
+    ensure_aot()
     say("warming up the solver (vmast warmup: compiled on the first run only, then cached)")
     subprocess.call([str(BIN / "vmast"), "warmup"], cwd=ROOT)
     argv = [str(BIN / "vmast"), "serve", *args]
@@ -92,6 +101,7 @@ def system_packages_needed() -> list[tuple[str, str, tuple[str, ...]]]:
 
 def cmd_test(args: list[str]) -> int:
     ensure_venv("test")
+    ensure_aot()
     missing = system_packages_needed()
     if missing:
         say("the browser tests need Chromium and the compose check needs docker-compose; "

@@ -21,7 +21,7 @@ from vmast.errors import VmastError
 
 # sub-command modules, in the order `vmast --help` lists them
 COMMANDS = ["info", "map", "drivefile", "demo", "shake", "modes", "mount", "study", "fatigue",
-            "schedule", "serve", "worker", "warmup"]
+            "schedule", "serve", "worker", "warmup", "aot"]
 
 
 def build_parser() -> argparse.ArgumentParser:

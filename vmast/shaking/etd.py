@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from vmast.shaking import _kernels as kern
+from vmast.shaking import _aot as aot
 from vmast.shaking._etd import LANES, NP0
 
 __all__ = ["EtdLinearisation", "EtdSetup", "Forcing", "etd_linearise", "etd_setup",
@@ -159,7 +159,7 @@ def _shift(beta: np.ndarray, t: float) -> np.ndarray:
 
 def _f(model, args, y, xf, vf, mh):
     dy, wk = model.work_arrays()
-    kern.rhs(y, xf, vf, float(mh), args, dy, wk)
+    aot.rhs(y, xf, vf, float(mh), args, dy, wk)
     return dy
 
 

@@ -20,6 +20,7 @@ from scipy.interpolate import PchipInterpolator
 from vmast.config.mounts import mount_rotation
 from vmast.config.powertrain import PowertrainConfig
 from vmast.errors import ModelError
+from vmast.shaking import _aot as aot
 from vmast.shaking import _kernels as kern
 from vmast.shaking import _quat
 
@@ -302,7 +303,7 @@ def _generalised_force(model: ShakingModel, y: np.ndarray, xf: np.ndarray, vf: n
     xf = extend_frame(model, xf)
     vf = extend_frame(model, vf)
     dy, wk = model.work_arrays() if work is None else work
-    kern.rhs(y, xf, vf, float(mh), model.kernel_args() if args is None else args, dy, wk)
+    aot.rhs(y, xf, vf, float(mh), model.kernel_args() if args is None else args, dy, wk)
     out = np.empty(6)
     out[:3] = r_eq.T @ (model.mass * dy[7:10])
     out[3:] = model.inertia @ dy[10:13]

@@ -18,10 +18,9 @@ from scipy.spatial.transform import Rotation
 from vmast.config.powertrain import PowertrainConfig
 from vmast.errors import InputError, ModelError
 from vmast.io.channel import Channel, ChannelSet
+from vmast.shaking import _aot as aot
 from vmast.shaking import _kernels as kern
-from vmast.shaking._etd import run_etd4
 from vmast.shaking._rotfit import best_rotations
-from vmast.shaking._spline import spline_rows
 from vmast.shaking.etd import etd_linearise, etd_setup
 from vmast.shaking.model import (
     AXES,
@@ -174,7 +173,7 @@ def relaxed_internal_states(model: ShakingModel, y: np.ndarray, frame0: np.ndarr
         return np.zeros(0)
     dy, wk = model.work_arrays()
     npts = model.n_mounts + model.n_links
-    kern.rhs(np.ascontiguousarray(y[:13], float), extend_frame(model, frame0[:npts], chassis0),
+    aot.rhs(np.ascontiguousarray(y[:13], float), extend_frame(model, frame0[:npts], chassis0),
              np.zeros((npts + 1, 3)), 0.0, model.kernel_args(), dy, wk)
     F, D, T, FG, LO, R = wk
     mount_frames(model, FG, D, F)
@@ -205,7 +204,7 @@ def spline_coefficients(x: np.ndarray, y: np.ndarray, out: np.ndarray) -> np.nda
     n = x.shape[0]
     if n < 4:
         raise InputError(f"the drive must have at least 4 samples, got {n}")
-    if spline_rows(x, y, out) != 0:
+    if aot.spline_rows(x, y, out) != 0:
         out[...] = CubicSpline(x, y, axis=0).c
     return out
 
@@ -457,7 +456,7 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     t_start = _time.perf_counter()
     check = None
     if method == "heun":
-        status, k = _chunks(bounds, y0, dt, prog, lambda y, a, b: kern.run_heun(
+        status, k = _chunks(bounds, y0, dt, prog, lambda y, a, b: aot.run_heun(
             y, frame[a:b + 1], vf[a:b + 1], mh[a:b + 1], float(dt), args, MAX_DEFLECTION_M,
             MAX_PITCH_RAD, out[:, a:b + 1], states[a:b + 1]), states)
     elif scheme == "etdrk4":
@@ -488,7 +487,7 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
                 status, k = etd_pass(setup, lambda f, m: prog(
                     0.97 + 0.03 * f, f"{m} (again at {full} steps per sample)"))
     else:
-        status, k = _chunks(bounds, y0, dt, prog, lambda y, a, b: kern.run_rk4(
+        status, k = _chunks(bounds, y0, dt, prog, lambda y, a, b: aot.run_rk4(
             y, np.ascontiguousarray(cd[:, a:b, :]), np.ascontiguousarray(ct[:, a:b]),
             float(dt), nsub, args, MAX_DEFLECTION_M, MAX_PITCH_RAD, out[:, a:b + 1],
             states[a:b + 1]), states)
@@ -526,7 +525,7 @@ def _etd_span(setup, rows, fb, y, a, b, cd, ct, dt, args, out, states, off):
     a2 = a
     while a2 < b:
         b2 = min(b, (a2 // fb + 1) * fb)
-        status, k = run_etd4(
+        status, k = aot.run_etd4(
             y, setup.yref, np.ascontiguousarray(cd[:, a2:b2, :]),
             np.ascontiguousarray(ct[:, a2:b2]), float(dt), setup.nsub, args, setup.m2t,
             setup.qmt, setup.m4t, setup.amt, rows(a2, b2), MAX_DEFLECTION_M,
@@ -914,7 +913,7 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
                                     for m in points]).reshape(-1, 3) * MM
     mh0 = 0.0 if torque is None else float(_torque_si(torque)[0])
     npts = len(points)
-    kern.rhs(y_eq, extend_frame(model, xf0, chassis0), np.zeros((npts + 1, 3)), mh0,
+    aot.rhs(y_eq, extend_frame(model, xf0, chassis0), np.zeros((npts + 1, 3)), mh0,
              model.kernel_args(), dy, wk)
     mount_frames(model, FG, D, F)
     euler = Rotation.from_rotvec(eq.rotvec).as_euler("ZYX") / DEG  # yaw, pitch, roll

@@ -20,7 +20,7 @@ import numpy as np
 
 from vmast.config.powertrain import PowertrainConfig
 from vmast.errors import ModelError
-from vmast.shaking import _kernels as kern
+from vmast.shaking import _aot as aot
 from vmast.shaking import _quat
 from vmast.shaking.modal import ModalResult, modes
 from vmast.shaking.model import Equilibrium, LinearModel, ShakingModel, build_model
@@ -62,7 +62,7 @@ class _Evaluator:
         else:
             y[7:10] = Req @ dv
             y[10:13] = dw
-        kern.rhs(y, self.xf, self.vf, self.mh, self.args, self.dy, self.wk)
+        aot.rhs(y, self.xf, self.vf, self.mh, self.args, self.dy, self.wk)
         out = np.empty(6)
         out[:3] = Req.T @ (self.mass * self.dy[7:10])
         out[3:] = self.inertia @ self.dy[10:13]
