@@ -9,7 +9,10 @@ sections) over a 102,400 × 9 float64 array, median of 7. Rows (200 s event, 512
   (≤ 1.35 Y), PF 2.4 nonlinear ``accurate`` (≤ 2.7 Y), basic ``heun`` (≤ 0.27 Y);
 * ``compile``   — a fresh process with an empty ``NUMBA_CACHE_DIR``: import and the first
   ``shake()`` of each method (0.5 s drive, PF 2.4 basic), i.e. what a fresh install pays before
-  any warm-up (≤ 45 Y); a second process on the now-filled cache is reported alongside;
+  any warm-up (≤ 45 Y): with the shaking kernels compiled ahead of time at install (``vmast
+  aot``, which ``python3 dev.py`` runs; the row says when the module is missing), and, for
+  comparison, with everything compiled at run time (``VMAST_AOT=0``); a second process on
+  each now-filled cache is reported alongside;
 * ``page``      — the results page of a 30 s ``full`` job, cold (a freshly launched headless
   Chromium per load, empty HTTP and code caches) until every plot has its data
   (``window.vmast.readyAt`` from navigation start), against the floor: a static page on the
@@ -156,7 +159,7 @@ import json, sys, time
 w0 = time.perf_counter(); c0 = time.process_time()
 sys.path.insert(0, {root!r}); sys.path.insert(0, {bench!r})
 from vmast.config import load_powertrain
-from vmast.shaking import shake
+from vmast.shaking import shake, _aot
 import bench_shake
 w1 = time.perf_counter()
 pt = load_powertrain({pt!r})
@@ -166,25 +169,36 @@ w2 = time.perf_counter()
 shake(d, pt, method="heun")
 w3 = time.perf_counter()
 print(json.dumps({{"import": w1 - w0, "accurate": w2 - w1, "heun": w3 - w2,
-                  "total": w3 - w0, "cpu": time.process_time() - c0}}))
+                  "total": w3 - w0, "cpu": time.process_time() - c0, "aot": _aot.loaded()}}))
 """
 
 
 def bench_compile() -> None:
+    """A fresh process on an empty kernel cache: with the ahead-of-time module of this
+    source version when ``vmast aot`` built it (``python3 dev.py`` does, at install), and
+    without it (``VMAST_AOT=0``: everything compiled at run time), each followed by a
+    second process on the cache the first one filled."""
     code = _COLD.format(root=str(ROOT), bench=str(ROOT / "bench"),
                         pt=str(PF24 / "powertrain.toml"))
-    with tempfile.TemporaryDirectory(prefix="vmast-numba-") as tmp:
-        env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
-        runs = []
-        for _ in range(2):      # 1: empty cache; 2: the cache the first one filled
-            out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True,
-                                 capture_output=True, text=True).stdout
-            runs.append(json.loads(out.strip().splitlines()[-1]))
-    cold, warm = runs
+    runs = {}
+    for aot in ("1", "0"):
+        with tempfile.TemporaryDirectory(prefix="vmast-numba-") as tmp:
+            env = dict(os.environ, NUMBA_CACHE_DIR=tmp, VMAST_AOT=aot)
+            for k in range(2):      # 1: empty cache; 2: the cache the first one filled
+                out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env,
+                                     check=True, capture_output=True, text=True).stdout
+                runs[aot, k] = json.loads(out.strip().splitlines()[-1])
+    cold, warm = runs["1", 0], runs["1", 1]
+    jit, jit_warm = runs["0", 0], runs["0", 1]
+    mode = ("ahead-of-time module (vmast aot)" if cold["aot"] else
+            "no ahead-of-time module: run `vmast aot` (python3 dev.py does)")
     ROWS.append(("compile from an empty cache", cold["total"], cold["cpu"],
-                 f"import {cold['import']:.2f} s + first accurate {cold['accurate']:.2f} s + "
-                 f"first heun {cold['heun']:.2f} s; the same process on the filled cache: "
-                 f"{warm['total']:.2f} s"))
+                 f"{mode}: import {cold['import']:.2f} s + first accurate "
+                 f"{cold['accurate']:.2f} s + first heun {cold['heun']:.2f} s; on the filled "
+                 f"cache {warm['total']:.2f} s; everything compiled at run time (VMAST_AOT=0): "
+                 f"{jit['total']:.2f} s (import {jit['import']:.2f} + accurate "
+                 f"{jit['accurate']:.2f} + heun {jit['heun']:.2f} s), on its filled cache "
+                 f"{jit_warm['total']:.2f} s"))
 
 
 # --------------------------------------------------------------------------- page
