@@ -224,3 +224,25 @@ def test_a_fresh_process_on_an_empty_cache_compiles_no_shaking_kernel(aot_dir,
     assert res["loaded"]
     assert not set(res["compiled"]) & {"rhs", "run_etd4", "run_heun", "run_rk4",
                                        "spline_rows", "_outputs"}, res["compiled"]
+
+
+def test_vmast_shake_says_it_compiles_only_when_it_does(aot_dir, tmp_path) -> None:
+    """On an empty kernel cache `vmast shake` says "compiling the solver" for a model whose
+    kernels are not compiled ahead of time (dynamic mount states), not for one whose are."""
+    from vmast.io import ChannelSet, write_timeseries
+    t = np.arange(1024) / 512.0
+    data = np.column_stack([0.2 * np.sin(2 * np.pi * (3 + k) * t) for k in range(9)])
+    drive = ChannelSet.from_array(data, [f"{m}_{a}" for m in "ABC" for a in "xyz"], "mm",
+                                  1 / 512.0, name="d")
+    write_timeseries(tmp_path / "d.csv", drive)
+    env = {k: v for k, v in os.environ.items() if k != "VMAST_AOT"}
+    env.update(NUMBA_CACHE_DIR=str(tmp_path / "empty-cache"), VMAST_AOT_DIR=str(aot_dir))
+    said = {}
+    for fname in ("powertrain.toml", "powertrain-hydro.toml"):
+        r = subprocess.run([sys.executable, "-m", "vmast.cli", "shake", str(tmp_path / "d.csv"),
+                            "--powertrain", str(PF24 / fname), "--method", "heun", "--out",
+                            str(tmp_path / fname)], cwd=ROOT, env=env, capture_output=True,
+                           text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
+        said[fname] = "compiling the solver" in r.stderr
+    assert said == {"powertrain.toml": False, "powertrain-hydro.toml": True}

@@ -72,6 +72,18 @@ def event_name(drive_name: str) -> str:
     return stem or drive_name
 
 
+def _compiled_ahead(pt) -> bool:
+    """Whether this powertrain's shake runs kernels compiled ahead of time (`vmast aot`):
+    the module is there and the model has no dynamic mount states (their kernels are
+    compiled at first use)."""
+    from vmast.shaking import _aot
+    from vmast.shaking.model import build_model
+    try:
+        return _aot.loaded() and not build_model(pt).dyn.active
+    except Exception:       # shake() itself reports a bad model
+        return False
+
+
 def run(args: argparse.Namespace) -> int:
     pt = load_powertrain(args.powertrain)
     drive = read_timeseries(args.drive)
@@ -83,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
     elif pt.half_shaft is not None:
         print(f"vmast shake: warning: {args.powertrain} names half-shaft torque channels but no "
               "--event-dir was given; simulating without half-shaft torque", file=sys.stderr)
-    note_first_compile("shake")
+    if not _compiled_ahead(pt):
+        note_first_compile("shake")
     with progress_bar(f"shake {name}") as prog:
         res = shake(drive, pt, method=args.method, init=args.init, torque=torque,
                     progress=prog)

@@ -20,7 +20,8 @@ checked (:class:`Kernel`), never assumed — the extension module's argument unb
 *Stamp.* The module's name is a hash of every kernel source file (as the kernel cache's), the
 numba, llvmlite, NumPy and Python versions and the host CPU's name and features: an edited
 kernel, an upgrade or another CPU finds no module of its stamp and takes the JIT.
-``VMAST_AOT=0`` turns the module off (the JIT for everything).
+``VMAST_AOT=0`` turns the module off (the JIT for everything); ``VMAST_AOT_DIR`` names another
+directory to load it from (``vmast aot --dir``).
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ ENTRIES = {
 }
 
 _HERE = Path(__file__).resolve().parent
-#: where :func:`_load` looks for the module (None: beside this file; tests point it elsewhere)
+#: where :func:`_load` looks for the module (None: ``$VMAST_AOT_DIR``, else beside this file)
 DIRECTORY: Path | None = None
 
 
@@ -150,7 +151,8 @@ def _load():
         from numba._dispatcher import compute_fingerprint as _fingerprint
         if enabled():
             try:
-                path = module_path(DIRECTORY)
+                d = DIRECTORY or os.environ.get("VMAST_AOT_DIR") or None
+                path = module_path(Path(d) if d else None)
                 meta = path.with_name(module_name() + ".json")
                 if path.is_file() and meta.is_file():
                     table = json.loads(meta.read_text(encoding="utf-8"))
