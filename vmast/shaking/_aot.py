@@ -315,13 +315,16 @@ def build(directory: Path | None = None, *, verbose: bool = False) -> Path:
         directory.mkdir(parents=True, exist_ok=True)
         target = module_path(directory)
         meta = target.with_name(name + ".json")
-        meta.write_text(json.dumps({"stamp": stamp(), "numba": numba.__version__,
-                                    "exports": exports}, indent=1), encoding="utf-8")
-        part = target.with_name(target.name + ".part")
+        # each file whole or not at all (another process may be loading or building them)
+        part = target.with_name(f"{target.name}.{os.getpid()}.part")
         shutil.copyfile(built, part)
         os.replace(part, target)
+        mpart = meta.with_name(f"{meta.name}.{os.getpid()}.part")
+        mpart.write_text(json.dumps({"stamp": stamp(), "numba": numba.__version__,
+                                     "exports": exports}, indent=1), encoding="utf-8")
+        os.replace(mpart, meta)
     for old in directory.glob("_aot_*"):
-        if old.name not in (target.name, meta.name):
+        if old.name not in (target.name, meta.name) and not old.name.endswith(".part"):
             try:
                 old.unlink()
             except OSError:
