@@ -358,7 +358,7 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
              substeps: int | None = None, progress: Callable[[float, str], None] | None = None,
              chunk_samples: int = 1 << 14,
              chassis_rotation: np.ndarray | None = None,
-             step_check: float | None = None) -> Simulation:
+             step_check: float | None = None, _frame_ext: np.ndarray | None = None) -> Simulation:
     """Integrate the model for driven-point positions ``frame`` (n, nm + nl, 3) [m, G] from
     ``y0``.
 
@@ -395,17 +395,27 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         If the simulation diverges (non-finite state, deflection beyond 100 mm, pitch beyond
         60°).
     """
-    frame = np.ascontiguousarray(frame, float)
-    n, nm = frame.shape[0], model.n_mounts
+    nm = model.n_mounts
     npts = nm + model.n_links
-    if frame.shape != (n, npts, 3):
-        raise InputError(f"frame positions must have shape (n, {npts}, 3), got {frame.shape}")
+    if _frame_ext is not None and frame.base is _frame_ext and _frame_ext.shape[1:] == (
+            npts + 1, 3):
+        # (shake(): the frame already is the driven-point rows of the extended array)
+        ext = _frame_ext
+        n = ext.shape[0]
+    else:
+        frame = np.ascontiguousarray(frame, float)
+        n = frame.shape[0]
+        if frame.shape != (n, npts, 3):
+            raise InputError(f"frame positions must have shape (n, {npts}, 3), got "
+                             f"{frame.shape}")
+        ext = None
     if n < 4:
         raise InputError(f"the drive must have at least 4 samples, got {n}")
     mh = np.zeros(n) if torque is None else np.ascontiguousarray(torque, float)
     # (n, npts + 1, 3): the driven points, then the frame side's rotation vector
-    ext = np.zeros((n, npts + 1, 3))
-    ext[:, :npts] = frame
+    if ext is None:
+        ext = np.zeros((n, npts + 1, 3))
+        ext[:, :npts] = frame
     if chassis_rotation is not None:
         ext[:, npts] = np.asarray(chassis_rotation, float).reshape(n, 3)
     frame = ext
@@ -651,9 +661,12 @@ def _best_rotation(p0: np.ndarray, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def _drive_frame(drive: ChannelSet, model: ShakingModel) -> np.ndarray:
+def _drive_frame(drive: ChannelSet, model: ShakingModel, *,
+                 extended: bool = False) -> np.ndarray:
     """Absolute driven-point positions (n, nm + nl, 3) [m] from the drive's channels: the
-    mounts' ``<m>_x, _y, _z`` and the links' chassis points ``<point>_x, _y, _z`` [mm]."""
+    mounts' ``<m>_x, _y, _z`` and the links' chassis points ``<point>_x, _y, _z`` [mm].
+    ``extended``: (n, nm + nl + 1, 3), the last row zero (the time loops' layout, its last
+    row the frame side's rotation: :func:`simulate` then takes it as it is, without a copy)."""
     missing = [f"{m}_{a}" for m in model.mounts for a in AXES if f"{m}_{a}" not in drive]
     if missing:
         raise InputError(
@@ -689,6 +702,10 @@ def _drive_frame(drive: ChannelSet, model: ShakingModel) -> np.ndarray:
         r = rows[j]
         r *= MM
         r += p0[j]
+    if extended:
+        disp = np.zeros((n, len(points) + 1, 3))
+        disp[:, :len(points)] = rows.T.reshape(n, len(points), 3)
+        return disp
     disp = np.empty((n, len(points), 3))
     disp.reshape(n, -1)[...] = rows.T
     return disp
@@ -745,7 +762,9 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
         raise InputError(f"init must be one of {', '.join(INITS)}, got {init!r}")
     prog = progress or (lambda f, m: None)
     model = build_model(powertrain)
-    frame = _drive_frame(drive, model)
+    # the driven points, in the time loops' layout (a last row for the frame side's rotation)
+    ext = _drive_frame(drive, model, extended=True)
+    frame = ext[:, :model.n_mounts + model.n_links]
     dt, n = drive.dt, drive.n
     nm = model.n_mounts
     mh = None
@@ -800,7 +819,7 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
     prog(0.05, f"integrating ({method})")
     sim = simulate(model, frame, y0, dt, method=method, torque=mh, substeps=substeps_used,
                    progress=lambda f, msg: prog(0.05 + 0.85 * f, msg),
-                   chassis_rotation=chassis, step_check=check_s)
+                   chassis_rotation=chassis, step_check=check_s, _frame_ext=ext)
     prog(0.9, "outputs")
     return _package(drive, model, sim, eq, method=method, init=init, torque=torque,
                     progress=prog, chassis0=c0,
