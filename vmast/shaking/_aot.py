@@ -94,11 +94,10 @@ def module_path(directory: Path | None = None) -> Path:
 # --------------------------------------------------------------------------- argument types
 
 def _spec(t) -> list:
-    """A JSON description of the numba type ``t`` for :func:`_matcher`."""
+    """A JSON description of the numba type ``t`` (an export's argument, :func:`_fits`)."""
     from numba.core import types
     if isinstance(t, types.Array):
-        return ["array", str(np.dtype(t.dtype.name if t.dtype != types.boolean else "bool")),
-                t.ndim, t.layout, bool(t.mutable)]
+        return ["array", str(np.dtype(t.dtype.name)), t.ndim, t.layout, bool(t.mutable)]
     if isinstance(t, types.BaseTuple):
         return ["tuple", [_spec(e) for e in t.types]]
     if t == types.float64:
@@ -120,7 +119,7 @@ def _fits(t, spec) -> bool:
     kind = spec[0]
     if kind == "array":
         return (isinstance(t, types.Array) and t.ndim == spec[2] and t.aligned
-                and str(np.dtype(t.dtype.name if t.dtype != types.boolean else "bool")) == spec[1]
+                and str(np.dtype(t.dtype.name)) == spec[1]
                 and (spec[3] == "A" or t.layout == spec[3]) and (t.mutable or not spec[4]))
     if kind == "tuple":
         return (isinstance(t, types.BaseTuple) and len(t.types) == len(spec[1])
@@ -137,8 +136,8 @@ _STATE: dict[str, object] = {}
 
 
 def _load():
-    """(the extension module, {entry: [(export name, argument matchers), …]}) of this stamp,
-    or None (absent, disabled or unloadable); loaded once per process."""
+    """(the extension module, {entry: [(compiled function, argument specs), …]}) of this
+    stamp, or None (absent, disabled or unloadable); loaded once per process."""
     if "mod" in _STATE:
         return _STATE["mod"]
     with _LOCK:
@@ -187,7 +186,11 @@ class Kernel:
     """One entry point: the ahead-of-time variant the call's argument types fit, or the JIT
     dispatcher (which compiles on first use) when none does. As numba's own dispatcher, by
     the arguments' type fingerprint (numba's, computed in C: 1.4 µs for the right-hand
-    side's arguments); the types of a fingerprint not seen before are checked once."""
+    side's arguments: dtype, rank, layout and writability of every array); the types of a
+    fingerprint not seen before are checked once (:func:`_fits`). (Alignment is not in the
+    fingerprint: an array of doubles at an address that is no multiple of 8 — never one
+    NumPy allocates — would run the code compiled for aligned ones, which on x86 only reads
+    it more slowly.)"""
 
     def __init__(self, name: str):
         self.name = name
