@@ -246,3 +246,15 @@ def test_vmast_shake_says_it_compiles_only_when_it_does(aot_dir, tmp_path) -> No
         assert r.returncode == 0, r.stderr
         said[fname] = "compiling the solver" in r.stderr
     assert said == {"powertrain.toml": False, "powertrain-hydro.toml": True}
+
+
+def test_without_a_c_compiler_vmast_aot_says_so_and_leaves_nothing(tmp_path) -> None:
+    """`vmast aot` where the C toolchain fails (CC pointing at a compiler that always fails):
+    exit status 1, a message naming the consequence, no module left behind."""
+    env = dict(os.environ, CC="/bin/false", LDSHARED="/bin/false")
+    r = subprocess.run([sys.executable, "-m", "vmast.cli", "aot", "--dir", str(tmp_path)],
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 1, (r.stdout, r.stderr)
+    assert "could not compile the kernels ahead of time" in r.stderr
+    assert "compiled at their first use instead" in r.stderr
+    assert not list(tmp_path.glob("_aot_*")), list(tmp_path.iterdir())
