@@ -246,11 +246,12 @@ _KERNELS = (rhs, run_heun, run_rk4, run_etd4, spline_rows)
 
 # --------------------------------------------------------------------------- building
 
-def _signatures() -> dict[str, list]:
+def _reference_signatures() -> dict[str, list]:
     """Run every entry once through the JIT on the reference models (PF 2.4 on basic and on
     tabulated bushings, a drive of two chunks: the loops' output arguments are slices, as on
     every long drive; those compiled for slices take whole arrays too) with each method; the
-    argument types each dispatcher was compiled for."""
+    argument types each dispatcher was compiled for. Meant for a fresh interpreter
+    (:func:`_signatures`): the dispatchers list every type their process compiled."""
     from vmast.config import load_powertrain
     from vmast.drivefile import make_drive_file
     from vmast.shaking import shake
@@ -264,20 +265,48 @@ def _signatures() -> dict[str, list]:
     nonlinear = dict(_POWERTRAIN, name="aot-curves",
                      mounts={m: dict(v, curve={a: curve for a in "xyz"})
                              for m, v in _POWERTRAIN["mounts"].items()})
-    old = os.environ.get("VMAST_AOT")
-    os.environ["VMAST_AOT"] = "0"
-    _reset()
-    try:
-        for pt in (load_powertrain(_POWERTRAIN), load_powertrain(nonlinear)):
-            for method in ("accurate", "heun", "rk4"):
-                shake(drive, pt, method=method)
-    finally:
-        if old is None:
-            os.environ.pop("VMAST_AOT", None)
-        else:
-            os.environ["VMAST_AOT"] = old
-        _reset()
+    for pt in (load_powertrain(_POWERTRAIN), load_powertrain(nonlinear)):
+        for method in ("accurate", "heun", "rk4"):
+            shake(drive, pt, method=method)
     return {name: list(Kernel(name).jit().signatures) for name in ENTRIES}
+
+
+_REFERENCE_RUN = """
+import pickle, sys
+from vmast.shaking import _aot
+sigs = _aot._reference_signatures()
+with open(sys.argv[1], "wb") as f:
+    pickle.dump(sigs, f)
+"""
+
+
+def _signatures() -> dict[str, list]:
+    """The argument types of :func:`_reference_signatures`, found in a fresh interpreter
+    (``VMAST_AOT=0``: the JIT runs everything there), then compiled here too (from the kernel
+    cache the child filled): exactly the reference runs' types, whatever this process has
+    compiled before — a test session's dispatchers also hold the variants of dynamic mounts,
+    which the module must leave to the JIT."""
+    import pickle
+    import subprocess
+
+    root = str(_HERE.parents[1])
+    env = dict(os.environ, VMAST_AOT="0")
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    with tempfile.TemporaryDirectory(prefix="vmast-aot-sigs-") as tmp:
+        out = Path(tmp) / "signatures.pickle"
+        r = subprocess.run([sys.executable, "-c", _REFERENCE_RUN, str(out)], env=env,
+                           capture_output=True, text=True, check=False)
+        if r.returncode != 0 or not out.is_file():
+            tail = (r.stderr or r.stdout).strip().splitlines()[-5:]
+            raise RuntimeError("the reference shakes that find the kernels' argument types "
+                               f"failed (exit {r.returncode}): " + " / ".join(tail))
+        sigs = pickle.loads(out.read_bytes())   # noqa: S301 (our own child's output)
+    for name, lst in sigs.items():
+        disp = Kernel(name).jit()
+        for sig in lst:
+            if sig not in disp.overloads:    # (eagerly compiled ones are there already)
+                disp.compile(sig)
+    return sigs
 
 
 def build(directory: Path | None = None, *, verbose: bool = False) -> Path:
