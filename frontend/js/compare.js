@@ -5,7 +5,8 @@
 
 import { api, asList } from "./api.js";
 import { $, $all, el, fmt, initTokenWidget, plotRegistry, status } from "./util.js";
-import { COLORS, PLOT_CONFIG, baseLayout, plotText, plotlyReady, registerPlot } from "./plots.js";
+import { COLORS, PLOT_CONFIG, baseLayout, plotText, plotlyReady, registerPlot, drawPlot,
+  sizedNewPlot } from "./plots.js";
 import { normalizeCompare, pairedModel } from "./compare_model.js";
 
 /* global Plotly */
@@ -141,7 +142,7 @@ async function delPlot(m) {
     constraintext: nBars > 24 ? "none" : "both",
     hovertemplate: `%{x}: DEL %{y:.4g} ${units(m, chans[0])}<extra>${plotText(r.label)}</extra>`,
   }));
-  await Plotly.react("plot-del", traces, baseLayout({
+  await drawPlot("plot-del", traces, baseLayout({
     barmode: "group", height: sized("plot-del", 420), hovermode: "closest", bargap: 0.25,
     uniformtext: { minsize: 9, mode: "hide" },
     margin: { l: 70, r: 20, t: nBars > 24 ? 50 : 30, b: 60 },
@@ -182,7 +183,7 @@ async function eventPlots(m) {
     }));
     const ys = traces.flatMap((t) => t.y).filter((v) => typeof v === "number");
     const top = Math.max(1.2, ...ys) * 1.15;
-    await Plotly.newPlot(id, traces, baseLayout({
+    await sizedNewPlot(id, traces, baseLayout({
       barmode: "group", height: sized(id, 300), hovermode: "closest", showlegend: ev.ratios.length > 1,
       uniformtext: { minsize: 8, mode: "hide" }, margin: { l: 64, r: 12, t: 16, b: 56 },
       yaxis: { title: { text: "DEL ratio to baseline [-]" }, range: [0, top], automargin: true },
@@ -213,7 +214,7 @@ async function sharesPlots(m) {
       marker: { color: COLORS[(i + 3) % COLORS.length] }, legendgroup: e,
       hovertemplate: `${e}: %{y:.1f} %<extra>%{x}</extra>`,
     }));
-    await Plotly.newPlot(id, traces, baseLayout({
+    await sizedNewPlot(id, traces, baseLayout({
       barmode: "stack", height: sized(id, 300), hovermode: "closest",
       margin: { l: 64, r: 12, t: 30, b: 56 },
       yaxis: { title: { text: "share of schedule damage [%]" }, range: [0, 100], automargin: true },
@@ -241,7 +242,7 @@ async function drawSimTest(ids) {
   const keys = ["pseudo_damage_ratio", "rms_ratio", "max_ratio", "min_ratio", "max_range_ratio", "nrmse", "correlation"]
     .filter((k) => st.some((r) => typeof r[k] === "number"));
   const rk = keys.filter((k) => /ratio/.test(k) && k !== "min_ratio");
-  await Plotly.react("plot-simtest", rk.map((k, i) => ({ type: "bar", name: k.replace(/_/g, " "), x: st.map(lab), y: st.map((r) => r[k]), marker: { color: COLORS[i % COLORS.length] } })),
+  await drawPlot("plot-simtest", rk.map((k, i) => ({ type: "bar", name: k.replace(/_/g, " "), x: st.map(lab), y: st.map((r) => r[k]), marker: { color: COLORS[i % COLORS.length] } })),
     baseLayout({ barmode: "group", height: sized("plot-simtest", 340), hovermode: "closest", yaxis: { type: "log", title: { text: "simulation / test [-]" }, automargin: true },
       xaxis: { automargin: true } }), PLOT_CONFIG);
   registerPlot("plot-simtest", $("#plot-simtest"));

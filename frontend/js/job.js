@@ -3,8 +3,9 @@
 import { api, asList, download } from "./api.js";
 import { jobStorageBox } from "./housekeeping.js";
 import { $, el, fmt, fmtDuration, fmtLocalTime, initTokenWidget, parseTime, plotRegistry, status } from "./util.js";
-import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, loadPlotly, plotBox, plotError, plotlyReady,
-  keepPlotHeights, plotText, registerPlot, seriesStats, timePlot } from "./plots.js";
+import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, loadPlotly, plotBox, plotError,
+  plotlyReady, keepPlotHeights, plotText, registerPlot, seriesStats, timePlot, drawPlot,
+  sizedNewPlot } from "./plots.js";
 import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
 import { renderDriveFileReport } from "./drivefile_report.js";
 import { perMountPlot } from "./small_multiples.js";
@@ -398,7 +399,7 @@ async function rainflowSection() {
       }
       await plotlyReady();
       div.querySelectorAll(".loading").forEach((n) => n.remove());
-      await Plotly.react(div, traces, baseLayout({ ...layout, height: 300, title: { text: ch, x: 0, font: { size: 13 } }, hovermode: "closest" }), PLOT_CONFIG);
+      await drawPlot(div, traces, baseLayout({ ...layout, height: 300, title: { text: ch, x: 0, font: { size: 13 } }, hovermode: "closest" }), PLOT_CONFIG);
       registerPlot("plot-rainflow", div);
     } catch (e) { plotError(div, `Could not count ${ch}: ${e.message}`); }
   };
@@ -422,7 +423,7 @@ async function fatigueSection() {
   sec.appendChild(side);
   await plotlyReady();
   div.querySelectorAll(".loading").forEach((n) => n.remove());
-  await Plotly.newPlot(div, [{ type: "bar", x: rows.map((r) => r.channel), y: rows.map((r) => r.pseudo_damage),
+  await sizedNewPlot(div, [{ type: "bar", x: rows.map((r) => r.channel), y: rows.map((r) => r.pseudo_damage),
     marker: { color: COLORS[0] }, name: "pseudo-damage", text: rows.map((r) => fmt(r.pseudo_damage, 3)), textposition: "outside" }],
   baseLayout({ height: 300, yaxis: { type: "log", title: { text: "pseudo-damage [-]" } }, hovermode: "closest" }), PLOT_CONFIG);
   registerPlot("plot-fatigue", div);
@@ -455,7 +456,7 @@ async function fatigueSection() {
         traces.push({ type: "scatter", mode: "lines", line: { shape: "hv", color: COLORS[1] }, x: e.slice(0, -1), y: c.histogram.test_exceedance, xaxis: "x2", yaxis: "y2", showlegend: false, name: "measured" });
       }
       const units = c.histogram?.units || "N";
-      await Plotly.newPlot(div, traces, baseLayout({ height: 300, hovermode: "closest", grid: { rows: 1, columns: 2, pattern: "independent" },
+      await sizedNewPlot(div, traces, baseLayout({ height: 300, hovermode: "closest", grid: { rows: 1, columns: 2, pattern: "independent" },
         xaxis: { type: "log", title: { text: "frequency [Hz]" } }, yaxis: { type: "log", title: { text: `PSD [${c.psd?.units || ""}]` } },
         xaxis2: { title: { text: `range [${units}]` } }, yaxis2: { type: "log", title: { text: "cycles ≥ range" } },
         title: { text: `${c.simName} vs channel ${c.testName}`, x: 0, font: { size: 13 } } }), PLOT_CONFIG);

@@ -4,7 +4,7 @@
 // x rearward, y right, z up [mm]; axes_deg = [yaw, pitch, roll] (ZYX), R_PM = Rz·Ry·Rx.
 
 import { $, el } from "./util.js";
-import { PLOT_CONFIG, baseLayout, plotError, plotlyReady } from "./plots.js";
+import { PLOT_CONFIG, baseLayout, plotError, plotlyReady, drawPlot } from "./plots.js";
 
 const AXIS_COLORS = ["#c0392b", "#2a9d5c", "#1f5fa8"];   // mount x, y, z
 const DEG = Math.PI / 180;
@@ -75,7 +75,7 @@ export async function drawMountLayout(div, cfg) {
       scene: { aspectmode: "data", xaxis: ax("x [mm]"), yaxis: ax("y [mm]"), zaxis: ax("z [mm]"),
         domain: { x: [0, 1], y: [0.06, 1] }, camera: { eye: { x: -1.5, y: -1.5, z: 0.95 } } },
       legend: { orientation: "h", y: -0.02 }, hovermode: "closest" });
-    await window.Plotly.react(div, traces, layout, PLOT_CONFIG);
+    await drawPlot(div, traces, layout, PLOT_CONFIG);
     div.dataset.rendered = "ok";
     div.dataset.traces = String(traces.length);
   } catch (e) {

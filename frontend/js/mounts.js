@@ -2,7 +2,7 @@
 // its errors, put the fitted model into a powertrain design (new version or new design).
 
 import { api, asList, uploadForm } from "./api.js";
-import { baseLayout, PLOT_CONFIG, plotlyReady } from "./plots.js";
+import { baseLayout, PLOT_CONFIG, plotlyReady, sizedNewPlot } from "./plots.js";
 import { $, el, fmt, initTokenWidget, plotRegistry, status } from "./util.js";
 
 const reg = plotRegistry();
@@ -133,7 +133,7 @@ async function showFit(jobId) {
   const div = $("#fit-plot");
   const layout = baseLayout({ ...fit.figure.layout, hovermode: "closest",
     legend: { orientation: "v", x: 1.01, xanchor: "left", y: 1, yanchor: "top" }, margin: { l: 70, r: 170, t: 60, b: 55 } });
-  await Plotly.newPlot(div, fit.figure.data, layout, PLOT_CONFIG);
+  await sizedNewPlot(div, fit.figure.data, layout, PLOT_CONFIG);
   div.dataset.rendered = "ok";
   reg.plots["fit-plot"] = { traces: fit.figure.data.length };
   await loadDesigns();

@@ -33,6 +33,23 @@ export function keepPlotHeights() {
 // (no window: the module loaded by the JS unit tests in Node)
 if (typeof window !== "undefined") window.addEventListener("resize", keepPlotHeights);
 
+/**
+ * Draw (``Plotly.react``, or ``Plotly.newPlot`` with ``fresh``) with the plot div's CSS height
+ * set to the layout's first. plotly.js 4 resizes a responsive plot whenever its div changes
+ * size (a ResizeObserver: the scrollbar appearing, a wider window, a linked zoom), before any
+ * window listener of ours runs, and measures the div for the height it deleted from the
+ * layout: a div as tall as its CSS makes that the plot's own height, whatever the version.
+ */
+export function drawPlot(div, data, layout, config = PLOT_CONFIG, { fresh = false } = {}) {
+  const el = typeof div === "string" ? document.getElementById(div) : div;
+  if (el && layout && layout.height && !layout.width) el.style.height = `${layout.height}px`;
+  return fresh ? Plotly.newPlot(el, data, layout, config) : Plotly.react(el, data, layout, config);
+}
+
+/** {@link drawPlot} by ``Plotly.newPlot`` (a plot drawn anew, not updated). */
+export const sizedNewPlot = (div, data, layout, config = PLOT_CONFIG) =>
+  drawPlot(div, data, layout, config, { fresh: true });
+
 let plotlyPromise = null;
 /**
  * Plotly, once plotly.min.js has run; everything that draws awaits this first.
@@ -406,7 +423,7 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
   await plotlyReady();
   div.querySelectorAll(".loading").forEach((n) => n.remove());
   const t0 = performance.now();
-  await Plotly.newPlot(div, traces, lay, PLOT_CONFIG);
+  await drawPlot(div, traces, lay, PLOT_CONFIG, { fresh: true });
   registerPlot(id || div.id, div);
   plotRegistry().plots[id || div.id].drawMs = performance.now() - t0;
   div.dataset.zoomed = range ? "true" : "false";

@@ -4,7 +4,7 @@
 
 import { api } from "./api.js";
 import { $, el, fmt, fmtDuration, initTokenWidget, plotRegistry, status } from "./util.js";
-import { COLORS, PLOT_CONFIG, baseLayout, hasWebGL, plotlyReady, registerPlot } from "./plots.js";
+import { COLORS, PLOT_CONFIG, baseLayout, hasWebGL, plotlyReady, registerPlot, drawPlot } from "./plots.js";
 
 /* global Plotly */
 
@@ -104,7 +104,7 @@ async function drawScatter() {
         marker: { size: 11, symbol: "diamond", color: "#2a9d5c", line: { color: "#333", width: 1 } },
         hovertemplate: "baseline: %{x:.5g} → %{y:.5g}<extra></extra>" });
     }
-    await Plotly.react(div, traces, baseLayout({ height: 300, hovermode: "closest", showlegend: false,
+    await drawPlot(div, traces, baseLayout({ height: 300, hovermode: "closest", showlegend: false,
       margin: { l: 64, r: 12, t: 30, b: 50 },
       title: { text: `${o.label} vs ${v.path}`, font: { size: 12 } },
       xaxis: { title: { text: varLabel(v) }, type: v.scale === "log" ? "log" : "linear" },
@@ -135,7 +135,7 @@ async function drawPareto() {
       text: front.map((d) => `design ${d.index}`), line: { shape: "hv", color: "#d9822b" },
       marker: { size: 9, color: "#d9822b" }, hovertemplate: "%{text}<br>%{x:.5g}, %{y:.5g}<extra>Pareto</extra>" },
   ];
-  await Plotly.react("plot-pareto", traces, baseLayout({ height: 420, hovermode: "closest",
+  await drawPlot("plot-pareto", traces, baseLayout({ height: 420, hovermode: "closest",
     xaxis: { title: { text: objLabel(oi) } }, yaxis: { title: { text: objLabel(oj) } } }), PLOT_CONFIG);
   registerPlot("plot-pareto", $("#plot-pareto"));
 }
@@ -163,7 +163,7 @@ async function drawParcoords() {
     const trace = { type: "parcoords", dimensions: dims,
       line: { color: c0, colorscale: "Viridis", showscale: true,
         colorbar: { title: { text: objLabel(doc.settings.objectives[0]) } } } };
-    await Plotly.react(div, [trace], baseLayout({ height: 440, margin: { l: 80, r: 90, t: 70, b: 30 } }), PLOT_CONFIG);
+    await drawPlot(div, [trace], baseLayout({ height: 440, margin: { l: 80, r: 90, t: 70, b: 30 } }), PLOT_CONFIG);
     // a context without the extensions parcoords needs: Plotly shows its notice instead
     if (div.querySelector(".no-webgl")) {
       Plotly.purge(div);
@@ -194,7 +194,7 @@ async function drawParcoords() {
       ann.push({ x: i, y: 1.02, yanchor: "bottom", text: fmt(hi[i], 4), showarrow: false, font: { size: 10 } });
       ann.push({ x: i, y: -0.02, yanchor: "top", text: fmt(lo[i], 4), showarrow: false, font: { size: 10 } });
     });
-    await Plotly.react(div, traces, baseLayout({ height: 460, hovermode: "closest", annotations: ann,
+    await drawPlot(div, traces, baseLayout({ height: 460, hovermode: "closest", annotations: ann,
       margin: { l: 40, r: 40, t: 60, b: 130 },
       legend: { orientation: "h", x: 0, y: 1.12, title: { text: `${objLabel(doc.settings.objectives[0])}:` } },
       xaxis: { tickvals: dims.map((_, i) => i), ticktext: dims.map((d) => d.tick), tickangle: 0,
