@@ -23,7 +23,8 @@ sections) over a 102,400 × 9 float64 array, median of 7. Rows (200 s event, 512
 
 Y is measured again after every row: each row's ratio is printed both to the Y of the run's
 start (the targets' definition) and to the mean of the two Ys measured right before and after
-it (the shared host's speed drifts by tens of per cent within a minute). Each measurement is
+it (the shared host's speed drifts by tens of per cent within a minute); the "met" column
+says "yes" only when both ratios meet the target. Each measurement is
 pinned to one thread (the targets are "one core"), warmed up once
 (except ``compile`` and the cold page, which measure exactly the cold case). The ratio of
 wall times is the one the targets name; the in-process rows also print the ratio of CPU
@@ -116,6 +117,17 @@ def yardstick(repeat: int = 7) -> float:
             sosfiltfilt(sos, x, axis=0)
     med, _ = median_time(ten, repeat, "Y")
     return med
+
+
+def _verdict(first: float, beside: float, target: float) -> str:
+    """Met or not against the run's first Y and against the Ys measured right before and
+    after the row: "yes" only when both meet the target (a host whose speed drifts makes the
+    two differ; the first Y of a process is often the slowest of the run)."""
+    if first <= target and beside <= target:
+        return "yes"
+    if first > target and beside > target:
+        return "NO"
+    return "against the first Y only" if first <= target else "against the Ys beside it only"
 
 
 def spread(times: list[float]) -> str:
@@ -378,7 +390,7 @@ def main() -> int:
         cr = f"{cpu / Ycpu:.2f} Y" if cpu is not None else "—"
         near = 0.5 * (YS[iy][0] + YS[iy + 1][0])
         print(f"| {name} | {med:.3f} s | {ratio:.2f} Y | ≤ {target:g} Y | "
-              f"{'yes' if ratio <= target else 'NO'} | {cr} | {med / near:.2f} Y "
+              f"{_verdict(ratio, med / near, target)} | {cr} | {med / near:.2f} Y "
               f"(Y {YS[iy][0]:.3f}/{YS[iy + 1][0]:.3f} s) | {detail} |")
     if PAGE:
         mp, mf, n, sp, sf = PAGE
