@@ -4,7 +4,7 @@ import { api, asList, download } from "./api.js";
 import { jobStorageBox } from "./housekeeping.js";
 import { $, el, fmt, fmtDuration, fmtLocalTime, initTokenWidget, parseTime, plotRegistry, status } from "./util.js";
 import { COLORS, PLOT_CONFIG, baseLayout, fetchFull, linkZoom, loadPlotly, plotBox, plotError,
-  plotlyReady, keepPlotHeights, plotText, registerPlot, seriesStats, timePlot, drawPlot,
+  plotlyReady, plotText, registerPlot, seriesStats, timePlot, drawPlot,
   sizedNewPlot } from "./plots.js";
 import { rainflow, rainflowMatrix, rangeHistogram } from "./rainflow.js";
 import { renderDriveFileReport } from "./drivefile_report.js";
@@ -578,7 +578,7 @@ async function start() {
   reg.startAt = performance.now();
   initTokenWidget();
   $("#print-btn").addEventListener("click", () => window.print());
-  const resizeAll = () => { if (window.Plotly) { keepPlotHeights(); document.querySelectorAll(".js-plotly-plot").forEach((d) => Plotly.Plots.resize(d)); } };
+  const resizeAll = () => { if (window.Plotly) { document.querySelectorAll(".js-plotly-plot").forEach((d) => Plotly.Plots.resize(d)); } };
   window.addEventListener("beforeprint", () => { document.querySelectorAll("details").forEach((d) => { d.open = true; }); resizeAll(); });
   window.addEventListener("afterprint", resizeAll);
   $("#job-title").textContent = `Job #${jobId}`;

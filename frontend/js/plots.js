@@ -15,30 +15,14 @@ import { plotRegistry } from "./util.js";
 export const GL_THRESHOLD = 6000;     // points per trace above which WebGL is used
 const fullCache = new Map();          // url -> Promise<series>
 
-/*
- * Plots keep their height when the window is resized. A plot drawn with a layout height but
- * no width is autosized by Plotly's responsive resize, which deletes the layout's height and
- * measures the div instead; the div itself is only as tall as its CSS (`.plot`'s min-height),
- * so every such plot shrank to 120 px on the first resize (1280 → 1920 px). Before Plotly's
- * own handlers run (this one is registered first, when this module loads), each plot div
- * that has a layout height gets it as its CSS height, which the resize then measures (call
- * it too before resizing plots by hand, as for printing).
- */
-export function keepPlotHeights() {
-  for (const gd of document.querySelectorAll(".js-plotly-plot")) {
-    const h = gd.layout && gd.layout.height;
-    if (h && !gd.layout.width) gd.style.height = `${h}px`;
-  }
-}
-// (no window: the module loaded by the JS unit tests in Node)
-if (typeof window !== "undefined") window.addEventListener("resize", keepPlotHeights);
-
 /**
  * Draw (``Plotly.react``, or ``Plotly.newPlot`` with ``fresh``) with the plot div's CSS height
- * set to the layout's first. plotly.js 4 resizes a responsive plot whenever its div changes
- * size (a ResizeObserver: the scrollbar appearing, a wider window, a linked zoom), before any
- * window listener of ours runs, and measures the div for the height it deleted from the
- * layout: a div as tall as its CSS makes that the plot's own height, whatever the version.
+ * set to the layout's first, so that plots keep their height when resized. A plot drawn with
+ * a layout height but no width is autosized by Plotly's responsive resize — plotly.js 4 from a
+ * ResizeObserver on the div (the scrollbar appearing, a wider window, a linked zoom), earlier
+ * versions on the window's resize event — which deletes the layout's height and measures the
+ * div instead; a div only as tall as its CSS (`.plot`'s min-height) made every such plot
+ * 120 px tall. Every plot of the pages is drawn through here.
  */
 export function drawPlot(div, data, layout, config = PLOT_CONFIG, { fresh = false } = {}) {
   const el = typeof div === "string" ? document.getElementById(div) : div;
@@ -423,7 +407,7 @@ export async function timePlot(div, specs, { title = "", ytitle = "", layout = {
   await plotlyReady();
   div.querySelectorAll(".loading").forEach((n) => n.remove());
   const t0 = performance.now();
-  await drawPlot(div, traces, lay, PLOT_CONFIG, { fresh: true });
+  await sizedNewPlot(div, traces, lay, PLOT_CONFIG);
   registerPlot(id || div.id, div);
   plotRegistry().plots[id || div.id].drawMs = performance.now() - t0;
   div.dataset.zoomed = range ? "true" : "false";
