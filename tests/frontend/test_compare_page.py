@@ -144,10 +144,12 @@ def test_two_events_two_designs_paired(chromium, service, inputs, artifacts, tmp
     assert soft["data"]["mounts"]["C"]["stiffness_n_per_mm"] == [2000.0, 2000.0, 1200.0]
 
     # ------------------------------------------------ the batch: 2 events × 2 designs, once
-    for box in page.query_selector_all("#run-events input"):
-        box.check()
-    for box in page.query_selector_all("#run-powertrains input"):
-        box.check()
+    boxes = page.locator("#run-events input")   # (locators: the list may be re-rendered)
+    for i in range(boxes.count()):
+        boxes.nth(i).check()
+    boxes = page.locator("#run-powertrains input")   # (locators: the list may be re-rendered)
+    for i in range(boxes.count()):
+        boxes.nth(i).check()
     page.check('#run-params input[value="preset:accurate"]')   # = the default preset
     count = page.text_content("#run-count")
     assert count.startswith("4 jobs (2 events × 2 designs × 1 parameter set)"), count

@@ -199,8 +199,9 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
 
     # run: the event × both designs
     page.check("#run-events input")
-    for box in page.query_selector_all("#run-powertrains input"):
-        box.check()
+    boxes = page.locator("#run-powertrains input")   # (locators: the list may be re-rendered)
+    for i in range(boxes.count()):
+        boxes.nth(i).check()
     assert "2 jobs" in page.text_content("#run-count")
     page.check('#run-params input[value="preset:thesis"]')
     assert "4 jobs (1 event × 2 designs × 2 parameter sets)" in page.text_content("#run-count")
@@ -434,9 +435,10 @@ def test_refused_and_failed_jobs_say_why(session, service, event_files):
     page.click("#setup-save")
     wait_js(page, "document.querySelector('#setup-status').textContent.startsWith('Saved')", 10)
     page.select_option("#run-kind", "full")
-    for box in page.query_selector_all("#run-powertrains input"):
-        box.uncheck()
-    page.query_selector_all("#run-powertrains input")[-1].check()
+    boxes = page.locator("#run-powertrains input")   # (locators: the list may be re-rendered)
+    for i in range(boxes.count()):
+        boxes.nth(i).uncheck()
+    page.locator("#run-powertrains input").last.check()
     assert "1 job" in page.text_content("#run-count")
     page.click("#run-btn")
     page.wait_for_selector("#run-status[data-kind=ok]", timeout=10_000)
@@ -531,12 +533,14 @@ def test_rpc3_drive_file_upload_and_shake_job(session, service, event_files, tmp
 
     # shaking only, on that drive file
     ev_id = events[-1]["id"]
-    for box in page.query_selector_all("#run-events input"):
-        box.uncheck()
+    boxes = page.locator("#run-events input")   # (locators: the list may be re-rendered)
+    for i in range(boxes.count()):
+        boxes.nth(i).uncheck()
     page.check(f'#run-events input[value="{ev_id}"]')
-    for box in page.query_selector_all("#run-powertrains input"):
-        box.uncheck()
-    page.query_selector_all("#run-powertrains input")[0].check()
+    boxes = page.locator("#run-powertrains input")   # (locators: the list may be re-rendered)
+    for i in range(boxes.count()):
+        boxes.nth(i).uncheck()
+    page.locator("#run-powertrains input").first.check()
     page.select_option("#run-kind", "shake")
     page.click("#run-btn")
     page.wait_for_selector("#run-status[data-kind=ok]", timeout=10_000)

@@ -132,7 +132,9 @@ def test_real_files_and_the_mapping_dialog(chromium, service, artifacts, real_da
     assert v2["parent_id"] == vehicle["id"] and v2["name"] == "PF 2.4 lab channels"
 
     # queue a drive-file job of the mapped event only; it succeeds
-    for box in page.query_selector_all("#run-events input"):
+    boxes = page.locator("#run-events input")   # (locators: the list may be re-rendered)
+    for i in range(boxes.count()):
+        box = boxes.nth(i)
         if box.is_checked() and box.get_attribute("value") != str(lap["id"]):
             box.uncheck()
     page.select_option("#run-kind", "drivefile")
