@@ -39,17 +39,11 @@ def aot_dir(tmp_path_factory):
     from vmast.drivefile import make_drive_file
     from vmast.synthetic import make_event
     ev = make_event(duration_s=2.0, fs_hz=512.0, seed=5, ramp_s=0.25)
-    old_env = os.environ.get("VMAST_AOT")
-    os.environ["VMAST_AOT"] = "0"
-    _aot._reset()
-    try:
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("VMAST_AOT", "0")
+        _aot._reset()
         shake(make_drive_file(ev.event, ev.vehicle, preset="accurate").drive,
               load_powertrain(PF24 / "powertrain-hydro.toml"))
-    finally:
-        if old_env is None:
-            os.environ.pop("VMAST_AOT", None)
-        else:
-            os.environ["VMAST_AOT"] = old_env
     path = _aot.build(d)
     assert path.is_file() and path.parent == d
     old = _aot.DIRECTORY

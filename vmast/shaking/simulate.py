@@ -702,12 +702,10 @@ def _drive_frame(drive: ChannelSet, model: ShakingModel, *,
         r = rows[j]
         r *= MM
         r += p0[j]
-    if extended:
-        disp = np.zeros((n, len(points) + 1, 3))
-        disp[:, :len(points)] = rows.T.reshape(n, len(points), 3)
-        return disp
-    disp = np.empty((n, len(points), 3))
-    disp.reshape(n, -1)[...] = rows.T
+    k = len(points)
+    disp = np.empty((n, k + extended, 3))
+    disp[:, :k] = rows.T.reshape(n, k, 3)
+    disp[:, k:] = 0.0
     return disp
 
 
