@@ -155,7 +155,9 @@ class MultiBody:
             F = sum(o[2] for o in om) + sum(o[2] for o in orr) + self.m * self.g
             M = sum(np.cross(o[3], o[2]) for o in om) + sum(np.cross(o[3], o[2]) for o in orr)
             return np.concatenate([F / 1e3, M / 1e2])
-        q = fsolve(res, np.zeros(6), xtol=1e-13)
+        # (full output: at xtol 1e-13 some models end in round-off, where fsolve reports
+        # "not making good progress"; the residual below is the test of the root)
+        q = fsolve(res, np.zeros(6), xtol=1e-13, full_output=True)[0]
         assert np.max(np.abs(res(q))) < 1e-9
         return self.cm0 + q[:3], _expm_so3(q[3:])
 
