@@ -1,5 +1,4 @@
-"""The measured step of ``accurate`` for models without stiffness curves (issue 16): half the
-rule's ETDRK4 steps are kept only when halving them changes no output on the event's most
+"""The measured step of ``accurate`` (issue 16): half the rule's ETDRK4 steps are kept only when halving them changes no output on the event's most
 active windows by more than ``ETD_CHECK_TOL`` of its AC RMS; the estimate is checked against
 the whole drive run again at twice the steps."""
 
@@ -11,8 +10,9 @@ from shaking_helpers import EX, NAMES, random_drive
 
 from vmast.config import load_powertrain
 from vmast.io import ChannelSet
-from vmast.shaking import shake
-from vmast.shaking.simulate import ETD_CHECK_TOL, ETD_CHECK_WINDOWS
+from vmast.shaking import build_model, shake
+from vmast.shaking.model import linearise, static_equilibrium
+from vmast.shaking.simulate import ETD_CHECK_TOL, ETD_CHECK_WINDOWS, _drive_frame, auto_etd_substeps
 
 
 def _max_change(a, b):
@@ -89,12 +89,51 @@ def test_no_check_where_the_step_is_given_or_not_etd(pf24, kw):
     assert shake(drive, pf24, **kw).summary["settings"]["step_check"] is None
 
 
-def test_no_check_for_stiffness_curves():
-    """Curve models keep the rule's count: their remainder is what the rule is calibrated
-    on, and half of it misses the margin on the bench's event too (docs/shaking.md)."""
+def test_stiffness_curves_try_half_the_rule_and_keep_it_on_a_quiet_drive():
+    """Curve models are checked too: their rule's count is calibrated on harsh drives (and
+    is what an undeflected start runs), half of it is tried first; on the quiet drive with
+    one bump the check keeps it, and what it kept is within the margin of a fine run."""
     pt = load_powertrain(EX / "powertrain-nonlinear.toml")
+    model = build_model(pt)
     drive, _ = _quiet_with_a_burst(4.0)
-    assert shake(drive, pt).summary["settings"]["step_check"] is None
+    res = shake(drive, pt)
+    s = res.summary["settings"]
+    c = s["step_check"]
+    # the rule's count as shake() finds it (linearised at the drive's first sample)
+    frame = _drive_frame(drive, model)
+    eq = static_equilibrium(model, frame=frame[0])
+    rule = auto_etd_substeps(model, drive.dt, frame, lin=linearise(model, eq, frame=frame[0]))
+    assert c["substeps_tried"] == rule // 2 and c["checked_against"] == 2 * (rule // 2)
+    assert c["kept"] and s["substeps_per_sample"] == rule // 2
+    true, _ = _max_change(shake(drive, pt, substeps=rule // 2),
+                          shake(drive, pt, substeps=2 * (rule // 2)))
+    assert 0.7 * true <= c["max_change_of_ac_rms"] <= 1.05 * true, (c, true)
+    err, name = _max_change(res, shake(drive, pt, substeps=48))
+    assert err <= ETD_CHECK_TOL, (err, name)
+
+
+@pytest.mark.parametrize("band, seed", [(30.0, 4), (60.0, 11), (60.0, 5)])
+def test_stiffness_curves_on_harsh_drives_run_the_rule_and_converge(band, seed):
+    """Harsh 2 mm drives like those of the rule's calibration: half the rule misses the
+    margin, so the rule's count is run. Halving its step changes no output by more than a
+    fifth of the convergence test's 1e-4, and it agrees with RK4 at 64 steps per sample as
+    closely. (Before the check, curve models ran half of today's rule unchecked: halving
+    changed the 60 Hz drive of seed 5 by 1.9e-4, beyond the convergence test; 1.5e-5 now,
+    the largest of 24 such drives, docs/shaking.md.)"""
+    pt = load_powertrain(EX / "powertrain-nonlinear.toml")
+    drive = random_drive(3.0, rms_mm=2.0, band_hz=band, seed=seed)
+    res = shake(drive, pt)
+    s = res.summary["settings"]
+    c = s["step_check"]
+    assert not c["kept"] and c["max_change_of_ac_rms"] > ETD_CHECK_TOL
+    # the rule's count: twice the tried one, or one more when the rule's is odd
+    assert c["checked_against"] == 2 * c["substeps_tried"]
+    n = s["substeps_per_sample"]
+    assert n in (c["checked_against"], c["checked_against"] + 1)
+    halved, name = _max_change(res, shake(drive, pt, substeps=2 * n))
+    assert halved <= 2e-5, (halved, name)
+    err, name = _max_change(res, shake(drive, pt, method="rk4", substeps=64))
+    assert err <= 2e-5, (err, name)
 
 
 def test_progress_stays_monotonic_with_the_check(pf24):

@@ -52,15 +52,22 @@ RK4_LAMBDA_H = 0.09
 #: ω·h ≤ this, ω the fastest oscillating mode or the drive's rate (:func:`auto_etd_substeps`);
 #: for stiffness curves ω·h ≤ this / ``ETD_NONLINEAR_FACTOR``. Calibrated for ten times the
 #: margin of the convergence test (tests/shaking/test_integrators.py: halving the step changes
-#: no output by more than 1e-4 of its AC RMS): PF 2.4 basic, 2 steps per sample on 30 and
-#: 60 Hz drives (3e-6; one step gives 5e-5) and 4 on white displacement noise; PF 2.4
-#: nonlinear 5 (3 steps give 6e-5 at 30 Hz, 1e-4 at 60 Hz) and 12 on white noise
+#: no output by more than 1e-4 of its AC RMS) on harsh drives (2 mm RMS): PF 2.4 basic, 2
+#: steps per sample on 30 and 60 Hz drives (3e-6; one step gives 5e-5) and 4 on white
+#: displacement noise; PF 2.4 nonlinear 9–15 (the fastest mode depends on the curves' rates at
+#: the drive's first sample) and 24 on white noise: 1.1e-6 to 7.1e-6 on 30, 45 and 60 Hz and
+#: white drives of three seeds, against RK4 at 64 steps. A static start first tries half of
+#: it (the measured step, ``ETD_CHECK_TOL``). Curve models' errors are erratic in the step
+#: (the PCHIP tables' second derivatives jump at their knots, which makes the scheme third
+#: order there): half the rule's count, which they ran unchecked before, changed by 7.5e-6 to
+#: 1.9e-4 when halved on 24 harsh drives (30 and 60 Hz, seeds 0-11; above the convergence
+#: test's 1e-4 on one), the rule's count with the check by 1.1e-6 to 1.5e-5
 ETD_OMEGA_H = 0.45
-ETD_NONLINEAR_FACTOR = 3.0
-#: the measured step of ``accurate`` for models without stiffness curves (:func:`_step_check`):
-#: half the rule's steps are kept when halving them changes no output on the event's most
-#: active windows by more than this share of its AC RMS (a tenth of the convergence test's
-#: 1e-4, the margin the rule is calibrated for); otherwise the rule's count is run
+ETD_NONLINEAR_FACTOR = 6.0
+#: the measured step of ``accurate`` (:func:`_step_check`, static start): half the rule's steps
+#: are kept when halving them changes no output on the event's most active windows by more
+#: than this share of its AC RMS (a tenth of the convergence test's 1e-4, the margin the rule
+#: is calibrated for); otherwise the rule's count is run
 ETD_CHECK_TOL = 1e-5
 #: the windows of that check: this many, each this many slowest decay times of the mount
 #: system long (within the bounds in seconds), where the CM accelerations' second differences
@@ -296,16 +303,16 @@ def drive_rate(frame: np.ndarray, dt: float) -> float:
 
 
 def auto_etd_substeps(model: ShakingModel, dt: float, frame: np.ndarray | None = None, *,
-                      lin=None, transient: bool = False) -> int:
-    """ETDRK4 steps per sample interval: ``ω h ≤ ETD_OMEGA_H`` (a third of that for models
-    with stiffness curves) with ω the larger of the fastest oscillating mode's |λ| and the
-    drive's rate (:func:`drive_rate`); at least 1. The linear dynamics are exact at any
-    step (the overdamped fast modes cost nothing): the step only has to follow the nonlinear
-    remainder, which moves at the response's and the drive's frequencies. ``transient``: the
-    motion starts away from the static equilibrium (``init="undeflected"``); its settling
-    sweeps stiffness curves far into their nonlinear range, and curve models take twice the
-    steps (PF 2.4 nonlinear, 30 Hz drive: 1e-4 of the AC RMS against RK4 at 64 steps with
-    the static start's 6 steps, 6e-6 with 12)."""
+                      lin=None) -> int:
+    """ETDRK4 steps per sample interval: ``ω h ≤ ETD_OMEGA_H`` (a sixth of that for models
+    with stiffness curves, ``ETD_NONLINEAR_FACTOR``) with ω the larger of the fastest
+    oscillating mode's |λ| and the drive's rate (:func:`drive_rate`); at least 1. The linear
+    dynamics are exact at any step (the overdamped fast modes cost nothing): the step only
+    has to follow the nonlinear remainder, which moves at the response's and the drive's
+    frequencies. This is the count for harsh drives and for a start away from the static
+    equilibrium (``init="undeflected"``, whose settling sweeps stiffness curves far into
+    their nonlinear range: PF 2.4 nonlinear on a 30 Hz drive, 1.7e-6 of the AC RMS against
+    RK4 at 64 steps); a static start first tries half of it (:func:`_step_check`)."""
     lin = lin or linearise(model)
     lam = lin.state_eigenvalues()
     # the same sanity bound as RK4's: rates that would need thousands of RK4 steps per
@@ -317,8 +324,6 @@ def auto_etd_substeps(model: ShakingModel, dt: float, frame: np.ndarray | None =
         omega = max(omega, drive_rate(frame, dt))
     c = ETD_OMEGA_H / (ETD_NONLINEAR_FACTOR if model.nonlinear else 1.0)
     n = max(1, int(math.ceil(omega * dt / c)))
-    if transient and model.nonlinear:
-        n *= 2
     if n > MAX_AUTO_SUBSTEPS:
         raise ModelError(
             f"powertrain{' ' + repr(model.name) if model.name else ''}: the fastest mode of the "
@@ -810,9 +815,9 @@ def shake(drive: ChannelSet, powertrain: PowertrainConfig, *, method: str = "acc
         lin = linearise(model, eq, frame=frame[0], torque=m0, chassis_rotation=c0)
         etd = integration_scheme(model, method) == "etdrk4"
         substeps_used = substeps or (
-            auto_etd_substeps(model, dt, frame, lin=lin, transient=init != "static")
+            auto_etd_substeps(model, dt, frame, lin=lin)
             if etd else auto_substeps(model, dt, lin=lin))
-        if etd and not substeps and not model.nonlinear and init == "static":
+        if etd and not substeps and init == "static":
             check_s = check_window_s(lin)
     prog(0.05, f"integrating ({method})")
     sim = simulate(model, frame, y0, dt, method=method, torque=mh, substeps=substeps_used,
