@@ -138,21 +138,27 @@ class _Events:
         self.ctype = ""
 
         def run() -> None:
-            with self._client.stream("GET", url) as r:
-                self.status, self.ctype = r.status_code, r.headers.get("content-type", "")
-                event, data = "message", ""
-                for line in r.iter_lines():
-                    if self._stop:
-                        return
-                    if line.startswith("event: "):
-                        event = line[7:]
-                    elif line.startswith("data: "):
-                        data = line[6:]
-                    elif line == "" and data:
-                        with self.cond:
-                            self.got.append((time.monotonic(), event, json.loads(data)))
-                            self.cond.notify_all()
-                        event, data = "message", ""
+            try:
+                with self._client.stream("GET", url) as r:
+                    self.status, self.ctype = r.status_code, r.headers.get("content-type", "")
+                    event, data = "message", ""
+                    for line in r.iter_lines():
+                        if self._stop:
+                            return
+                        if line.startswith("event: "):
+                            event = line[7:]
+                        elif line.startswith("data: "):
+                            data = line[6:]
+                        elif line == "" and data:
+                            with self.cond:
+                                self.got.append((time.monotonic(), event, json.loads(data)))
+                                self.cond.notify_all()
+                            event, data = "message", ""
+            except httpx.HTTPError:
+                # close() shuts the connection under a blocked read: that read's error is
+                # the end of the stream; any other is the test's business
+                if not self._stop:
+                    raise
 
         self.thread = threading.Thread(target=run, daemon=True)
         self.thread.start()
@@ -174,6 +180,7 @@ class _Events:
     def close(self) -> None:
         self._stop = True
         self._client.close()
+        self.thread.join(5)
 
 
 def test_progress_is_pushed_by_sse(settings, live_server, many_jobs):
