@@ -1,4 +1,4 @@
-"""Helpers of the browser tests: watching a page's console and requests."""
+"""Helpers of the browser tests: watching a page's console and requests, ticking lists."""
 
 from __future__ import annotations
 
@@ -35,3 +35,11 @@ class PageWatch:
         assert not self.page_errors, f"uncaught page errors: {self.page_errors}"
         errors = [e for e in self.console_errors if not any(a in e for a in allow)]
         assert not errors, f"console errors: {errors}"
+
+
+def set_all_checked(page, selector: str, checked: bool = True) -> None:
+    """Tick (or untick) every checkbox matching ``selector``, through locators: a live list
+    may be re-rendered between a query and a click, which detaches an element handle."""
+    boxes = page.locator(selector)
+    for i in range(boxes.count()):
+        boxes.nth(i).set_checked(checked)

@@ -17,7 +17,7 @@ import httpx
 import pytest
 
 from tests.conftest import EXAMPLES
-from tests.frontend.helpers import PageWatch
+from tests.frontend.helpers import PageWatch, set_all_checked
 from tests.frontend.test_dashboard import assert_plot, wait_js
 
 pytestmark = pytest.mark.browser
@@ -144,12 +144,8 @@ def test_two_events_two_designs_paired(chromium, service, inputs, artifacts, tmp
     assert soft["data"]["mounts"]["C"]["stiffness_n_per_mm"] == [2000.0, 2000.0, 1200.0]
 
     # ------------------------------------------------ the batch: 2 events × 2 designs, once
-    boxes = page.locator("#run-events input")   # (locators: the list may be re-rendered)
-    for i in range(boxes.count()):
-        boxes.nth(i).check()
-    boxes = page.locator("#run-powertrains input")   # (locators: the list may be re-rendered)
-    for i in range(boxes.count()):
-        boxes.nth(i).check()
+    set_all_checked(page, "#run-events input")
+    set_all_checked(page, "#run-powertrains input")
     page.check('#run-params input[value="preset:accurate"]')   # = the default preset
     count = page.text_content("#run-count")
     assert count.startswith("4 jobs (2 events × 2 designs × 1 parameter set)"), count

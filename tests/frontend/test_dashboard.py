@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import EXAMPLES
-from tests.frontend.helpers import PageWatch
+from tests.frontend.helpers import PageWatch, set_all_checked
 
 pytestmark = pytest.mark.browser
 
@@ -199,9 +199,7 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
 
     # run: the event × both designs
     page.check("#run-events input")
-    boxes = page.locator("#run-powertrains input")   # (locators: the list may be re-rendered)
-    for i in range(boxes.count()):
-        boxes.nth(i).check()
+    set_all_checked(page, "#run-powertrains input")
     assert "2 jobs" in page.text_content("#run-count")
     page.check('#run-params input[value="preset:thesis"]')
     assert "4 jobs (1 event × 2 designs × 2 parameter sets)" in page.text_content("#run-count")
@@ -435,9 +433,7 @@ def test_refused_and_failed_jobs_say_why(session, service, event_files):
     page.click("#setup-save")
     wait_js(page, "document.querySelector('#setup-status').textContent.startsWith('Saved')", 10)
     page.select_option("#run-kind", "full")
-    boxes = page.locator("#run-powertrains input")   # (locators: the list may be re-rendered)
-    for i in range(boxes.count()):
-        boxes.nth(i).uncheck()
+    set_all_checked(page, "#run-powertrains input", checked=False)
     page.locator("#run-powertrains input").last.check()
     assert "1 job" in page.text_content("#run-count")
     page.click("#run-btn")
@@ -533,13 +529,9 @@ def test_rpc3_drive_file_upload_and_shake_job(session, service, event_files, tmp
 
     # shaking only, on that drive file
     ev_id = events[-1]["id"]
-    boxes = page.locator("#run-events input")   # (locators: the list may be re-rendered)
-    for i in range(boxes.count()):
-        boxes.nth(i).uncheck()
+    set_all_checked(page, "#run-events input", checked=False)
     page.check(f'#run-events input[value="{ev_id}"]')
-    boxes = page.locator("#run-powertrains input")   # (locators: the list may be re-rendered)
-    for i in range(boxes.count()):
-        boxes.nth(i).uncheck()
+    set_all_checked(page, "#run-powertrains input", checked=False)
     page.locator("#run-powertrains input").first.check()
     page.select_option("#run-kind", "shake")
     page.click("#run-btn")

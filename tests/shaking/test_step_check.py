@@ -1,6 +1,7 @@
-"""The measured step of ``accurate`` (issue 16): half the rule's ETDRK4 steps are kept only when halving them changes no output on the event's most
-active windows by more than ``ETD_CHECK_TOL`` of its AC RMS; the estimate is checked against
-the whole drive run again at twice the steps."""
+"""The measured step of ``accurate`` (issue 16): half the rule's ETDRK4 steps are kept only
+when halving them changes no output on the event's most active windows by more than
+``ETD_CHECK_TOL`` of its AC RMS; the estimate is checked against the whole drive run again
+at twice the steps."""
 
 from __future__ import annotations
 
