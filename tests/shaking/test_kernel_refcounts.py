@@ -67,7 +67,7 @@ def test_per_sample_outputs_have_no_reference_counting():
     out = np.zeros((kern.n_outputs(nm, nl), 4))
     states = np.zeros((4, model.n_states))
     fresh = njit(fastmath=kern._FM, error_model="numpy")(kern._outputs.py_func)
-    fresh(1, y, model.r, model.rpm, model.rotated, out, states, dy, *wk, 0.1, 1.0)
+    fresh(1, y, model.r, model.rpm, model.rotated, out, states, dy, *wk[:6], 0.1, 1.0)
     (ir,) = fresh.inspect_llvm().values()
     body = _own_body(ir, "8_outputs")
     assert (body.count("@NRT_incref("), body.count("@NRT_decref(")) == (0, 0)
@@ -80,7 +80,7 @@ def test_per_sample_outputs_have_no_reference_counting():
 
     def former(k, y, xf, vf, mh, mp, out, states, dy, wk, max_defl, max_pitch):
         rhs(y, xf, vf, mh, mp, dy, wk)
-        F, D, T, FG, LO, R = wk
+        F, D, T, FG, LO, R = wk[0], wk[1], wk[2], wk[3], wk[4], wk[5]
         return inner(k, y, mp[0], mp[1], mp[2], out, states, dy, F, D, T, FG, LO, R, max_defl,
                      max_pitch)
     bad = njit(fastmath=kern._FM, error_model="numpy")(former)

@@ -27,6 +27,21 @@ half steps, ``I`` over the whole step):
 with ``E = e^{hA}``, ``E₂ = e^{hA/2}``, ``Q = (h/2) φ₁(hA/2)``, ``F₁ = h(φ₁ − 3φ₂ + 4φ₃)``,
 ``F₂ = h(φ₂ − 2φ₃)``, ``F₃ = h(4φ₃ − φ₂)`` (``φ`` of ``hA``). Only for models without
 dynamic mount states (their internal states follow the RK4 loop).
+
+Stiffness curves (PCHIP tables) are C¹ only: their second derivatives jump at every knot,
+and a step whose stages straddle one is only third-order accurate, with an error that jumps
+about with the step. So the stages do not look the tables up: each continues the piece
+that holds the deflection at the step's start (:func:`vmast.shaking._kernels.rhs`'s table
+modes), a smooth force law within the step, and a knot crossed (seen at stage ``c``, the
+step's end) is corrected after the step by the force the continued piece missed,
+``g = P_n(δ) − P_o(δ) = ½ Δ₂ e² + ⅙ Δ₃ e³`` beyond the knot ``x_m`` (``e = δ − x_m``;
+``Δ₂``, ``Δ₃`` the jumps of the second and third derivatives; value and slope agree): with
+``δ(τ)`` the quadratic through the start's deflection and rate and stage c's deflection,
+``τ*`` its crossing and ``L = h − τ*``, the state gains ``B G₀ + A B G₁``, ``G₀ = ∫₀^L g``,
+``G₁ = ∫₀^L (L − σ) g`` (closed forms), ``B`` the axis's direction in the rates of v and ω —
+the variation of constants to O(h⁴) per crossing. Curve models converge at fourth order
+(tests/shaking/test_knot_correction.py); a knot costs the steps that cross it a few tens of
+flops, where taking them again at half the step cost four steps (docs/operations.md, Run M).
 """
 
 from __future__ import annotations
@@ -155,12 +170,26 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2t, qmt, m4t, amt, pre, m
     wk = _work_arrays(nm, nl)
     xf = np.empty((nrow, 3))
     vf = np.empty((nrow, 3))
-    F, D, T, FG, LO, R = wk
+    F, D, T, FG, LO, R = wk[0], wk[1], wk[2], wk[3], wk[4], wk[5]
+    SG, DV = wk[6], wk[7]
     rpt, rpm, rotated = mp[0], mp[1], mp[2]
+    ctab, tab_off, tab_x, tab_c = mp[14], mp[15], mp[16], mp[17]
+    mass, inv_inertia = mp[22], mp[24]
+    # tabulated springs: each step's stages continue the pieces that hold the deflections
+    # at its start, and the knots crossed are corrected after the step (below)
+    tabs = False
+    for i in range(nm):
+        for a in range(3):
+            if ctab[i, a] >= 0:
+                tabs = True
+    c0 = np.zeros(LANES)        # the knot correction's forcing directions × G0, × G1
+    c1 = np.zeros(LANES)
     for k in range(n):
         mh = drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf)
         if not _finite(y):
             return NONFINITE, k
+        if tabs:
+            SG[nm, 0] = 1
         rhs(y, xf, vf, mh, mp, k1, wk)
         st = _outputs(k, y, rpt, rpm, rotated, out, states, k1, F, D, T, FG, LO, R, max_defl,
                       max_pitch)
@@ -216,6 +245,8 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2t, qmt, m4t, amt, pre, m
                         vs[stage - 1, r] = v
                         sv[r] = v
                         yt[r] = yref[r] + v
+                if tabs:
+                    SG[nm, 0] = 1 if stage == 0 else 2
                 if stage != 0 or s != 0:
                     rhs(yt, xf, vf, mh, mp, kk, wk)
                 # N = f − A (stage state) − b (stage time), rows NP0..ny-1
@@ -239,6 +270,115 @@ def run_etd4(y0, yref, cdrive, ctorque, dt, nsub, mp, m2t, qmt, m4t, amt, pre, m
             _colsum(m4t, w4, acc)
             for r in range(ny):
                 y[r] = yref[r] + (acc[r] + pre[k, s, 2, r])
+            if tabs:
+                # knots crossed: the stages took the start's piece P_o of a spring's table on
+                # across its knot x_m, where the next piece P_n holds; they agree there in
+                # value and slope, so the force missed is g = ½ Δ₂ e² + ⅙ Δ₃ e³ (e = δ − x_m,
+                # Δ₂, Δ₃ the jumps of the second and third derivatives), from the crossing
+                # on. With δ linear over the step (its start and stage c) and L the time
+                # after the crossing, its effect on the state is B G₀ + A B G₁ to O(h⁴),
+                # G₀ = ∫g, G₁ = ∫(L − σ) g, B the axis's direction in the state's rates
+                hit = False
+                for i in range(nm):
+                    for a in range(3):
+                        kt = ctab[i, a]
+                        if kt < 0:
+                            continue
+                        dc = DV[i, a, 1]
+                        if DV[i, a, 3] <= dc <= DV[i, a, 4]:
+                            continue
+                        lo = SG[i, a]
+                        o = tab_off[kt]
+                        nk = tab_off[kt + 1] - o
+                        dd = dc - DV[i, a, 0]
+                        sb = o - kt
+                        g0 = 0.0
+                        g1 = 0.0
+                        cur = lo
+                        while True:
+                            if dd > 0.0:
+                                if cur >= nk - 1 or dc <= tab_x[o + cur + 1]:
+                                    break
+                                nxt = cur + 1
+                                xm = tab_x[o + nxt]
+                            else:
+                                if cur < 0 or dc >= tab_x[o + cur]:
+                                    break
+                                nxt = cur - 1
+                                xm = tab_x[o + cur]
+                            d2 = 0.0
+                            d3 = 0.0
+                            if 0 <= nxt < nk - 1:
+                                cn = tab_c[sb + nxt, 0]
+                                d2 += 6.0 * cn * (xm - tab_x[o + nxt]) + 2.0 * tab_c[sb + nxt, 1]
+                                d3 += 6.0 * cn
+                            if 0 <= cur < nk - 1:
+                                co = tab_c[sb + cur, 0]
+                                d2 -= 6.0 * co * (xm - tab_x[o + cur]) + 2.0 * tab_c[sb + cur, 1]
+                                d3 -= 6.0 * co
+                            # δ(τ) = δ₀ + v₀ τ + κ τ² through the start (deflection and
+                            # rate) and stage c; the crossing τ*, the rate there, e = r σ + κ σ²
+                            v0 = DV[i, a, 2]
+                            kq = (dd - v0 * h) / (h * h)
+                            ts = h * (xm - DV[i, a, 0]) / dd
+                            for _it in range(3):
+                                fd = v0 + 2.0 * kq * ts
+                                if fd * dd <= 0.0:
+                                    break
+                                ts -= (DV[i, a, 0] + (v0 + kq * ts) * ts - xm) / fd
+                            if not 0.0 <= ts <= h:
+                                ts = h * (xm - DV[i, a, 0]) / dd
+                            rr = v0 + 2.0 * kq * ts
+                            if rr * dd <= 0.0:
+                                rr = dd / h
+                                kq = 0.0
+                            el = h - ts
+                            e2 = el * el
+                            e3 = e2 * el
+                            r2 = rr * rr
+                            # ∫e², ∫e³ and ∫(L − σ)e², ∫(L − σ)e³ (e³ to first order in κ)
+                            i2 = e3 * (r2 / 3.0 + el * (rr * kq / 2.0 + el * kq * kq / 5.0))
+                            i3 = e3 * el * rr * (r2 / 4.0 + 0.6 * rr * kq * el)
+                            j2 = e3 * el * (r2 / 12.0 + el * (rr * kq / 10.0 + el * kq * kq / 30.0))
+                            j3 = e3 * e2 * rr * (r2 / 20.0 + 0.1 * rr * kq * el)
+                            g0 += 0.5 * d2 * i2 + d3 * i3 / 6.0
+                            g1 += 0.5 * d2 * j2 + d3 * j3 / 6.0
+                            cur = nxt
+                        # the axis in P, its force's rates of v (in G) and of ω (in P)
+                        if rotated[i]:
+                            ux = rpm[i, 0, a]
+                            uy = rpm[i, 1, a]
+                            uz = rpm[i, 2, a]
+                        else:
+                            ux = 1.0 if a == 0 else 0.0
+                            uy = 1.0 if a == 1 else 0.0
+                            uz = 1.0 if a == 2 else 0.0
+                        px = rpt[i, 0]
+                        py = rpt[i, 1]
+                        pz = rpt[i, 2]
+                        mx = py * uz - pz * uy
+                        my = pz * ux - px * uz
+                        mz = px * uy - py * ux
+                        for j in range(3):
+                            bv = (R[j, 0] * ux + R[j, 1] * uy + R[j, 2] * uz) / mass
+                            bw = inv_inertia[j, 0] * mx + inv_inertia[j, 1] * my + inv_inertia[j, 2] * mz
+                            c0[7 + j] += bv * g0
+                            c0[10 + j] += bw * g0
+                            c1[7 + j] += bv * g1
+                            c1[10 + j] += bw * g1
+                        hit = True
+                if hit:
+                    # B G₀ on the rates; A B G₁: ẋ = v on the positions, A's rows NP0: else
+                    _colsum(amt, c1, acc)
+                    for r in range(NP0):
+                        y[r] += c1[7 + r]
+                    for r in range(nn):
+                        y[NP0 + r] += acc[r]
+                    for r in range(7, 13):
+                        y[r] += c0[r]
+                    for r in range(LANES):
+                        c0[r] = 0.0
+                        c1[r] = 0.0
             _normalise(y)
             for j in range(ny):
                 if not math.isfinite(y[j]):

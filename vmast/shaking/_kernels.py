@@ -84,6 +84,49 @@ def _table_eval(k, d, tab_off, tab_x, tab_c):
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _table_find(k, d, tab_off, tab_x):
+    """The piece of table k that holds ``d``: −1 left of its first knot (linear
+    extrapolation), n − 1 right of its last, else the index of the knot interval (the same
+    choice as :func:`_table_eval`)."""
+    o = tab_off[k]
+    n = tab_off[k + 1] - o
+    if d <= tab_x[o]:
+        return -1
+    if d >= tab_x[o + n - 1]:
+        return n - 1
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if tab_x[o + mid] <= d:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _table_piece(k, lo, d, tab_off, tab_x, tab_c):
+    """Piece ``lo`` of table k (:func:`_table_find`) at ``d``, also beyond its interval (the
+    piece's polynomial continued): :func:`_table_eval` when ``lo`` is the piece holding d."""
+    o = tab_off[k]
+    n = tab_off[k + 1] - o
+    sb = o - k
+    if lo < 0:
+        return tab_c[sb, 3] + tab_c[sb, 2] * (d - tab_x[o])
+    if lo >= n - 1:
+        xn = tab_x[o + n - 1]
+        j = sb + n - 2
+        dx = xn - tab_x[o + n - 2]
+        fe = ((tab_c[j, 0] * dx + tab_c[j, 1]) * dx + tab_c[j, 2]) * dx + tab_c[j, 3]
+        se = (3.0 * tab_c[j, 0] * dx + 2.0 * tab_c[j, 1]) * dx + tab_c[j, 2]
+        return fe + se * (d - xn)
+    t = d - tab_x[o + lo]
+    j = sb + lo
+    return ((tab_c[j, 0] * t + tab_c[j, 1]) * t + tab_c[j, 2]) * t + tab_c[j, 3]
+
+
+@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def rot_matrix(q, R):
     """R (3, 3) from the quaternion q (normalised here)."""
     nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
@@ -169,8 +212,9 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
      tab_off, tab_x, tab_c, lr, lk, lc, l0, mass, inertia, inv_inertia, grav, dyn) = mp
     for j in range(13, dy.shape[0]):
         dy[j] = 0.0
-    D, T, FG, LO, R = wk[1], wk[2], wk[3], wk[4], wk[5]
+    D, T, FG, LO, R, SG, DV = wk[1], wk[2], wk[3], wk[4], wk[5], wk[6], wk[7]
     nm = r.shape[0]
+    tmode = SG[nm, 0]
     nl = lr.shape[0]
     ir = nm + nl
     rot_matrix(y[3:7], R)
@@ -285,8 +329,28 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
                 k = ctab[i, a]
                 if k < 0:
                     fk = klin[i, a] * da
-                else:
+                elif tmode == 0:
                     fk = _table_eval(k, da, tab_off, tab_x, tab_c)
+                elif tmode == 1:
+                    # the step's start (ETDRK4): the piece that holds d, kept for its stages
+                    # (the last step's piece, most often still the one: its bounds are
+                    # kept, ±inf beyond the end knots)
+                    lo = SG[i, a]
+                    if not DV[i, a, 3] < da < DV[i, a, 4]:
+                        lo = _table_find(k, da, tab_off, tab_x)
+                        SG[i, a] = lo
+                        o = tab_off[k]
+                        nk = tab_off[k + 1] - o
+                        DV[i, a, 3] = tab_x[o + lo] if lo >= 0 else -np.inf
+                        DV[i, a, 4] = tab_x[o + lo + 1] if lo < nk - 1 else np.inf
+                    DV[i, a, 0] = da
+                    DV[i, a, 2] = va
+                    fk = _table_piece(k, lo, da, tab_off, tab_x, tab_c)
+                else:
+                    # a stage (ETDRK4): the start's piece continued, a smooth force law
+                    # within the step (the knot crossed is corrected after the step)
+                    fk = _table_piece(k, SG[i, a], da, tab_off, tab_x, tab_c)
+                    DV[i, a, 1] = da
                 fa = fk + cdmp[i, a] * va
                 # plus the axis's dynamic elements (Maxwell, slip, hydro;
                 # :mod:`vmast.mounts.kernel`), whose internal states live in y[13:] and whose
@@ -553,10 +617,16 @@ def n_outputs(nm, nl):
 
 
 def work_arrays(nm, nl):
-    """Fresh work arrays ``wk = (F, D, T, FG, LO, R)`` of :func:`rhs` for nm mounts and nl
-    links, for the Python callers (the time loops make theirs with :func:`_work_arrays`)."""
+    """Fresh work arrays ``wk = (F, D, T, FG, LO, R, SG, DV)`` of :func:`rhs` for nm mounts
+    and nl links, for the Python callers (the time loops make theirs with
+    :func:`_work_arrays`). ``SG`` (nm + 1, 3) int: ``SG[nm, 0]`` how tabulated springs are
+    evaluated — 0 (as made) the piece that holds the deflection; 1 that too, and its index
+    goes to ``SG[i, a]``, the deflection and its rate to ``DV[i, a, 0]``, ``DV[i, a, 2]``,
+    the piece's interval to ``DV[i, a, 3:5]``; 2 the piece ``SG[i, a]`` continued, the
+    deflection to ``DV[i, a, 1]`` (:func:`vmast.shaking._etd.run_etd4`'s stages)."""
     return (np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3)),
-            np.empty((nl, 2)), np.empty((3, 3)))
+            np.empty((nl, 2)), np.empty((3, 3)), np.zeros((nm + 1, 3), np.int64),
+            np.zeros((nm, 3, 5)))
 
 
 #: :func:`work_arrays` compiled, for the time loops (no Python wrapper: Python callers take
@@ -610,7 +680,7 @@ def run_heun(y0, xf, vf, mh, h, mp, max_defl, max_pitch, out, states):
             xs[i, a] = xf[0, i, a]
             vs[i, a] = vf[0, i, a]
     wk = _work_arrays(nm, nl)
-    F, D, T, FG, LO, R = wk
+    F, D, T, FG, LO, R = wk[0], wk[1], wk[2], wk[3], wk[4], wk[5]
     rpt, rpm, rotated = mp[0], mp[1], mp[2]
     for k in range(n):
         # predictor and corrector through one call site of the (inlined) right-hand side,
@@ -706,7 +776,7 @@ def run_rk4(y0, cdrive, ctorque, dt, nsub, mp, max_defl, max_pitch, out, states)
     wk = _work_arrays(nm, nl)
     xf = np.empty((nrow, 3))
     vf = np.empty((nrow, 3))
-    F, D, T, FG, LO, R = wk
+    F, D, T, FG, LO, R = wk[0], wk[1], wk[2], wk[3], wk[4], wk[5]
     rpt, rpm, rotated = mp[0], mp[1], mp[2]
     for k in range(n):
         mh = drive_at_sample(cdrive, ctorque, k, dt, nrow, xf, vf)

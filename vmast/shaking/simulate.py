@@ -182,7 +182,7 @@ def relaxed_internal_states(model: ShakingModel, y: np.ndarray, frame0: np.ndarr
     npts = model.n_mounts + model.n_links
     aot.rhs(np.ascontiguousarray(y[:13], float), extend_frame(model, frame0[:npts], chassis0),
              np.zeros((npts + 1, 3)), 0.0, model.kernel_args(), dy, wk)
-    F, D, T, FG, LO, R = wk
+    F, D, FG = wk[0], wk[1], wk[3]
     mount_frames(model, FG, D, F)
     return model.dyn.relaxed_states(D)
 
@@ -929,7 +929,7 @@ def _package(drive, model, sim, eq, *, method, init, torque, progress, chassis0,
     # static preload at the equilibrium (first sample's frame positions)
     y_eq = state_from_pose(model, eq.x, eq.rotvec)
     dy, wk = model.work_arrays()
-    F, D, T, FG, LO, R = wk
+    F, D, FG, LO = wk[0], wk[1], wk[3], wk[4]
     points = list(names) + list(model.link_points)
     xf0 = model.points0 + np.array([[drive[f"{m}_{a}"].data[0] for a in AXES]
                                     for m in points]).reshape(-1, 3) * MM
