@@ -144,16 +144,15 @@ def test_progress_reports_monotonic_fractions(pf24):
 
 def test_etd_undeflected_start_on_curves_takes_the_rules_count():
     """From an undeflected start the settling sweeps the nonlinear example's curves far into
-    their nonlinear range: `accurate` runs the rule's count there without a check — twice
-    what a static start tries first (tests/shaking/test_step_check.py) — and stays well
+    their nonlinear range: `accurate` runs the rule's count there without a check — three
+    times what a static start tries first (tests/shaking/test_step_check.py) — and stays well
     within 1e-4 of RK4 at 64 steps per sample."""
     pt = load_powertrain(EX / "powertrain-nonlinear.toml")
     drive = random_drive(2.0, rms_mm=2.0, seed=3)
     static = shake(drive, pt).summary["settings"]["step_check"]
     a = shake(drive, pt, init="undeflected")
     assert a.summary["settings"]["step_check"] is None
-    assert a.summary["settings"]["substeps_per_sample"] in (
-        2 * static["substeps_tried"], 2 * static["substeps_tried"] + 1)
+    assert a.summary["settings"]["substeps_per_sample"] // 3 == static["substeps_tried"]
     ref = shake(drive, pt, method="rk4", substeps=64, init="undeflected")
     worst = _max_change(a, ref)
     assert max(worst.values()) < 2e-5, max(worst.items(), key=lambda kv: kv[1])

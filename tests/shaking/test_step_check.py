@@ -5,6 +5,8 @@ at twice the steps."""
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 from shaking_helpers import EX, NAMES, random_drive
@@ -61,7 +63,10 @@ def test_a_long_quiet_drive_keeps_half_the_steps_and_the_check_finds_its_bump(pf
     s = res.summary["settings"]
     c = s["step_check"]
     assert c["kept"] and s["substeps_per_sample"] == 1 == c["substeps_tried"]
-    assert c["windows"] == ETD_CHECK_WINDOWS and 0.25 <= c["window_s"] <= 4.0
+    # the eight most active windows, the largest deflection's and the drive's last (unless
+    # they are among them)
+    assert ETD_CHECK_WINDOWS <= c["windows"] <= ETD_CHECK_WINDOWS + 2
+    assert 0.25 <= c["window_s"] <= 4.0
     # the whole drive again at twice the steps: the change the check estimated from its
     # eight windows (a fifth of the drive), which include the bump
     one = shake(drive, pf24, substeps=1)
@@ -90,24 +95,28 @@ def test_no_check_where_the_step_is_given_or_not_etd(pf24, kw):
     assert shake(drive, pf24, **kw).summary["settings"]["step_check"] is None
 
 
-def test_stiffness_curves_try_half_the_rule_and_keep_it_on_a_quiet_drive():
-    """Curve models are checked too: their rule's count is calibrated on harsh drives (and
-    is what an undeflected start runs), half of it is tried first; on the quiet drive with
-    one bump the check keeps it, and what it kept is within the margin of a fine run."""
-    pt = load_powertrain(EX / "powertrain-nonlinear.toml")
+def _rule(drive, pt):
+    """The rule's ETDRK4 count as shake() finds it (linearised at the drive's first sample)."""
     model = build_model(pt)
+    frame = _drive_frame(drive, model)
+    eq = static_equilibrium(model, frame=frame[0])
+    return auto_etd_substeps(model, drive.dt, frame, lin=linearise(model, eq, frame=frame[0]))
+
+
+def test_stiffness_curves_try_a_third_of_the_rule_and_keep_it_on_a_quiet_drive():
+    """Curve models are checked too: their rule's count is calibrated on harsh drives (and
+    is what an undeflected start runs), a third of it is tried first; on the quiet drive
+    with one bump the check keeps it, and what it kept is within the margin of a fine run."""
+    pt = load_powertrain(EX / "powertrain-nonlinear.toml")
     drive, _ = _quiet_with_a_burst(4.0)
     res = shake(drive, pt)
     s = res.summary["settings"]
     c = s["step_check"]
-    # the rule's count as shake() finds it (linearised at the drive's first sample)
-    frame = _drive_frame(drive, model)
-    eq = static_equilibrium(model, frame=frame[0])
-    rule = auto_etd_substeps(model, drive.dt, frame, lin=linearise(model, eq, frame=frame[0]))
-    assert c["substeps_tried"] == rule // 2 and c["checked_against"] == 2 * (rule // 2)
-    assert c["kept"] and s["substeps_per_sample"] == rule // 2
-    true, _ = _max_change(shake(drive, pt, substeps=rule // 2),
-                          shake(drive, pt, substeps=2 * (rule // 2)))
+    rule = _rule(drive, pt)
+    assert c["substeps_tried"] == rule // 3 and c["checked_against"] == 2 * (rule // 3)
+    assert c["kept"] and s["substeps_per_sample"] == rule // 3
+    true, _ = _max_change(shake(drive, pt, substeps=rule // 3),
+                          shake(drive, pt, substeps=2 * (rule // 3)))
     assert 0.7 * true <= c["max_change_of_ac_rms"] <= 1.05 * true, (c, true)
     err, name = _max_change(res, shake(drive, pt, substeps=48))
     assert err <= ETD_CHECK_TOL, (err, name)
@@ -115,22 +124,21 @@ def test_stiffness_curves_try_half_the_rule_and_keep_it_on_a_quiet_drive():
 
 @pytest.mark.parametrize("band, seed", [(30.0, 4), (60.0, 11), (60.0, 5)])
 def test_stiffness_curves_on_harsh_drives_run_the_rule_and_converge(band, seed):
-    """Harsh 2 mm drives like those of the rule's calibration: half the rule misses the
-    margin, so the rule's count is run. Halving its step changes no output by more than a
-    fifth of the convergence test's 1e-4, and it agrees with RK4 at 64 steps per sample as
+    """Harsh 2 mm drives like those of the rule's calibration: a third of the rule misses
+    the margin, so the rule's count is run. Halving its step changes no output by more than
+    a fifth of the convergence test's 1e-4, and it agrees with RK4 at 64 steps per sample as
     closely. (Before the check, curve models ran half of today's rule unchecked: halving
-    changed the 60 Hz drive of seed 5 by 1.9e-4, beyond the convergence test; 1.5e-5 now,
-    the largest of 24 such drives, docs/shaking.md.)"""
+    changed the 60 Hz drive of seed 5 by 1.9e-4, beyond the convergence test; docs/shaking.md.)"""
     pt = load_powertrain(EX / "powertrain-nonlinear.toml")
     drive = random_drive(3.0, rms_mm=2.0, band_hz=band, seed=seed)
     res = shake(drive, pt)
     s = res.summary["settings"]
     c = s["step_check"]
     assert not c["kept"] and c["max_change_of_ac_rms"] > ETD_CHECK_TOL
-    # the rule's count: twice the tried one, or one more when the rule's is odd
-    assert c["checked_against"] == 2 * c["substeps_tried"]
+    rule = _rule(drive, pt)
+    assert c["substeps_tried"] == rule // 3 and c["checked_against"] == 2 * c["substeps_tried"]
     n = s["substeps_per_sample"]
-    assert n in (c["checked_against"], c["checked_against"] + 1)
+    assert n == rule
     halved, name = _max_change(res, shake(drive, pt, substeps=2 * n))
     assert halved <= 2e-5, (halved, name)
     err, name = _max_change(res, shake(drive, pt, method="rk4", substeps=64))
@@ -144,3 +152,21 @@ def test_progress_stays_monotonic_with_the_check(pf24):
     fr = [f for f, _ in seen]
     assert fr == sorted(fr) and fr[-1] == 1.0
     assert any("again at 2 steps per sample" in m for _, m in seen)
+
+
+def test_the_last_window_runs_on_to_the_drives_end(monkeypatch):
+    """On short harsh drives the largest error of a step can be in the drive's last samples
+    (the drive spline's end conditions). The last window is always checked and runs on to the
+    end: trying half the rule on the 60 Hz drive of seed 5, the check's estimate is the
+    change that the whole drive run at twice the steps makes (it saw a fifth of it when its
+    windows stopped short of the end: 4.6e-6 against 2.1e-5)."""
+    monkeypatch.setattr(importlib.import_module("vmast.shaking.simulate"),
+                        "ETD_CHECK_DIVISOR_CURVES", 2)
+    pt = load_powertrain(EX / "powertrain-nonlinear.toml")
+    drive = random_drive(3.0, rms_mm=2.0, band_hz=60.0, seed=5)
+    c = shake(drive, pt).summary["settings"]["step_check"]
+    n = c["substeps_tried"]
+    assert n == _rule(drive, pt) // 2
+    assert c["window_starts_s"][-1] + 2 * c["window_s"] > drive.duration
+    true, _ = _max_change(shake(drive, pt, substeps=n), shake(drive, pt, substeps=2 * n))
+    assert 0.8 * true <= c["max_change_of_ac_rms"] <= 1.05 * true, (c, true)

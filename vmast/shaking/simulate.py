@@ -57,11 +57,14 @@ RK4_LAMBDA_H = 0.09
 #: displacement noise; PF 2.4 nonlinear 9–15 (the fastest mode depends on the curves' rates at
 #: the drive's first sample) and 24 on white noise: 1.1e-6 to 7.1e-6 on 30, 45 and 60 Hz and
 #: white drives of three seeds, against RK4 at 64 steps. A static start first tries half of
-#: it (the measured step, ``ETD_CHECK_TOL``). Curve models' errors are erratic in the step
-#: (the PCHIP tables' second derivatives jump at their knots, which makes the scheme third
-#: order there): half the rule's count, which they ran unchecked before, changed by 7.5e-6 to
-#: 1.9e-4 when halved on 24 harsh drives (30 and 60 Hz, seeds 0-11; above the convergence
-#: test's 1e-4 on one), the rule's count with the check by 1.1e-6 to 1.5e-5
+#: it, a third for curve models (the measured step, ``ETD_CHECK_TOL``). Curve models' errors
+#: were erratic in the step before the knot correction of run_etd4 (the PCHIP tables' second
+#: derivatives jump at their knots, which made the scheme third order there): half the rule's
+#: count, which they ran unchecked before, changed by 7.5e-6 to 1.9e-4 when halved on 24
+#: harsh drives (30 and 60 Hz, seeds 0-11; above the convergence test's 1e-4 on one). With
+#: the correction, on five harsh drives (30 and 60 Hz, seeds 0, 4, 5, 11) halving a third of
+#: the rule changes the outputs by 1.3e-5 to 2.2e-4 (the check rejects it), and the rule's
+#: count is 1.5e-7 to 1.3e-6 from RK4 at 64 steps
 ETD_OMEGA_H = 0.45
 ETD_NONLINEAR_FACTOR = 6.0
 #: the measured step of ``accurate`` (:func:`_step_check`, static start): half the rule's steps
@@ -69,6 +72,11 @@ ETD_NONLINEAR_FACTOR = 6.0
 #: than this share of its AC RMS (a tenth of the convergence test's 1e-4, the margin the rule
 #: is calibrated for); otherwise the rule's count is run
 ETD_CHECK_TOL = 1e-5
+#: ... and the share of the rule's steps the check tries: half for linear springs, a third
+#: for stiffness curves, whose rule has ETD_NONLINEAR_FACTOR's margin for harsh drives (with
+#: the knot correction of :func:`vmast.shaking._etd.run_etd4` their error is fourth order in
+#: the step, as the linear models' remainder)
+ETD_CHECK_DIVISOR_CURVES = 3
 #: the windows of that check: this many, each this many slowest decay times of the mount
 #: system long (within the bounds in seconds), where the CM accelerations' second differences
 #: are largest
@@ -477,7 +485,7 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
     elif scheme == "etdrk4":
         full = nsub
         if step_check is not None and nsub >= 2:
-            nsub = nsub // 2
+            nsub = max(1, nsub // (ETD_CHECK_DIVISOR_CURVES if model.nonlinear else 2))
         # the Jacobians once, for every step size this shake sets up
         lin = etd_linearise(model, y0, xref, vref, mref)
         etd = etd_setup(lin, dt, nsub)
@@ -556,7 +564,8 @@ def _step_check(fine, cd, ct, dt, args, out, states, window_s, nm) -> dict:
     """How much halving the step changes the outputs ``out`` (n_out, n) of an ETDRK4 run:
     on the ``ETD_CHECK_WINDOWS`` windows of ``window_s`` seconds where the second
     differences of the CM's accelerations (relative to their AC RMS) are largest (``nm``
-    mounts: the rows of the kernels' output layout), each run again with the
+    mounts: the rows of the kernels' output layout), the window of the largest mount
+    deflection and the last window (to the drive's end), each run again with the
     ``fine`` setup (twice the steps) from the run's own state at the window's start. The
     mount system forgets within a few decay times (the windows are many of them long), so a
     window's change is the step's whole error there. Returns ``max_change`` (the largest
@@ -580,20 +589,36 @@ def _step_check(fine, cd, ct, dt, args, out, states, window_s, nm) -> dict:
     np.abs(d2, out=d2)
     d2 /= np.maximum(ac[c0:c0 + 6, None], 1e-300)
     act = d2.reshape(6, nwin, L).max(axis=(0, 2))
-    pick = np.sort(np.argsort(-act, kind="stable")[:ETD_CHECK_WINDOWS])
+    # the most active windows (roughest motion), ...
+    pick = set(np.argsort(-act, kind="stable")[:ETD_CHECK_WINDOWS].tolist())
+    # ... the window of the largest deflection of any mount (relative to its AC RMS), where
+    # stiffness curves are furthest into their nonlinear range, and the last one, which runs
+    # on to the drive's end (where the drive's spline has its end conditions: on short harsh
+    # drives the largest error of a step can be in its last samples)
+    big, at = -1.0, 0
+    for r in range(3 * nm, 6 * nm):
+        if ac[r] > 0.0:
+            dev = np.abs(out[r, :nwin * L] - mean[r])
+            j = int(np.argmax(dev))
+            if dev[j] / ac[r] > big:
+                big, at = float(dev[j] / ac[r]), j
+    pick.add(at // L)
+    pick.add(nwin - 1)
+    pick = sorted(pick)
     # the windows' forcing terms straight from their segments (the check needs no blocks)
-    fbuf = np.empty((L, fine.nsub, 6, states.shape[1]))
+    fbuf = np.empty((L + 2, fine.nsub, 6, states.shape[1]))
 
     def rows(a2, b2):
         return fine.forcing_terms(cd[:, a2:b2], ct[:, a2:b2], out=fbuf[:b2 - a2])
-    ld = L + 1 + (-(L + 1)) % 512 + 8
+    lw = n - (nwin - 1) * L      # the last window's samples (L + 1 to 2 L + 3)
+    ld = lw + (-lw) % 512 + 8
     o2 = np.empty((out.shape[0], ld))
-    s2 = np.empty((L + 1, states.shape[1]))
+    s2 = np.empty((lw, states.shape[1]))
     worst, row = 0.0, -1
     starts = []
     for i in pick:
         a = int(i) * L
-        b = min(a + L, n - 1)
+        b = n - 1 if i == nwin - 1 else a + L
         starts.append(a * dt)
         status, _ = _etd_span(fine, rows, L, states[a].copy(), a, b, cd, ct, dt, args, o2, s2,
                               a)
