@@ -19,7 +19,7 @@ from scipy.linalg import expm
 from vmast.shaking import _aot as aot
 from vmast.shaking._etd import LANES, NP0
 
-__all__ = ["EtdLinearisation", "EtdSetup", "Forcing", "etd_linearise", "etd_setup",
+__all__ = ["EtdLinearisation", "EtdSetup", "Forcing", "ForcingColumns", "etd_linearise", "etd_setup",
            "phi_functions"]
 
 
@@ -56,38 +56,84 @@ class EtdSetup:
     G: np.ndarray
 
     def forcing_terms(self, cd: np.ndarray, ct: np.ndarray,
-                      out: np.ndarray | None = None) -> np.ndarray:
+                      out: np.ndarray | None = None,
+                      columns: ForcingColumns | None = None) -> np.ndarray:
         """Per step of the segments ``cd`` (4, nseg, nc) / ``ct`` (4, nseg) (spline
         coefficients, highest power first): ``(nseg, nsub, 6, ny)`` = the exact forcing
         integrals over the first half step, the second half and the whole step, and the
         forcing at the step's start, middle and end. They are affine in a segment's 4 nc + 4
         coefficients: one matrix product with the map, its affine part a column of ones
-        (written into ``out`` when given, a C-contiguous array of that shape)."""
-        G = self.G
+        (written into ``out`` when given, a C-contiguous array of that shape). Coefficients
+        that are zero throughout take no part in the product: those of these segments, or
+        of the whole drive when its ``columns`` (:meth:`columns`) are given."""
+        columns = self.columns(cd, ct) if columns is None else columns.on(self)
         nseg = cd.shape[1]
-        nc = cd.shape[2]
-        m = G.shape[0] - 1
-        S = np.empty((nseg, m + 1))
-        for j in range(4):
-            S[:, j * nc:(j + 1) * nc] = cd[j]
-        S[:, 4 * nc:m] = ct.T
-        S[:, m] = 1.0
-        # coefficients that are zero throughout (no torque, a frame side that does not
-        # rotate, a constant coordinate) take no part in the product
-        used = np.flatnonzero(np.any(S != 0.0, axis=0))
-        if used.size < S.shape[1]:
-            S, G = S[:, used], G[used]
+        S = np.empty((nseg, columns.index.size))
+        for d0, d1, src, s0 in columns.runs:
+            if src < 4:
+                S[:, d0:d1] = cd[src, :, s0:s0 + d1 - d0]
+            elif src == 4:
+                S[:, d0:d1] = ct[s0:s0 + d1 - d0].T
+            else:
+                S[:, d0:d1] = 1.0
         shape = (nseg, self.nsub, 6, self.yref.shape[0])
         if out is None:
             out = np.empty(shape)
-        np.matmul(S, G, out=out.reshape(nseg, -1))
+        np.matmul(S, columns.G, out=out.reshape(nseg, -1))
         return out
 
-    def forcing(self, cd: np.ndarray, ct: np.ndarray) -> Forcing:
+    def columns(self, cd: np.ndarray, ct: np.ndarray) -> ForcingColumns:
+        """The coefficients of the segments ``cd``/``ct`` that are not zero throughout (no
+        torque, a frame side that does not rotate, a constant coordinate), and the map's rows
+        that multiply them: one pass over a drive, so that its blocks' products skip the
+        search (and all have the same columns)."""
+        nc = cd.shape[2]
+        # Σ c² per coefficient (a third of np.any's time along that axis; a coefficient below
+        # 1e-154 throughout, whose square underflows, counts as zero: its forcing would be
+        # below 1e-150 of the map's terms)
+        live = np.concatenate([np.einsum("jik,jik->jk", cd, cd).ravel() > 0.0,
+                               np.any(ct, axis=1), [True]])
+        index = np.flatnonzero(live)
+        # runs of consecutive coefficients from one source (cd[j], ct, the ones column)
+        src = np.minimum(index // nc, 4)
+        src[index == 4 * nc + 4] = 5
+        off = index - np.minimum(index // nc, 4) * nc
+        runs = []
+        for d, (sj, oj) in enumerate(zip(src.tolist(), off.tolist(), strict=True)):
+            if runs and runs[-1][2] == sj and runs[-1][3] + runs[-1][1] - runs[-1][0] == oj:
+                runs[-1][1] = d + 1
+            else:
+                runs.append([d, d + 1, sj, oj])
+        return ForcingColumns(index=index, runs=tuple(tuple(r) for r in runs),
+                              G=np.ascontiguousarray(self.G[index]), setup=self)
+
+    def forcing(self, cd: np.ndarray, ct: np.ndarray,
+                columns: ForcingColumns | None = None) -> Forcing:
         """The forcing terms of the whole drive (``cd`` (4, n-1, nc), ``ct`` (4, n-1)),
         computed on demand in fixed blocks of segments (so that chunking the time loop cannot
-        change a bit: a matrix product's rounding may depend on how many rows it has)."""
-        return Forcing(self, cd, ct)
+        change a bit: a matrix product's rounding may depend on how many rows it has), with
+        the drive's ``columns`` (:meth:`columns`, of any setup of this drive) when known."""
+        return Forcing(self, cd, ct, columns)
+
+
+@dataclass(frozen=True, eq=False)
+class ForcingColumns:
+    """The columns of :meth:`EtdSetup.forcing_terms`' product (:meth:`EtdSetup.columns`):
+    ``index`` into a segment's ``[S 1]``, the ``runs`` ``(first, end, source, offset)``
+    that copy them (source 0–3: ``cd[j]``, 4: ``ct``, 5: the ones) and the rows ``G`` of
+    the map of ``setup`` there."""
+
+    index: np.ndarray
+    runs: tuple
+    G: np.ndarray
+    setup: EtdSetup
+
+    def on(self, setup: EtdSetup) -> ForcingColumns:
+        """The same columns for another setup (step) of the same drive."""
+        if setup is self.setup:
+            return self
+        return ForcingColumns(index=self.index, runs=self.runs,
+                              G=np.ascontiguousarray(setup.G[self.index]), setup=setup)
 
 
 def _forcing_terms(bx, bv, bm, b0, W, V, h, nsub, cd, ct) -> np.ndarray:
@@ -122,8 +168,10 @@ class Forcing:
 
     BLOCK = 1024
 
-    def __init__(self, setup: EtdSetup, cd: np.ndarray, ct: np.ndarray):
+    def __init__(self, setup: EtdSetup, cd: np.ndarray, ct: np.ndarray,
+                 columns: ForcingColumns | None = None):
         self.setup, self.cd, self.ct = setup, cd, ct
+        self.columns = setup.columns(cd, ct) if columns is None else columns.on(setup)
         self._blocks: dict[int, np.ndarray] = {}
 
     def rows(self, a: int, b: int, buf: np.ndarray | None = None) -> np.ndarray:
@@ -139,11 +187,13 @@ class Forcing:
         for k in range(a // B, (b - 1) // B + 1):
             lo, hi = k * B, min((k + 1) * B, nseg)
             if a <= lo and hi <= b:
-                st.forcing_terms(self.cd[:, lo:hi], self.ct[:, lo:hi], out=res[lo - a:hi - a])
+                st.forcing_terms(self.cd[:, lo:hi], self.ct[:, lo:hi], out=res[lo - a:hi - a],
+                                 columns=self.columns)
                 continue
             if k not in self._blocks:
                 self._blocks = {j: v for j, v in self._blocks.items() if j >= k - 1}
-                self._blocks[k] = st.forcing_terms(self.cd[:, lo:hi], self.ct[:, lo:hi])
+                self._blocks[k] = st.forcing_terms(self.cd[:, lo:hi], self.ct[:, lo:hi],
+                                                   columns=self.columns)
             blk = self._blocks[k]
             i0, i1 = max(a, lo), min(b, hi)
             res[i0 - a:i1 - a] = blk[i0 - lo:i1 - lo]

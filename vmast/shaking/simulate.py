@@ -489,9 +489,11 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         # the Jacobians once, for every step size this shake sets up
         lin = etd_linearise(model, y0, xref, vref, mref)
         etd = etd_setup(lin, dt, nsub)
+        # the drive's coefficients that are not zero throughout: the forcing products' columns
+        cols = etd.columns(cd, ct)
 
         def etd_pass(setup, fprog):
-            forcing = setup.forcing(cd, ct)
+            forcing = setup.forcing(cd, ct, cols)
             fbuf = np.empty((forcing.BLOCK, setup.nsub, 6, y0.shape[0]))
             return _chunks(bounds, y0, dt, fprog, lambda y, a, b: _etd_span(
                 setup, lambda a2, b2: forcing.rows(a2, b2, fbuf), forcing.BLOCK, y, a, b, cd,
@@ -499,7 +501,7 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         status, k = etd_pass(etd, (lambda f, m: prog(0.97 * f, m)) if nsub < full else prog)
         if nsub < full:
             fine = etd_setup(lin, dt, 2 * nsub)
-            check = (_step_check(fine, cd, ct, dt, args, out, states, step_check, nm)
+            check = (_step_check(fine, cd, ct, dt, args, out, states, step_check, nm, cols)
                      if status == kern.OK else {"max_change": math.inf})
             check["substeps_tried"] = nsub
             if check["max_change"] <= ETD_CHECK_TOL:
@@ -560,7 +562,7 @@ def _etd_span(setup, rows, fb, y, a, b, cd, ct, dt, args, out, states, off):
     return kern.OK, b - a + 1
 
 
-def _step_check(fine, cd, ct, dt, args, out, states, window_s, nm) -> dict:
+def _step_check(fine, cd, ct, dt, args, out, states, window_s, nm, columns=None) -> dict:
     """How much halving the step changes the outputs ``out`` (n_out, n) of an ETDRK4 run:
     on the ``ETD_CHECK_WINDOWS`` windows of ``window_s`` seconds where the second
     differences of the CM's accelerations (relative to their AC RMS) are largest (``nm``
@@ -605,11 +607,14 @@ def _step_check(fine, cd, ct, dt, args, out, states, window_s, nm) -> dict:
     pick.add(at // L)
     pick.add(nwin - 1)
     pick = sorted(pick)
-    # the windows' forcing terms straight from their segments (the check needs no blocks)
+    # the windows' forcing terms straight from their segments (the check needs no blocks),
+    # with the drive's columns
     fbuf = np.empty((L + 2, fine.nsub, 6, states.shape[1]))
+    cols = fine.columns(cd, ct) if columns is None else columns.on(fine)
 
     def rows(a2, b2):
-        return fine.forcing_terms(cd[:, a2:b2], ct[:, a2:b2], out=fbuf[:b2 - a2])
+        return fine.forcing_terms(cd[:, a2:b2], ct[:, a2:b2], out=fbuf[:b2 - a2],
+                                  columns=cols)
     lw = n - (nwin - 1) * L      # the last window's samples (L + 1 to 2 L + 3)
     ld = lw + (-lw) % 512 + 8
     o2 = np.empty((out.shape[0], ld))
