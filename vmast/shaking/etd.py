@@ -11,7 +11,7 @@ linearisation used here, so a less accurate ``A`` only makes the remainder large
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import expm
@@ -218,7 +218,8 @@ class EtdLinearisation:
     """``f`` linearised about ``(yref, xref, vref, mref)``: the Jacobians ``A`` (ny, ny),
     ``bx``/``bv`` (ny, nc) of the driven points' positions / velocities and ``bm`` (ny,) of
     the half-shaft torque, and the affine forcing ``b0`` (:func:`etd_linearise`); what the
-    ETDRK4 matrices of every step share."""
+    ETDRK4 matrices of every step share, with the φ-functions of ``t A`` computed so far
+    (:meth:`phi`)."""
 
     yref: np.ndarray
     A: np.ndarray
@@ -226,6 +227,14 @@ class EtdLinearisation:
     bv: np.ndarray
     bm: np.ndarray
     b0: np.ndarray
+    _phi: dict = field(default_factory=dict, repr=False)
+
+    def phi(self, t: float) -> list[np.ndarray]:
+        """``phi_functions(t A, 4)``, once per ``t``: a setup's half step is the whole step
+        of the setup with twice its steps (the step check's), the same float exactly."""
+        if t not in self._phi:
+            self._phi[t] = phi_functions(t * self.A, 4)
+        return self._phi[t]
 
 
 def etd_linearise(model, yref: np.ndarray, xref: np.ndarray, vref: np.ndarray,
@@ -273,8 +282,8 @@ def etd_setup(lin: EtdLinearisation, dt: float, nsub: int) -> EtdSetup:
     yref, A, bx, bv, bm, b0 = lin.yref, lin.A, lin.bx, lin.bv, lin.bm, lin.b0
     ny = yref.shape[0]
     nc = bx.shape[1]
-    full = phi_functions(h * A, 4)
-    half = phi_functions(0.5 * h * A, 4)
+    full = lin.phi(h)
+    half = lin.phi(0.5 * h)
     q = 0.5 * h * half[1]
     m4 = np.hstack([full[0], h * (full[1] - 3 * full[2] + 4 * full[3]),
                     2 * h * (full[2] - 2 * full[3]), h * (4 * full[3] - full[2])])
