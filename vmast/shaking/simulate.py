@@ -21,6 +21,7 @@ from vmast.io.channel import Channel, ChannelSet
 from vmast.shaking import _aot as aot
 from vmast.shaking import _kernels as kern
 from vmast.shaking._rotfit import best_rotations
+from vmast.shaking._threads import blas_one_thread
 from vmast.shaking.etd import etd_linearise, etd_setup
 from vmast.shaking.model import (
     AXES,
@@ -478,44 +479,48 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     t_start = _time.perf_counter()
     check = None
-    if method == "heun":
-        status, k = _chunks(bounds, y0, dt, prog, lambda y, a, b: aot.run_heun(
-            y, frame[a:b + 1], vf[a:b + 1], mh[a:b + 1], float(dt), args, MAX_DEFLECTION_M,
-            MAX_PITCH_RAD, out[:, a:b + 1], states[a:b + 1]), states)
-    elif scheme == "etdrk4":
-        full = nsub
-        if step_check is not None and nsub >= 2:
-            nsub = max(1, nsub // (ETD_CHECK_DIVISOR_CURVES if model.nonlinear else 2))
-        # the Jacobians once, for every step size this shake sets up
-        lin = etd_linearise(model, y0, xref, vref, mref)
-        etd = etd_setup(lin, dt, nsub)
-        # the drive's coefficients that are not zero throughout: the forcing products' columns
-        cols = etd.columns(cd, ct)
+    # one BLAS thread for the ETD pass: its forcing products (a few ms apart, between the
+    # kernel's chunks) would wake OpenBLAS's other threads each time, which then spin on
+    # the other cores while the single-threaded kernel runs (blas_one_thread)
+    with blas_one_thread():
+        if method == "heun":
+            status, k = _chunks(bounds, y0, dt, prog, lambda y, a, b: aot.run_heun(
+                y, frame[a:b + 1], vf[a:b + 1], mh[a:b + 1], float(dt), args, MAX_DEFLECTION_M,
+                MAX_PITCH_RAD, out[:, a:b + 1], states[a:b + 1]), states)
+        elif scheme == "etdrk4":
+            full = nsub
+            if step_check is not None and nsub >= 2:
+                nsub = max(1, nsub // (ETD_CHECK_DIVISOR_CURVES if model.nonlinear else 2))
+            # the Jacobians once, for every step size this shake sets up
+            lin = etd_linearise(model, y0, xref, vref, mref)
+            etd = etd_setup(lin, dt, nsub)
+            # the drive's coefficients that are not zero throughout: the forcing products' columns
+            cols = etd.columns(cd, ct)
 
-        def etd_pass(setup, fprog):
-            forcing = setup.forcing(cd, ct, cols)
-            fbuf = np.empty((forcing.BLOCK, setup.nsub, 6, y0.shape[0]))
-            return _chunks(bounds, y0, dt, fprog, lambda y, a, b: _etd_span(
-                setup, lambda a2, b2: forcing.rows(a2, b2, fbuf), forcing.BLOCK, y, a, b, cd,
-                ct, dt, args, out, states, 0), states)
-        status, k = etd_pass(etd, (lambda f, m: prog(0.97 * f, m)) if nsub < full else prog)
-        if nsub < full:
-            fine = etd_setup(lin, dt, 2 * nsub)
-            check = (_step_check(fine, cd, ct, dt, args, out, states, step_check, nm, cols)
-                     if status == kern.OK else {"max_change": math.inf})
-            check["substeps_tried"] = nsub
-            if check["max_change"] <= ETD_CHECK_TOL:
-                prog(1.0, f"{(n - 1) * dt:.1f} s of {(n - 1) * dt:.1f} s")
-            else:
-                nsub = full
-                setup = fine if full == 2 * check["substeps_tried"] else etd_setup(lin, dt, full)
-                status, k = etd_pass(setup, lambda f, m: prog(
-                    0.97 + 0.03 * f, f"{m} (again at {full} steps per sample)"))
-    else:
-        status, k = _chunks(bounds, y0, dt, prog, lambda y, a, b: aot.run_rk4(
-            y, np.ascontiguousarray(cd[:, a:b, :]), np.ascontiguousarray(ct[:, a:b]),
-            float(dt), nsub, args, MAX_DEFLECTION_M, MAX_PITCH_RAD, out[:, a:b + 1],
-            states[a:b + 1]), states)
+            def etd_pass(setup, fprog):
+                forcing = setup.forcing(cd, ct, cols)
+                fbuf = np.empty((forcing.BLOCK, setup.nsub, 6, y0.shape[0]))
+                return _chunks(bounds, y0, dt, fprog, lambda y, a, b: _etd_span(
+                    setup, lambda a2, b2: forcing.rows(a2, b2, fbuf), forcing.BLOCK, y, a, b, cd,
+                    ct, dt, args, out, states, 0), states)
+            status, k = etd_pass(etd, (lambda f, m: prog(0.97 * f, m)) if nsub < full else prog)
+            if nsub < full:
+                fine = etd_setup(lin, dt, 2 * nsub)
+                check = (_step_check(fine, cd, ct, dt, args, out, states, step_check, nm, cols)
+                         if status == kern.OK else {"max_change": math.inf})
+                check["substeps_tried"] = nsub
+                if check["max_change"] <= ETD_CHECK_TOL:
+                    prog(1.0, f"{(n - 1) * dt:.1f} s of {(n - 1) * dt:.1f} s")
+                else:
+                    nsub = full
+                    setup = fine if full == 2 * check["substeps_tried"] else etd_setup(lin, dt, full)
+                    status, k = etd_pass(setup, lambda f, m: prog(
+                        0.97 + 0.03 * f, f"{m} (again at {full} steps per sample)"))
+        else:
+            status, k = _chunks(bounds, y0, dt, prog, lambda y, a, b: aot.run_rk4(
+                y, np.ascontiguousarray(cd[:, a:b, :]), np.ascontiguousarray(ct[:, a:b]),
+                float(dt), nsub, args, MAX_DEFLECTION_M, MAX_PITCH_RAD, out[:, a:b + 1],
+                states[a:b + 1]), states)
     seconds = _time.perf_counter() - t_start
     if status != kern.OK:
         raise ModelError(
