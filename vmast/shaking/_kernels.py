@@ -87,7 +87,9 @@ def _table_eval(k, d, tab_off, tab_x, tab_c):
 def _table_find(k, d, tab_off, tab_x):
     """The piece of table k that holds ``d``: −1 left of its first knot (linear
     extrapolation), n − 1 right of its last, else the index of the knot interval (the same
-    choice as :func:`_table_eval`)."""
+    choice as :func:`_table_eval`, whose search it repeats: written as a call of this and
+    :func:`_table_piece`, ``_table_eval`` brings numba's reference counting back into rhs —
+    tests/shaking/test_kernel_refcounts.py)."""
     o = tab_off[k]
     n = tab_off[k + 1] - o
     if d <= tab_x[o]:
