@@ -104,7 +104,7 @@ def test_the_table_modes_of_the_right_hand_side():
     t = d - tab_x[o + j]
     own = ((tab_c[sb + j, 0] * t + tab_c[sb + j, 1]) * t + tab_c[sb + j, 2]) * t + tab_c[sb + j, 3]
     assert kern._table_piece(k, j, d, tab_off, tab_x, tab_c) == pytest.approx(own, rel=1e-14)
-    held = kern._table_eval(k, d, tab_off, tab_x, tab_c)
+    held = kern._table_piece(k, kern._table_find(k, d, tab_off, tab_x), d, tab_off, tab_x, tab_c)
     assert abs(held - own) > 1e-9 * abs(held)     # the curves are not one cubic
 
 

@@ -56,40 +56,10 @@ ROTATION = 3
 
 
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
-def _table_eval(k, d, tab_off, tab_x, tab_c):
-    o = tab_off[k]
-    n = tab_off[k + 1] - o
-    sb = o - k
-    x0 = tab_x[o]
-    if d <= x0:
-        return tab_c[sb, 3] + tab_c[sb, 2] * (d - x0)
-    xn = tab_x[o + n - 1]
-    if d >= xn:
-        j = sb + n - 2
-        dx = xn - tab_x[o + n - 2]
-        fe = ((tab_c[j, 0] * dx + tab_c[j, 1]) * dx + tab_c[j, 2]) * dx + tab_c[j, 3]
-        se = (3.0 * tab_c[j, 0] * dx + 2.0 * tab_c[j, 1]) * dx + tab_c[j, 2]
-        return fe + se * (d - xn)
-    lo = 0
-    hi = n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if tab_x[o + mid] <= d:
-            lo = mid
-        else:
-            hi = mid
-    t = d - tab_x[o + lo]
-    j = sb + lo
-    return ((tab_c[j, 0] * t + tab_c[j, 1]) * t + tab_c[j, 2]) * t + tab_c[j, 3]
-
-
-@njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _table_find(k, d, tab_off, tab_x):
     """The piece of table k that holds ``d``: −1 left of its first knot (linear
-    extrapolation), n − 1 right of its last, else the index of the knot interval (the same
-    choice as :func:`_table_eval`, whose search it repeats: written as a call of this and
-    :func:`_table_piece`, ``_table_eval`` brings numba's reference counting back into rhs —
-    tests/shaking/test_kernel_refcounts.py)."""
+    extrapolation), n − 1 right of its last, else the index of the knot interval. With
+    :func:`_table_piece` the table's value at ``d``."""
     o = tab_off[k]
     n = tab_off[k + 1] - o
     if d <= tab_x[o]:
@@ -110,7 +80,7 @@ def _table_find(k, d, tab_off, tab_x):
 @njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _table_piece(k, lo, d, tab_off, tab_x, tab_c):
     """Piece ``lo`` of table k (:func:`_table_find`) at ``d``, also beyond its interval (the
-    piece's polynomial continued): :func:`_table_eval` when ``lo`` is the piece holding d."""
+    piece's polynomial continued): the table's value when ``lo`` is the piece holding d."""
     o = tab_off[k]
     n = tab_off[k + 1] - o
     sb = o - k
@@ -331,28 +301,29 @@ def rhs(y, xf, vf, mh, mp, dy, wk):
                 k = ctab[i, a]
                 if k < 0:
                     fk = klin[i, a] * da
-                elif tmode == 0:
-                    fk = _table_eval(k, da, tab_off, tab_x, tab_c)
-                elif tmode == 1:
-                    # the step's start (ETDRK4): the piece that holds d, kept for its stages
-                    # (the last step's piece, most often still the one: its bounds are
-                    # kept, ±inf beyond the end knots)
-                    lo = SG[i, a]
-                    if not DV[i, a, 3] < da < DV[i, a, 4]:
-                        lo = _table_find(k, da, tab_off, tab_x)
-                        SG[i, a] = lo
-                        o = tab_off[k]
-                        nk = tab_off[k + 1] - o
-                        DV[i, a, 3] = tab_x[o + lo] if lo >= 0 else -np.inf
-                        DV[i, a, 4] = tab_x[o + lo + 1] if lo < nk - 1 else np.inf
-                    DV[i, a, 0] = da
-                    DV[i, a, 2] = va
-                    fk = _table_piece(k, lo, da, tab_off, tab_x, tab_c)
-                else:
+                elif tmode == 2:
                     # a stage (ETDRK4): the start's piece continued, a smooth force law
                     # within the step (the knot crossed is corrected after the step)
                     fk = _table_piece(k, SG[i, a], da, tab_off, tab_x, tab_c)
                     DV[i, a, 1] = da
+                else:
+                    # the piece that holds d; at the step's start of ETDRK4 (mode 1) kept for
+                    # its stages (the last step's piece, most often still the one: its
+                    # bounds are kept, ±inf beyond the end knots)
+                    if tmode == 0:
+                        lo = _table_find(k, da, tab_off, tab_x)
+                    else:
+                        lo = SG[i, a]
+                        if not DV[i, a, 3] < da < DV[i, a, 4]:
+                            lo = _table_find(k, da, tab_off, tab_x)
+                            SG[i, a] = lo
+                            o = tab_off[k]
+                            nk = tab_off[k + 1] - o
+                            DV[i, a, 3] = tab_x[o + lo] if lo >= 0 else -np.inf
+                            DV[i, a, 4] = tab_x[o + lo + 1] if lo < nk - 1 else np.inf
+                        DV[i, a, 0] = da
+                        DV[i, a, 2] = va
+                    fk = _table_piece(k, lo, da, tab_off, tab_x, tab_c)
                 fa = fk + cdmp[i, a] * va
                 # plus the axis's dynamic elements (Maxwell, slip, hydro;
                 # :mod:`vmast.mounts.kernel`), whose internal states live in y[13:] and whose
