@@ -96,8 +96,8 @@ class EtdSetup:
         index = np.flatnonzero(live)
         # runs of consecutive coefficients from one source (cd[j], ct, the ones column)
         src = np.minimum(index // nc, 4)
+        off = index - src * nc
         src[index == 4 * nc + 4] = 5
-        off = index - np.minimum(index // nc, 4) * nc
         runs = []
         for d, (sj, oj) in enumerate(zip(src.tolist(), off.tolist(), strict=True)):
             if runs and runs[-1][2] == sj and runs[-1][3] + runs[-1][1] - runs[-1][0] == oj:

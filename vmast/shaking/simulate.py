@@ -567,7 +567,7 @@ def _etd_span(setup, rows, fb, y, a, b, cd, ct, dt, args, out, states, off):
     return kern.OK, b - a + 1
 
 
-def _step_check(fine, cd, ct, dt, args, out, states, window_s, nm, columns=None) -> dict:
+def _step_check(fine, cd, ct, dt, args, out, states, window_s, nm, columns) -> dict:
     """How much halving the step changes the outputs ``out`` (n_out, n) of an ETDRK4 run:
     on the ``ETD_CHECK_WINDOWS`` windows of ``window_s`` seconds where the second
     differences of the CM's accelerations (relative to their AC RMS) are largest (``nm``
@@ -575,7 +575,8 @@ def _step_check(fine, cd, ct, dt, args, out, states, window_s, nm, columns=None)
     deflection and the last window (to the drive's end), each run again with the
     ``fine`` setup (twice the steps) from the run's own state at the window's start. The
     mount system forgets within a few decay times (the windows are many of them long), so a
-    window's change is the step's whole error there. Returns ``max_change`` (the largest
+    window's change is the step's whole error there (``columns``: the drive's forcing
+    columns, :meth:`vmast.shaking.etd.EtdSetup.columns`). Returns ``max_change`` (the largest
     |change| of a channel relative to its AC RMS over the whole run), the worst channel's row
     and the windows' starts [s]."""
     n = out.shape[1]
@@ -615,7 +616,7 @@ def _step_check(fine, cd, ct, dt, args, out, states, window_s, nm, columns=None)
     # the windows' forcing terms straight from their segments (the check needs no blocks),
     # with the drive's columns
     fbuf = np.empty((L + 2, fine.nsub, 6, states.shape[1]))
-    cols = fine.columns(cd, ct) if columns is None else columns.on(fine)
+    cols = columns.on(fine)
 
     def rows(a2, b2):
         return fine.forcing_terms(cd[:, a2:b2], ct[:, a2:b2], out=fbuf[:b2 - a2],
