@@ -13,6 +13,7 @@ Usage: ``.venv/bin/python bench/bench_dashboard.py [--runs 7] [--duration 200]``
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -23,6 +24,7 @@ import sys
 import tempfile
 import time
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,6 +37,56 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def serve(data_dir: Path, workers: int, *, start_s: float = 120.0) -> Iterator[str]:
+    """``vmast serve`` on a free port with ``data_dir`` and ``workers`` worker processes (the
+    caller's ``VMAST_*`` settings left out), its log beside ``data_dir``; yields its base URL
+    once ``/api/health`` answers, and stops it (SIGTERM, then SIGKILL) on leaving."""
+    port = free_port()
+    base = f"http://127.0.0.1:{port}"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
+    log = open(data_dir.parent / "serve.log", "wb")  # noqa: SIM115
+    proc = subprocess.Popen([sys.executable, "-m", "vmast.cli", "serve", "--port", str(port),
+                             "--data-dir", str(data_dir), "--workers", str(workers),
+                             "--log-level", "warning"], cwd=ROOT, env=env, stdout=log,
+                            stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + start_s
+        while True:
+            try:
+                if request(base + "/api/health")["status"] == "ok":
+                    break
+            except OSError:
+                pass
+            if proc.poll() is not None:
+                raise SystemExit(f"vmast serve exited with status {proc.returncode}: see {log.name}")
+            if time.monotonic() > deadline:
+                raise SystemExit(f"vmast serve did not answer /api/health in {start_s:.0f} s")
+            time.sleep(0.2)
+        yield base
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+        log.close()
+
+
+def until(page, expr: str, what: str, *, seconds: float = 120.0, poll_s: float = 0.01):
+    """Poll ``expr`` in ``page`` until it is neither null nor false; return it. (The results
+    page's CSP refuses Playwright's ``wait_for_function``, which evaluates strings with
+    ``eval``; ``page.evaluate`` runs through the DevTools protocol, outside the CSP.)"""
+    t_end = time.monotonic() + seconds
+    while True:
+        v = page.evaluate(expr)
+        if v is not None and v is not False:
+            return v
+        if time.monotonic() > t_end:
+            raise SystemExit(f"{what} did not finish drawing in {seconds:.0f} s")
+        time.sleep(poll_s)
 
 
 def request(url: str, data: bytes | None = None, ctype: str | None = None) -> dict:
@@ -94,69 +146,41 @@ def main() -> int:
         raise SystemExit(f"{CHROMIUM} not found: apt-get install chromium")
     from playwright.sync_api import sync_playwright
 
-    with tempfile.TemporaryDirectory() as tmp:
-        port = free_port()
-        base = f"http://127.0.0.1:{port}"
-        exe = Path(sys.executable).with_name("vmast")
-        log = open(Path(tmp) / "serve.log", "wb")  # noqa: SIM115
-        env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
-        proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--data-dir",
-                                 str(Path(tmp) / "data"), "--workers", "2", "--log-level",
-                                 "warning"], cwd=ROOT, env=env, stdout=log,
-                                stderr=subprocess.STDOUT, start_new_session=True)
-        try:
-            for _ in range(300):
-                try:
-                    if request(base + "/api/health")["status"] == "ok":
-                        break
-                except OSError:
-                    pass
-                time.sleep(0.2)
-            job_id = prepare(base, args.duration)
-            times, cold = [], None
-            api_first: list[float] = []
-            api_last: list[float] = []
-            draws: list[float] = []
-            n_api = 0
-            with sync_playwright() as pw:
-                browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-                page = browser.new_page(viewport={"width": args.width, "height": 800})
-                errors: list[str] = []
-                page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-                for i in range(args.runs + 1):
-                    page.goto(f"{base}/jobs/{job_id}")
-                    t_end = time.monotonic() + 120
-                    while not page.evaluate("window.vmast && window.vmast.ready"):
-                        if time.monotonic() > t_end:
-                            raise SystemExit("the results page did not finish drawing in 120 s")
-                        time.sleep(0.02)
-                    r = page.evaluate("""({t: window.vmast.readyAt,
-                        n: Object.keys(window.vmast.plots).length,
-                        failed: document.querySelectorAll('.plot[data-rendered="error"]').length,
-                        api: performance.getEntriesByType('resource')
-                          .filter(e => e.name.includes('/api/')).map(e => [e.startTime, e.responseEnd]),
-                        draw: Object.values(window.vmast.plots).reduce((s, p) => s + (p.drawMs || 0), 0)})""")
-                    if r["failed"]:
-                        raise SystemExit(f"{r['failed']} figure(s) failed to draw")
-                    ms = float(r["t"])
-                    if i == 0:
-                        cold = ms
-                    else:
-                        times.append(ms)
-                        api_first.append(min(a[0] for a in r["api"]))
-                        api_last.append(max(a[1] for a in r["api"]))
-                        draws.append(r["draw"])
-                        n_api = len(r["api"])
-                browser.close()
-            if errors:
-                print(f"console errors: {errors[:5]}")
-        finally:
-            os.killpg(proc.pid, signal.SIGTERM)
-            try:
-                proc.wait(20)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-            log.close()
+    with tempfile.TemporaryDirectory() as tmp, serve(Path(tmp) / "data", 2) as base:
+        job_id = prepare(base, args.duration)
+        times, cold = [], None
+        api_first: list[float] = []
+        api_last: list[float] = []
+        draws: list[float] = []
+        n_api = 0
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport={"width": args.width, "height": 800})
+            errors: list[str] = []
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            for i in range(args.runs + 1):
+                page.goto(f"{base}/jobs/{job_id}")
+                until(page, "window.vmast && window.vmast.ready", "the results page", poll_s=0.02)
+                r = page.evaluate("""({t: window.vmast.readyAt,
+                    n: Object.keys(window.vmast.plots).length,
+                    failed: document.querySelectorAll('.plot[data-rendered="error"]').length,
+                    api: performance.getEntriesByType('resource')
+                      .filter(e => e.name.includes('/api/')).map(e => [e.startTime, e.responseEnd]),
+                    draw: Object.values(window.vmast.plots).reduce((s, p) => s + (p.drawMs || 0), 0)})""")
+                if r["failed"]:
+                    raise SystemExit(f"{r['failed']} figure(s) failed to draw")
+                ms = float(r["t"])
+                if i == 0:
+                    cold = ms
+                else:
+                    times.append(ms)
+                    api_first.append(min(a[0] for a in r["api"]))
+                    api_last.append(max(a[1] for a in r["api"]))
+                    draws.append(r["draw"])
+                    n_api = len(r["api"])
+            browser.close()
+        if errors:
+            print(f"console errors: {errors[:5]}")
     load = os.getloadavg()
     print(f"results page of a {args.duration:g} s, 9-channel event at 512 Hz "
           f"({r['n']} plots, viewport {args.width}x800), navigation start → all plots drawn:")

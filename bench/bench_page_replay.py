@@ -21,12 +21,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -95,95 +92,52 @@ VARIANTS = {
 }
 
 
-def _until(page, expr: str, what: str, seconds: float = 120.0):
-    t_end = time.monotonic() + seconds   # (the results page's CSP forbids wait_for_function)
-    while True:
-        v = page.evaluate(expr)
-        if v is not None and v is not False:
-            return v
-        if time.monotonic() > t_end:
-            raise SystemExit(f"{what} did not finish drawing in {seconds:.0f} s")
-        time.sleep(0.01)
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--loads", type=int, default=5, help="cold loads of the page and of the floor")
     ap.add_argument("--rounds", type=int, default=12, help="replay rounds per variant (the first is dropped)")
     ap.add_argument("--width", type=int, default=1280, help="viewport width [px]")
     args = ap.parse_args()
-    from bench_dashboard import CHROMIUM, CHROMIUM_ARGS, free_port, prepare, request
-    from bench_speed import FLOOR_HTML
+    from bench_dashboard import CHROMIUM, CHROMIUM_ARGS, prepare, serve, until
+    from bench_speed import FLOOR_HTML, _cold_load
     from playwright.sync_api import sync_playwright
     if not Path(CHROMIUM).exists():
         raise SystemExit(f"{CHROMIUM} not found: apt-get install chromium")
-    viewport = {"width": args.width, "height": 800}
-    with tempfile.TemporaryDirectory(prefix="vmast-replay-") as tmp:
-        port = free_port()
-        base = f"http://127.0.0.1:{port}"
-        env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
-        log = open(Path(tmp) / "serve.log", "wb")  # noqa: SIM115
-        proc = subprocess.Popen([sys.executable, "-m", "vmast.cli", "serve", "--port", str(port),
-                                 "--data-dir", str(Path(tmp) / "data"), "--workers", "1",
-                                 "--log-level", "warning"], cwd=ROOT, env=env, stdout=log,
-                                stderr=subprocess.STDOUT, start_new_session=True)
-        try:
-            for _ in range(600):
-                try:
-                    if request(base + "/api/health")["status"] == "ok":
-                        break
-                except OSError:
-                    pass
-                time.sleep(0.2)
-            job_id = prepare(base, 30.0)
-            page_url = f"{base}/jobs/{job_id}"
-            with sync_playwright() as pw:
-                def cold(url: str, ready: str, html: str | None = None) -> tuple[float, float, list]:
-                    b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-                    try:
-                        pg = b.new_page(viewport=viewport)
-                        pg.add_init_script(CAPTURE)
-                        if html is not None:
-                            pg.route(url, lambda r: r.fulfill(status=200, body=html,
-                                                              content_type="text/html"))
-                        pg.goto(url)
-                        done = float(_until(pg, ready, url))
-                        return (float(pg.evaluate("window.__plotlyAt")), done,
-                                pg.evaluate("window.__calls"))
-                    finally:
-                        b.close()
+    page_ready = "window.vmast && window.vmast.ready ? window.vmast.readyAt : null"
+    captured = "({at: window.__plotlyAt, calls: window.__calls})"
+    with tempfile.TemporaryDirectory(prefix="vmast-replay-") as tmp, \
+            serve(Path(tmp) / "data", 1) as base:
+        page_url = f"{base}/jobs/{prepare(base, 30.0)}"
+        with sync_playwright() as pw:
+            def cold(url: str, ready: str, html: str | None = None) -> tuple[float, float, list]:
+                """(plotly.min.js has run, ready) [ms from navigation start], Plotly's calls."""
+                done, got = _cold_load(pw, url, ready, args.width, route_html=html,
+                                       init_script=CAPTURE, collect=captured)
+                return float(got["at"]), 1000.0 * done, got["calls"]
 
-                page_ready = "window.vmast && window.vmast.ready ? window.vmast.readyAt : null"
-                _, _, calls = cold(page_url, page_ready)      # warms the server; the calls
-                floor_html = FLOOR_HTML % {"n": len(calls)}
-                phases: dict[str, list[tuple[float, float]]] = {"page": [], "floor": []}
-                for _ in range(args.loads):
-                    phases["page"].append(cold(page_url, page_ready)[:2])
-                    phases["floor"].append(cold(f"{base}/bench-floor", "window.floorReadyAt ?? null",
-                                                floor_html)[:2])
-                b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-                try:
-                    pg = b.new_page(viewport=viewport)
-                    pg.route(f"{base}/bench-replay", lambda r: r.fulfill(
-                        status=200, body=REPLAY_HTML, content_type="text/html"))
-                    pg.goto(f"{base}/bench-replay")
-                    _until(pg, "!!window.Plotly", "the replay page")
-                    pg.evaluate("(c) => { window.CALLS = c; }", calls)
-                    times: dict[str, list[float]] = {k: [] for k in VARIANTS}
-                    for r in range(args.rounds):
-                        for name, v in VARIANTS.items():
-                            t = float(pg.evaluate(REPLAY, v))
-                            if r:
-                                times[name].append(t)
-                finally:
-                    b.close()
-        finally:
-            os.killpg(proc.pid, 15)
+            _, _, calls = cold(page_url, page_ready)      # warms the server; the calls
+            floor_html = FLOOR_HTML % {"n": len(calls)}
+            phases: dict[str, list[tuple[float, float]]] = {"page": [], "floor": []}
+            for _ in range(args.loads):
+                phases["page"].append(cold(page_url, page_ready)[:2])
+                phases["floor"].append(cold(f"{base}/bench-floor", "window.floorReadyAt ?? null",
+                                            floor_html)[:2])
+            b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             try:
-                proc.wait(30)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, 9)
-            log.close()
+                pg = b.new_page(viewport={"width": args.width, "height": 800})
+                pg.route(f"{base}/bench-replay", lambda r: r.fulfill(
+                    status=200, body=REPLAY_HTML, content_type="text/html"))
+                pg.goto(f"{base}/bench-replay")
+                until(pg, "!!window.Plotly", "the replay page")
+                pg.evaluate("(c) => { window.CALLS = c; }", calls)
+                times: dict[str, list[float]] = {k: [] for k in VARIANTS}
+                for r in range(args.rounds):
+                    for name, v in VARIANTS.items():
+                        t = float(pg.evaluate(REPLAY, v))
+                        if r:
+                            times[name].append(t)
+            finally:
+                b.close()
     traces = sum(len(json.loads(c["data"]) or []) for c in calls)
     print(f"\n{len(calls)} plots, {traces} traces; {args.loads} cold loads each, alternating "
           f"(medians, ms from navigation start)\n")

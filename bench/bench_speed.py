@@ -236,84 +236,58 @@ window.floorReadyAt = performance.now();
 CHROMIUM = os.environ.get("VMAST_CHROMIUM", "/usr/bin/chromium")
 
 
-def _cold_load(pw, url: str, expr: str, width: int, route_html: str | None = None) -> float:
-    from bench_dashboard import CHROMIUM_ARGS
+def _cold_load(pw, url: str, expr: str, width: int, route_html: str | None = None,
+               init_script: str | None = None, collect: str | None = None) -> tuple[float, object]:
+    """One load of ``url`` in a freshly launched Chromium (empty caches): ``expr``'s value [s]
+    (a time from navigation start, in ms in the page) once it is not null, and the value of
+    ``collect`` then (or None). ``route_html``: the page served from here instead;
+    ``init_script``: run in the page before its own scripts. Console errors fail."""
+    from bench_dashboard import CHROMIUM_ARGS, until
     browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
     try:
         page = browser.new_page(viewport={"width": width, "height": 800})
         errors: list[str] = []
         page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        if init_script is not None:
+            page.add_init_script(init_script)
         if route_html is not None:
             page.route(url, lambda route: route.fulfill(status=200, body=route_html,
                                                         content_type="text/html"))
         page.goto(url)
-        t_end = time.monotonic() + 120
-        while True:
-            v = page.evaluate(expr)
-            if v is not None:
-                break
-            if time.monotonic() > t_end:
-                raise SystemExit(f"{url} did not finish drawing in 120 s")
-            time.sleep(0.01)
+        v = until(page, expr, url)
         if errors:
             raise SystemExit(f"{url}: console errors {errors[:3]}")
         REQUESTS.append(page.evaluate(
             "performance.getEntriesByType('resource').filter(e => e.name.includes('/api/')).length"))
-        return float(v) / 1000.0
+        return float(v) / 1000.0, (page.evaluate(collect) if collect is not None else None)
     finally:
         browser.close()
 
 
 def bench_page(repeat: int, width: int = 1280) -> None:
-    from bench_dashboard import free_port, prepare, request
+    from bench_dashboard import prepare, serve, until
     from playwright.sync_api import sync_playwright
-    with tempfile.TemporaryDirectory(prefix="vmast-page-") as tmp:
-        port = free_port()
-        base = f"http://127.0.0.1:{port}"
-        env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
-        log = open(Path(tmp) / "serve.log", "wb")  # noqa: SIM115
-        proc = subprocess.Popen([sys.executable, "-m", "vmast.cli", "serve", "--port", str(port),
-                                 "--data-dir", str(Path(tmp) / "data"), "--workers", "1",
-                                 "--log-level", "warning"], cwd=ROOT, env=env, stdout=log,
-                                stderr=subprocess.STDOUT, start_new_session=True)
-        try:
-            for _ in range(600):
-                try:
-                    if request(base + "/api/health")["status"] == "ok":
-                        break
-                except OSError:
-                    pass
-                time.sleep(0.2)
-            job_id = prepare(base, 30.0)
-            pages, floors = [], []
-            n_plots = None
-            with sync_playwright() as pw:
-                # count the plots the page draws (one warm-up load, also warms the server)
-                b = pw.chromium.launch(executable_path=CHROMIUM)
-                pg = b.new_page(viewport={"width": width, "height": 800})
-                pg.goto(f"{base}/jobs/{job_id}")
-                t_end = time.monotonic() + 120     # (the page's CSP forbids wait_for_function)
-                while not pg.evaluate("!!(window.vmast && window.vmast.ready)"):
-                    if time.monotonic() > t_end:
-                        raise SystemExit("the results page did not finish drawing in 120 s")
-                    time.sleep(0.05)
-                n_plots = pg.evaluate("Object.keys(window.vmast.plots).length")
-                b.close()
-                floor_html = FLOOR_HTML % {"n": n_plots}
-                for _ in range(repeat):   # alternate, so that other load hits both alike
-                    pages.append(_cold_load(
-                        pw, f"{base}/jobs/{job_id}",
-                        "window.vmast && window.vmast.ready ? window.vmast.readyAt : null", width))
-                    floors.append(_cold_load(pw, f"{base}/bench-floor",
-                                             "window.floorReadyAt ?? null", width,
-                                             route_html=floor_html))
-        finally:
-            os.killpg(proc.pid, 15)
-            try:
-                proc.wait(30)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, 9)
-            log.close()
+    with tempfile.TemporaryDirectory(prefix="vmast-page-") as tmp, \
+            serve(Path(tmp) / "data", 1) as base:
+        job_id = prepare(base, 30.0)
+        pages, floors = [], []
+        n_plots = None
+        with sync_playwright() as pw:
+            # count the plots the page draws (one warm-up load, also warms the server)
+            b = pw.chromium.launch(executable_path=CHROMIUM)
+            pg = b.new_page(viewport={"width": width, "height": 800})
+            pg.goto(f"{base}/jobs/{job_id}")
+            until(pg, "!!(window.vmast && window.vmast.ready)", "the results page", poll_s=0.05)
+            n_plots = pg.evaluate("Object.keys(window.vmast.plots).length")
+            b.close()
+            floor_html = FLOOR_HTML % {"n": n_plots}
+            for _ in range(repeat):   # alternate, so that other load hits both alike
+                pages.append(_cold_load(
+                    pw, f"{base}/jobs/{job_id}",
+                    "window.vmast && window.vmast.ready ? window.vmast.readyAt : null", width)[0])
+                floors.append(_cold_load(pw, f"{base}/bench-floor",
+                                         "window.floorReadyAt ?? null", width,
+                                         route_html=floor_html)[0])
     mp, mf = statistics.median(pages), statistics.median(floors)
     api_requests = max(REQUESTS[0::2])      # the page's loads (the floor makes none)
     PAGE[:] = [mp, mf, n_plots, spread(pages) + f"; {api_requests} API requests", spread(floors)]
