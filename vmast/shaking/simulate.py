@@ -479,9 +479,9 @@ def simulate(model: ShakingModel, frame: np.ndarray, y0: np.ndarray, dt: float, 
         raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     t_start = _time.perf_counter()
     check = None
-    # one BLAS thread for the ETD pass: its forcing products (a few ms apart, between the
-    # kernel's chunks) would wake OpenBLAS's other threads each time, which then spin on
-    # the other cores while the single-threaded kernel runs (blas_one_thread)
+    # one BLAS thread for the time loops: the ETD pass's forcing products (a few ms apart,
+    # between the kernel's chunks) would wake OpenBLAS's other threads each time, which then
+    # spin on the other cores while the single-threaded kernel runs (blas_one_thread)
     with blas_one_thread():
         if method == "heun":
             status, k = _chunks(bounds, y0, dt, prog, lambda y, a, b: aot.run_heun(
