@@ -282,6 +282,16 @@ def test_upload_setups_batch_results_compare(session, service, event_files, arti
     # the sections in reading order: the report first, the modes last
     assert job_page.eval_on_selector_all("#sections .fig-numbers table", "n => n.length") >= 8
     assert job_page.eval_on_selector_all("#drivefile-report table", "n => n.length") >= 1
+    # the report's Check cells are table cells as tall as their rows (a block-level cell
+    # from the checklists' `.check` rule drew its borders out of line with the row's)
+    misfit = job_page.eval_on_selector_all("#drivefile-report td.check", """cs => cs
+        .map(c => [c.textContent, getComputedStyle(c).display, c.getBoundingClientRect(),
+                   c.parentElement.getBoundingClientRect()])
+        .filter(([, d, b, r]) => d !== 'table-cell' || Math.abs(b.top - r.top) > 0.5
+                                 || Math.abs(b.bottom - r.bottom) > 0.5)
+        .map(([t, d]) => [t, d])""")
+    n_checks = job_page.eval_on_selector_all("#drivefile-report td.check", "cs => cs.length")
+    assert n_checks >= 5 and misfit == [], misfit
     order = job_page.eval_on_selector_all("#sections > section", "s => s.map(x => x.id)")
     assert order[0] == "drivefile-report" and order[1] == "correlation" and \
         order[-1] == "modes", order
