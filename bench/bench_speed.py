@@ -233,16 +233,13 @@ for (let k = 0; k < N; k++) {
 window.floorReadyAt = performance.now();
 </script></body></html>"""
 
-CHROMIUM = os.environ.get("VMAST_CHROMIUM", "/usr/bin/chromium")
-
-
 def _cold_load(pw, url: str, expr: str, width: int, route_html: str | None = None,
                init_script: str | None = None, collect: str | None = None) -> tuple[float, object]:
     """One load of ``url`` in a freshly launched Chromium (empty caches): ``expr``'s value [s]
     (a time from navigation start, in ms in the page) once it is not null, and the value of
     ``collect`` then (or None). ``route_html``: the page served from here instead;
     ``init_script``: run in the page before its own scripts. Console errors fail."""
-    from bench_dashboard import CHROMIUM_ARGS, until
+    from bench_dashboard import CHROMIUM, CHROMIUM_ARGS, until
     browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
     try:
         page = browser.new_page(viewport={"width": width, "height": 800})
@@ -265,7 +262,7 @@ def _cold_load(pw, url: str, expr: str, width: int, route_html: str | None = Non
 
 
 def bench_page(repeat: int, width: int = 1280) -> None:
-    from bench_dashboard import prepare, serve, until
+    from bench_dashboard import CHROMIUM, prepare, serve, until
     from playwright.sync_api import sync_playwright
     with tempfile.TemporaryDirectory(prefix="vmast-page-") as tmp, \
             serve(Path(tmp) / "data", 1) as base:
