@@ -8,8 +8,11 @@ statements, pydantic's first validation of the job options — which the first u
 than the next) paid. The functions here run those paths once on a tiny synthetic event,
 touching no stored data and no job:
 
-* :func:`warm_api` — the upload path (DAC parse, quality checks, container encode and read);
-  ``vmast serve`` runs it in a background thread while the workers start.
+* :func:`warm_api` — the upload path (DAC parse, quality checks, container encode and read)
+  and, with ``settings``, the publishing Celery app (celery's import and the app, ≈ 0.25 s
+  that the first job submission, or the reaper's first pass a few seconds after start, paid
+  in the API process, holding the GIL under a request); ``vmast serve`` runs it in a
+  background thread while the workers start.
 * :func:`warm_worker` — the job path (inputs, the pipeline with fatigue and rainflow plots,
   the summary's JSON, the container encode/read, the job table's statements on no row);
   ``vmast worker`` runs it after the kernel warm-up, before its first heartbeat.
@@ -50,8 +53,9 @@ def _container_round_trip(channels) -> None:
     r.envelope(0, max_points=64)
 
 
-def warm_api() -> float:
-    """Run the upload path once (no database, no stored file); return its seconds."""
+def warm_api(settings: Settings | None = None) -> float:
+    """Run the upload path once (no database, no stored file); with ``settings``, also build
+    the Celery app that publishes the jobs (no connection, no message). Returns its seconds."""
     t0 = time.perf_counter()
     try:
         import backend.store  # noqa: F401  (and Blosc2 through the container module)
@@ -67,6 +71,13 @@ def warm_api() -> float:
         _container_round_trip(chans)
     except Exception:  # noqa: BLE001 - best effort (see the module docstring)
         log.exception("API warm-up failed")
+    if settings is not None:
+        try:
+            from backend.dispatch import celery_app
+
+            celery_app(settings)
+        except Exception:  # noqa: BLE001 - best effort: the first publish reports the error
+            log.exception("API warm-up of the job queue failed")
     return time.perf_counter() - t0
 
 

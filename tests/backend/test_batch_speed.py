@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -78,7 +79,16 @@ def test_warm_ups_touch_no_job_and_store_nothing(tmp_path):
     settings = get_settings(data_dir=tmp_path / "data")
     settings.ensure_dirs()
     create_all(settings)
+    from backend import dispatch
+    from backend.queue import broker_transport_options
+
+    dispatch.reset_apps()
     assert warm_api() >= 0.0
+    assert dispatch._apps == {}          # no settings: no queue app
+    assert warm_api(settings) >= 0.0
+    # the publishing app is built (the first job submission takes it as it is) ...
+    assert list(dispatch._apps) == [dispatch._key(settings)]
+    assert dispatch.celery_app(settings) is next(iter(dispatch._apps.values()))
     assert warm_worker(settings) >= 0.0
     with session_factory(settings)() as s:
         assert s.scalar(select(func.count()).select_from(Job)) == 0
@@ -86,6 +96,10 @@ def test_warm_ups_touch_no_job_and_store_nothing(tmp_path):
     stored = [p for folder in ("results", "events") if (settings.data_dir / folder).exists()
               for p in (settings.data_dir / folder).rglob("*") if p.is_file()]
     assert stored == []
+    # ... and published nothing
+    inbox = Path(broker_transport_options(settings)["data_folder_in"])
+    assert not inbox.exists() or list(inbox.iterdir()) == []
+    dispatch.reset_apps()
 
 
 def test_keep_heap_is_best_effort():
