@@ -10,6 +10,7 @@ channels' ``meta["quality"]``, and computed on demand for events stored before.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable
 from typing import Any
 
@@ -31,14 +32,23 @@ def vehicle_label(row: Setup) -> str:
     return f"vehicle #{row.id} {row.name!r}" + (f" v{row.version}" if row.version > 1 else "")
 
 
-def vehicle_configs(s: Session) -> dict[int, tuple[Setup, Any]]:
-    """Every stored vehicle setup that loads: {id: (row, VehicleConfig)}."""
+@functools.lru_cache(maxsize=2048)
+def _vehicle_config(label: str, toml: str) -> Any:
+    """``load_vehicle(label, text=toml)``, kept per process: the configurations are frozen
+    models, and every upload and event list checks the events against every stored vehicle
+    (0.4 ms a parse: 75 ms a request with 200 vehicle versions). A TOML that does not load
+    raises each time (nothing is kept)."""
     from vmast.config import load_vehicle
 
+    return load_vehicle(label, text=toml)
+
+
+def vehicle_configs(s: Session) -> dict[int, tuple[Setup, Any]]:
+    """Every stored vehicle setup that loads: {id: (row, VehicleConfig)}."""
     out = {}
     for row in s.scalars(select(Setup).where(Setup.kind == "vehicle").order_by(Setup.id)):
         try:
-            out[row.id] = (row, load_vehicle(f"vehicle {row.id}", text=row.toml))
+            out[row.id] = (row, _vehicle_config(f"vehicle {row.id}", row.toml))
         except (ConfigError, InputError):
             continue
     return out

@@ -90,3 +90,24 @@ def test_upload_errors_say_what_was_expected_first(client):
         assert r.status_code == 422 and detail.startswith(start), detail
         assert detail.count(name) == 1, detail
     assert client.get("/api/events").json() == []
+
+
+def test_vehicle_configs_parse_each_stored_version_once(client, pf24, settings):
+    """The stored vehicles are parsed once per process, not on every upload and event list;
+    a row whose TOML changed (an unused version may be edited) is parsed again, and one
+    that does not load is skipped every time."""
+    from backend.db import session_factory
+    from backend.models import Setup
+    from backend.services.event_checks import vehicle_configs
+
+    vid = pf24["vehicle_id"]
+    with session_factory(settings)() as s:
+        first = vehicle_configs(s)[vid][1]
+        assert vehicle_configs(s)[vid][1] is first
+        row = s.get(Setup, vid)
+        row.toml = row.toml.replace(f'name = "{first.name}"', 'name = "PF 2.4 renamed"', 1)
+        s.add(Setup(kind="vehicle", name="broken", toml="[oops", content_hash="0" * 64))
+        s.commit()
+        again = vehicle_configs(s)
+        assert again[vid][1] is not first and again[vid][1].name == "PF 2.4 renamed"
+        assert len(again) == 1 and vehicle_configs(s)[vid][1] is again[vid][1]
