@@ -289,16 +289,28 @@ def _add_pages(app: FastAPI, frontend: Path) -> None:
 
     plotly_gz: list[bytes] = []
 
+    def plotly_compressed() -> bytes:
+        if not plotly_gz:
+            import gzip
+            plotly_gz.append(gzip.compress(plotly_file().read_bytes(), compresslevel=6))
+        return plotly_gz[0]
+
+    def warm_pages() -> None:
+        """plotly.min.js's content tag and compressed copy (≈ 0.2 s), made before the first
+        page asks for them (``vmast serve``'s warm-up thread, :func:`backend.warmup.warm_api`)."""
+        plotly_url()
+        plotly_compressed()
+
+    app.state.warm_pages = warm_pages
+    app.state.plotly_gz = plotly_gz       # (the compressed copy, once made: tests)
+
     def plotly_response(request: Request, cache_control: str) -> Response:
         """plotly.min.js, gzip-compressed (4.8 MB → 1.4 MB, compressed once per process) when
         the client accepts it: a quarter of the bytes to send, in one piece."""
         if "gzip" not in request.headers.get("accept-encoding", "").lower():
             return FileResponse(plotly_file(), media_type="text/javascript",
                                 headers={"Cache-Control": cache_control})
-        if not plotly_gz:
-            import gzip
-            plotly_gz.append(gzip.compress(plotly_file().read_bytes(), compresslevel=6))
-        return Response(plotly_gz[0], media_type="text/javascript",
+        return Response(plotly_compressed(), media_type="text/javascript",
                         headers={"Cache-Control": cache_control, "Content-Encoding": "gzip",
                                  "Vary": "Accept-Encoding"})
 

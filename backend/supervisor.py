@@ -257,11 +257,11 @@ def serve(settings: Settings, *, workers: int = 2, demo: bool = False,
               f"{', '.join(map(str, supervisor.pids())) or '-'}; data in "
               f"{settings.data_dir.resolve()}; logs in {supervisor.log_dir.resolve()})",
               flush=True)
-        # the upload path's imports and kernels and the job queue's app, while the workers
-        # start (best effort)
+        # the pages' plotly.min.js, the upload path's imports and kernels and the job
+        # queue's app, while the workers start (best effort)
         from backend.warmup import warm_api
 
-        threading.Thread(target=warm_api, args=(settings,), name="vmast-warm-up",
+        threading.Thread(target=warm_api, args=(settings, app), name="vmast-warm-up",
                          daemon=True).start()
         if demo:
             threading.Thread(target=_demo_when_up, args=(settings, server, url),

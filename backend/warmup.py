@@ -11,8 +11,9 @@ touching no stored data and no job:
 * :func:`warm_api` — the upload path (DAC parse, quality checks, container encode and read)
   and, with ``settings``, the publishing Celery app (celery's import and the app, ≈ 0.25 s
   that the first job submission, or the reaper's first pass a few seconds after start, paid
-  in the API process, holding the GIL under a request); ``vmast serve`` runs it in a
-  background thread while the workers start.
+  in the API process, holding the GIL under a request) and, with the app, plotly.min.js
+  compressed for the pages (≈ 0.2 s that the first page visit waited for); ``vmast serve``
+  runs it in a background thread while the workers start.
 * :func:`warm_worker` — the job path (inputs, the pipeline with fatigue and rainflow plots,
   the summary's JSON, the container encode/read, the job table's statements on no row);
   ``vmast worker`` runs it after the kernel warm-up, before its first heartbeat.
@@ -25,7 +26,7 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
     from backend.settings import Settings
@@ -53,10 +54,18 @@ def _container_round_trip(channels) -> None:
     r.envelope(0, max_points=64)
 
 
-def warm_api(settings: Settings | None = None) -> float:
+def warm_api(settings: Settings | None = None, app: Any = None) -> float:
     """Run the upload path once (no database, no stored file); with ``settings``, also build
-    the Celery app that publishes the jobs (no connection, no message). Returns its seconds."""
+    the Celery app that publishes the jobs (no connection, no message); with the FastAPI
+    ``app``, first its pages' plotly.min.js (content tag and compressed copy). Returns its
+    seconds."""
     t0 = time.perf_counter()
+    warm_pages = getattr(getattr(app, "state", None), "warm_pages", None)
+    if warm_pages is not None:
+        try:
+            warm_pages()
+        except Exception:  # noqa: BLE001 - best effort: the page's request reports the error
+            log.exception("API warm-up of the pages failed")
     try:
         import backend.store  # noqa: F401  (and Blosc2 through the container module)
         from backend.services.event_checks import channel_quality

@@ -69,23 +69,37 @@ def test_json_bytes_compact_same_values():
 
 
 def test_warm_ups_touch_no_job_and_store_nothing(tmp_path):
+    import plotly
+    from fastapi.testclient import TestClient
     from sqlalchemy import func, select
 
+    from backend import dispatch
+    from backend.app import create_app
     from backend.db import create_all, session_factory
     from backend.models import Job, Result
+    from backend.queue import broker_transport_options
     from backend.settings import get_settings
     from backend.warmup import warm_api, warm_worker
 
     settings = get_settings(data_dir=tmp_path / "data")
     settings.ensure_dirs()
     create_all(settings)
-    from backend import dispatch
-    from backend.queue import broker_transport_options
-
     dispatch.reset_apps()
     assert warm_api() >= 0.0
     assert dispatch._apps == {}          # no settings: no queue app
-    assert warm_api(settings) >= 0.0
+    app = create_app(settings)
+    assert app.state.plotly_gz == []
+    assert warm_api(settings, app) >= 0.0
+    # the pages' plotly.min.js is compressed once, at the warm-up, and served as it is
+    assert len(app.state.plotly_gz) == 1
+    with TestClient(app, base_url="http://127.0.0.1") as c:
+        page = c.get("/").text
+        url = page.split('src="/static/vendor/plotly-', 1)[1].split('"', 1)[0]
+        r = c.get(f"/static/vendor/plotly-{url}", headers={"Accept-Encoding": "gzip"})
+    assert r.status_code == 200 and r.headers["content-encoding"] == "gzip"
+    assert int(r.headers["content-length"]) == len(app.state.plotly_gz[0])
+    assert r.content == (Path(plotly.__file__).parent / "package_data"
+                         / "plotly.min.js").read_bytes()
     # the publishing app is built (the first job submission takes it as it is) ...
     assert list(dispatch._apps) == [dispatch._key(settings)]
     assert dispatch.celery_app(settings) is next(iter(dispatch._apps.values()))
