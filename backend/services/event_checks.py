@@ -59,21 +59,35 @@ def _infos(ev: Event) -> list[dict[str, Any]]:
              "samples": c.samples} for c in ev.channels]
 
 
-def status_of(ev: Event, vehicles: dict[int, tuple[Setup, Any]]) -> dict[str, Any]:
+class _Vehicles:
+    """The stored vehicles as :func:`status_of` checks events against them: by label, the
+    label's id, and the vehicles' problems per channel layout (kept across the events of one
+    listing: events from one logger set-up are checked against each vehicle once)."""
+
+    def __init__(self, vehicles: dict[int, tuple[Setup, Any]]) -> None:
+        self.ids: dict[str, int] = {}
+        self.configs: dict[str, Any] = {}
+        for vid, (row, cfg) in vehicles.items():
+            label = vehicle_label(row)
+            self.ids[label] = vid
+            self.configs[label] = cfg
+        self.problems: dict = {}
+
+
+def status_of(ev: Event, vehicles: dict[int, tuple[Setup, Any]] | _Vehicles) -> dict[str, Any]:
     """``{"status", "reasons", "vehicle_ids", "acceleration_channels"}`` of one event."""
     from vmast.quality.readiness import event_readiness
 
-    labels = {vehicle_label(row): vid for vid, (row, _) in vehicles.items()}
-    st = event_readiness(_infos(ev), {vehicle_label(row): cfg
-                                      for row, cfg in vehicles.values()})
+    vs = vehicles if isinstance(vehicles, _Vehicles) else _Vehicles(vehicles)
+    st = event_readiness(_infos(ev), vs.configs, problems_cache=vs.problems)
     d = st.to_dict()
-    d["vehicle_ids"] = [labels[v] for v in st.vehicles]
+    d["vehicle_ids"] = [vs.ids[v] for v in st.vehicles]
     d.pop("vehicles")
     return d
 
 
 def event_statuses(s: Session, events: Iterable[Event]) -> dict[int, dict[str, Any]]:
-    vehicles = vehicle_configs(s)
+    vehicles = _Vehicles(vehicle_configs(s))
     return {ev.id: status_of(ev, vehicles) for ev in events}
 
 

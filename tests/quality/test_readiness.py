@@ -127,3 +127,32 @@ def test_cli_map_on_wheel_forces_says_what_is_missing(real_data_dir, pf24_dir, c
     assert rc == 1
     assert "status: not accelerations" in out
     assert "missing: no channel found for C_x, C_y, C_z" in out
+
+
+def test_a_listing_checks_each_channel_layout_against_each_vehicle_once(titled, monkeypatch):
+    """``problems_cache``: the events of one listing that share a channel layout (ids,
+    titles, units) are checked against each vehicle once; every status and reason is what
+    the event alone gets."""
+    import vmast.quality.readiness as rd
+
+    se, ev = titled
+    sug = suggest_mapping(ev.channels)
+    m = {k: {"channels": v["channels"], "polarity": v["polarity"], "units": v["units"]}
+         for k, v in sug.accelerometers.items()}
+    vehicles = {"PF": se.vehicle, "mapped": apply_mapping(se.vehicle, m, name="PF mapped"),
+                "other": default_vehicle()}
+    short = make_event(duration_s=6.0, seed=5).event          # the layout of se.event
+    in_ms2 = [ChannelInfo(c.name, units="m/s^2", rate_hz=c.fs, samples=c.n)
+              for c in se.event.channels]                      # the same ids, other units
+    events = [se.event.channels, ev.channels, short.channels, ev.channels, in_ms2,
+              se.event.channels]
+    alone = [event_readiness(chs, vehicles) for chs in events]
+    calls = []
+    real = rd.vehicle_problems
+    monkeypatch.setattr(rd, "vehicle_problems", lambda infos, v: calls.append(v) or real(infos, v))
+    cache: dict = {}
+    listed = [event_readiness(chs, vehicles, problems_cache=cache) for chs in events]
+    assert listed == alone
+    assert {st.status for st in listed} == {"ready"} and listed[1].vehicles == ("mapped",)
+    # three layouts (ids 1…9 in g, the titles in g, ids 1…9 in m/s²) × three vehicles
+    assert len(calls) == 9 and len(cache) == 9

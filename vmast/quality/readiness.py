@@ -154,8 +154,8 @@ def vehicle_problems(channels: Iterable[Any], vehicle: VehicleConfig) -> list[st
     return out
 
 
-def event_readiness(channels: Iterable[Any], vehicles: Mapping[str, VehicleConfig] | None = None
-                    ) -> EventReadiness:
+def event_readiness(channels: Iterable[Any], vehicles: Mapping[str, VehicleConfig] | None = None,
+                    *, problems_cache: dict | None = None) -> EventReadiness:
     """The status of an event for drive-file jobs, with reasons (module docstring).
 
     Parameters
@@ -163,6 +163,10 @@ def event_readiness(channels: Iterable[Any], vehicles: Mapping[str, VehicleConfi
     channels : iterable of Channel, ChannelInfo or dict
     vehicles : mapping of label → VehicleConfig, optional
         The vehicle setups a job could use; ``ready`` needs one that maps the event.
+    problems_cache : dict, optional
+        Kept by the caller across the events of one listing, with the same ``vehicles``: each
+        vehicle's :func:`vehicle_problems` is found once per channel layout (ids, titles and
+        units in order), not once per event (events from one logger set-up share it).
     """
     infos = channel_infos(channels)
     ids = {c.id for c in infos}
@@ -196,8 +200,15 @@ def event_readiness(channels: Iterable[Any], vehicles: Mapping[str, VehicleConfi
     units = sorted({acceleration_unit(c.units) or "" for c in acc})
     ok = []
     why = []
+    layout = (tuple((c.id, c.title, c.units) for c in infos)
+              if problems_cache is not None and vehicles else None)
     for label, v in (vehicles or {}).items():
-        probs = vehicle_problems(infos, v)
+        if layout is None:
+            probs = vehicle_problems(infos, v)
+        else:
+            probs = problems_cache.get((layout, label))
+            if probs is None:
+                probs = problems_cache[(layout, label)] = vehicle_problems(infos, v)
         if probs:
             why.append(f"{label}: {probs[0]}")
         else:
