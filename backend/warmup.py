@@ -60,10 +60,9 @@ def warm_api(settings: Settings | None = None, app: Any = None) -> float:
     ``app``, first its pages' plotly.min.js (content tag and compressed copy). Returns its
     seconds."""
     t0 = time.perf_counter()
-    warm_pages = getattr(getattr(app, "state", None), "warm_pages", None)
-    if warm_pages is not None:
+    if app is not None:
         try:
-            warm_pages()
+            app.state.warm_pages()          # (backend.app._add_pages)
         except Exception:  # noqa: BLE001 - best effort: the page's request reports the error
             log.exception("API warm-up of the pages failed")
     try:

@@ -62,7 +62,8 @@ def _infos(ev: Event) -> list[dict[str, Any]]:
 class _Vehicles:
     """The stored vehicles as :func:`status_of` checks events against them: by label, the
     label's id, and the vehicles' problems per channel layout (kept across the events of one
-    listing: events from one logger set-up are checked against each vehicle once)."""
+    listing, :func:`event_statuses`: events from one logger set-up are checked against each
+    vehicle once)."""
 
     def __init__(self, vehicles: dict[int, tuple[Setup, Any]]) -> None:
         self.ids: dict[str, int] = {}
@@ -74,11 +75,9 @@ class _Vehicles:
         self.problems: dict = {}
 
 
-def status_of(ev: Event, vehicles: dict[int, tuple[Setup, Any]] | _Vehicles) -> dict[str, Any]:
-    """``{"status", "reasons", "vehicle_ids", "acceleration_channels"}`` of one event."""
+def _status(ev: Event, vs: _Vehicles) -> dict[str, Any]:
     from vmast.quality.readiness import event_readiness
 
-    vs = vehicles if isinstance(vehicles, _Vehicles) else _Vehicles(vehicles)
     st = event_readiness(_infos(ev), vs.configs, problems_cache=vs.problems)
     d = st.to_dict()
     d["vehicle_ids"] = [vs.ids[v] for v in st.vehicles]
@@ -86,9 +85,14 @@ def status_of(ev: Event, vehicles: dict[int, tuple[Setup, Any]] | _Vehicles) -> 
     return d
 
 
+def status_of(ev: Event, vehicles: dict[int, tuple[Setup, Any]]) -> dict[str, Any]:
+    """``{"status", "reasons", "vehicle_ids", "acceleration_channels"}`` of one event."""
+    return _status(ev, _Vehicles(vehicles))
+
+
 def event_statuses(s: Session, events: Iterable[Event]) -> dict[int, dict[str, Any]]:
     vehicles = _Vehicles(vehicle_configs(s))
-    return {ev.id: status_of(ev, vehicles) for ev in events}
+    return {ev.id: _status(ev, vehicles) for ev in events}
 
 
 def channel_quality(channels: list[Channel]) -> list[dict[str, Any]]:
