@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -22,14 +21,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_dashboard import free_port
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def main() -> int:
@@ -60,7 +55,7 @@ def main() -> int:
     jobs_mod.run_pipeline = timed_pipeline
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "VMAST_DATA_DIR": tmp}
-        port = _free_port()
+        port = free_port()
         proc = subprocess.Popen([sys.executable, "-m", "uvicorn", "backend.app:create_app",
                                  "--factory", "--port", str(port), "--log-level", "warning"],
                                 cwd=ROOT, env=env)

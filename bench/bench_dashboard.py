@@ -67,12 +67,18 @@ def serve(data_dir: Path, workers: int, *, start_s: float = 120.0) -> Iterator[s
             time.sleep(0.2)
         yield base
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
+        stop_session(proc, 30.0)
         log.close()
+
+
+def stop_session(proc: subprocess.Popen, grace_s: float) -> None:
+    """Stop a process started with ``start_new_session=True`` and everything it started
+    (its workers): SIGTERM to its process group, SIGKILL after ``grace_s`` seconds."""
+    os.killpg(proc.pid, signal.SIGTERM)
+    try:
+        proc.wait(grace_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
 
 
 def until(page, expr: str, what: str, *, seconds: float = 120.0, poll_s: float = 0.01):

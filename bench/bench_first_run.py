@@ -15,8 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -25,13 +23,9 @@ import time
 import urllib.request
 from pathlib import Path
 
+from bench_dashboard import free_port, stop_session
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def get(url: str):
@@ -88,11 +82,7 @@ def main() -> int:
                 pass
             time.sleep(0.1)
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(60)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
+        stop_session(proc, 60.0)
     for t, s in lines:
         if s.startswith("[dev]") or "solver" in s or "demo" in s.lower():
             print(f"  {t:7.1f} s  {s}")

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -27,16 +26,12 @@ import threading
 import time
 from pathlib import Path
 
+from bench_dashboard import free_port
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 PG_ADMIN = os.environ.get("VMAST_TEST_PG_ADMIN", "postgresql://postgres@127.0.0.1:5432/test")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _fill(url: str, n_jobs: int) -> dict:
@@ -111,7 +106,7 @@ def main() -> int:
         t = time.perf_counter()
         ids = _fill(url, args.jobs)
         print(f"filled {args.jobs} jobs in {time.perf_counter() - t:.1f} s")
-        port = _free_port()
+        port = free_port()
         tmp = tempfile.mkdtemp(prefix="vmast-bench-jobs-")
         env = {k: v for k, v in os.environ.items() if not k.startswith("VMAST_")}
         env.update({"VMAST_DATA_DIR": tmp, "VMAST_DATABASE_URL": url})

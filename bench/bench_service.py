@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import os
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -31,15 +30,10 @@ from datetime import datetime
 from pathlib import Path
 
 import httpx
+from bench_dashboard import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 PF24 = ROOT / "examples" / "pf24"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Server:
